@@ -1,0 +1,1 @@
+"""Certificates: LMIs (cvxpy + Clarabel) and trajectory checks for adaptive laws."""

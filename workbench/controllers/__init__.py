@@ -1,0 +1,1 @@
+"""Controllers that run inside the simulator (controller protocol of docs/interfaces.md)."""
