@@ -1,0 +1,25 @@
+"""Dynamics: the batched nonlinear multirotor model and what acts on it.
+
+Model (one numba kernel for the RK4 step and the right-hand side)
+    :class:`Model` (``rhs``, ``step``, ``hover_state``, ``hover_input``), :class:`Env`
+    (per-vehicle wind, external torque, faults, fidelity flags), state slices
+    :data:`POS`, :data:`VEL`, :data:`QUAT`, :data:`RATE` (``Model.ROTOR``, ``Model.FLAP``).
+Attitude helpers (quaternion scalar first, body -> world; ZYX Euler [roll, pitch, yaw])
+    :func:`rotation_matrix`, :func:`quat_to_euler`, :func:`euler_to_quat`, :func:`quat_multiply`.
+Allocation (``workbench.dynamics.allocation``)
+    :class:`Mixer` (``wrench``, ``allocate(W, strategy="naive" | "compensate")``),
+    :func:`effectiveness`.
+Disturbances (``workbench.dynamics.disturbances``) and faults (``workbench.dynamics.faults``)
+    wind forces, gusts, Dryden turbulence, sensor noise; timed rotor loss, partial
+    effectiveness, inertia change.
+"""
+
+from ._model import POS, QUAT, RATE, VEL, Env, Model  # the batched model
+from ._rotation import euler_to_quat, quat_multiply, quat_to_euler, rotation_matrix  # attitude
+from .allocation import STRATEGIES, Mixer, effectiveness  # mixers and clipping strategies
+
+__all__ = [
+    "Model", "Env", "POS", "VEL", "QUAT", "RATE",
+    "rotation_matrix", "quat_to_euler", "euler_to_quat", "quat_multiply",
+    "Mixer", "effectiveness", "STRATEGIES",
+]
