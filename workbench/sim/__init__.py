@@ -1,0 +1,32 @@
+"""Simulation: the multirate engine, fidelity levels, results and campaigns.
+
+Engine
+    :func:`simulate` — N vehicles in closed loop, fixed-step RK4 physics, controllers
+    and sensors at their own rates with zero-order hold, per-vehicle divergence detection.
+Settings
+    :class:`Fidelity` (presets :meth:`Fidelity.ideal`, :meth:`Fidelity.realistic`),
+    :class:`Sensors` (rates and noise), :class:`Bounds` (divergence bounds),
+    :data:`CLIPPING_STRATEGIES`.
+Results
+    :class:`SimResult` (frozen; histories, outcomes, metric helpers, ``to_dict``/``arrays``),
+    :class:`Outcome` (``"ok"``, ``"diverged"``, ``"left_box"`` with human messages).
+Helpers
+    :func:`quat_to_euler`, :func:`tilt_angle`.
+"""
+
+from ._engine import simulate  # the engine
+from ._fidelity import CLIPPING_STRATEGIES, Bounds, Fidelity, Sensors  # settings
+from ._geometry import quat_to_euler, tilt_angle  # attitude helpers
+from ._result import Outcome, SimResult  # results
+
+__all__ = [
+    "simulate",
+    "Fidelity",
+    "Sensors",
+    "Bounds",
+    "CLIPPING_STRATEGIES",
+    "SimResult",
+    "Outcome",
+    "quat_to_euler",
+    "tilt_angle",
+]

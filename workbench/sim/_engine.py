@@ -1,0 +1,397 @@
+"""The multirate simulation engine: ``simulate(...) -> SimResult``."""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import numpy as np
+
+from ..errors import ModelError, SpecError
+from . import _plant
+from ._fidelity import Bounds, Fidelity, Sensors, _period_steps
+from ._kernels import REASONS, check_bounds, clip_naive, clip_shift, measure
+from ._result import Outcome, SimResult
+
+__all__ = ["simulate"]
+
+
+def _positive(value, name):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise SpecError(name, f"expected a positive number, got {value!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise SpecError(name, f"expected a positive finite number, got {value!r}")
+    return v
+
+
+class _NoiseBuffer:
+    """Per-vehicle standard normals drawn in blocks: row k of vehicle i is the
+    same whatever N is (one generator per vehicle)."""
+
+    def __init__(self, rngs, width, block):
+        self.rngs = rngs
+        self.width = width
+        self.block = block
+        self.buf = np.empty((block, len(rngs), width))
+        self.k = block
+
+    def next(self):
+        if self.k == self.block:
+            for i, rng in enumerate(self.rngs):
+                self.buf[:, i, :] = rng.standard_normal((self.block, self.width))
+            self.k = 0
+        row = self.buf[self.k]
+        self.k += 1
+        return row
+
+
+def _initial_state(x0, nx):
+    x = np.array(x0, dtype=float)
+    if x.ndim == 1:
+        x = x[None, :]
+    if x.ndim != 2 or x.shape[1] != nx or x.shape[0] < 1:
+        raise SpecError("x0", f"expected shape (nx,) or (N, nx) with nx = {nx}, got {np.shape(x0)}")
+    if not np.all(np.isfinite(x)):
+        raise SpecError("x0", "initial state has non-finite entries")
+    q = x[:, 6:10]
+    nq = np.linalg.norm(q, axis=1)
+    if np.any(np.abs(nq - 1.0) > 1e-6):
+        raise SpecError(
+            "x0", f"the quaternion x0[..., 6:10] must have unit norm, got norms {nq[np.abs(nq - 1) > 1e-6][:3]}"
+        )
+    x[:, 6:10] /= nq[:, None]
+    return np.ascontiguousarray(x)
+
+
+def _ref_source(ref, n):
+    """A function t -> (n, nref) array or None."""
+    if ref is None:
+        return lambda t: None, False
+    if callable(ref):
+        def f(t, _ref=ref):
+            r = np.asarray(_ref(t), dtype=float)
+            return np.broadcast_to(r, (n, r.shape[-1])) if r.ndim == 1 else r
+        return f, True
+    r = np.array(ref, dtype=float)
+    if r.ndim == 1:
+        r = np.repeat(r[None, :], n, axis=0)
+    if r.ndim != 2 or r.shape[0] != n:
+        raise SpecError("ref", f"expected shape (nref,), (N, nref) with N = {n}, or a callable; got {np.shape(ref)}")
+    r.setflags(write=False)
+    return (lambda t, _r=r: _r), False
+
+
+def simulate(
+    vehicle_or_model,
+    controller,
+    x0,
+    duration,
+    *,
+    dt=1e-3,
+    fidelity="ideal",
+    ref=None,
+    disturbances=(),
+    faults=(),
+    sensors=None,
+    seed=0,
+    decimate=1,
+    bounds=None,
+) -> SimResult:
+    """Simulate N vehicles in closed loop with a multirate controller.
+
+    Fixed-step RK4 physics at ``1/dt``. Between two *events* (a controller
+    sample, a sensor sample, a log sample, a fault) all physics steps are
+    advanced in one kernel call with the input held (zero-order hold).
+
+    Parameters
+    ----------
+    vehicle_or_model : Vehicle or workbench.dynamics.Model
+        The plant. A Vehicle is turned into a ``Model``; at
+        ``asymmetric_geometry=True`` a vehicle with ``sil_rotors`` is simulated
+        with those rotors (the controller keeps its own copy of the nominal one).
+    controller : Controller
+        Follows the protocol of docs/interfaces.md: ``rate_hz``,
+        ``reset(n)``, ``update(t, y, ref) -> u`` with y (N, nx), u (N, nu).
+    x0 : (nx,) or (N, nx) array
+        Initial states (layout of docs/interfaces.md); a single state means N = 1.
+    duration : float
+        Simulated time, s (a whole number of physics steps).
+    dt : float, default 1e-3
+        Physics step, s.
+    fidelity : {"ideal", "realistic"} or Fidelity
+        See :class:`Fidelity`.
+    ref : None, (nref,) or (N, nref) array, or callable t -> array
+        Reference handed to ``controller.update`` at each controller sample.
+    disturbances : sequence
+        Disturbance objects with ``reset(n, rng)`` and ``sample(t, dt)``
+        (workbench.dynamics); one generator per vehicle is derived from ``seed``.
+    faults : sequence
+        Timed fault events (workbench.dynamics), applied at the first physics
+        step at or after their time.
+    sensors : Sensors, optional
+        Sensor rates and noise used at ``sensor_rates`` / ``sensor_noise``
+        fidelity (default :class:`Sensors()`).
+    seed : int or numpy.random.SeedSequence
+        Root seed; vehicle i uses child i of ``SeedSequence(seed).spawn(N)``,
+        so vehicle i sees the same noise whatever N is.
+    decimate : int, default 1
+        Log every ``decimate`` physics steps.
+    bounds : Bounds, optional
+        Divergence bounds (default :class:`Bounds()`); checked at every event.
+
+    Returns
+    -------
+    SimResult
+
+    Notes
+    -----
+    Divergence is detected at event times (at least every controller
+    sample): the vehicle is stopped, its outcome, reason and time are
+    recorded, and the rest of its logged history repeats its last valid state
+    with ``valid`` False. The other vehicles go on.
+    """
+    fid = Fidelity.resolve(fidelity)
+    dt = _positive(dt, "dt")
+    duration = _positive(duration, "duration")
+    n_steps = int(round(duration / dt))
+    if abs(n_steps * dt - duration) > 1e-9 * max(1.0, duration):
+        raise SpecError("duration", f"{duration:g} s is not a whole number of physics steps dt = {dt:g} s")
+    if not isinstance(decimate, numbers.Integral) or decimate < 1:
+        raise SpecError("decimate", f"expected an integer >= 1, got {decimate!r}")
+    decimate = int(decimate)
+    if bounds is None:
+        bounds = Bounds()
+    elif not isinstance(bounds, Bounds):
+        raise SpecError("bounds", f"expected a Bounds(...) or None, got {bounds!r}")
+    if sensors is None:
+        sensors = Sensors()
+    elif not isinstance(sensors, Sensors):
+        raise SpecError("sensors", f"expected a Sensors(...) or None, got {sensors!r}")
+    for name in ("rate_hz", "reset", "update"):
+        if not hasattr(controller, name):
+            raise SpecError("controller", f"{type(controller).__name__} has no {name!r} (controller protocol)")
+
+    model, vehicle = _plant.build_model(vehicle_or_model, fid)
+    nx, nu, nr = model.nx, model.nu, model.n_rotors
+    x = _initial_state(x0, nx)
+    n = x.shape[0]
+
+    # -- controller schedule
+    ctrl = controller
+    if fid.controller_rates:
+        kc = _period_steps(ctrl.rate_hz, dt, "controller.rate_hz")
+    else:
+        if hasattr(ctrl, "at_rate"):
+            ctrl = ctrl.at_rate(1.0 / dt)
+        kc = 1
+    ctrl.reset(n)
+
+    # -- sensors
+    use_y = fid.sensor_noise or fid.sensor_rates
+    sensor_rates = (sensors.position_hz, sensors.velocity_hz, sensors.attitude_hz, sensors.rate_hz)
+    if fid.sensor_rates:
+        ks = tuple(
+            _period_steps(r, dt, f"sensors.{nm}_hz")
+            for r, nm in zip(sensor_rates, ("position", "velocity", "attitude", "rate"))
+        )
+    else:
+        ks = (1, 1, 1, 1)
+    std = np.array(
+        [sensors.position_std, sensors.velocity_std, sensors.attitude_std, sensors.rate_std]
+        if fid.sensor_noise
+        else [0.0] * 4
+    )
+
+    # -- seeds: child i of the root belongs to vehicle i
+    root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    per_vehicle = root.spawn(n)
+    streams = [s.spawn(2) for s in per_vehicle]
+    sensor_rngs = [np.random.default_rng(s[0]) for s in streams]
+    dist_rngs = [np.random.default_rng(s[1]) for s in streams]
+    noise = _NoiseBuffer(sensor_rngs, 12, 256) if fid.sensor_noise else None
+
+    # -- plant environment, disturbances, faults
+    env = _plant.make_env(model, n, fid)
+    dist = _plant.Disturbances(disturbances, n, dist_rngs, model, env)
+    fault_list = _plant.schedule_faults(faults, dt, n_steps)
+
+    # -- events
+    ctrl_steps = np.arange(0, n_steps, kc)
+    marks = [ctrl_steps, np.arange(0, n_steps + 1, decimate), [n_steps]]
+    # a sensor sample matters only if a controller sample reads it before the
+    # next one overwrites it: sample group g at the latest multiple of ks[g]
+    # at or before each controller sample
+    need = np.zeros((4, n_steps + 1), dtype=bool)
+    if use_y:
+        for g in range(4):
+            need[g, (ctrl_steps // ks[g]) * ks[g]] = True
+            marks.append(np.nonzero(need[g])[0])
+    marks += [[k] for k, _ in fault_list]
+    events = np.unique(np.concatenate([np.asarray(m, dtype=np.int64) for m in marks]))
+    events = events[events <= n_steps].tolist()
+    events.append(n_steps + 1)
+
+    # -- limits and clipping
+    u_min, u_max = _plant.input_limits(model)
+    clip = clip_shift if fid.clipping == "shift" else clip_naive
+
+    # -- logs
+    n_log = n_steps // decimate + 1
+    t_log = np.arange(n_log) * (decimate * dt)
+    x_log = np.empty((n, n_log, nx))
+    u_log = np.empty((n, n_log, nu))
+    ucmd_log = np.empty((n, n_log, nu))
+    valid = np.ones((n, n_log), dtype=bool)
+    ref_fn, ref_callable = _ref_source(ref, n)
+    ref_log = None
+
+    # -- divergence bookkeeping
+    alive = np.ones(n, dtype=np.bool_)
+    codes = np.zeros(n, dtype=np.int8)
+    outcome = [Outcome.OK] * n
+    reason = [""] * n
+    t_end = np.full(n, n_steps * dt)
+    frozen = np.zeros_like(x)
+    x_last_ok = x.copy()
+    dead_idx = np.zeros(0, dtype=np.int64)
+    max_tilt_cos = math.cos(bounds.max_tilt)
+    box_lo = np.array(bounds.box_lo)
+    box_hi = np.array(bounds.box_hi)
+    park_x = model.hover_state(1)[0]
+    u_hover = np.ascontiguousarray(model.hover_input(n), dtype=float)
+    u_pending = u_hover.copy()
+    u_cmd = u_hover.copy()
+    u_app = np.empty_like(u_hover)
+    y = x.copy()
+    groups = np.zeros(4, dtype=np.bool_)
+    r_now = None
+    first_update = True
+    n_updates = 0
+
+    for e in range(len(events) - 1):
+        i = events[e]
+        t = i * dt
+        while fault_list and fault_list[0][0] == i:
+            _plant.apply_fault(fault_list.pop(0)[1], env, t)
+
+        # divergence check on the state at t
+        if check_bounds(x, alive, max_tilt_cos, bounds.max_rate, box_lo, box_hi, codes):
+            for v in np.nonzero(codes)[0].tolist():
+                code = int(codes[v])
+                outcome[v] = Outcome.LEFT_BOX if code == 4 else Outcome.DIVERGED
+                reason[v] = _reason(code, x[v], bounds)
+                t_end[v] = t
+                frozen[v] = x_last_ok[v]
+                alive[v] = False
+            dead_idx = np.nonzero(~alive)[0]
+        if dead_idx.size:
+            x[dead_idx] = park_x
+        np.copyto(x_last_ok, x)
+
+        # sensors
+        if use_y:
+            any_g = False
+            for g in range(4):
+                groups[g] = need[g, i]
+                any_g = any_g or groups[g]
+            if any_g:
+                measure(x, y, noise.next() if noise is not None else _ZEROS12(n), std, groups)
+            else:
+                y[:, 13:] = x[:, 13:]
+        else:
+            np.copyto(y, x)
+
+        # controller
+        if i % kc == 0 and i < n_steps:
+            r_now = ref_fn(t)
+            out = ctrl.update(t, y, r_now)
+            n_updates += 1
+            if first_update:
+                out = np.asarray(out, dtype=float)
+                if out.shape != (n, nu):
+                    raise ModelError(
+                        f"controller.update returned shape {out.shape}; expected (N, nu) = {(n, nu)}"
+                    )
+                first_update = False
+            if fid.controller_delay:
+                u_cmd = u_pending
+                u_pending = np.array(out, dtype=float)
+            else:
+                u_cmd = out
+            if fid.saturation:
+                clip(np.ascontiguousarray(u_cmd, dtype=float), u_app, u_min, u_max, nr)
+            else:
+                np.copyto(u_app, u_cmd)
+            if dead_idx.size:
+                u_app[dead_idx] = u_hover[dead_idx]
+        elif ref_callable and i % decimate == 0:
+            r_now = ref_fn(t)
+
+        # log
+        if i % decimate == 0:
+            j = i // decimate
+            x_log[:, j] = x
+            u_log[:, j] = u_app
+            ucmd_log[:, j] = u_cmd
+            if r_now is not None:
+                if ref_log is None:
+                    ref_log = np.zeros((n, n_log, np.shape(r_now)[-1]))
+                ref_log[:, j] = r_now
+            if dead_idx.size:
+                x_log[dead_idx, j] = frozen[dead_idx]
+                valid[dead_idx, j] = False
+
+        if i == n_steps:
+            break
+        k = events[e + 1] - i
+        dist.apply(t, k * dt, dt, k)
+        x = model.step(x, u_app, dt, env, nsteps=k)
+
+    info = {
+        "vehicle": getattr(vehicle, "name", type(model).__name__),
+        "controller": type(controller).__name__,
+        "controller_rate_hz": 1.0 / (kc * dt),
+        "controller_updates": n_updates,
+        "physics_rate_hz": 1.0 / dt,
+        "physics_steps": n_steps,
+        "events": len(events) - 1,
+        "seed": int(root.entropy) if isinstance(root.entropy, int) else repr(root.entropy),
+        "sensors": sensors.to_dict() if use_y else None,
+        "bounds": bounds.to_dict(),
+        "disturbances": [type(d).__name__ for d in disturbances],
+        "faults": [type(f).__name__ for f in faults],
+    }
+    return SimResult(
+        t=t_log, x=x_log, u=u_log, u_cmd=ucmd_log, valid=valid, outcome=outcome, reason=reason,
+        t_end=t_end, ref=ref_log, u_min=u_min, u_max=u_max, dt=dt, decimate=decimate,
+        fidelity=fid.to_dict(), info=info,
+    )
+
+
+_Z = {}
+
+
+def _ZEROS12(n):
+    if n not in _Z:
+        _Z[n] = np.zeros((n, 12))
+    return _Z[n]
+
+
+def _reason(code, xv, bounds):
+    if code == 1:
+        return "non-finite state"
+    if code == 2:
+        q = xv[6:10]
+        c = 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2) / float(q @ q)
+        tilt = math.degrees(math.acos(max(-1.0, min(1.0, c))))
+        return f"attitude exceeded {math.degrees(bounds.max_tilt):.0f}° (tilt {tilt:.1f}°)"
+    if code == 3:
+        w = float(np.linalg.norm(xv[10:13]))
+        return f"body rate exceeded {bounds.max_rate:g} rad/s (|ω| = {w:.1f} rad/s)"
+    p = xv[0:3]
+    return (
+        f"position left the box [{', '.join(f'{v:g}' for v in bounds.box_lo)}] – "
+        f"[{', '.join(f'{v:g}' for v in bounds.box_hi)}] m (at [{', '.join(f'{v:.2f}' for v in p)}] m)"
+    )

@@ -1,0 +1,149 @@
+"""Small numba kernels of the engine's per-sample work (checks, sensors, clipping)."""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["check_bounds", "measure", "clip_naive", "clip_shift", "REASONS"]
+
+#: Reason codes of :func:`check_bounds`.
+REASONS = {1: "non-finite state", 2: "attitude", 3: "body rate", 4: "position"}
+
+
+@numba.njit(cache=True)
+def check_bounds(x, alive, max_tilt_cos, max_rate, lo, hi, codes):
+    """Per-vehicle validity check of (N, nx) states, writes codes (N,) int8:
+    0 valid, 1 non-finite, 2 tilt beyond bound, 3 body-rate norm beyond bound,
+    4 outside the position box. Vehicles with ``alive`` False get 0.
+    Returns the number of vehicles that failed."""
+    n, nx = x.shape
+    bad = 0
+    for i in range(n):
+        codes[i] = 0
+        if not alive[i]:
+            continue
+        finite = True
+        for j in range(nx):
+            if not math.isfinite(x[i, j]):
+                finite = False
+                break
+        if not finite:
+            codes[i] = 1
+            bad += 1
+            continue
+        qw, qx, qy, qz = x[i, 6], x[i, 7], x[i, 8], x[i, 9]
+        n2 = qw * qw + qx * qx + qy * qy + qz * qz
+        c = 1.0 - 2.0 * (qx * qx + qy * qy) / n2
+        if c < max_tilt_cos:
+            codes[i] = 2
+            bad += 1
+            continue
+        w2 = x[i, 10] * x[i, 10] + x[i, 11] * x[i, 11] + x[i, 12] * x[i, 12]
+        if w2 > max_rate * max_rate:
+            codes[i] = 3
+            bad += 1
+            continue
+        for j in range(3):
+            if x[i, j] < lo[j] or x[i, j] > hi[j]:
+                codes[i] = 4
+                bad += 1
+                break
+    return bad
+
+
+@numba.njit(cache=True)
+def measure(x, y, noise, std, groups):
+    """Update the held measurement y (N, nx) from the state x for the sensor
+    groups flagged in ``groups`` (4,) bool: position, velocity, attitude, rate.
+    ``noise`` (N, 12) standard normals, ``std`` (4,) per-group standard
+    deviations. The attitude noise is a small body-frame rotation δ:
+    q ← q ⊗ [1, δ/2], renormalised."""
+    n, nx = x.shape
+    for i in range(n):
+        if groups[0]:
+            for j in range(3):
+                y[i, j] = x[i, j] + std[0] * noise[i, j]
+        if groups[1]:
+            for j in range(3):
+                y[i, 3 + j] = x[i, 3 + j] + std[1] * noise[i, 3 + j]
+        if groups[2]:
+            w, a, b, c = x[i, 6], x[i, 7], x[i, 8], x[i, 9]
+            dx = 0.5 * std[2] * noise[i, 6]
+            dy = 0.5 * std[2] * noise[i, 7]
+            dz = 0.5 * std[2] * noise[i, 8]
+            qw = w - a * dx - b * dy - c * dz
+            qx = a + w * dx + b * dz - c * dy
+            qy = b + w * dy + c * dx - a * dz
+            qz = c + w * dz + a * dy - b * dx
+            nq = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+            y[i, 6] = qw / nq
+            y[i, 7] = qx / nq
+            y[i, 8] = qy / nq
+            y[i, 9] = qz / nq
+        if groups[3]:
+            for j in range(3):
+                y[i, 10 + j] = x[i, 10 + j] + std[3] * noise[i, 9 + j]
+        for j in range(13, nx):
+            y[i, j] = x[i, j]
+
+
+@numba.njit(cache=True)
+def clip_naive(u, out, lo, hi, nr):
+    """Clip each of the first nr commands to [lo_j, hi_j]; copy the rest clipped too."""
+    n, nu = u.shape
+    for i in range(n):
+        for j in range(nu):
+            v = u[i, j]
+            if v < lo[j]:
+                v = lo[j]
+            elif v > hi[j]:
+                v = hi[j]
+            out[i, j] = v
+
+
+@numba.njit(cache=True)
+def clip_shift(u, out, lo, hi, nr):
+    """Seed 003 Algorithm 1 on the squared rotor commands (signed square
+    Ω|Ω|): shift all by one amount so that the smallest meets ω_min² (or else
+    the largest meets ω_max²), clip, take the square root. Flap commands
+    (columns nr:) are clipped to their limits."""
+    n, nu = u.shape
+    for i in range(n):
+        wmin = math.inf
+        wmax = -math.inf
+        lo2 = -math.inf
+        hi2 = math.inf
+        for j in range(nr):
+            w = u[i, j] * abs(u[i, j])
+            if w < wmin:
+                wmin = w
+            if w > wmax:
+                wmax = w
+        # one common limit pair (the largest ω_min, the smallest ω_max)
+        for j in range(nr):
+            if lo[j] * lo[j] > lo2:
+                lo2 = lo[j] * lo[j]
+            if hi[j] * hi[j] < hi2:
+                hi2 = hi[j] * hi[j]
+        fix = 0.0
+        if wmin < lo2:
+            fix = lo2 - wmin
+        elif wmax > hi2:
+            fix = hi2 - wmax
+        for j in range(nr):
+            w = u[i, j] * abs(u[i, j]) + fix
+            if w < lo[j] * lo[j]:
+                w = lo[j] * lo[j]
+            elif w > hi[j] * hi[j]:
+                w = hi[j] * hi[j]
+            out[i, j] = math.sqrt(w)
+        for j in range(nr, nu):
+            v = u[i, j]
+            if v < lo[j]:
+                v = lo[j]
+            elif v > hi[j]:
+                v = hi[j]
+            out[i, j] = v
