@@ -17,9 +17,11 @@ Disturbances (``workbench.dynamics.disturbances``) and faults (``workbench.dynam
 from ._model import POS, QUAT, RATE, VEL, Env, Model  # the batched model
 from ._rotation import euler_to_quat, quat_multiply, quat_to_euler, rotation_matrix  # attitude
 from .allocation import STRATEGIES, Mixer, effectiveness  # mixers and clipping strategies
+from . import allocation, disturbances, faults  # submodules: mixers, wind/noise, timed faults
 
 __all__ = [
     "Model", "Env", "POS", "VEL", "QUAT", "RATE",
     "rotation_matrix", "quat_to_euler", "euler_to_quat", "quat_multiply",
     "Mixer", "effectiveness", "STRATEGIES",
+    "allocation", "disturbances", "faults",
 ]
