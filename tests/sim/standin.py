@@ -11,8 +11,8 @@ class StandinEnv:
     def __init__(self, n, nr, instant_motors, saturate):
         self.wind_force = np.zeros((n, 3))
         self.wind_velocity = np.zeros((n, 3))
-        self.torque = np.zeros((n, 3))
-        self.effectiveness = np.ones((n, nr))
+        self.ext_torque = np.zeros((n, 3))
+        self.rotor_effectiveness = np.ones((n, nr))
         self.inertia_scale = np.ones(n)
         self.instant_motors = instant_motors
         self.saturate = saturate
@@ -33,7 +33,7 @@ class StandinQuad:
         self.u_max = np.full(4, omega_max)
         self.step_calls = 0
 
-    def make_env(self, n, instant_motors, saturate):
+    def env(self, n, instant_motors=False, saturate=True):
         return StandinEnv(n, 4, instant_motors, saturate)
 
     @property
@@ -57,13 +57,13 @@ class StandinQuad:
             wdot = np.zeros_like(w)
         else:
             wdot = (c - w) / self.tau
-        f = self.kf * w * w * env.effectiveness
+        f = self.kf * w * w * env.rotor_effectiveness
         T = f.sum(axis=1)
         tau_b = np.stack([
             (self.pos[:, 1] * f).sum(1),
             -(self.pos[:, 0] * f).sum(1),
-            (self.spin * self.km * w * w * env.effectiveness).sum(1),
-        ], axis=1) + env.torque
+            (self.spin * self.km * w * w * env.rotor_effectiveness).sum(1),
+        ], axis=1) + env.ext_torque
         qw, qx, qy, qz = x[:, 6], x[:, 7], x[:, 8], x[:, 9]
         zb = np.stack([2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)], 1)
         acc = zb * (T / self.mass)[:, None] + env.wind_force / self.mass

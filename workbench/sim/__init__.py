@@ -11,12 +11,12 @@ Results
     :class:`SimResult` (frozen; histories, outcomes, metric helpers, ``to_dict``/``arrays``),
     :class:`Outcome` (``"ok"``, ``"diverged"``, ``"left_box"`` with human messages).
 Helpers
-    :func:`quat_to_euler`, :func:`tilt_angle`.
+    :func:`tilt_angle` (Euler angles: ``workbench.dynamics.quat_to_euler``).
 """
 
 from ._engine import simulate  # the engine
 from ._fidelity import CLIPPING_STRATEGIES, Bounds, Fidelity, Sensors  # settings
-from ._geometry import quat_to_euler, tilt_angle  # attitude helpers
+from ._geometry import tilt_angle  # attitude helper
 from ._result import Outcome, SimResult  # results
 
 __all__ = [
@@ -27,6 +27,5 @@ __all__ = [
     "CLIPPING_STRATEGIES",
     "SimResult",
     "Outcome",
-    "quat_to_euler",
     "tilt_angle",
 ]

@@ -10,7 +10,7 @@ import numpy as np
 from ..errors import ModelError, SpecError
 from . import _plant
 from ._fidelity import Bounds, Fidelity, Sensors, _period_steps
-from ._kernels import REASONS, check_bounds, clip_naive, clip_shift, measure
+from ._kernels import check_bounds, clip_compensate, clip_naive, measure
 from ._result import Outcome, SimResult
 
 __all__ = ["simulate"]
@@ -235,7 +235,8 @@ def simulate(
 
     # -- limits and clipping
     u_min, u_max = _plant.input_limits(model)
-    clip = clip_shift if fid.clipping == "shift" else clip_naive
+    clip = clip_compensate if fid.clipping == "compensate" else clip_naive
+    shift = _plant.shift_direction(model, vehicle, nr) if fid.clipping == "compensate" else np.ones(nr)
 
     # -- logs
     n_log = n_steps // decimate + 1
@@ -321,7 +322,7 @@ def simulate(
             else:
                 u_cmd = out
             if fid.saturation:
-                clip(np.ascontiguousarray(u_cmd, dtype=float), u_app, u_min, u_max, nr)
+                clip(np.ascontiguousarray(u_cmd, dtype=float), u_app, u_min, u_max, nr, shift)
             else:
                 np.copyto(u_app, u_cmd)
             if dead_idx.size:

@@ -12,14 +12,14 @@ from ..errors import SpecError
 __all__ = ["Fidelity", "Sensors", "Bounds", "CLIPPING_STRATEGIES"]
 
 #: Rotor-speed clipping strategies the engine applies to the commanded speeds
-#: at ``saturation=True``:
+#: at ``saturation=True`` (the names of ``workbench.dynamics.STRATEGIES``):
 #:
 #: * ``"naive"`` — clip each Ω_i to [ω_min, ω_max] (seed 003's baseline);
-#: * ``"shift"`` — seed 003 Algorithm 1: shift all Ω_i² by one common amount
-#:   so that the smallest (or largest) one meets its limit, then clip. For a
-#:   mixer whose torque rows sum to zero the torques are kept exactly and only
-#:   the thrust changes.
-CLIPPING_STRATEGIES = ("naive", "shift")
+#: * ``"compensate"`` — seed 003 Algorithm 1 on the squared commands: shift
+#:   them along the mixer's thrust-only direction (all ones when the torque
+#:   rows sum to zero) until the lowest meets ω_min² (or else the highest meets
+#:   ω_max²), then clip; the torques are kept and only the thrust changes.
+CLIPPING_STRATEGIES = ("naive", "compensate")
 
 
 @dataclass(frozen=True)
@@ -89,7 +89,7 @@ class Fidelity:
     @classmethod
     def realistic(cls, **overrides) -> "Fidelity":
         """Own controller rates with ZOH, motor lag and rate limits, speed
-        saturation (naive clipping), sampled noisy sensors, asymmetric rotor
+        saturation (``clipping="naive"``), sampled noisy sensors, asymmetric rotor
         geometry where the vehicle has it. The one-sample computation delay is
         off unless ``controller_delay=True`` is passed."""
         base = cls(

@@ -4,37 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..dynamics import quat_to_euler
+
 __all__ = ["quat_to_euler", "tilt_angle"]
-
-
-def quat_to_euler(q: np.ndarray) -> np.ndarray:
-    """ZYX Euler angles of body→world quaternions.
-
-    Parameters
-    ----------
-    q : (..., 4) array
-        Unit quaternions ``[w, x, y, z]`` (scalar first), body→world.
-
-    Returns
-    -------
-    (..., 3) array
-        ``[roll φ, pitch θ, yaw ψ]`` in rad, with ``R = Rz(ψ) Ry(θ) Rx(φ)``.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> a = np.deg2rad(30.0)
-    >>> q = np.array([np.cos(a / 2), np.sin(a / 2), 0.0, 0.0])   # 30° about x
-    >>> np.rad2deg(quat_to_euler(q)).round(6).tolist()
-    [30.0, 0.0, 0.0]
-    """
-    q = np.asarray(q, dtype=float)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    s = np.clip(2.0 * (w * y - z * x), -1.0, 1.0)
-    pitch = np.arcsin(s)
-    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return np.stack([roll, pitch, yaw], axis=-1)
 
 
 def tilt_angle(q: np.ndarray) -> np.ndarray:

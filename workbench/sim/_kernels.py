@@ -7,7 +7,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["check_bounds", "measure", "clip_naive", "clip_shift", "REASONS"]
+__all__ = ["check_bounds", "measure", "clip_naive", "clip_compensate", "REASONS"]
 
 #: Reason codes of :func:`check_bounds`.
 REASONS = {1: "non-finite state", 2: "attitude", 3: "body rate", 4: "position"}
@@ -91,8 +91,9 @@ def measure(x, y, noise, std, groups):
 
 
 @numba.njit(cache=True)
-def clip_naive(u, out, lo, hi, nr):
-    """Clip each of the first nr commands to [lo_j, hi_j]; copy the rest clipped too."""
+def clip_naive(u, out, lo, hi, nr, v):
+    """Clip every command u_ij to [lo_j, hi_j] (``nr`` and ``v`` unused; same
+    signature as :func:`clip_compensate`)."""
     n, nu = u.shape
     for i in range(n):
         for j in range(nu):
@@ -105,45 +106,48 @@ def clip_naive(u, out, lo, hi, nr):
 
 
 @numba.njit(cache=True)
-def clip_shift(u, out, lo, hi, nr):
-    """Seed 003 Algorithm 1 on the squared rotor commands (signed square
-    Ω|Ω|): shift all by one amount so that the smallest meets ω_min² (or else
-    the largest meets ω_max²), clip, take the square root. Flap commands
-    (columns nr:) are clipped to their limits."""
+def clip_compensate(u, out, lo, hi, nr, v):
+    """Seed 003 Algorithm 1 on the squared rotor commands w_j = Ω_j², as
+    ``workbench.dynamics.Mixer`` "compensate": if some w_j < ω_min,j², shift
+    w ← w + f v with the smallest f that lifts all of them to their limit;
+    else if some w_j > ω_max,j², shift down with the smallest |f| that brings
+    them all under; then clip and take the square root. ``v`` (nr,) is the
+    thrust-only direction (all ones when the torque rows sum to zero). Flap
+    commands (columns nr:) are clipped to their limits."""
     n, nu = u.shape
     for i in range(n):
-        wmin = math.inf
-        wmax = -math.inf
-        lo2 = -math.inf
-        hi2 = math.inf
+        up = -math.inf
+        dn = math.inf
+        below = False
+        above = False
         for j in range(nr):
-            w = u[i, j] * abs(u[i, j])
-            if w < wmin:
-                wmin = w
-            if w > wmax:
-                wmax = w
-        # one common limit pair (the largest ω_min, the smallest ω_max)
-        for j in range(nr):
-            if lo[j] * lo[j] > lo2:
-                lo2 = lo[j] * lo[j]
-            if hi[j] * hi[j] < hi2:
-                hi2 = hi[j] * hi[j]
+            w = u[i, j] * u[i, j]
+            if w < lo[j] * lo[j]:
+                below = True
+                f = (lo[j] * lo[j] - w) / v[j]
+                if f > up:
+                    up = f
+            elif w > hi[j] * hi[j]:
+                above = True
+                f = (hi[j] * hi[j] - w) / v[j]
+                if f < dn:
+                    dn = f
         fix = 0.0
-        if wmin < lo2:
-            fix = lo2 - wmin
-        elif wmax > hi2:
-            fix = hi2 - wmax
+        if below:
+            fix = up
+        elif above:
+            fix = dn
         for j in range(nr):
-            w = u[i, j] * abs(u[i, j]) + fix
+            w = u[i, j] * u[i, j] + fix * v[j]
             if w < lo[j] * lo[j]:
                 w = lo[j] * lo[j]
             elif w > hi[j] * hi[j]:
                 w = hi[j] * hi[j]
             out[i, j] = math.sqrt(w)
         for j in range(nr, nu):
-            v = u[i, j]
-            if v < lo[j]:
-                v = lo[j]
-            elif v > hi[j]:
-                v = hi[j]
-            out[i, j] = v
+            x = u[i, j]
+            if x < lo[j]:
+                x = lo[j]
+            elif x > hi[j]:
+                x = hi[j]
+            out[i, j] = x

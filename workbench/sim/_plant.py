@@ -9,7 +9,8 @@ import numpy as np
 
 from ..errors import ModelError, SpecError
 
-__all__ = ["build_model", "make_env", "Disturbances", "schedule_faults", "apply_fault", "input_limits"]
+__all__ = ["build_model", "make_env", "Disturbances", "schedule_faults", "apply_fault", "input_limits",
+           "shift_direction"]
 
 
 def _is_model(obj) -> bool:
@@ -17,36 +18,32 @@ def _is_model(obj) -> bool:
 
 
 def build_model(vehicle_or_model, fid):
-    """(plant model, nominal vehicle). At ``asymmetric_geometry`` the plant
-    uses ``vehicle.sil_rotors`` when the vehicle has them."""
-    if _is_model(vehicle_or_model):
-        model = vehicle_or_model
-        vehicle = getattr(model, "vehicle", None)
-        if fid.asymmetric_geometry and getattr(vehicle, "sil_rotors", None) is not None:
-            model = type(model)(vehicle.replace(rotors=vehicle.sil_rotors))
-        return model, vehicle
-    vehicle = vehicle_or_model
-    if not hasattr(vehicle, "rotors"):
-        raise SpecError(
-            "vehicle_or_model",
-            f"expected a workbench Vehicle or a dynamics Model, got {type(vehicle).__name__}",
-        )
+    """(plant model, nominal vehicle). The plant is ``Model(vehicle, geometry)``
+    with geometry ``"sil"`` at ``asymmetric_geometry=True`` (``vehicle.sil_rotors``
+    when the vehicle has them) and ``"nominal"`` otherwise. Any other object
+    with the model protocol is used as it is."""
     from ..dynamics import Model
 
-    plant_vehicle = vehicle
-    if fid.asymmetric_geometry and getattr(vehicle, "sil_rotors", None) is not None:
-        plant_vehicle = vehicle.replace(rotors=vehicle.sil_rotors)
-    return Model(plant_vehicle), vehicle
+    geometry = "sil" if fid.asymmetric_geometry else "nominal"
+    if isinstance(vehicle_or_model, Model):
+        vehicle = vehicle_or_model.vehicle
+        if vehicle_or_model.geometry == geometry:
+            return vehicle_or_model, vehicle
+        return Model(vehicle, geometry=geometry), vehicle
+    if _is_model(vehicle_or_model):
+        return vehicle_or_model, getattr(vehicle_or_model, "vehicle", None)
+    if not hasattr(vehicle_or_model, "rotors"):
+        raise SpecError(
+            "vehicle_or_model",
+            f"expected a workbench Vehicle or a dynamics Model, got {type(vehicle_or_model).__name__}",
+        )
+    return Model(vehicle_or_model, geometry=geometry), vehicle_or_model
 
 
 def make_env(model, n, fid):
-    """A per-vehicle environment for n vehicles with the fidelity's actuator flags."""
-    kw = dict(instant_motors=not fid.motor_lag, saturate=fid.saturation)
-    if hasattr(model, "make_env"):
-        return model.make_env(n, **kw)
-    from ..dynamics import Env
-
-    return Env.nominal(n, model.n_rotors, **kw)
+    """A per-vehicle environment for n vehicles with the fidelity's actuator flags
+    (``Env.saturate`` covers the speed limits and the motor rate limit)."""
+    return model.env(n, instant_motors=not fid.motor_lag, saturate=fid.saturation)
 
 
 class Disturbances:
@@ -60,7 +57,7 @@ class Disturbances:
             if not (hasattr(d, "reset") and hasattr(d, "sample")):
                 raise SpecError("disturbances", f"{type(d).__name__} has no reset(n, rng)/sample(t, dt)")
             d.reset(n, rngs)
-        self.base = {k: np.array(getattr(env, k)) for k in ("wind_force", "wind_velocity", "torque")
+        self.base = {k: np.array(getattr(env, k)) for k in ("wind_force", "wind_velocity", "ext_torque")
                      if hasattr(env, k)}
 
     def apply(self, t, interval, dt, k):
@@ -99,11 +96,30 @@ def input_limits(model):
     if hasattr(model, "u_min") and hasattr(model, "u_max"):
         return np.asarray(model.u_min, float).copy(), np.asarray(model.u_max, float).copy()
     v = getattr(model, "vehicle", None)
-    if v is None:
-        raise ModelError(f"{type(model).__name__}: no vehicle or u_min/u_max to take input limits from")
-    lo = [r.omega_min for r in v.rotors]
-    hi = [r.omega_max for r in v.rotors]
+    rotors = getattr(model, "rotors", None) or getattr(v, "rotors", None)
+    if rotors is None:
+        raise ModelError(f"{type(model).__name__}: no rotors or u_min/u_max to take input limits from")
+    lo = [r.omega_min for r in rotors]
+    hi = [r.omega_max for r in rotors]
     if getattr(v, "flaps", None) is not None:
         lo += [v.flaps.angle_min] * v.flaps.count
         hi += [v.flaps.angle_max] * v.flaps.count
     return np.array(lo, float), np.array(hi, float)
+
+
+def shift_direction(model, vehicle, nr):
+    """Thrust-only shift direction of the squared speeds for "compensate"
+    clipping: ``Mixer(vehicle).shift`` of the nominal vehicle (the flight
+    software's mixer); all ones for a plant without a vehicle."""
+    if vehicle is None:
+        return np.ones(nr)
+    from ..dynamics import Mixer
+
+    v = Mixer(vehicle).shift
+    if v is None:
+        raise SpecError(
+            "fidelity.clipping",
+            f"'compensate' needs a thrust-only shift of the squared speeds; the torque rows of "
+            f"{vehicle.name!r} admit none",
+        )
+    return np.ascontiguousarray(v, dtype=float)
