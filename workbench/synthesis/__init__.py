@@ -1,0 +1,45 @@
+"""Robust synthesis: H∞ loop shaping, robustness margins and controller reduction.
+
+Everything returned is for NEGATIVE feedback, ``u = K (r − y)``, loop ``L = G K``
+(ARCHITECTURE.md, contract 2); results say which convention internal
+controllers hold.
+
+H∞ loop shaping (Glover–McFarlane)
+    ncfsyn          -- normalised-coprime-factor design for a shaped plant W2 G W1
+    target_loop     -- a target loop shape from its features (DC gain, crossover, slopes)
+    loopsyn         -- automatic pre-compensator + ncfsyn to a target loop
+    hinfsyn         -- general H∞ synthesis, γ search started from a computed bound
+
+Margins
+    ncfmargin       -- normalised-coprime-factor stability margin b(P, K)
+    nugap           -- Vinnicombe's ν-gap metric
+    margins         -- loop-at-a-time classical and disk margins
+
+Reduction
+    hsvd            -- Hankel singular values (square-root method, inf for unstable modes)
+    balred          -- balanced truncation / residualisation with stable-unstable split
+    ncfmr           -- normalised-coprime-factor balanced truncation
+    reduce_controller -- smallest certified controller order, with the whole table
+"""
+
+from ._ncf import NcfsynResult, ncfsyn  # H∞ loop shaping
+from ._loopsyn import FitRow, LoopsynResult, loopsyn, target_loop  # loop shaping to a target
+from ._margins import LoopMargins, Margins, margins, ncfmargin, nugap  # margins
+from ._reduction import (  # reduction
+    NcfmrResult,
+    ReducedModel,
+    ReductionRow,
+    ReductionTable,
+    balred,
+    hsvd,
+    ncfmr,
+    reduce_controller,
+)
+
+__all__ = [
+    "NcfsynResult", "ncfsyn",
+    "FitRow", "LoopsynResult", "loopsyn", "target_loop",
+    "LoopMargins", "Margins", "margins", "ncfmargin", "nugap",
+    "NcfmrResult", "ReducedModel", "ReductionRow", "ReductionTable",
+    "balred", "hsvd", "ncfmr", "reduce_controller",
+]
