@@ -2,7 +2,8 @@
 
 Engine
     :func:`simulate` — N vehicles in closed loop, fixed-step RK4 physics, controllers
-    and sensors at their own rates with zero-order hold, per-vehicle divergence detection.
+    and sensors at their own rates with zero-order hold, per-vehicle divergence detection;
+    :func:`vehicle_seed` (the seed of one vehicle of a batch, to rerun it alone).
 Settings
     :class:`Fidelity` (presets :meth:`Fidelity.ideal`, :meth:`Fidelity.realistic`),
     :class:`Sensors` (rates and noise), :class:`Bounds` (divergence bounds),
@@ -14,13 +15,14 @@ Helpers
     :func:`tilt_angle` (Euler angles: ``workbench.dynamics.quat_to_euler``).
 """
 
-from ._engine import simulate  # the engine
+from ._engine import simulate, vehicle_seed  # the engine
 from ._fidelity import CLIPPING_STRATEGIES, Bounds, Fidelity, Sensors  # settings
 from ._geometry import tilt_angle  # attitude helper
 from ._result import Outcome, SimResult  # results
 
 __all__ = [
     "simulate",
+    "vehicle_seed",
     "Fidelity",
     "Sensors",
     "Bounds",

@@ -13,7 +13,7 @@ from ._fidelity import Bounds, Fidelity, Sensors, _period_steps
 from ._kernels import check_bounds, clip_compensate, clip_naive, measure
 from ._result import Outcome, SimResult
 
-__all__ = ["simulate"]
+__all__ = ["simulate", "vehicle_seed"]
 
 
 def _positive(value, name):
@@ -133,9 +133,10 @@ def simulate(
     sensors : Sensors, optional
         Sensor rates and noise used at ``sensor_rates`` / ``sensor_noise``
         fidelity (default :class:`Sensors()`).
-    seed : int or numpy.random.SeedSequence
-        Root seed; vehicle i uses child i of ``SeedSequence(seed).spawn(N)``,
-        so vehicle i sees the same noise whatever N is.
+    seed : int, numpy.random.SeedSequence, or sequence of N SeedSequences
+        Root seed; vehicle i uses child i of the root (the child
+        ``SeedSequence(seed).spawn(N)[i]`` would give), so vehicle i sees the same
+        noise whatever N is; :func:`vehicle_seed` gives it for a rerun alone.
     decimate : int, default 1
         Log every ``decimate`` physics steps.
     bounds : Bounds, optional
@@ -205,8 +206,7 @@ def simulate(
     )
 
     # -- seeds: child i of the root belongs to vehicle i
-    root = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
-    per_vehicle = root.spawn(n)
+    root, per_vehicle = _vehicle_seeds(seed, n)
     streams = [s.spawn(2) for s in per_vehicle]
     sensor_rngs = [np.random.default_rng(s[0]) for s in streams]
     dist_rngs = [np.random.default_rng(s[1]) for s in streams]
@@ -352,13 +352,14 @@ def simulate(
 
     info = {
         "vehicle": getattr(vehicle, "name", type(model).__name__),
+        "geometry": getattr(model, "geometry", None),
         "controller": type(controller).__name__,
         "controller_rate_hz": 1.0 / (kc * dt),
         "controller_updates": n_updates,
         "physics_rate_hz": 1.0 / dt,
         "physics_steps": n_steps,
         "events": len(events) - 1,
-        "seed": int(root.entropy) if isinstance(root.entropy, int) else repr(root.entropy),
+        "seed": None if root is None else (int(root.entropy) if isinstance(root.entropy, int) else repr(root.entropy)),
         "sensors": sensors.to_dict() if use_y else None,
         "bounds": bounds.to_dict(),
         "disturbances": [type(d).__name__ for d in disturbances],
@@ -369,6 +370,42 @@ def simulate(
         t_end=t_end, ref=ref_log, u_min=u_min, u_max=u_max, dt=dt, decimate=decimate,
         fidelity=fid.to_dict(), info=info,
     )
+
+
+def _vehicle_seeds(seed, n):
+    """(root, [SeedSequence per vehicle]). Vehicle i gets child i of the root,
+    built from the spawn key (so a user's SeedSequence is not consumed); a
+    sequence of N SeedSequences is used as given."""
+    if isinstance(seed, (list, tuple)):
+        if len(seed) != n or not all(isinstance(s, np.random.SeedSequence) for s in seed):
+            raise SpecError("seed", f"expected an int, a SeedSequence or {n} SeedSequences, got {seed!r}")
+        return None, list(seed)
+    if isinstance(seed, np.random.SeedSequence):
+        root = seed
+    elif isinstance(seed, numbers.Integral) and seed >= 0:
+        root = np.random.SeedSequence(int(seed))
+    else:
+        raise SpecError("seed", f"expected a non-negative int, a SeedSequence or a list of them, got {seed!r}")
+    kids = [
+        np.random.SeedSequence(root.entropy, spawn_key=tuple(root.spawn_key) + (i,), pool_size=root.pool_size)
+        for i in range(n)
+    ]
+    return root, kids
+
+
+def vehicle_seed(seed, i):
+    """The SeedSequence vehicle ``i`` of a batch run with ``seed`` uses; pass
+    ``seed=[vehicle_seed(seed, i)]`` to rerun that vehicle alone.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> a = vehicle_seed(11, 517)
+    >>> a.spawn_key == np.random.SeedSequence(11).spawn(518)[517].spawn_key
+    True
+    """
+    root, _ = _vehicle_seeds(seed, 0)
+    return np.random.SeedSequence(root.entropy, spawn_key=tuple(root.spawn_key) + (int(i),), pool_size=root.pool_size)
 
 
 _Z = {}

@@ -1,0 +1,229 @@
+"""Engine behaviour: multirate scheduling, ZOH, delay, divergence, batches."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from workbench.dynamics import Model
+from workbench.errors import ModelError, SpecError
+from workbench.sim import Bounds, Fidelity, Outcome, simulate, vehicle_seed
+
+from .conftest import OpenLoop
+
+W_HOVER = math.sqrt(0.030 * 9.81 / (4 * 2.3e-8))  # Crazyflie hover speed, rad/s
+
+
+def counting(t, n):
+    """A different command at every call: hover + 0.001 * (call index)."""
+    counting.k += 1
+    return np.full((n, 4), W_HOVER + 1e-3 * counting.k)
+
+
+class RecordingModel:
+    """The real model behind the protocol, recording every kernel call."""
+
+    def __init__(self, model):
+        self.m = model
+        self.vehicle = model.vehicle
+        self.nx, self.nu, self.n_rotors, self.n_flaps = model.nx, model.nu, model.n_rotors, model.n_flaps
+        self.rotors = model.rotors
+        self.calls = []
+
+    def env(self, n, **flags):
+        return self.m.env(n, **flags)
+
+    def hover_state(self, n):
+        return self.m.hover_state(n)
+
+    def hover_input(self, n):
+        return self.m.hover_input(n)
+
+    def step(self, x, u, dt, env, nsteps=1):
+        self.calls.append((nsteps, np.array(u)))
+        return self.m.step(x, u, dt, env, nsteps=nsteps)
+
+
+def test_500hz_controller_called_500_times_per_second_and_held(cf_model):
+    counting.k = 0
+    ctrl = OpenLoop(counting, rate_hz=500.0)
+    fid = Fidelity.realistic(sensor_noise=False)
+    r = simulate(cf_model, ctrl, cf_model.hover_state(1), 2.0, fidelity=fid, decimate=1)
+    assert len(ctrl.calls) == 1000
+    np.testing.assert_allclose(ctrl.calls, np.arange(1000) * 2e-3, atol=1e-12)
+    # held: the logged command is constant over each 2 ms period and changes between them
+    u = r.u_cmd[0, :2000, 0].reshape(1000, 2)
+    assert np.array_equal(u[:, 0], u[:, 1])
+    np.testing.assert_allclose(u[:, 0], W_HOVER + 1e-3 * np.arange(1, 1001), rtol=0, atol=1e-9)
+    assert r.info["controller_updates"] == 1000
+
+
+def test_physics_steps_between_samples_in_one_kernel_call(cf_model):
+    counting.k = 0
+    plant = RecordingModel(cf_model)
+    ctrl = OpenLoop(counting, rate_hz=500.0)
+    fid = Fidelity.realistic(sensor_noise=False, sensor_rates=False)
+    simulate(plant, ctrl, cf_model.hover_state(1), 1.0, fidelity=fid, decimate=10)
+    assert len(plant.calls) == 500
+    assert all(k == 2 for k, _ in plant.calls)
+    # the plant saw exactly the k-th command during the k-th period
+    applied = np.array([u[0, 0] for _, u in plant.calls])
+    np.testing.assert_allclose(applied, W_HOVER + 1e-3 * np.arange(1, 501), atol=1e-9)
+
+
+def test_ideal_runs_controller_every_physics_step_through_at_rate(cf_model):
+    ctrl = OpenLoop(lambda t, n: np.full((n, 4), W_HOVER), rate_hz=500.0)
+    simulate(cf_model, ctrl, cf_model.hover_state(1), 0.5, fidelity="ideal")
+    assert ctrl.at_rate_calls == [1000.0]
+    assert len(ctrl.copy.calls) == 500
+    assert ctrl.calls == []  # the original is not run
+
+
+def test_one_sample_computation_delay(cf_model):
+    counting.k = 0
+    ctrl = OpenLoop(counting, rate_hz=250.0)
+    fid = Fidelity.realistic(sensor_noise=False, controller_delay=True)
+    r = simulate(cf_model, ctrl, cf_model.hover_state(1), 0.1, fidelity=fid, decimate=4)
+    applied = r.u[0, :-1, 0]
+    np.testing.assert_allclose(applied[0], W_HOVER, atol=1e-9)  # hover before the first result
+    np.testing.assert_allclose(applied[1:], W_HOVER + 1e-3 * np.arange(1, 25), atol=1e-9)
+
+
+def roll_time(v, d):
+    """Time at which a constant roll torque 4 L k_f Ω d with rotational drag
+    k_r rolls the vehicle through 90°: Ixx ṗ = τ − k_r p, φ(0) = p(0) = 0."""
+    L, kf = 0.046, v.rotors[0].k_f
+    tau = 4 * L * kf * W_HOVER * d
+    kr, Ixx = v.k_r[0], v.inertia[0, 0]
+    a = kr / Ixx
+    phi = lambda t: tau / kr * (t - (1 - math.exp(-a * t)) / a)
+    return brentq(lambda t: phi(t) - math.pi / 2, 1e-3, 10.0)
+
+
+def test_unstable_command_diverges_with_time_reason_and_no_nan(cf, cf_model):
+    d = 50.0
+    ctrl = OpenLoop(lambda t, n: np.tile([W_HOVER, W_HOVER + d, W_HOVER, W_HOVER - d], (n, 1)))
+    r = simulate(cf_model, ctrl, cf_model.hover_state(1), 1.0, fidelity="ideal")
+    t_star = roll_time(cf, d)
+    assert r.outcome == (Outcome.DIVERGED,)
+    assert "attitude exceeded 90°" in r.reason[0]
+    assert t_star - 1e-9 <= r.t_end[0] <= t_star + 1e-3 + 1e-9
+    assert f"at t = {t_star:.2f} s" in r.messages()[0] or f"at t = {r.t_end[0]:.2f} s" in r.messages()[0]
+    assert np.all(np.isfinite(r.x)) and np.all(np.isfinite(r.u))
+    k_end = int(round(r.t_end[0] / 1e-3))
+    assert r.valid[0, :k_end].all() and not r.valid[0, k_end:].any()
+    # the rest of the history repeats the last valid state
+    assert np.array_equal(r.x[0, k_end:], np.repeat(r.x[0, k_end - 1][None], r.x.shape[1] - k_end, 0))
+    assert r.euler()[0, k_end - 1, 0] < math.pi / 2 + 1e-9
+
+
+def test_non_finite_command_stops_only_that_vehicle(cf_model):
+    def fn(t, n):
+        u = np.full((n, 4), W_HOVER)
+        if t >= 0.3:
+            u[1] = np.nan
+        return u
+
+    ctrl = OpenLoop(fn)
+    r = simulate(cf_model, ctrl, cf_model.hover_state(3), 1.0, fidelity=Fidelity.realistic(sensor_noise=False))
+    assert r.outcome == (Outcome.OK, Outcome.DIVERGED, Outcome.OK)
+    assert r.reason[1] == "non-finite state"
+    assert r.t_end[1] == pytest.approx(0.301, abs=1e-9)  # first event (log step) after the NaN
+    assert np.all(np.isfinite(r.x))
+    assert r.valid[[0, 2]].all()
+    # the others are untouched: exact hover
+    np.testing.assert_allclose(r.x[[0, 2], -1, :3], 0.0, atol=1e-12)
+    assert r.to_dict()["outcomes"] == {"ok": 2, "diverged": 1, "left_box": 0}
+
+
+def test_leaving_the_box(cf, cf_model):
+    w = 2200.0
+    ctrl = OpenLoop(lambda t, n: np.full((n, 4), w))
+    b = Bounds(box_lo=(-1, -1, -1), box_hi=(1, 1, 1))
+    r = simulate(cf_model, ctrl, cf_model.hover_state(1), 2.0, fidelity="ideal", bounds=b)
+    a = (4 * cf.rotors[0].k_f * w**2 - cf.mass * cf.g) / cf.mass
+    t_star = math.sqrt(2 * 1.0 / a)
+    assert r.outcome == (Outcome.LEFT_BOX,)
+    assert r.reason[0].startswith("position left the box")
+    assert t_star <= r.t_end[0] <= t_star + 1e-3 + 1e-9
+
+
+def test_body_rate_bound(cf, cf_model):
+    d = 200.0
+    ctrl = OpenLoop(lambda t, n: np.tile([W_HOVER + d, W_HOVER - d, W_HOVER + d, W_HOVER - d], (n, 1)))
+    r = simulate(cf_model, ctrl, cf_model.hover_state(1), 3.0, fidelity="ideal", bounds=Bounds(max_rate=10.0))
+    km = cf.rotors[0].k_m
+    tau = 2 * km * ((W_HOVER + d) ** 2 - (W_HOVER - d) ** 2)
+    kr, Izz = cf.k_r[2], cf.inertia[2, 2]
+    t_star = -Izz / kr * math.log(1 - 10.0 * kr / tau)  # r(t) = τ/k_r (1 − e^{−k_r t/Izz})
+    assert r.outcome == (Outcome.DIVERGED,)
+    assert r.reason[0].startswith("body rate exceeded 10 rad/s")
+    assert t_star <= r.t_end[0] <= t_star + 1e-3 + 1e-9
+
+
+def test_batch_of_1000_agrees_vehicle_by_vehicle_with_single_runs(cf, cf_model):
+    from workbench.controllers.pd import CascadedPD
+
+    rng = np.random.default_rng(7)
+    n = 1000
+    x0 = cf_model.hover_state(n)
+    x0[:, 0:3] += rng.normal(0, 0.05, (n, 3))
+    ref = np.array([0.1, 0.0, 0.2])
+    fid = Fidelity.realistic()  # noisy sensors: one noise stream per vehicle
+    big = simulate(cf_model, CascadedPD(cf), x0, 0.5, fidelity=fid, ref=ref, seed=11, decimate=5)
+    for i in (0, 1, 517, 999):
+        one = simulate(cf_model, CascadedPD(cf), x0[i], 0.5, fidelity=fid, ref=ref,
+                       seed=[vehicle_seed(11, i)], decimate=5)
+        np.testing.assert_allclose(one.x[0], big.x[i], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(one.u[0], big.u[i], rtol=0, atol=1e-9)
+    # and the vehicles do see different noise
+    same = simulate(cf_model, CascadedPD(cf), np.repeat(x0[:1], 2, 0), 0.5, fidelity=fid, ref=ref, seed=11)
+    assert not np.allclose(same.x[0], same.x[1])
+
+
+def test_same_seed_same_result_other_seed_differs(cf, cf_model):
+    from workbench.controllers.pd import CascadedPD
+
+    fid = Fidelity.realistic()
+    a = simulate(cf, CascadedPD(cf), cf_model.hover_state(2), 0.3, fidelity=fid, seed=3)
+    b = simulate(cf, CascadedPD(cf), cf_model.hover_state(2), 0.3, fidelity=fid, seed=3)
+    c = simulate(cf, CascadedPD(cf), cf_model.hover_state(2), 0.3, fidelity=fid, seed=4)
+    assert np.array_equal(a.x, b.x)
+    assert not np.allclose(a.x, c.x)
+
+
+@pytest.mark.parametrize(
+    "kwargs, path",
+    [
+        (dict(fidelity="mil"), "fidelity"),
+        (dict(dt=-1e-3), "dt"),
+        (dict(decimate=0), "decimate"),
+        (dict(duration=0.0105), "duration"),
+        (dict(bounds={"max_tilt": 1}), "bounds"),
+    ],
+)
+def test_bad_arguments_name_themselves(cf_model, kwargs, path):
+    ctrl = OpenLoop(lambda t, n: np.full((n, 4), W_HOVER))
+    args = dict(duration=0.01)
+    args.update(kwargs)
+    duration = args.pop("duration")
+    with pytest.raises(SpecError) as e:
+        simulate(cf_model, ctrl, cf_model.hover_state(1), duration, **args)
+    assert e.value.path == path
+
+
+def test_controller_rate_must_divide_the_physics_rate(cf_model):
+    ctrl = OpenLoop(lambda t, n: np.full((n, 4), W_HOVER), rate_hz=300.0)
+    with pytest.raises(SpecError, match="300 Hz") as e:
+        simulate(cf_model, ctrl, cf_model.hover_state(1), 0.1, fidelity="realistic")
+    assert e.value.path == "controller.rate_hz"
+
+
+def test_wrong_x0_and_wrong_controller_output(cf_model):
+    ctrl = OpenLoop(lambda t, n: np.full((n, 3), W_HOVER))
+    with pytest.raises(SpecError) as e:
+        simulate(cf_model, ctrl, np.zeros(16), 0.1)
+    assert e.value.path == "x0"
+    with pytest.raises(ModelError, match=r"\(N, nu\) = \(1, 4\)"):
+        simulate(cf_model, ctrl, cf_model.hover_state(1), 0.1)
