@@ -1,0 +1,199 @@
+"""The ``workbench`` command: run, check, report, list.
+
+Exit codes
+----------
+0  every requirement met
+1  a requirement or certificate failed
+2  bad input (a design file, an argument, a run folder)
+3  numerical failure (a stage could not compute its result)
+4  a missing optional dependency (e.g. WeasyPrint for PDF reports)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from .errors import (EXIT_BAD_INPUT, EXIT_MISSING_DEPENDENCY, EXIT_NUMERICAL, EXIT_OK,
+                     MissingDependency, SpecError, WorkbenchError)
+
+__all__ = ["main", "build_parser"]
+
+EPILOG = """exit codes:
+  0  every requirement met
+  1  a requirement or certificate failed
+  2  bad input (design file, argument, run folder)
+  3  numerical failure (a stage could not compute its result)
+  4  a missing optional dependency (e.g. weasyprint for --format pdf)
+"""
+
+
+def _formats(value: str | None):
+    if value is None:
+        return None
+    return {"html": ("html",), "pdf": ("pdf",), "both": ("html", "pdf")}[value]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (exposed for the docs and the tests)."""
+    p = argparse.ArgumentParser(
+        prog="workbench", description="Design, verify and report multirotor flight controllers.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    r = sub.add_parser("run", help="run a design file end to end and write its report",
+                       epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    r.add_argument("design", metavar="DESIGN", help="design file (.toml)")
+    r.add_argument("--out", default="reports", metavar="DIR",
+                   help="parent folder of the run folder (default: reports)")
+    r.add_argument("--format", choices=("html", "pdf", "both"), default=None,
+                   help="report format (default: the design's report.formats)")
+    r.add_argument("--json", action="store_true",
+                   help="print a JSON summary on stdout; no progress bars")
+    r.add_argument("--seed", type=int, default=None, metavar="S",
+                   help="override verification.seed")
+
+    c = sub.add_parser("check", help="validate design files; write nothing")
+    c.add_argument("designs", nargs="+", metavar="DESIGN")
+
+    rep = sub.add_parser("report", help="re-render the report of a saved run folder")
+    rep.add_argument("run_dir", metavar="RUN_DIR")
+    rep.add_argument("--format", choices=("html", "pdf", "both"), default=None,
+                     help="default: the formats the run was made with")
+
+    sub.add_parser("list", help="list design files and vehicle presets")
+    return p
+
+
+def _err(msg: str) -> None:
+    print(f"workbench: error: {msg}", file=sys.stderr)
+
+
+def _print_errors(exc: SpecError) -> None:
+    for e in getattr(exc, "errors", [exc]):
+        print(str(e), file=sys.stderr)
+
+
+def _cmd_check(args) -> int:
+    from .pipeline import load_design
+
+    code = EXIT_OK
+    for path in args.designs:
+        try:
+            d = load_design(path)
+        except SpecError as exc:
+            _print_errors(exc)
+            code = EXIT_BAD_INPUT
+            continue
+        print(f"{path}: ok (design {d.name!r}, sha256 {d.hash[:12]})")
+    return code
+
+
+def _cmd_run(args) -> int:
+    from .pipeline import load_design, run
+
+    t0 = time.perf_counter()
+    design = load_design(args.design, seed=args.seed)
+    progress = (not args.json) and sys.stderr.isatty()
+    res = run(design, out=args.out, formats=_formats(args.format), progress=progress)
+    total = time.perf_counter() - t0
+    if args.json:
+        print(json.dumps({
+            "design": design.name, "exit_code": res.exit_code, "summary": res.summary,
+            "run_dir": str(res.run_dir), "reports": [str(p) for p in res.reports],
+            "checks": [c.to_dict() for c in res.checks],
+            "failed_stages": [r.error for r in res.records if r.status == "failed"],
+            "seconds": round(total, 2), "pipeline_seconds": res.provenance["pipeline_seconds"],
+        }, indent=1, default=str))
+        return res.exit_code
+    for r in res.records:
+        if r.status == "failed":
+            print(f"FAILED {r.error['message']}")
+            for k, v in (r.error.get("details") or {}).items():
+                print(f"    {k}: {v}")
+    for c in res.checks:
+        mark = "pass" if c.passed else "FAIL"
+        fid = f" [{c.fidelity}]" if c.fidelity else ""
+        print(f"{mark} {c.kind}: {c.name}{fid}: {c.value:.4g} {c.unit} "
+              f"({c.relation} {c.limit:.4g}){' — ' + c.detail if c.detail and not c.passed else ''}")
+    print(f"{design.name}: {res.summary} (exit code {res.exit_code}); "
+          f"pipeline {res.provenance['pipeline_seconds']:.1f} s, total {total:.1f} s")
+    print(f"run folder: {res.run_dir}")
+    for p in res.reports:
+        print(f"report: {p}")
+    return res.exit_code
+
+
+def _cmd_report(args) -> int:
+    from .pipeline import load_run
+    from .report import write_reports
+
+    run = load_run(args.run_dir)
+    formats = _formats(args.format)
+    if formats is None:
+        formats = tuple(run.results.get("design", {}).get("report", {}).get("formats", ["html"]))
+        if (Path(args.run_dir) / "report.pdf").exists() and "pdf" not in formats:
+            formats = formats + ("pdf",)
+    for p in write_reports(args.run_dir, formats):
+        print(f"report: {p}")
+    return int(run.results.get("exit_code", EXIT_OK))
+
+
+def _cmd_list(args) -> int:
+    print("designs:")
+    ddir = Path("designs")
+    found = sorted(ddir.glob("*.toml")) if ddir.is_dir() else []
+    from .pipeline import load_design
+
+    for p in found:
+        try:
+            d = load_design(p)
+            print(f"  {p}  {d.description}")
+        except SpecError as exc:
+            print(f"  {p}  (invalid: {len(getattr(exc, 'errors', [exc]))} errors; "
+                  f"run `workbench check {p}`)")
+    if not found:
+        print("  (no designs/ folder here)")
+    print("vehicles:")
+    try:
+        from .vehicles import list_presets
+    except ImportError as exc:
+        print(f"  (workbench.vehicles unavailable: {exc})")
+        return EXIT_OK
+    for name in list_presets():
+        print(f"  {name}")
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``workbench`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    handler = {"run": _cmd_run, "check": _cmd_check, "report": _cmd_report,
+               "list": _cmd_list}[args.command]
+    try:
+        return handler(args)
+    except SpecError as exc:
+        _print_errors(exc)
+        return EXIT_BAD_INPUT
+    except MissingDependency as exc:
+        _err(str(exc))
+        return EXIT_MISSING_DEPENDENCY
+    except WorkbenchError as exc:
+        _err(str(exc))
+        return exc.exit_code
+    except KeyboardInterrupt:
+        _err("interrupted; no run folder was written")
+        return 130
+    except OSError as exc:
+        _err(f"{exc}")
+        return EXIT_BAD_INPUT if isinstance(exc, (FileNotFoundError, PermissionError)) \
+            else EXIT_NUMERICAL
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

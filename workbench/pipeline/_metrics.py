@@ -1,0 +1,88 @@
+"""Requirement metrics of a verification campaign, from a :class:`~workbench.sim.SimResult`.
+
+Each metric is computed per run over the valid samples with ``t >= after``;
+the campaign's value is the worst run.  A run that did not reach the end
+(diverged or left its box) counts as ``inf`` for the max-type metrics, so a
+divergence can never hide behind a small number measured before it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["per_run_metric", "envelope", "QUANTILES"]
+
+#: Quantiles of a Monte-Carlo envelope: min, 5 %, median, 95 %, max.
+QUANTILES = (0.0, 0.05, 0.5, 0.95, 1.0)
+
+
+def per_run_metric(metric: str, *, t: np.ndarray, x: np.ndarray, u_cmd: np.ndarray,
+                   valid: np.ndarray, ok: np.ndarray, u_max: np.ndarray, r_trim: float,
+                   working: np.ndarray, after: float = 0.0) -> np.ndarray:
+    """One requirement metric per run.
+
+    Parameters
+    ----------
+    metric : str
+        A key of :data:`workbench.pipeline.METRICS`.
+    t : (T,) array, s
+    x : (N, T, nx) array
+        Logged states (docs/interfaces.md layout).
+    u_cmd : (N, T, nu) array
+        Commanded inputs, rad/s for rotors.
+    valid : (N, T) bool array
+    ok : (N,) bool array
+        Runs that reached the end.
+    u_max : (nu,) array
+        Upper input limits, rad/s.
+    r_trim : float, rad/s
+        Trim yaw rate r̄.
+    working : (n_rotors,) bool array
+        Rotors that are not lost.
+    after : float, s
+
+    Returns
+    -------
+    (N,) array
+        The metric of each run (``inf`` for max-type metrics of runs that did not
+        reach the end; for ``diverged_fraction`` every entry is 0 or 1).
+    """
+    t = np.asarray(t, float)
+    valid = np.asarray(valid, bool)
+    ok = np.asarray(ok, bool)
+    mask = valid & (t >= after - 1e-12)[None, :]
+    n = x.shape[0]
+    if metric == "diverged_fraction":
+        return (~ok).astype(float)
+    if metric == "max_saturation_time":
+        if x.shape[1] > 1:
+            dt_log = float(np.median(np.diff(t)))
+        else:
+            dt_log = 0.0
+        nr = working.shape[0]
+        hi = np.asarray(u_max, float)[:nr]
+        cmd = u_cmd[..., :nr]
+        sat = ((cmd >= hi * (1 - 1e-9)) & np.isfinite(hi)) & working[None, None, :]
+        return (sat.any(axis=-1) & mask).sum(axis=1) * dt_log
+    if metric == "max_abs_roll_pitch":
+        from ..dynamics import quat_to_euler
+
+        e = quat_to_euler(x[..., 6:10])
+        sig = np.abs(e[..., :2]).max(axis=-1)
+    elif metric == "max_yaw_rate_error":
+        sig = np.abs(x[..., 12] - r_trim)
+    elif metric == "max_altitude_error":
+        sig = np.abs(x[..., 2] - x[:, :1, 2])
+    else:
+        raise KeyError(metric)
+    out = np.where(mask, sig, -np.inf).max(axis=1) if sig.shape[1] else np.zeros(n)
+    out = np.where(mask.any(axis=1), out, 0.0)
+    return np.where(ok, out, np.inf)
+
+
+def envelope(signal: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """(5, T) quantiles :data:`QUANTILES` over runs of ``signal`` (N, T), valid samples only."""
+    s = np.where(np.asarray(valid, bool), np.asarray(signal, float), np.nan)
+    all_nan = np.isnan(s).all(axis=0)
+    s[:, all_nan] = 0.0
+    return np.nanquantile(s, QUANTILES, axis=0)

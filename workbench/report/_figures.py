@@ -1,0 +1,243 @@
+"""Report figures: each function draws on ``ax`` (a new one if None) and returns its artists.
+
+Computation lives in the stages; these functions only draw arrays read from a
+run folder.  :func:`to_svg` renders a figure to deterministic SVG text (fixed
+hash salt, no date), so the same run gives byte-identical figures.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+
+import numpy as np
+
+__all__ = [
+    "sigma_plot",
+    "pzmap_plot",
+    "hsv_plot",
+    "step_plot",
+    "history_plot",
+    "envelope_plot",
+    "rotor_speed_plot",
+    "new_axes",
+    "to_svg",
+]
+
+_COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf")
+
+
+def _mpl():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return matplotlib, plt
+
+
+def new_axes(ncols: int = 1, *, width: float = 6.4, height: float = 3.0, sharey: bool = False):
+    """A figure with ``ncols`` axes side by side (Figure, list of Axes), not using pyplot state."""
+    matplotlib, _ = _mpl()
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height))
+    axes = fig.subplots(1, ncols, sharey=sharey, squeeze=False)[0]
+    # a fixed layout: constrained layout would double the drawing time of a report
+    fig.subplots_adjust(left=0.75 / width, right=1 - 0.15 / width, bottom=0.5 / height,
+                        top=1 - 0.3 / height, wspace=0.12 if sharey else 0.3)
+    return fig, list(axes)
+
+
+def _ax(ax):
+    if ax is None:
+        _, axes = new_axes()
+        return axes[0]
+    return ax
+
+
+def _db(x):
+    return 20.0 * np.log10(np.maximum(np.asarray(x, float), 1e-300))
+
+
+def sigma_plot(omega, curves: dict, ax=None, *, title: str = ""):
+    """Singular values in dB against frequency.
+
+    Parameters
+    ----------
+    omega : (W,) array
+        Frequencies, rad/s.
+    curves : dict of label -> (k, W) array
+        Singular values (absolute) of each system; every row is drawn, the
+        first with the label.
+    ax : matplotlib Axes, optional
+
+    Returns
+    -------
+    list of Line2D
+    """
+    ax = _ax(ax)
+    lines = []
+    for i, (label, sv) in enumerate(curves.items()):
+        sv = np.atleast_2d(np.asarray(sv, float))
+        style = "--" if "target" in label.lower() else "-"
+        for j, row in enumerate(sv):
+            lines += ax.semilogx(omega, _db(row), style, color=_COLORS[i % len(_COLORS)],
+                                 lw=1.2, label=label if j == 0 else None)
+    ax.axhline(0.0, color="0.6", lw=0.6)
+    ax.set_xlabel("frequency (rad/s)")
+    ax.set_ylabel("singular values (dB)")
+    ax.grid(True, which="both", lw=0.3)
+    ax.legend(fontsize=7, loc="best")
+    if title:
+        ax.set_title(title, fontsize=9)
+    return lines
+
+
+def pzmap_plot(poles, zeros, ax=None, *, title: str = ""):
+    """Poles (×) and transmission zeros (○) in the complex plane; returns the artists."""
+    ax = _ax(ax)
+    poles = np.asarray(poles, complex).ravel()
+    zeros = np.asarray(zeros, complex).ravel()
+    arts = [ax.scatter(poles.real, poles.imag, marker="x", color=_COLORS[0], label="poles")]
+    if zeros.size:
+        arts.append(ax.scatter(zeros.real, zeros.imag, marker="o", facecolors="none",
+                               edgecolors=_COLORS[1], label="zeros"))
+    ax.axhline(0, color="0.6", lw=0.6)
+    ax.axvline(0, color="0.6", lw=0.6)
+    ax.set_xlabel("real (1/s)")
+    ax.set_ylabel("imaginary (rad/s)")
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=7)
+    if title:
+        ax.set_title(title, fontsize=9)
+    return arts
+
+
+def hsv_plot(hsv, order: int | None = None, ax=None, *, bound=None):
+    """Hankel singular values (log scale) with the chosen order marked; returns the artists."""
+    ax = _ax(ax)
+    hsv = np.asarray(hsv, float)
+    idx = np.arange(1, hsv.size + 1)
+    kept = idx <= (order if order is not None else hsv.size)
+    arts = [ax.semilogy(idx[kept], hsv[kept], "o", color=_COLORS[0], label="kept")[0]]
+    if (~kept).any():
+        arts.append(ax.semilogy(idx[~kept], hsv[~kept], "o", color="0.6", mfc="none",
+                                label="truncated")[0])
+    if order is not None and order < hsv.size:
+        arts.append(ax.axvline(order + 0.5, color=_COLORS[1], lw=1, ls="--",
+                               label=f"chosen order {order}"))
+    if bound is not None:
+        arts.append(ax.axhline(bound, color="0.4", lw=0.8, ls=":", label="threshold"))
+    ax.set_xlabel("state index")
+    ax.set_ylabel("Hankel singular value")
+    ax.grid(True, which="both", lw=0.3)
+    ax.legend(fontsize=7)
+    return arts
+
+
+def step_plot(t, responses: dict, ax=None, *, title: str = "", ylabel: str = "output"):
+    """Step responses: ``responses`` maps label -> (T, ny, nu) array; diagonal channels drawn."""
+    ax = _ax(ax)
+    lines = []
+    for i, (label, y) in enumerate(responses.items()):
+        y = np.asarray(y, float)
+        if y.ndim == 1:
+            y = y[:, None, None]
+        style = "-" if i == 0 else "--"
+        for k in range(min(y.shape[1], y.shape[2])):
+            lines += ax.plot(t, y[:, k, k], style, color=_COLORS[k % len(_COLORS)], lw=1.1,
+                             label=f"{label} ch{k + 1}")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=6, ncol=2)
+    if title:
+        ax.set_title(title, fontsize=9)
+    return lines
+
+
+def history_plot(t, signals: dict, ax=None, *, title: str = "", ylabel: str = "",
+                 limits: tuple | None = None):
+    """Time histories: ``signals`` maps label -> (T,) array; optional horizontal limit lines."""
+    ax = _ax(ax)
+    lines = []
+    for i, (label, y) in enumerate(signals.items()):
+        lines += ax.plot(t, y, color=_COLORS[i % len(_COLORS)], lw=1.0, label=label)
+    for lim in limits or ():
+        lines.append(ax.axhline(lim, color="k", lw=0.8, ls=":"))
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=7)
+    if title:
+        ax.set_title(title, fontsize=9)
+    return lines
+
+
+def envelope_plot(t, quantiles, ax=None, *, title: str = "", ylabel: str = "",
+                  limits: tuple | None = None, color: str | None = None, label: str = ""):
+    """Monte-Carlo envelope: ``quantiles`` is (5, T): min, 5 %, median, 95 %, max.
+
+    Returns the artists (two bands and the median line).
+    """
+    ax = _ax(ax)
+    q = np.asarray(quantiles, float)
+    c = color or _COLORS[0]
+    arts = [ax.fill_between(t, q[0], q[4], color=c, alpha=0.15, lw=0,
+                            label=f"{label} min–max".strip()),
+            ax.fill_between(t, q[1], q[3], color=c, alpha=0.35, lw=0,
+                            label=f"{label} 5–95 %".strip())]
+    arts += ax.plot(t, q[2], color=c, lw=1.0, label=f"{label} median".strip())
+    for lim in limits or ():
+        arts.append(ax.axhline(lim, color="k", lw=0.8, ls=":"))
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=7)
+    if title:
+        ax.set_title(title, fontsize=9)
+    return arts
+
+
+def rotor_speed_plot(t, speeds, omega_max=None, ax=None, *, title: str = "", saturated=None):
+    """Rotor speeds (T, n_rotors) rad/s against their limits; saturated samples shaded.
+
+    ``saturated`` is an optional (T,) bool array.
+    """
+    ax = _ax(ax)
+    speeds = np.asarray(speeds, float)
+    arts = []
+    for i in range(speeds.shape[1]):
+        arts += ax.plot(t, speeds[:, i], color=_COLORS[i % len(_COLORS)], lw=1.0,
+                        label=f"rotor {i + 1}")
+    if omega_max is not None:
+        for w in np.unique(np.asarray(omega_max, float)):
+            if np.isfinite(w):
+                arts.append(ax.axhline(w, color="k", lw=0.8, ls=":", label="speed limit"))
+    if saturated is not None and np.any(saturated):
+        lo, hi = ax.get_ylim()
+        arts.append(ax.fill_between(t, lo, hi, where=np.asarray(saturated, bool), color="r",
+                                    alpha=0.12, lw=0, label="saturated"))
+        ax.set_ylim(lo, hi)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("rotor speed (rad/s)")
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=6, ncol=2)
+    if title:
+        ax.set_title(title, fontsize=9)
+    return arts
+
+
+_SVG_HEAD = re.compile(r"^.*?(?=<svg)", re.S)
+_SVG_META = re.compile(r"\s*<metadata>.*?</metadata>", re.S)
+
+
+def to_svg(fig) -> str:
+    """Deterministic SVG text of ``fig`` (no XML header, fixed hash salt, no date)."""
+    matplotlib, _ = _mpl()
+    buf = io.StringIO()
+    with matplotlib.rc_context({"svg.hashsalt": "workbench", "svg.fonttype": "none",
+                                "svg.id": None}):
+        fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": "workbench"})
+    return _SVG_META.sub("", _SVG_HEAD.sub("", buf.getvalue(), count=1), count=1)
