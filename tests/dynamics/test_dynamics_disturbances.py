@@ -31,7 +31,7 @@ def _run(d, dt, t_end, n, seed):
     k = int(round(t_end / dt))
     out = np.empty((k, n, 3))
     for i in range(k):
-        out[i] = d.sample(i * dt, dt)
+        out[i] = d.value(i * dt, dt)
     return out
 
 
@@ -88,6 +88,26 @@ def test_dryden_is_seeded_and_batched():
     assert not np.allclose(a[:, 0], a[:, 1])  # the vehicles see independent turbulence
 
 
+def test_dryden_per_vehicle_generators():
+    """With one generator per vehicle, vehicle i's history does not depend on the batch size."""
+    d = DrydenTurbulence(SIGMA, LENGTH, airspeed=V)
+    seeds = np.random.SeedSequence(42).spawn(5)
+
+    def run(n):
+        d.reset(n, [np.random.default_rng(s) for s in seeds[:n]])
+        return np.array([d.value(k * 1e-2, 1e-2) for k in range(300)])  # > one 256 block
+
+    a, b = run(2), run(5)
+    np.testing.assert_array_equal(a, b[:, :2])
+    with pytest.raises(ModelError, match="sequence of 3"):
+        d.reset(3, [np.random.default_rng(0)] * 2)
+    s = SensorNoise(2, sigma=1.0)
+    s.reset(2, [np.random.default_rng(x) for x in seeds[:2]])
+    y2 = s.sample(0.0, 1e-3)
+    s.reset(1, [np.random.default_rng(seeds[0])])
+    np.testing.assert_array_equal(s.sample(0.0, 1e-3), y2[:1])
+
+
 def test_dryden_heading_and_force_gain():
     d0 = DrydenTurbulence(SIGMA, LENGTH, airspeed=V)
     d1 = DrydenTurbulence(SIGMA, LENGTH, airspeed=V, heading=np.pi / 2, force_gain=0.2)
@@ -117,25 +137,26 @@ def test_dryden_validation():
 def test_wind_forces():
     c = ConstantWind([0.08, 0.08, 0.0])  # seed 001 Table II case 3
     c.reset(3)
-    np.testing.assert_array_equal(c.sample(1.0, 1e-3), [[0.08, 0.08, 0.0]] * 3)
+    np.testing.assert_array_equal(c.sample(1.0, 1e-3)["wind_force"], [[0.08, 0.08, 0.0]] * 3)
     s = SinusoidalWind([0.5, 0, 0], frequency=1 / (2 * np.pi))  # Table II case 4: 0.5 sin t
     s.reset(1)
     for t in (0.3, 1.7, 4.0):
-        np.testing.assert_allclose(s.sample(t, 1e-3)[0], [0.5 * math.sin(t), 0, 0], atol=1e-15)
+        np.testing.assert_allclose(s.value(t, 1e-3)[0], [0.5 * math.sin(t), 0, 0], atol=1e-15)
     # seed 002 scenario 2 suggestion: 0.005 + 0.005 sin(2 pi 0.5 t) N m on the torques
     s2 = SinusoidalWind([0.005] * 3, frequency=0.5, offset=[0.005] * 3, target="ext_torque")
     s2.reset(1)
-    np.testing.assert_allclose(s2.sample(0.5, 1e-3), [[0.01] * 3])
+    assert list(s2.sample(0.5, 1e-3)) == ["ext_torque"]
+    np.testing.assert_allclose(s2.sample(0.5, 1e-3)["ext_torque"], [[0.01] * 3])
 
 
 def test_discrete_gust_shapes():
     g = DiscreteGust([0.0, 0.0, 2.0], duration=0.4, times=[1.0, 3.0])
     g.reset(1)
-    z = [g.sample(t, 1e-3)[0, 2] for t in (0.99, 1.1, 1.2, 1.4, 2.0, 3.2)]
+    z = [g.value(t, 1e-3)[0, 2] for t in (0.99, 1.1, 1.2, 1.4, 2.0, 3.2)]
     np.testing.assert_allclose(z, [0.0, 1.0, 2.0, 0.0, 0.0, 2.0], atol=1e-12)
     r = DiscreteGust([1.0, 0.0, 0.0], duration=0.5, times=1.0, shape="ramp")
     r.reset(1)
-    x = [r.sample(t, 1e-3)[0, 0] for t in (0.5, 1.25, 1.5, 5.0)]
+    x = [r.value(t, 1e-3)[0, 0] for t in (0.5, 1.25, 1.5, 5.0)]
     np.testing.assert_allclose(x, [0.0, 0.5, 1.0, 1.0], atol=1e-12)
 
 

@@ -2,13 +2,18 @@
 
 Every disturbance is a small batched, seeded object with
 
-* ``reset(n, rng)`` — start a batch of ``n`` vehicles (``rng``: a ``numpy.random.Generator``;
-  deterministic disturbances ignore it);
-* ``sample(t, dt) -> (n, dim)`` — the value to hold over ``[t, t + dt)``; the engine calls it
-  once per physics step, in time order;
-* ``target`` — the :class:`~workbench.dynamics.Env` field it feeds (``"wind_force"`` N in W,
-  ``"wind_velocity"`` m/s in W, ``"ext_torque"`` N m in B) or ``"measurement"`` for sensor
-  noise. :func:`apply_to_env` zeroes the three Env fields and adds every sample to its target.
+* ``reset(n, rng)`` — start a batch of ``n`` vehicles. ``rng`` is one
+  ``numpy.random.Generator`` for the batch, or a sequence of ``n`` generators, one per vehicle
+  (vehicle i then sees the same history whatever n is); deterministic disturbances ignore it;
+* ``sample(t, dt) -> {field: (n, 3) array}`` — the values to hold over ``[t, t + dt)``, keyed
+  by the :class:`~workbench.dynamics.Env` field they add to (``"wind_force"`` N in W,
+  ``"wind_velocity"`` m/s in W, ``"ext_torque"`` N m in B); the engine calls it once per
+  interval, in time order; ``value(t, dt)`` returns the bare (n, 3) array;
+* ``target`` — that field. :func:`apply_to_env` zeroes the three Env fields and adds every
+  sample to its field.
+
+:class:`SensorNoise` is measurement noise, not an Env disturbance: its ``sample(t, dt)``
+returns the (n, dim) noise array to add to a measurement.
 
 Dryden turbulence follows the MIL-F-8785C forming filters and is discretised *exactly*
 (the filter state is propagated with ``expm(A dt)`` and the exact
@@ -55,16 +60,67 @@ def _target(target):
     return target
 
 
+class _Normals:
+    """Standard normal draws (n, width) per call, from one generator or one per vehicle
+    (drawn in blocks per vehicle, so per-vehicle streams stay cheap for large n)."""
+
+    def __init__(self, n, rng, width, block=256):
+        self.n, self.width, self.block = n, width, block
+        if isinstance(rng, np.random.Generator):
+            self.rngs = None
+            self.rng = rng
+        else:
+            try:
+                rngs = list(rng)
+            except TypeError:
+                rngs = None
+            if rngs is None or len(rngs) != n or not all(isinstance(r, np.random.Generator) for r in rngs):
+                raise ModelError(
+                    f"reset: rng: expected a numpy.random.Generator or a sequence of {n} of them, "
+                    f"got {type(rng).__name__}"
+                )
+            self.rngs = rngs
+            self.buf = np.empty((block, n, width))
+            self.k = block
+
+    def __call__(self):
+        if self.rngs is None:
+            return self.rng.standard_normal((self.n, self.width))
+        if self.k == self.block:
+            for i, r in enumerate(self.rngs):
+                self.buf[:, i, :] = r.standard_normal((self.block, self.width))
+            self.k = 0
+        out = self.buf[self.k]
+        self.k += 1
+        return out
+
+
+def _check_n(n):
+    if not (isinstance(n, (int, np.integer)) and n >= 1):
+        raise ModelError(f"reset: n: expected an integer >= 1, got {n!r}")
+    return int(n)
+
+
 class _Deterministic:
     target = "wind_force"
+    n = 0
 
     def reset(self, n: int, rng=None) -> None:
-        if not (isinstance(n, (int, np.integer)) and n >= 1):
-            raise ModelError(f"reset: n: expected an integer >= 1, got {n!r}")
-        self.n = int(n)
+        """Start a batch of ``n`` vehicles (``rng`` is ignored)."""
+        self.n = _check_n(n)
 
     def _out(self, value):
+        if self.n == 0:
+            raise ModelError(f"{type(self).__name__}.sample: call reset(n, rng) first")
         return np.broadcast_to(value, (self.n, 3)).copy()
+
+    def sample(self, t: float, dt: float) -> dict:
+        """``{target: (n, 3) array}`` to hold over [t, t + dt)."""
+        return {self.target: self.value_at(t, dt)}
+
+    def value(self, t: float, dt: float) -> np.ndarray:
+        """The (n, 3) value at time t."""
+        return self.value_at(t, dt)
 
 
 class ConstantWind(_Deterministic):
@@ -80,7 +136,7 @@ class ConstantWind(_Deterministic):
         self.value = _vec3(value, "ConstantWind.value")
         self.target = _target(target)
 
-    def sample(self, t: float, dt: float) -> np.ndarray:
+    def value_at(self, t: float, dt: float) -> np.ndarray:
         return self._out(self.value)
 
 
@@ -104,7 +160,7 @@ class SinusoidalWind(_Deterministic):
     Seed 001 Table I case 4, F_x = 0.002 sin t N:
 
     >>> d = SinusoidalWind([0.002, 0, 0], frequency=1 / (2 * np.pi)); d.reset(1)
-    >>> round(float(d.sample(np.pi / 2, 1e-3)[0, 0]), 6)
+    >>> round(float(d.sample(np.pi / 2, 1e-3)["wind_force"][0, 0]), 6)
     0.002
     """
 
@@ -117,9 +173,9 @@ class SinusoidalWind(_Deterministic):
         self.frequency, self.phase, self.t0 = float(frequency), float(phase), float(t0)
         self.target = _target(target)
 
-    def sample(self, t: float, dt: float) -> np.ndarray:
+    def value_at(self, t: float, dt: float) -> np.ndarray:
         if t < self.t0:
-            return np.zeros((self.n, 3))
+            return self._out(0.0)
         s = math.sin(2 * math.pi * self.frequency * (t - self.t0) + self.phase)
         return self._out(self.offset + self.amplitude * s)
 
@@ -146,7 +202,7 @@ class DiscreteGust(_Deterministic):
     Examples
     --------
     >>> g = DiscreteGust([0, 0, 1.0], duration=0.5, times=[1.0]); g.reset(1)
-    >>> [round(float(g.sample(t, 1e-3)[0, 2]), 6) for t in (0.9, 1.25, 1.5)]
+    >>> [round(float(g.value(t, 1e-3)[0, 2]), 6) for t in (0.9, 1.25, 1.5)]
     [0.0, 1.0, 0.0]
     """
 
@@ -172,7 +228,7 @@ class DiscreteGust(_Deterministic):
         val = np.where(tau < 0, 0.0, np.where(tau <= d, 0.5 * (1 - np.cos(np.pi * tau / d)), 1.0))
         return float(np.sum(val))
 
-    def sample(self, t: float, dt: float) -> np.ndarray:
+    def value_at(self, t: float, dt: float) -> np.ndarray:
         return self._out(self.amplitude * self.profile(t))
 
 
@@ -348,29 +404,32 @@ class DrydenTurbulence:
             self._disc[dt] = (Phi, Lq)
         return self._disc[dt]
 
-    def reset(self, n: int, rng: np.random.Generator) -> None:
-        """Start ``n`` independent turbulence histories, from the stationary distribution."""
-        if not (isinstance(n, (int, np.integer)) and n >= 1):
-            raise ModelError(f"reset: n: expected an integer >= 1, got {n!r}")
-        if not isinstance(rng, np.random.Generator):
-            raise ModelError(f"reset: rng: expected a numpy.random.Generator, got {type(rng).__name__}")
-        self.n = int(n)
-        self.rng = rng
+    def reset(self, n: int, rng) -> None:
+        """Start ``n`` independent turbulence histories, from the stationary distribution.
+
+        ``rng``: a ``numpy.random.Generator``, or a sequence of ``n`` (one per vehicle)."""
+        self.n = _check_n(n)
+        self._normals = _Normals(self.n, rng, 5)
         w, V = np.linalg.eigh(self._P)
         L0 = V * np.sqrt(np.clip(w, 0.0, None))
-        self.x = rng.standard_normal((self.n, 5)) @ L0.T
+        self.x = self._normals() @ L0.T
 
-    def sample(self, t: float, dt: float) -> np.ndarray:
-        """Turbulence (n, 3) to hold over [t, t + dt): velocity in W, m/s (or force, N)."""
+    def value(self, t: float, dt: float) -> np.ndarray:
+        """Turbulence (n, 3) to hold over [t, t + dt): velocity in W, m/s (or force, N).
+        Advances the filters by ``dt``: call once per interval, in time order."""
         if self.n == 0:
             raise ModelError("DrydenTurbulence.sample: call reset(n, rng) first")
         y = self.x @ self.C.T
         Phi, Lq = self.discretisation(float(dt))
-        self.x = self.x @ Phi.T + self.rng.standard_normal((self.n, 5)) @ Lq.T
+        self.x = self.x @ Phi.T + self._normals() @ Lq.T
         y = y @ self._Rw.T
         if self.force_gain is not None:
             y = y * self.force_gain
         return y
+
+    def sample(self, t: float, dt: float) -> dict:
+        """``{target: value(t, dt)}``."""
+        return {self.target: self.value(t, dt)}
 
 
 class SensorNoise:
@@ -418,12 +477,10 @@ class SensorNoise:
         self.hold = None if bandwidth is None else 1.0 / (2.0 * bandwidth)
         self.n = 0
 
-    def reset(self, n: int, rng: np.random.Generator) -> None:
-        if not (isinstance(n, (int, np.integer)) and n >= 1):
-            raise ModelError(f"reset: n: expected an integer >= 1, got {n!r}")
-        if not isinstance(rng, np.random.Generator):
-            raise ModelError(f"reset: rng: expected a numpy.random.Generator, got {type(rng).__name__}")
-        self.n, self.rng = int(n), rng
+    def reset(self, n: int, rng) -> None:
+        """Start ``n`` vehicles; ``rng``: a Generator or a sequence of ``n`` (one per vehicle)."""
+        self.n = _check_n(n)
+        self._normals = _Normals(self.n, rng, self.dim)
         self._k = None
         self._value = np.zeros((self.n, self.dim))
 
@@ -432,11 +489,11 @@ class SensorNoise:
         if self.n == 0:
             raise ModelError("SensorNoise.sample: call reset(n, rng) first")
         if self.hold is None:
-            return self.sigma * self.rng.standard_normal((self.n, self.dim))
+            return self.sigma * self._normals()
         k = math.floor(t / self.hold + 1e-9)
         if k != self._k:
             self._k = k
-            self._value = self.sigma * self.rng.standard_normal((self.n, self.dim))
+            self._value = self.sigma * self._normals()
         return self._value.copy()
 
 
@@ -447,6 +504,7 @@ def apply_to_env(env, disturbances, t: float, dt: float) -> None:
     env.wind_velocity[...] = 0.0
     env.ext_torque[...] = 0.0
     for d in disturbances:
-        if d.target == "measurement":
+        if getattr(d, "target", None) == "measurement":
             continue
-        getattr(env, d.target)[...] += d.sample(t, dt)
+        for key, val in d.sample(t, dt).items():
+            getattr(env, key)[...] += val
