@@ -354,7 +354,11 @@ def _jsonable(v):
     if isinstance(v, control.TransferFunction):
         return _jsonable(control.ss(v))
     if isinstance(v, np.ndarray):
-        return v.tolist()
+        if np.iscomplexobj(v):
+            return {"real": _jsonable(v.real), "imag": _jsonable(v.imag)}
+        return [_jsonable(x) for x in v] if v.ndim else _jsonable(v.item())
+    if isinstance(v, complex):
+        return {"real": v.real, "imag": v.imag}
     if isinstance(v, (np.floating, np.integer, np.bool_)):
         return v.item()
     if isinstance(v, float):
