@@ -125,11 +125,16 @@ def simulate(
     ref : None, (nref,) or (N, nref) array, or callable t -> array
         Reference handed to ``controller.update`` at each controller sample.
     disturbances : sequence
-        Disturbance objects with ``reset(n, rng)`` and ``sample(t, dt)``
-        (workbench.dynamics); one generator per vehicle is derived from ``seed``.
-    faults : sequence
-        Timed fault events (workbench.dynamics), applied at the first physics
-        step at or after their time.
+        Disturbance objects with ``reset(n, rng)``, ``sample(t, dt)`` and a
+        ``target`` (``workbench.dynamics.disturbances``). The rng is a batch
+        generator whose row i comes from vehicle i's stream. Each is sampled
+        once per event interval [t, t + T) (T ≤ the controller period, one
+        physics step at ideal fidelity) and held over it; ``"measurement"``
+        targets are added to y[:, :dim] at each controller sample.
+    faults : sequence or FaultSchedule
+        Timed fault events with ``t`` and ``apply(env)``
+        (``workbench.dynamics.faults``), applied at the first physics step at
+        or after their time (an event of their own).
     sensors : Sensors, optional
         Sensor rates and noise used at ``sensor_rates`` / ``sensor_noise``
         fidelity (default :class:`Sensors()`).
@@ -214,7 +219,7 @@ def simulate(
 
     # -- plant environment, disturbances, faults
     env = _plant.make_env(model, n, fid)
-    dist = _plant.Disturbances(disturbances, n, dist_rngs, model, env)
+    dist = _plant.Disturbances(disturbances, n, dist_rngs, _root_int(root, per_vehicle), env)
     fault_list = _plant.schedule_faults(faults, dt, n_steps)
 
     # -- events
@@ -307,7 +312,11 @@ def simulate(
         # controller
         if i % kc == 0 and i < n_steps:
             r_now = ref_fn(t)
-            out = ctrl.update(t, y, r_now)
+            y_in = y
+            if dist.meas_items:
+                y_in = y.copy()  # the held samples stay clean
+                dist.measurement(t, kc * dt, y_in)
+            out = ctrl.update(t, y_in, r_now)
             n_updates += 1
             if first_update:
                 out = np.asarray(out, dtype=float)
@@ -347,7 +356,7 @@ def simulate(
         if i == n_steps:
             break
         k = events[e + 1] - i
-        dist.apply(t, k * dt, dt, k)
+        dist.apply(t, k * dt)
         x = model.step(x, u_app, dt, env, nsteps=k)
 
     info = {
@@ -363,7 +372,7 @@ def simulate(
         "sensors": sensors.to_dict() if use_y else None,
         "bounds": bounds.to_dict(),
         "disturbances": [type(d).__name__ for d in disturbances],
-        "faults": [type(f).__name__ for f in faults],
+        "faults": [repr(f) for f in getattr(faults, "events", faults)],
     }
     return SimResult(
         t=t_log, x=x_log, u=u_log, u_cmd=ucmd_log, valid=valid, outcome=outcome, reason=reason,
@@ -391,6 +400,12 @@ def _vehicle_seeds(seed, n):
         for i in range(n)
     ]
     return root, kids
+
+
+def _root_int(root, per_vehicle):
+    """A 128-bit integer seed for the root stream (non-per-vehicle draws)."""
+    ss = root if root is not None else per_vehicle[0]
+    return int(ss.generate_state(4, np.uint32).astype(object).dot([1, 2**32, 2**64, 2**96]))
 
 
 def vehicle_seed(seed, i):

@@ -46,37 +46,113 @@ def make_env(model, n, fid):
     return model.env(n, instant_motors=not fid.motor_lag, saturate=fid.saturation)
 
 
-class Disturbances:
-    """Resets the disturbance objects with the per-vehicle generators and, for
-    each event interval, writes the sum of their samples into the environment."""
+class BatchGenerator(np.random.Generator):
+    """A ``numpy.random.Generator`` for a batch whose row i comes from vehicle
+    i's own generator.
 
-    def __init__(self, items, n, rngs, model, env):
+    ``standard_normal``, ``normal``, ``random`` and ``uniform`` with a size
+    whose first dimension is N draw each vehicle's values from its own stream
+    (buffered in chunks whose sizes do not depend on N), so a disturbance
+    reset with this generator gives vehicle i the same history in a batch of
+    1 or of 1000. Other methods and sizes draw from the root stream.
+    """
+
+    CHUNK = 4096
+
+    def __init__(self, rngs, root_seed):
+        super().__init__(np.random.PCG64(root_seed))
+        self._rngs = list(rngs)
+        self._n = len(self._rngs)
+        self._bufs = {"normal": np.empty((self._n, 0)), "uniform": np.empty((self._n, 0))}
+
+    def _take(self, kind, size):
+        shape = (size,) if np.isscalar(size) else tuple(size)
+        if not shape or shape[0] != self._n:
+            return None
+        k = int(np.prod(shape[1:], dtype=np.int64))
+        buf = self._bufs[kind]
+        if buf.shape[1] < k:
+            m = max(self.CHUNK, k)
+            draw = (lambda g: g.standard_normal(m)) if kind == "normal" else (lambda g: g.random(m))
+            fresh = np.stack([draw(g) for g in self._rngs])
+            buf = np.concatenate([buf, fresh], axis=1)
+        out, self._bufs[kind] = buf[:, :k], buf[:, k:]
+        return out.reshape(shape)
+
+    def standard_normal(self, size=None, dtype=np.float64, out=None):
+        v = self._take("normal", size) if size is not None and out is None else None
+        return super().standard_normal(size, dtype=dtype, out=out) if v is None else v.astype(dtype)
+
+    def normal(self, loc=0.0, scale=1.0, size=None):
+        v = self._take("normal", size) if size is not None else None
+        return super().normal(loc, scale, size) if v is None else loc + scale * v
+
+    def random(self, size=None, dtype=np.float64, out=None):
+        v = self._take("uniform", size) if size is not None and out is None else None
+        return super().random(size, dtype=dtype, out=out) if v is None else v.astype(dtype)
+
+    def uniform(self, low=0.0, high=1.0, size=None):
+        v = self._take("uniform", size) if size is not None else None
+        return super().uniform(low, high, size) if v is None else low + (high - low) * v
+
+
+class Disturbances:
+    """Resets the disturbance objects (``reset(n, rng)`` with a
+    :class:`BatchGenerator`) and, for each event interval [t, t + T), writes
+    the sum of their ``sample(t, T)`` (a ``{Env field: (n, 3)}`` dict, or an
+    (n, 3) array for the ``target`` field) into the Env; the value is held
+    over the interval (at most one controller period).
+    Disturbances with target ``"measurement"`` are added to the measurement
+    at each controller sample instead (:meth:`measurement`)."""
+
+    ENV_TARGETS = ("wind_force", "wind_velocity", "ext_torque")
+
+    def __init__(self, items, n, rngs, root_seed, env):
         self.items = tuple(items)
         self.env = env
+        gen = BatchGenerator(rngs, root_seed)
         for d in self.items:
             if not (hasattr(d, "reset") and hasattr(d, "sample")):
                 raise SpecError("disturbances", f"{type(d).__name__} has no reset(n, rng)/sample(t, dt)")
-            d.reset(n, rngs)
-        self.base = {k: np.array(getattr(env, k)) for k in ("wind_force", "wind_velocity", "ext_torque")
-                     if hasattr(env, k)}
+            target = getattr(d, "target", "wind_force")
+            if target not in self.ENV_TARGETS + ("measurement",):
+                raise SpecError("disturbances", f"{type(d).__name__}: unknown target {target!r}")
+            d.reset(n, gen)
+        self.env_items = [d for d in self.items if getattr(d, "target", "wind_force") != "measurement"]
+        self.meas_items = [d for d in self.items if getattr(d, "target", "wind_force") == "measurement"]
+        self.base = {k: np.array(getattr(env, k)) for k in self.ENV_TARGETS}
 
-    def apply(self, t, interval, dt, k):
-        if not self.items:
+    def apply(self, t, interval):
+        if not self.env_items:
             return
         acc = {k: v.copy() for k, v in self.base.items()}
-        for d in self.items:
-            s = d.sample(t, interval)
-            for key, val in s.items():
-                acc[key] += val
+        for d in self.env_items:
+            v = d.sample(t, interval)
+            if isinstance(v, dict):  # {Env field: (n, 3)}
+                for key, val in v.items():
+                    acc[key] += val
+            else:
+                acc[getattr(d, "target", "wind_force")] += v
         for key, val in acc.items():
             getattr(self.env, key)[...] = val
+
+    def measurement(self, t, period, y):
+        """Add the measurement disturbances to y[:, :dim] in place (and
+        renormalise the quaternion if they reach it)."""
+        for d in self.meas_items:
+            v = d.sample(t, period)
+            k = v.shape[1]
+            y[:, :k] += v
+            if k > 6:
+                y[:, 6:10] /= np.linalg.norm(y[:, 6:10], axis=1, keepdims=True)
 
 
 def schedule_faults(faults, dt, n_steps):
     """[(physics step index, fault)] sorted by time; a fault at time t acts from
     the first physics step at or after t."""
+    events = getattr(faults, "events", faults)  # a dynamics FaultSchedule or a sequence
     out = []
-    for f in faults:
+    for f in events:
         t = getattr(f, "t", None)
         if t is None or not math.isfinite(float(t)) or float(t) < 0:
             raise SpecError("faults", f"{f!r}: expected a fault event with a time t >= 0 s")

@@ -1,0 +1,62 @@
+"""Disturbances and faults through the engine."""
+
+import math
+
+import numpy as np
+import pytest
+
+from workbench.controllers.pd import CascadedPD
+from workbench.dynamics.disturbances import ConstantWind, DrydenTurbulence, SensorNoise
+from workbench.dynamics.faults import FaultSchedule, RotorLoss
+from workbench.sim import Fidelity, Outcome, simulate, vehicle_seed
+
+from .conftest import OpenLoop
+
+
+def test_constant_wind_force_gives_the_closed_form_pd_offset(cf, cf_model):
+    """PD without integral action: at equilibrium tan θ = −F/(m g), the outer loop
+    commands a₁ = g θ = −K_p x, and T cos θ = m g with T = m (g + a₃), a₃ = −K_p,z z."""
+    F = 0.01
+    pd = CascadedPD(cf)
+    r = simulate(cf, pd, cf_model.hover_state(1), 14.0, fidelity="ideal",
+                 disturbances=[ConstantWind([F, 0.0, 0.0])], decimate=100)
+    th = -math.atan(F / (cf.mass * cf.g))
+    x_ss = -cf.g * th / pd.kp_pos[0]
+    z_ss = -cf.g * (1 / math.cos(th) - 1) / pd.kp_pos[2]
+    assert x_ss == pytest.approx(0.0833, abs=1e-4)
+    np.testing.assert_allclose(r.x[0, -1, [0, 2]], [x_ss, z_ss], rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(r.euler()[0, -1, 1], th, rtol=1e-5)
+
+
+def test_stochastic_wind_agrees_vehicle_by_vehicle(cf, cf_model):
+    def dryden():
+        return DrydenTurbulence([0.5, 0.5, 0.2], [20.0, 20.0, 5.0], airspeed=3.0, force_gain=0.02)
+
+    fid = Fidelity.realistic()
+    big = simulate(cf, CascadedPD(cf), cf_model.hover_state(64), 1.0, fidelity=fid, seed=9,
+                   disturbances=[dryden()], decimate=10)
+    for i in (0, 37):
+        one = simulate(cf, CascadedPD(cf), cf_model.hover_state(1), 1.0, fidelity=fid,
+                       seed=[vehicle_seed(9, i)], disturbances=[dryden()], decimate=10)
+        np.testing.assert_allclose(one.x[0], big.x[i], rtol=0, atol=1e-12)
+    assert np.abs(big.x[0, -1, :3] - big.x[1, -1, :3]).max() > 1e-4  # independent gusts
+
+
+def test_rotor_loss_at_its_time_stops_only_that_vehicle(cf, cf_model):
+    faults = FaultSchedule([RotorLoss(0.5, rotor=2, vehicles=[1])])
+    r = simulate(cf, CascadedPD(cf), cf_model.hover_state(2), 3.0, fidelity="realistic", faults=faults,
+                 decimate=1)
+    k = 500
+    assert r.x[1, k - 1, 14] > 1000 and r.x[1, k + 1, 14] == 0.0  # rotor 2 speed forced to zero
+    assert r.x[0, k + 1, 14] > 1000
+    assert r.outcome[0] is Outcome.OK
+    assert r.outcome[1] is not Outcome.OK and r.t_end[1] > 0.5
+
+
+def test_measurement_noise_disturbance_reaches_the_controller(cf_model):
+    ctrl = OpenLoop(lambda t, n: cf_model.hover_input(n), rate_hz=500.0)
+    simulate(cf_model, ctrl, cf_model.hover_state(1), 2.0, fidelity="realistic",
+             disturbances=[SensorNoise(3, sigma=0.01)], sensors=None, seed=2)
+    y = np.array(ctrl.ys)[:, 0, :3]
+    # 0.01 m from the disturbance plus 1 mm of the default position sensor
+    assert y.std() == pytest.approx(math.sqrt(0.01**2 + 0.001**2), rel=0.05)
