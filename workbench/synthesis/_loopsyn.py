@@ -204,20 +204,24 @@ def _fit_minphase(w, target_db, weight, max_order):
     whose magnitude matches ``target_db`` in weighted least squares (log scale)."""
     lw = np.log10(w)
     lo, hi = lw[0] - 0.5, lw[-1] + 0.5
-    s = 1j * w
+    w2 = w[:, None] ** 2
     best = None
     for npl in range(0, max_order + 1):
         for nz in range(0, npl + 1):
-            def model(x):
-                lk, z, p = x[0], 10 ** x[1:1 + nz], 10 ** x[1 + nz:]
-                m = lk * 20 * np.ones_like(w)
-                for zi in z:
-                    m += 20 * np.log10(np.abs(s + zi) / zi)
-                for pi in p:
-                    m -= 20 * np.log10(np.abs(s + pi) / pi)
-                return m
+            sign = np.concatenate([np.ones(nz), -np.ones(npl)])
 
-            fun = lambda x: (model(x) - target_db) * weight
+            def fun(x, sign=sign):
+                q = w2 / (10 ** x[1:])[None, :] ** 2  # (w/c)²
+                m = 20 * x[0] + (10 * np.log10(1 + q)) @ sign
+                return (m - target_db) * weight
+
+            def jac(x, sign=sign):
+                q = w2 / (10 ** x[1:])[None, :] ** 2
+                J = np.empty((w.size, x.size))
+                J[:, 0] = 20.0
+                J[:, 1:] = -20.0 * q / (1 + q) * sign[None, :]
+                return J * weight[:, None]
+
             pts = np.linspace(lo, hi, npl + nz + 2)[1:-1]
             x0 = np.concatenate([[np.median(target_db[:5]) / 20], pts[1::2][:nz], pts[0::2][:npl]])
             if x0.size != 1 + nz + npl:
@@ -225,7 +229,8 @@ def _fit_minphase(w, target_db, weight, max_order):
                                      np.linspace(lo, hi, npl + 2)[1:-1]])
             lb = np.concatenate([[-np.inf], np.full(nz + npl, lo)])
             ub = np.concatenate([[np.inf], np.full(nz + npl, hi)])
-            r = so.least_squares(fun, x0, bounds=(lb, ub))
+            x0 = np.clip(x0, lb + 1e-9, ub - 1e-9)
+            r = so.least_squares(fun, x0, jac=jac, bounds=(lb, ub), max_nfev=400)
             rms = math.sqrt(np.mean(r.fun ** 2))
             # prefer lower orders unless the fit improves by more than 0.25 dB or 10 % rms
             if best is None or rms < min(best[0] - 0.25, 0.9 * best[0]):
@@ -369,8 +374,8 @@ def loopsyn(G, Gd, *, W=None, factor: float = 1.1, tol: float | None = None,
         if Wss.ninputs != ny or Wss.noutputs != nu:
             raise ModelError(f"W: expected {nu}x{ny}, got {Wss.noutputs}x{Wss.ninputs}")
     Wd = _lti.ss_data(Wss, "W")
-    if Wd[0].size and not _lti.is_stable(Wd[0]):
-        raise SynthesisError("loopsyn: the pre-compensator W is not stable")
+    if Wd[0].size and np.max(np.linalg.eigvals(Wd[0]).real) > _lti.stability_tol(Wd[0]):
+        raise ModelError("W: the pre-compensator has poles in the open right half-plane")
 
     # ncfsyn on the square shaped plant G W (W1 = W given as a non-square "weight")
     Gs = _lti.series(Wd[:4], (A0, B0, C0, D0))
