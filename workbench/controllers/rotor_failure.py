@@ -1,0 +1,297 @@
+"""Inner-loop controller of a quadrotor that has lost one rotor (Lanzon, Freddi and Longhi).
+
+In series, every sample (SEED_NOTES 001-(c), 001-(d)):
+
+1. measurement y = [φ, θ, r − r̄] from the simulator state (quaternion → ZYX Euler, body rates);
+2. an LTI controller K (python-control ``StateSpace``, discrete with dt = 1/rate, or
+   continuous and discretised here) in negative feedback, v = S_u K(S_y⁻¹ (r_ref − y)) with
+   the model's input/output scalings S_u, S_y;
+3. the feedback-linearising law ũ = α(x) + β(x) v (``"rates"`` or ``"exact"``);
+4. an altitude loop, PID on z around m g with tilt compensation, added to the thrust
+   channel u_f and, by default, also to τ_r by d·δu_f so that the extra thrust goes to the
+   two pair rotors and leaves the opposite rotor (hence the roll moment) untouched;
+5. allocation to the three remaining rotor forces, F_o = (d u_f − τ_r)/(2d),
+   F₁,₃ = (u_f − F_o)/2 ∓ τ_q/(2L) (any quadrotor: the model's G map), clipping to
+   [0, F_max], an optional force-rate limit, and conversion to speeds Ω = sqrt(F/k_f); the
+   failed rotor is commanded to 0.
+
+The class follows the controller protocol of docs/interfaces.md (``rate_hz``, ``reset(n)``,
+``update(t, y, ref) -> u``) and offers ``at_rate(hz)``, which rediscretises the continuous K.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import control as ct
+import numpy as np
+
+from ..errors import ModelError
+from ..linearize._frames import euler_from_quat
+
+__all__ = ["AltitudeGains", "RotorFailureController"]
+
+
+@dataclass(frozen=True)
+class AltitudeGains:
+    """PID gains of the altitude loop: a_z = −kp (z − z_ref) − kd ż − ki ∫(z − z_ref) dt.
+
+    Attributes
+    ----------
+    kp : float, 1/s²
+    kd : float, 1/s
+    ki : float, 1/s³
+    """
+
+    kp: float = 4.0
+    kd: float = 3.0
+    ki: float = 0.0
+
+
+def _as_gains(altitude):
+    if altitude is None or isinstance(altitude, AltitudeGains):
+        return altitude
+    if isinstance(altitude, dict):
+        bad = set(altitude) - {"kp", "kd", "ki"}
+        if bad:
+            raise ModelError(f"altitude = {altitude!r}: unknown keys {sorted(bad)}; expected kp, kd, ki")
+        return AltitudeGains(**{k: float(v) for k, v in altitude.items()})
+    raise ModelError(f"altitude = {altitude!r}: expected AltitudeGains, a dict of kp/kd/ki, or None")
+
+
+class RotorFailureController:
+    """H∞ (or any LTI) inner loop with feedback linearisation for the spinning hover.
+
+    Parameters
+    ----------
+    model : workbench.linearize.RotorFailureModel
+        The reduced model of the vehicle with its failed rotor.
+    K : control.StateSpace
+        3 inputs (error on [φ, θ, r − r̄]), 3 outputs (v on [du_f, dtau_c, dtau_r]);
+        negative feedback v = K (r_ref − y). Continuous (dt = 0; discretised at ``rate_hz``
+        with ``method`` and kept for :meth:`at_rate`) or discrete with dt = 1/``rate_hz``.
+        A static gain is a StateSpace with no states.
+    rate_hz : float, optional
+        Controller rate; default 1/K.dt for a discrete K (required for a continuous one).
+    scaled : bool, default True
+        K works on the scaled plant diag(1/s_y) G diag(s_u) of ``model.scaling``.
+    law : {"rates", "exact"}
+        Feedback-linearising law (``model.law``).
+    altitude : AltitudeGains, dict or None
+        Altitude loop (None: u_f is left to K).
+    z_ref : float, optional
+        Altitude set point, m; default the altitude at the first update.
+    decouple_altitude : bool, default True
+        Add d·δu_f to τ_r with the altitude thrust δu_f (the opposite rotor is unaffected).
+    force_rate_max : float, optional
+        Largest |dF/dt| per rotor, N/s (None: unlimited).
+    method : str, default "tustin"
+        Discretisation of a continuous K (``control.sample_system``).
+    clipping : {"priority", "naive"}
+        ``"priority"``: when the opposite rotor's force would be negative it is held at 0 and
+        the pair rotors keep u_f and τ_c (τ_r, hence r, gives way); ``"naive"``: clip every
+        force to [0, F_max] on its own (the total thrust then rises by |F_o|).
+
+    Examples
+    --------
+    >>> import control as ct, numpy as np
+    >>> from workbench.linearize import rotor_failure_model
+    >>> rf = rotor_failure_model("bebop2", 1)
+    >>> c = RotorFailureController(rf, ct.ss([], [], [], np.zeros((3, 3))), rate_hz=500.0)
+    >>> c.reset(1)
+    >>> u = c.update(0.0, rf.trim.state[None], None)   # at the trim: the trim speeds
+    >>> bool(np.allclose(u, rf.trim.input)), float(u[0, 0])
+    (True, 0.0)
+    """
+
+    def __init__(
+        self,
+        model,
+        K: ct.StateSpace,
+        *,
+        rate_hz: float | None = None,
+        scaled: bool = True,
+        law: str = "rates",
+        altitude=AltitudeGains(),
+        z_ref: float | None = None,
+        decouple_altitude: bool = True,
+        force_rate_max: float | None = None,
+        method: str = "tustin",
+        clipping: str = "priority",
+    ):
+        if not isinstance(K, ct.StateSpace):
+            raise ModelError(f"K: expected a control.StateSpace, got {type(K).__name__}")
+        if K.ninputs != 3 or K.noutputs != 3:
+            raise ModelError(f"K: expected 3 inputs and 3 outputs, got {K.ninputs} and {K.noutputs}")
+        if law not in ("rates", "exact"):
+            raise ModelError(f"law = {law!r}: expected 'rates' or 'exact'")
+        if force_rate_max is not None and not force_rate_max > 0:
+            raise ModelError(f"force_rate_max = {force_rate_max!r}: expected a rate > 0 N/s or None")
+        self.model = model
+        self.law = law
+        self.scaled = bool(scaled)
+        self.altitude = _as_gains(altitude)
+        self.z_ref = None if z_ref is None else float(z_ref)
+        self.decouple_altitude = bool(decouple_altitude)
+        self.force_rate_max = force_rate_max
+        self.method = method
+        if clipping not in ("priority", "naive"):
+            raise ModelError(f"clipping = {clipping!r}: expected 'priority' or 'naive'")
+        self.clipping = clipping
+        self._o = model.opposite_rotor - 1
+        self._pair_idx = [i - 1 for i in model.pair]
+        rem = [i - 1 for i in model.remaining]
+        self._G_pair = model.G[:2][:, [rem.index(i) for i in self._pair_idx]]
+        continuous = K.dt == 0 or K.dt is None
+        is_static = K.nstates == 0
+        if continuous:
+            if rate_hz is None:
+                raise ModelError("rate_hz: a continuous K needs the controller rate (Hz)")
+            self.K_continuous = K
+        else:
+            dt = 1.0 / float(rate_hz) if rate_hz is not None else float(K.dt)
+            if K.dt is not True and abs(float(K.dt) - dt) > 1e-12 * dt and not is_static:
+                raise ModelError(f"K.dt = {K.dt!r} s does not match rate_hz = {rate_hz!r} Hz (dt = {dt:g} s)")
+            rate_hz = 1.0 / dt
+            self.K_continuous = None
+        if not (rate_hz > 0 and np.isfinite(rate_hz)):
+            raise ModelError(f"rate_hz = {rate_hz!r}: expected a positive rate in Hz")
+        self.rate_hz = float(rate_hz)
+        self._set_discrete(K)
+        veh = model.vehicle
+        self._k_f = np.array([r.k_f for r in veh.rotors])
+        self._f_max = self._k_f * np.array([r.omega_max for r in veh.rotors]) ** 2
+        self._nu = len(veh.rotors) + veh.n_flaps
+        # input direction of one newton of altitude thrust: shared by the pair rotors
+        # (opposite rotor untouched) when decoupled, else on u_f alone
+        if self.decouple_altitude:
+            dF = np.array([0.5 if i in model.pair else 0.0 for i in model.remaining])
+            self._alt_dir = model.G @ dF
+        else:
+            self._alt_dir = np.array([1.0, 0.0, 0.0])
+        self.reset(1)
+
+    # ------------------------------------------------------------------ setup
+    def _set_discrete(self, K):
+        dt = 1.0 / self.rate_hz
+        if K.nstates == 0:
+            D = np.asarray(K.D, float)
+            self._Ad = np.zeros((0, 0))
+            self._Bd = np.zeros((0, 3))
+            self._Cd = np.zeros((3, 0))
+            self._Dd = D
+        else:
+            Kd = ct.sample_system(K, dt, method=self.method) if (K.dt == 0 or K.dt is None) else K
+            self._Ad, self._Bd = np.asarray(Kd.A, float), np.asarray(Kd.B, float)
+            self._Cd, self._Dd = np.asarray(Kd.C, float), np.asarray(Kd.D, float)
+        self.K = K if K.dt not in (0, None) else ct.ss(self._Ad, self._Bd, self._Cd, self._Dd, dt)
+
+    def at_rate(self, hz: float) -> "RotorFailureController":
+        """A copy running at ``hz``, with the continuous K rediscretised (state reset).
+
+        Raises
+        ------
+        ModelError
+            If the controller was built from a discrete K (no continuous K to resample);
+            a static K is rate-independent and always allowed.
+        """
+        if self.K_continuous is None and self._Ad.shape[0] > 0:
+            raise ModelError(
+                "at_rate: this controller was built from a discrete K; pass the continuous K "
+                "(dt = 0) to allow rediscretisation"
+            )
+        new = copy.copy(self)
+        new.rate_hz = float(hz)
+        new._set_discrete(self.K_continuous if self.K_continuous is not None else ct.ss(self._Dd))
+        new.reset(self._n)
+        return new
+
+    def reset(self, n: int) -> None:
+        """Start a batch of ``n`` vehicles: K state, altitude integral and force memory zeroed."""
+        if not (isinstance(n, (int, np.integer)) and n >= 1):
+            raise ModelError(f"reset: n: expected an integer >= 1, got {n!r}")
+        self._n = int(n)
+        self._xk = np.zeros((self._n, self._Ad.shape[0]))
+        self._zint = np.zeros(self._n)
+        self._zref = None if self.z_ref is None else np.full(self._n, self.z_ref)
+        self._F_prev = None
+
+    # ---------------------------------------------------------------- signals
+    def measurement(self, y_full) -> np.ndarray:
+        """y = [φ, θ, r − r̄] (N, 3) from simulator states (N, nx)."""
+        x = np.atleast_2d(np.asarray(y_full, float))
+        eul = euler_from_quat(x[:, 6:10])
+        return np.column_stack([eul[:, 0], eul[:, 1], x[:, 12] - self.model.r_bar])
+
+    def update(self, t: float, y, ref) -> np.ndarray:
+        """Rotor speed commands (N, nu) from the measured state.
+
+        Parameters
+        ----------
+        t : float, s
+        y : (N, nx) array
+            Simulator state (possibly noisy).
+        ref : None or (N, nref) array
+            None: regulate to [0, 0, 0] and the altitude set point. nref = 1: [z_ref];
+            3: [φ_ref, θ_ref, (r − r̄)_ref]; 4: those and z_ref.
+        """
+        X = np.atleast_2d(np.asarray(y, float))
+        n = X.shape[0]
+        if n != self._n:
+            raise ModelError(f"update: y has {n} rows, the controller was reset for {self._n}")
+        rf = self.model
+        x5 = rf.state_from_full(X)
+        ymeas = x5[:, [0, 1, 4]]
+        r3 = np.zeros((n, 3))
+        z_ref = self._zref
+        if ref is not None:
+            R = np.atleast_2d(np.asarray(ref, float))
+            if R.shape[1] in (3, 4):
+                r3 = R[:, :3]
+            if R.shape[1] in (1, 4):
+                z_ref = R[:, -1]
+            elif R.shape[1] != 3:
+                raise ModelError(f"ref: expected 1, 3 or 4 columns, got shape {R.shape}")
+        if z_ref is None:
+            self._zref = z_ref = X[:, 2].copy()
+        # K in negative feedback on the (scaled) error
+        e = r3 - ymeas
+        if self.scaled:
+            e = e / rf.scaling.y
+        if self._Ad.shape[0]:
+            vs = self._xk @ self._Cd.T + e @ self._Dd.T
+            self._xk = self._xk @ self._Ad.T + e @ self._Bd.T
+        else:
+            vs = e @ self._Dd.T
+        v = vs * rf.scaling.u if self.scaled else vs
+        du = rf.law(x5, v, self.law)
+        # altitude loop around m g, with tilt compensation
+        if self.altitude is not None:
+            veh = rf.vehicle
+            m, g = veh.mass, veh.g
+            ez = X[:, 2] - z_ref
+            a = -self.altitude.kp * ez - self.altitude.kd * X[:, 5] - self.altitude.ki * self._zint
+            self._zint = self._zint + ez / self.rate_hz
+            tilt = np.clip(np.cos(x5[:, 0]) * np.cos(x5[:, 1]), 0.2, 1.0)
+            du_alt = m * (g + a) / tilt - m * g
+            du += du_alt[:, None] * self._alt_dir
+        u_abs = rf.u_bar + du
+        F = rf.forces_from_input(u_abs)
+        if self.clipping == "priority":
+            # the opposite rotor cannot push down: hold it at zero and give the pair the
+            # thrust and the free moment, sacrificing τ_r (the yaw rate) only
+            low = F[:, self._o] < 0.0
+            if np.any(low):
+                Fp = np.linalg.solve(self._G_pair, u_abs[low][:, :2].T).T
+                F[np.ix_(low, self._pair_idx)] = Fp
+                F[low, self._o] = 0.0
+        F = np.clip(F, 0.0, self._f_max)
+        if self.force_rate_max is not None and self._F_prev is not None:
+            step = self.force_rate_max / self.rate_hz
+            F = np.clip(F, self._F_prev - step, self._F_prev + step)
+        F[:, rf.failed_rotor - 1] = 0.0
+        self._F_prev = F
+        u = np.zeros((n, self._nu))
+        u[:, : F.shape[1]] = np.sqrt(F / self._k_f)
+        return u
