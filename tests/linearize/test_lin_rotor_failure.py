@@ -247,3 +247,24 @@ def test_state_from_full():
     X[0, 6:10] = quat_from_euler([0.1, -0.2, 1.3])
     X[0, 10:13] = [0.3, 0.4, 0.5 + rf.r_bar]
     np.testing.assert_allclose(rf.state_from_full(X), x5, atol=1e-12)
+
+
+def test_sil_geometry_model_equals_simulator_sil_jacobian():
+    # the dynamics room's own "sil" rotor set, not the vehicle copy used by the model
+    v = load("bebop2")
+    rf = rotor_failure_model(v, 4, geometry="sil")
+    num = linearize(Model(v, geometry="sil"), rf.trim, inputs="failure", failure_model=rf)
+    np.testing.assert_allclose(num.A, rf.A, rtol=1e-5, atol=1e-9 * np.abs(rf.A).max())
+    np.testing.assert_allclose(num.B, rf.B, rtol=1e-5, atol=1e-9 * np.abs(rf.B).max())
+    assert rf.forces_bar[rf.opposite_rotor - 1] > 0  # rotor 2 carries thrust here
+
+
+def test_results_serialise():
+    import json
+
+    rf = paper_model(4)
+    d = json.loads(json.dumps(rf.to_dict()))
+    assert d["failed_rotor"] == 4 and d["sigma"] == 1 and d["limits_ignored"] is True
+    assert "2529 rad/s" in d["feasibility"]["message"]
+    assert set(rf.arrays()) == {"A_r", "B_r", "C", "G", "T_u"}
+    json.dumps(rf.trim.to_dict())

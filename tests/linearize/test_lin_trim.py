@@ -130,3 +130,19 @@ def test_simulation_stays_at_trim(name, failed):
     # the attitude is the exact spin about z: q = (cos(r̄ t / 2), 0, 0, sin(r̄ t / 2))
     q_exact = np.array([np.cos(t.r_bar / 2), 0.0, 0.0, np.sin(t.r_bar / 2)])
     assert np.abs(x1[6:10] - q_exact).max() < 1e-8
+
+
+def test_asymmetric_sil_geometry():
+    # Bebop 2 with its RotorS rotor positions (front x = 0.08441, back x = -0.06854): the
+    # moment balance puts a positive force on the opposite rotor when a front rotor is lost,
+    # and asks for a negative one (impossible) when a back rotor is lost.
+    v = load("bebop2")
+    t = trim(v, 1, geometry="sil")
+    assert t.feasibility.feasible and t.forces[2] > 0
+    # independent check: forces balance weight and both tilting moments about the centre
+    pos = np.array([r.position for r in v.sil_rotors])
+    F = t.forces
+    np.testing.assert_allclose([F.sum(), F @ pos[:, 1], -F @ pos[:, 0]], [0.5 * 9.81, 0, 0], atol=1e-12)
+    for j in (2, 3):
+        with pytest.raises(InfeasibleTrim, match="cannot push down"):
+            trim(v, j, geometry="sil", ignore_limits=True)

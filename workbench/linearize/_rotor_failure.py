@@ -65,7 +65,8 @@ class RotorFailureModel:
     r_bar : float, rad/s
     sigma : int
         +1 or −1: sign with which the opposite rotor's thrust enters the dependent
-        in-plane moment measured about its nearest positive body axis (SEED_NOTES 001-(c):
+        in-plane moment measured about its nearest positive body axis (x on a tie, as on
+        an "x" quadrotor) (SEED_NOTES 001-(c):
         +1 for rotor 4 lost, −1 for rotor 2 lost on the "+" Crazyflie).
     failed_rotor, opposite_rotor : int
         Rotor numbers (1-based).
@@ -373,6 +374,7 @@ def rotor_failure_model(
     ignore_limits: bool = False,
     rotor_gyro: bool = True,
     scaling: dict | Scaling | None = None,
+    geometry: str = "nominal",
 ) -> RotorFailureModel:
     """Reduced model (A_r, B_r, C) of a quadrotor spinning in hover after a rotor loss.
 
@@ -400,6 +402,8 @@ def rotor_failure_model(
         inertia; SEED_NOTES 001-(c) "model caveat"). ``False`` gives Lanzon's model.
     scaling : dict or Scaling, optional
         ``{"u": (3,), "y": (3,)}``; default u = (m g, m g L, m g d), y = (1, 1, 1).
+    geometry : {"nominal", "sil"}
+        Rotor set (``"sil"``: ``vehicle.sil_rotors``, e.g. the Bebop 2's asymmetric one).
 
     Returns
     -------
@@ -421,7 +425,7 @@ def rotor_failure_model(
     >>> round(rf.r_bar, 3), round(float(rf.A[2, 3]), 3), round(float(rf.B[2, 2]), 1), rf.sigma
     (90.959, -92.867, -474269.3, 1)
     """
-    vehicle = resolve_vehicle(vehicle)
+    vehicle = resolve_vehicle(vehicle, geometry)
     t = trim(vehicle, failed_rotor, ignore_limits=ignore_limits)
     j, o = failed_rotor - 1, t.opposite_rotor - 1
     rem = [i for i in range(4) if i != j]

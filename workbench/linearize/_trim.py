@@ -17,12 +17,20 @@ from ._frames import vehicle_inertia, vehicle_k_r, wrench_matrix
 __all__ = ["Feasibility", "Trim", "trim", "opposite_rotor", "resolve_vehicle", "format_mass"]
 
 
-def resolve_vehicle(vehicle):
-    """Accept a :class:`~workbench.vehicles.Vehicle` or a preset name."""
+def resolve_vehicle(vehicle, geometry: str = "nominal"):
+    """Accept a :class:`~workbench.vehicles.Vehicle` or a preset name.
+
+    ``geometry="sil"`` returns the vehicle with its ``sil_rotors`` (e.g. the Bebop 2's
+    asymmetric RotorS positions) as its rotors, unchanged when it has none.
+    """
     if isinstance(vehicle, str):
         from ..vehicles import load  # vehicles -> linearize is the allowed direction
 
-        return load(vehicle)
+        vehicle = load(vehicle)
+    if geometry not in ("nominal", "sil"):
+        raise ModelError(f"geometry = {geometry!r}: expected 'nominal' or 'sil'")
+    if geometry == "sil" and getattr(vehicle, "sil_rotors", None):
+        vehicle = vehicle.replace(rotors=vehicle.sil_rotors, sil_rotors=None)
     return vehicle
 
 
@@ -301,7 +309,9 @@ def _check_limits(vehicle, forces, active, *, context, ignore_limits) -> Feasibi
     )
 
 
-def trim(vehicle, failed_rotor: int | None = None, *, ignore_limits: bool = False) -> Trim:
+def trim(
+    vehicle, failed_rotor: int | None = None, *, ignore_limits: bool = False, geometry: str = "nominal"
+) -> Trim:
     """Hover trim of a vehicle, or a quadrotor's spinning hover after losing one rotor.
 
     Hover: level attitude, zero rates; rotor thrusts are the minimum-norm solution of
@@ -323,6 +333,9 @@ def trim(vehicle, failed_rotor: int | None = None, *, ignore_limits: bool = Fals
     ignore_limits : bool
         Return an infeasible trim instead of raising (the papers ignore saturation); the
         result records it in ``limits_ignored`` and ``feasibility``.
+    geometry : {"nominal", "sil"}
+        Rotor set: the nominal one or ``vehicle.sil_rotors`` (the trim's ``vehicle`` is then
+        the vehicle with those rotors).
 
     Returns
     -------
@@ -343,7 +356,7 @@ def trim(vehicle, failed_rotor: int | None = None, *, ignore_limits: bool = Fals
     >>> t.feasibility.feasible, round(float(t.speeds[1]), 1)
     (True, 535.6)
     """
-    vehicle = resolve_vehicle(vehicle)
+    vehicle = resolve_vehicle(vehicle, geometry)
     n = len(vehicle.rotors)
     m, g = float(vehicle.mass), float(vehicle.g)
     M = wrench_matrix(vehicle)
@@ -379,9 +392,13 @@ def trim(vehicle, failed_rotor: int | None = None, *, ignore_limits: bool = Fals
         forces[rem] = sol
         forces[np.abs(forces) < 1e-12 * m * g] = 0.0
         if np.any(forces < 0):
-            raise ModelError(
-                f"vehicle {vehicle.name!r}, rotor {failed_rotor} lost: the spinning hover needs "
-                f"negative thrust {forces} N"
+            neg = [int(i + 1) for i in np.nonzero(forces < 0)[0]]
+            raise InfeasibleTrim(
+                f"{vehicle.name}, rotor {failed_rotor} lost (spinning hover): trim infeasible: "
+                f"{_rotor_list(neg)} would need {forces[neg[0] - 1]:.4g} N of thrust (a rotor "
+                "cannot push down, at any mass or speed limit); this holds even with limits ignored",
+                details={"feasible": False, "violating": neg, "thrust_needed": [float(f) for f in forces],
+                         "mass": m, "max_feasible_mass": float("nan")},
             )
         tau_z = float(M[3] @ forces)
         if k_r[2] <= 0:
