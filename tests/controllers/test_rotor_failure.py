@@ -119,8 +119,16 @@ def test_rates_and_discretisation(rf):
     Kd = ct.sample_system(K, 1 / 250, method="tustin")
     d = RotorFailureController(rf, Kd)
     assert d.rate_hz == pytest.approx(250.0)
-    with pytest.raises(ModelError, match="continuous K"):
-        d.at_rate(1000.0)
+    # a discrete K is resampled through the inverse Tustin map: exact at its own rate,
+    # and the same controller as the continuous design at another one
+    same = d.at_rate(250.0)
+    np.testing.assert_allclose(same._Ad, d._Ad, atol=1e-9)
+    np.testing.assert_allclose(same._Bd, d._Bd, atol=1e-9 * np.abs(d._Bd).max())
+    np.testing.assert_allclose(same._Cd, d._Cd, atol=1e-9 * np.abs(d._Cd).max())
+    np.testing.assert_allclose(same._Dd, d._Dd, atol=1e-9 * np.abs(d._Dd).max())
+    d2 = d.at_rate(1000.0)
+    np.testing.assert_allclose(d2._Ad, fast._Ad, atol=1e-8)
+    np.testing.assert_allclose(d2._Cd, fast._Cd, rtol=1e-6, atol=1e-8 * np.abs(fast._Cd).max())
     with pytest.raises(ModelError, match="rate_hz"):
         RotorFailureController(rf, K)
     with pytest.raises(ModelError, match="does not match"):

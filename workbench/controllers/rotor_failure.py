@@ -30,7 +30,34 @@ import numpy as np
 from ..errors import ModelError
 from ..linearize._frames import euler_from_quat
 
-__all__ = ["AltitudeGains", "RotorFailureController"]
+__all__ = ["AltitudeGains", "RotorFailureController", "tustin_to_continuous"]
+
+
+def tustin_to_continuous(Ad, Bd, Cd, Dd, dt: float) -> ct.StateSpace:
+    """The continuous system whose bilinear (Tustin) discretisation with step ``dt`` is
+    (Ad, Bd, Cd, Dd): the exact inverse of ``control.sample_system(..., method="tustin")``.
+
+    A = (2/dt)(Ad − I)(Ad + I)⁻¹, B = (I − dt A/2) Bd / dt, C = Cd (I − dt A/2),
+    D = Dd − C Bd / 2.
+
+    Raises
+    ------
+    ModelError
+        When Ad has an eigenvalue at −1 (no continuous counterpart).
+    """
+    Ad, Bd, Cd, Dd = (np.atleast_2d(np.asarray(M, float)) for M in (Ad, Bd, Cd, Dd))
+    n = Ad.shape[0]
+    I = np.eye(n)
+    P = Ad + I
+    if np.linalg.cond(P) > 1e12:
+        raise ModelError("at_rate: the discrete K has a pole at z = -1; it has no Tustin "
+                         "continuous counterpart")
+    A = (2.0 / dt) * (Ad - I) @ np.linalg.inv(P)
+    ima = I - 0.5 * dt * A
+    B = ima @ Bd / dt
+    C = Cd @ ima
+    D = Dd - 0.5 * C @ Bd
+    return ct.ss(A, B, C, D)
 
 
 @dataclass(frozen=True)
@@ -188,22 +215,30 @@ class RotorFailureController:
         self.K = K if K.dt not in (0, None) else ct.ss(self._Ad, self._Bd, self._Cd, self._Dd, dt)
 
     def at_rate(self, hz: float) -> "RotorFailureController":
-        """A copy running at ``hz``, with the continuous K rediscretised (state reset).
+        """A copy running at ``hz``, with K rediscretised (state reset).
+
+        The continuous K is kept when one was given. A controller built from a discrete K
+        recovers a continuous one by the inverse of the bilinear (Tustin) map (see
+        :func:`tustin_to_continuous`), so ``at_rate(rate_hz)`` gives back K exactly.
 
         Raises
         ------
         ModelError
-            If the controller was built from a discrete K (no continuous K to resample);
-            a static K is rate-independent and always allowed.
+            If ``hz`` is not a positive rate, or a discrete K has a pole at z = −1.
         """
+        if not (hz > 0 and np.isfinite(hz)):
+            raise ModelError(f"at_rate: hz = {hz!r}: expected a positive rate in Hz")
         if self.K_continuous is None and self._Ad.shape[0] > 0:
-            raise ModelError(
-                "at_rate: this controller was built from a discrete K; pass the continuous K "
-                "(dt = 0) to allow rediscretisation"
-            )
+            Kc = tustin_to_continuous(self._Ad, self._Bd, self._Cd, self._Dd, 1.0 / self.rate_hz)
+        elif self.K_continuous is None:
+            Kc = ct.ss(self._Dd)
+        else:
+            Kc = self.K_continuous
         new = copy.copy(self)
         new.rate_hz = float(hz)
-        new._set_discrete(self.K_continuous if self.K_continuous is not None else ct.ss(self._Dd))
+        new.method = "tustin" if self.K_continuous is None else self.method
+        new._set_discrete(Kc)
+        new.K_continuous = Kc
         new.reset(self._n)
         return new
 
