@@ -153,3 +153,28 @@ def test_priority_clipping_keeps_thrust_and_free_moment(rf):
     assert F[2] == 0.0 and F[0] == 0.0
     np.testing.assert_allclose(F.sum(), rf.u_bar[0], rtol=1e-12)
     np.testing.assert_allclose(rf.input_from_forces(F)[1], 0.0, atol=1e-12)
+
+
+def test_crazyflie_holds_only_without_force_limits():
+    # SEED_NOTES 001-(c): the 30 g Crazyflie needs 2529 rad/s on two rotors (limit 2500).
+    # As in the paper (no force limit) the loop holds the spinning hover; with the real
+    # F_max = k_f 2500² the pair cannot carry the weight and the vehicle sinks.
+    cf = load("crazyflie21")
+    rf = rotor_failure_model(cf, 4, ignore_limits=True)
+    x0 = np.tile(rf.trim.state, (2, 1))
+    x0[:, 2] = Z_REF
+    for i, (phi, th, p, q, dr) in enumerate(PERTURBATIONS[:2]):
+        x0[i, 6:10] = quat_from_euler([phi, th, 0.0])
+        x0[i, 10:13] = [p, q, rf.r_bar + dr]
+    z_end = {}
+    for label, fmax in (("paper", np.inf), ("limited", None)):
+        c = RotorFailureController(rf, lqg(rf), rate_hz=500.0, z_ref=Z_REF, force_max=fmax,
+                                   altitude=AltitudeGains(kp=4.0, kd=4.0, ki=1.0))
+        res = simulate(cf, c, x0, 6.0, dt=1e-3, fidelity="ideal", faults=[RotorLoss(0.0, rotor=4)])
+        z_end[label] = res.x[:, -1, 2]
+        if label == "paper":
+            y = c.measurement(res.x[:, -1])
+            assert np.abs(y[:, :2]).max() < 0.01
+            assert np.abs(z_end[label] - Z_REF).max() < 0.05
+    # 2.4 % thrust deficit: at best (mg − 2 F_max)/m = 0.23 m/s² downwards, 4 m in 6 s
+    assert np.all(z_end["limited"] < Z_REF - 2.0)

@@ -34,6 +34,19 @@ def test_analytic_equals_numerical(name, ov, inputs, actuators):
     assert list(a.state_labels[:12]) == list(FULL_STATES)
 
 
+def test_sil_geometry_hover():
+    # Bebop 2 with its asymmetric RotorS rotors: unequal hover speeds, still analytic = numerical
+    from workbench.dynamics import Model
+
+    v = load("bebop2")
+    a = hover_model(v, geometry="sil")
+    t = trim(v, geometry="sil")
+    assert np.ptp(t.speeds) > 1.0
+    n = linearize(Model(v, geometry="sil"), t)
+    _close(a.A, n.A)
+    _close(a.B, n.B)
+
+
 def test_wrench_inputs_of_a_quadrotor_are_the_rigid_body():
     # through the mixer: vz' = T/m, omega' = I^-1 tau, exactly (Bebop 2, SEED_NOTES 003-(a))
     G = hover_model("bebop2", inputs="wrench")

@@ -146,6 +146,7 @@ class RotorFailureController:
         force_rate_max: float | None = None,
         method: str = "tustin",
         clipping: str = "priority",
+        force_max=None,
     ):
         if not isinstance(K, ct.StateSpace):
             raise ModelError(f"K: expected a control.StateSpace, got {type(K).__name__}")
@@ -188,7 +189,13 @@ class RotorFailureController:
         self._set_discrete(K)
         veh = model.vehicle
         self._k_f = np.array([r.k_f for r in veh.rotors])
-        self._f_max = self._k_f * np.array([r.omega_max for r in veh.rotors]) ** 2
+        if force_max is None:
+            self._f_max = self._k_f * np.array([r.omega_max for r in veh.rotors]) ** 2
+        else:
+            fm = np.broadcast_to(np.asarray(force_max, float), (len(veh.rotors),)).copy()
+            if np.any(~(fm > 0)):
+                raise ModelError(f"force_max = {force_max!r}: expected forces > 0 N (or inf)")
+            self._f_max = fm
         self._nu = len(veh.rotors) + veh.n_flaps
         # input direction of one newton of altitude thrust: shared by the pair rotors
         # (opposite rotor untouched) when decoupled, else on u_f alone

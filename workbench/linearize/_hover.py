@@ -59,6 +59,7 @@ def hover_model(
     actuators: bool = False,
     rotor_gyro: bool = True,
     method: str = "analytic",
+    geometry: str = "nominal",
 ) -> ct.StateSpace:
     """12-state hover linearisation of a vehicle.
 
@@ -79,6 +80,8 @@ def hover_model(
         Include the rotor gyroscopic coupling (zero for balanced hover spins).
     method : {"analytic", "numerical"}
         ``"numerical"`` returns :func:`linearize` of the simulator at the hover trim.
+    geometry : {"nominal", "sil"}
+        Rotor set (``"sil"``: ``vehicle.sil_rotors`` where the vehicle has them).
 
     Returns
     -------
@@ -94,7 +97,7 @@ def hover_model(
     >>> [round(float(v), 2) for v in (G.A[3, 7], G.B[5, 0], G.B[9, 1])]
     [9.81, 2.0, 257.07]
     """
-    veh = resolve_vehicle(vehicle)
+    veh = resolve_vehicle(vehicle, geometry)
     if method == "numerical":
         return linearize(veh, make_trim(veh, ignore_limits=True), inputs=inputs, outputs=outputs,
                          actuators=actuators, rotor_gyro=rotor_gyro)
