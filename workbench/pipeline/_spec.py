@@ -144,6 +144,9 @@ class ReductionSpec:
                          doc="`certified`: smallest order whose closed loop is stable and keeps "
                              "the margin; `fixed`: the given order; `none`: keep the full order")
     order: int | None = option(None, kind=int, ge=1, doc="the order for method = 'fixed'")
+    nugap: bool = option(False, kind=bool,
+                         doc="also certify with the ν-gap δν(K, K_r) (less conservative than the "
+                             "coprime-factor bound, and much slower)")
     margin_keep: float = option(2 / 3, kind=float, gt=0, le=1, unit="-",
                                 doc="the reduced loop must keep this fraction of the full "
                                     "loop's ncfmargin (certified)")

@@ -34,7 +34,7 @@ from ._runner import Check, Stage
 from ._spec import METRICS, Design
 
 __all__ = ["StageResult", "build_vehicle", "build_model", "synthesise", "reduce_order", "certify",
-           "verify", "STAGES", "frequency_grid", "sigma"]
+           "verify", "initial_states", "STAGES", "frequency_grid", "sigma"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -265,29 +265,17 @@ def build_model(design: Design, vehicle: StageResult) -> StageResult:
 
 # ------------------------------------------------------------------ stage 3: synthesis
 
-def _target(design: Design, n: int):
-    tg = design.synthesis.target
-    if tg.kind == "integrator":
-        return _diag_tf([tg.crossover], [1.0, 0.0], n), f"G_d = {tg.crossover:g}/s per loop"
-    return (_diag_tf([tg.gain], [tg.tau, 1.0], n),
-            f"G_d = {tg.gain:g}/({tg.tau:g} s + 1) per loop")
-
-
-def _target_crossover(design: Design) -> float:
-    tg = design.synthesis.target
-    if tg.kind == "integrator":
-        return tg.crossover
-    return math.sqrt(max(tg.gain ** 2 - 1.0, 1e-12)) / tg.tau
-
-
 def synthesise(design: Design, model: StageResult) -> StageResult:
     """H∞ loop-shaping controller for the scaled design plant.
+
+    ``loopsyn`` shapes the plant to the target loop and robustifies it with the
+    Glover–McFarlane design; ``ncfsyn`` uses the given weight W1.
 
     Returns
     -------
     StageResult
-        Objects ``K`` (scaled plant, negative feedback), ``design`` (the synthesis result),
-        ``Gs`` (shaped plant).
+        Objects ``K`` (for the scaled plant, negative feedback), ``result`` (the
+        synthesis result), ``Gs`` (shaped plant) and ``G`` (scaled plant).
     """
     import control as ct
 
@@ -297,65 +285,75 @@ def synthesise(design: Design, model: StageResult) -> StageResult:
     n = G.noutputs
     spec = design.synthesis
     if spec.method == "loopsyn":
-        Gd, tdesc = _target(design, n)
-        res = syn.loopsyn(G, Gd)
-        wc = _target_crossover(design)
+        tg = spec.target
+        if tg.kind == "integrator":
+            Gd, tdesc = ct.tf([tg.crossover], [1.0, 0.0]), f"G_d = {tg.crossover:g}/s per loop"
+        else:
+            Gd, tdesc = ct.tf([tg.gain], [tg.tau, 1.0]), f"G_d = {tg.gain:g}/({tg.tau:g} s + 1) per loop"
+        res = syn.loopsyn(G, Gd, factor=spec.gamma_factor)
+        Gs, wc = res.design.Gs, float(res.crossover)
+        m_out, m_in = res.margins_output, res.margins_input
     else:
         w = spec.weights
         W1 = _diag_tf([w.gain, w.gain * w.zero], [1.0, 0.0], n) if w.zero > 0 else w.gain
         res = syn.ncfsyn(G, W1=W1, factor=spec.gamma_factor)
-        Gd, tdesc = None, f"W1 = {w.gain:g}(s + {w.zero:g})/s" if w.zero else f"W1 = {w.gain:g}"
-        wc = max(w.zero, 1.0) * 10
+        Gd, Gs = None, res.Gs
+        tdesc = f"W1 = {w.gain:g}(s + {w.zero:g})/s per loop" if w.zero else f"W1 = {w.gain:g}"
+        m_out, m_in = syn.margins(G * res.K), syn.margins(res.K * G)
+        wc = float(np.median([lm.pm_frequency for lm in m_out.loops
+                              if math.isfinite(lm.pm_frequency)] or [10.0]))
     K = res.K
+    if not m_out.stable:
+        raise NumericalError("synthesis: the designed closed loop is unstable")
     omega = frequency_grid(wc)
-    L = G * K
-    data = {"omega": omega, "sv_plant": sigma(G, omega), "sv_loop": sigma(L, omega)}
-    if getattr(res, "Gs", None) is not None:
-        data["sv_shaped"] = sigma(res.Gs, omega)
+    data = {"omega": omega, "sv_plant": sigma(G, omega), "sv_shaped": sigma(Gs, omega),
+            "sv_loop": sigma(G * K, omega), "cl_poles": np.asarray(m_out.closed_loop_poles)}
     if Gd is not None:
-        data["sv_target"] = sigma(Gd, omega)
-    cl = ct.feedback(L, np.eye(n))
-    cl_poles = np.linalg.eigvals(np.asarray(ct.ss(cl).A))
-    if np.any(cl_poles.real >= 0):
-        raise NumericalError(f"synthesis: the closed loop is unstable (largest real part "
-                             f"{cl_poles.real.max():.3g} 1/s)")
-    b = float(syn.ncfmargin(G, K)) if hasattr(syn, "ncfmargin") else 1.0 / float(res.gamma)
-    quantities = [
-        {"name": "γ_min (optimal)", "value": float(res.gamma_min), "unit": "-"},
-        {"name": "γ (achieved)", "value": float(res.gamma), "unit": "-"},
-        {"name": "ncfmargin b(G, K) = 1/γ", "value": b, "unit": "-"},
-    ]
-    margins = {}
-    if hasattr(syn, "margins"):
-        m = syn.margins(L)
-        margins = m.to_dict() if hasattr(m, "to_dict") else dict(m)
-        for k, val in margins.items():
-            if isinstance(val, (int, float)):
-                quantities.append({"name": k, "value": float(val), "unit": ""})
-    data["cl_poles"] = cl_poles
+        data["sv_target"] = np.abs(np.asarray(ct.frequency_response(Gd, omega).magnitude)
+                                   ).reshape(1, -1)
+    b = float(syn.ncfmargin(G, K))
+    q = [{"name": "γ_min (optimal for the shaped plant)", "value": float(res.gamma_min), "unit": "-"},
+         {"name": "γ (achieved)", "value": float(res.gamma), "unit": "-"},
+         {"name": "b(G, K) = ncfmargin", "value": b, "unit": "-"},
+         {"name": "multiloop disk margin at the plant output", "value":
+          float(m_out.disk_margin_multiloop), "unit": "-"},
+         {"name": "multiloop disk margin at the plant input", "value":
+          float(m_in.disk_margin_multiloop), "unit": "-"}]
+    for where, m in (("output", m_out), ("input", m_in)):
+        for lm in m.loops:
+            ch = f"loop {lm.channel + 1} at the plant {where}"
+            q += [{"name": f"{ch}: gain margin", "value": float(lm.gain_margin), "unit": "×"},
+                  {"name": f"{ch}: phase margin", "value": float(lm.phase_margin), "unit": "deg"},
+                  {"name": f"{ch}: disk margin α", "value": float(lm.disk_margin), "unit": "-"}]
     summary = {
         "method": spec.method,
         "target": tdesc,
+        "crossover": wc,
         "order": int(K.nstates),
         "gamma_min": float(res.gamma_min),
         "gamma": float(res.gamma),
         "ncfmargin": b,
-        "margins": margins,
-        "quantities": quantities,
+        "quantities": q,
+        "fit": [r.to_dict() for r in getattr(res, "fit_achieved", ())],
     }
-    return StageResult("synthesis", summary, data, {"K": K, "result": res,
-                                                    "Gs": getattr(res, "Gs", None), "G": G})
+    return StageResult("synthesis", summary, data, {"K": K, "result": res, "Gs": Gs, "G": G})
 
 
 # ------------------------------------------------------------------ stage 4: reduction
 
 def reduce_order(design: Design, model: StageResult, synthesis: StageResult) -> StageResult:
-    """Order reduction of the controller and its discretisation for ``controller_hz``.
+    """Certified order reduction of the controller and its discretisation for ``controller_hz``.
+
+    ``certified`` takes the smallest order whose coprime-factor reduction is
+    guaranteed to stabilise the plant and keeps ``margin_keep`` of b(G, K)
+    (:func:`workbench.synthesis.reduce_controller`); ``fixed`` takes the given order
+    from the same table (certified or not, which the table shows).
 
     Returns
     -------
     StageResult
-        Objects ``K_full``, ``K_reduced`` (continuous, scaled plant) and ``K_discrete``.
+        Objects ``K_full``, ``K_reduced`` (continuous, scaled plant), ``K_discrete``
+        (Tustin at ``controller_hz``) and ``table``.
     """
     import control as ct
 
@@ -364,44 +362,46 @@ def reduce_order(design: Design, model: StageResult, synthesis: StageResult) -> 
     spec = design.reduction
     G, K = model.scaled, synthesis.K
     full = int(K.nstates)
+    table = syn.reduce_controller(G, K, min_fraction=spec.margin_keep, use_nugap=spec.nugap)
+    rows = [r.to_dict() for r in table.rows]
     if spec.method == "none":
-        red = None
-        Kr, order, table = K, full, []
+        Kr, order, rule = K, full, "No reduction asked for."
+    elif spec.method == "fixed":
+        if spec.order > full:
+            raise ModelError(f"reduction.order = {spec.order}: the controller has {full} states")
+        order = spec.order
+        Kr = syn.ncfmr(K, order).K if order < full else K
+        row = next(r for r in table.rows if r.order == order)
+        rule = (f"Fixed order {order}: " + ("certified." if row.certified else
+                                            "NOT certified by the table's rule."))
     else:
-        red = syn.reduce_controller(G, K, order=spec.order if spec.method == "fixed" else None,
-                                    keep=spec.margin_keep)
-        Kr, order = red.K, int(red.order)
-        table = list(red.table) if hasattr(red, "table") else []
-    hsv = np.asarray(syn.hsvd(K), float)
+        Kr, order = table.K_reduced, int(table.chosen_order)
+        rule = (f"Smallest certified order: the coprime-factor bound 2Σσ_i (or the ν-gap) below "
+                f"b(G, K) = {table.b_full:.4g}, the reduced loop stable and b(G, K_r) ≥ "
+                f"{table.min_fraction:.3g}·b(G, K).")
     rate = design.verification.controller_hz
-    Kd = ct.c2d(ct.ss(Kr), 1.0 / rate, method="tustin")
+    Kd = ct.sample_system(ct.ss(Kr), 1.0 / rate, method="tustin")
     omega = synthesis.data["omega"]
     n = G.noutputs
-    t_step = np.linspace(0.0, 10.0 / _bandwidth(synthesis), 400)
+    t_step = np.linspace(0.0, 8.0 / max(synthesis.summary["crossover"], 1e-3), 400)
     T_full = ct.feedback(G * K, np.eye(n))
     T_red = ct.feedback(G * Kr, np.eye(n))
-    columns = list(table[0].keys()) if table else []
     summary = {
         "method": spec.method,
         "full_order": full,
         "order": order,
-        "table": table,
-        "columns": columns,
-        "rule": getattr(red, "rule", ""),
+        "table": rows,
+        "columns": ["order", "bound", "nugap", "b_reduced", "stable", "certified"],
+        "b_full": float(table.b_full),
+        "rule": rule,
         "rate_hz": rate,
         "discretisation": "Tustin (bilinear)",
     }
-    data = {"hsv": hsv, "omega": omega, "sv_full": sigma(K, omega), "sv_reduced": sigma(Kr, omega),
-            "t_step": t_step, "step_full": _step(T_full, t_step), "step_reduced": _step(T_red, t_step)}
+    data = {"hsv": np.asarray(table.hsv, float), "omega": omega, "sv_full": sigma(K, omega),
+            "sv_reduced": sigma(Kr, omega), "t_step": t_step, "step_full": _step(T_full, t_step),
+            "step_reduced": _step(T_red, t_step)}
     return StageResult("reduction", summary, data, {"K_full": K, "K_reduced": Kr,
-                                                    "K_discrete": Kd, "result": red})
-
-
-def _bandwidth(synthesis: StageResult) -> float:
-    sv = synthesis.data["sv_loop"][0]
-    om = synthesis.data["omega"]
-    below = np.nonzero(sv < 1.0)[0]
-    return float(om[below[0]]) if below.size else float(om[-1])
+                                                    "K_discrete": Kd, "table": table})
 
 
 # ------------------------------------------------------------------ stage 5: certificates
@@ -437,17 +437,184 @@ def certify(design: Design, model: StageResult, reduction: StageResult) -> Stage
 
 # ------------------------------------------------------------------ stage 6: verification
 
-def _initial_states(design: Design, trim_state: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """(N, nx) random initial states about the trim (roll, pitch, p, q, r)."""
-    from ..sim._geometry import euler_to_quat  # noqa: F401  (may not exist)
+def _draw(rng: np.random.Generator, dist: str, a: float, size) -> np.ndarray:
+    if dist == "uniform":
+        return rng.uniform(-a, a, size)
+    return rng.normal(0.0, a, size)
 
-    raise NotImplementedError
+
+def initial_states(design: Design, trim_state: np.ndarray, r_bar: float) -> np.ndarray:
+    """(N, nx) seeded random initial states about the spinning-hover trim.
+
+    Roll and pitch, p and q, and r − r̄ are drawn (uniform on [−a, a] or normal with
+    standard deviation a) from ``verification.initial_states``; position, velocity,
+    yaw and rotor speeds stay at the trim.  The same seed gives the same states at
+    every fidelity.
+    """
+    from ..dynamics import euler_to_quat
+
+    spec = design.verification.initial_states
+    rng = np.random.default_rng(np.random.SeedSequence(design.verification.seed))
+    n = spec.count
+    att = _draw(rng, spec.distribution, spec.attitude, (n, 2))
+    pq = _draw(rng, spec.distribution, spec.rates, (n, 2))
+    dr = _draw(rng, spec.distribution, spec.yaw_rate, n)
+    x0 = np.tile(np.asarray(trim_state, float), (n, 1))
+    x0[:, 6:10] = euler_to_quat(np.column_stack([att, np.zeros(n)]))
+    x0[:, 10:12] = pq
+    x0[:, 12] = r_bar + dr
+    return x0
+
+
+def _disturbances(design: Design):
+    from ..dynamics.disturbances import ConstantWind, DrydenTurbulence
+
+    w = design.verification.wind
+    out = []
+    if any(w.mean):
+        out.append(ConstantWind(list(w.mean), target="wind_velocity"))
+    if w.turbulence > 0:
+        speed = max(float(np.linalg.norm(w.mean)), 1.0)
+        out.append(DrydenTurbulence([w.turbulence] * 3, [50.0, 50.0, 10.0], airspeed=speed,
+                                    heading=math.atan2(w.mean[1], w.mean[0])))
+    return out
+
+
+def _faults(design: Design):
+    from ..dynamics.faults import RotorEffectiveness, RotorLoss
+
+    out = [RotorLoss(t=0.0, rotor=design.model.failed_rotor)]
+    for f in design.verification.faults:
+        out.append(RotorEffectiveness(t=f.at, rotor=f.rotor, factor=f.effectiveness))
+    return out
+
+
+def _metric_label(req) -> str:
+    return f"{req.metric} after {req.after:g} s" if req.after > 0 else req.metric
 
 
 def verify(design: Design, vehicle: StageResult, model: StageResult,
            reduction: StageResult) -> StageResult:
-    """Monte-Carlo verification in the nonlinear simulator at each fidelity."""
-    raise NotImplementedError("verification stage: waiting for workbench.controllers.rotor_failure")
+    """Monte-Carlo verification in the nonlinear simulator at each fidelity.
+
+    The reduced controller runs inside
+    :class:`workbench.controllers.rotor_failure.RotorFailureController` (discrete K,
+    feedback-linearising law, altitude loop, allocation to the three remaining
+    rotors with force clipping).  Each fidelity is one batched :func:`workbench.sim.simulate`
+    call over the same seeded initial states; ``ideal`` runs the controller at the
+    physics rate, ``realistic`` at ``controller_hz`` with motor lag, saturation,
+    sampled noisy sensors, the vehicle's as-built rotor geometry and (``delay``) a
+    one-sample computation delay.
+
+    Returns
+    -------
+    StageResult
+        With one requirement :class:`Check` per requirement and fidelity, the worst
+        run's histories, the Monte-Carlo envelopes and per-run metrics; objects
+        ``results`` (fidelity -> SimResult) and ``controller``.
+    """
+    from ..controllers.rotor_failure import RotorFailureController
+    from ..dynamics import quat_to_euler
+    from ..linearize import rotor_failure_model
+    from ..sim import Fidelity, Sensors, simulate
+
+    spec = design.verification
+    rf = model.model
+    sim_vehicle = vehicle.sim_vehicle
+    if design.model.ignore_limits:  # the controller clips to the limits of what it flies
+        rf = rotor_failure_model(sim_vehicle, design.model.failed_rotor, ignore_limits=True,
+                                 scaling={"u": list(rf.scaling.u), "y": list(rf.scaling.y)})
+    controller = RotorFailureController(rf, reduction.K_reduced, rate_hz=spec.controller_hz)
+    x0 = initial_states(design, rf.trim.state, rf.r_bar)
+    dt = 1.0 / spec.physics_hz
+    decimate = max(1, int(round(spec.physics_hz / 200.0)))
+    sensors = Sensors(attitude_std=design.verification.noise.attitude,
+                      rate_std=design.verification.noise.rates)
+    nr = sim_vehicle.n_rotors
+    working = np.ones(nr, bool)
+    working[design.model.failed_rotor - 1] = False
+    fids, data, results, checks = {}, {}, {}, []
+    needed = {r.metric for r in spec.requirements}
+    metric_names = [m for m in METRICS if m in needed] or ["max_abs_roll_pitch"]
+    for fid in spec.fidelity:
+        fidelity = (Fidelity.ideal() if fid == "ideal"
+                    else Fidelity.realistic(controller_delay=spec.delay))
+        t0 = time.perf_counter()
+        res = simulate(sim_vehicle, controller, x0, spec.duration, dt=dt, fidelity=fidelity,
+                       disturbances=_disturbances(design), faults=_faults(design),
+                       sensors=sensors, seed=spec.seed, decimate=decimate)
+        seconds = time.perf_counter() - t0
+        results[fid] = res
+        ok = res.ok
+        common = dict(t=res.t, x=res.x, u_cmd=res.u_cmd, valid=res.valid, ok=ok,
+                      u_max=res.u_max, r_trim=rf.r_bar, working=working)
+        per_run = {}
+        for req in spec.requirements:
+            key = f"{req.metric}@{req.after:g}"
+            if key not in per_run:
+                per_run[key] = per_run_metric(req.metric, after=req.after, **common)
+        summary_metrics = {}
+        for m in metric_names:
+            after = next((r.after for r in spec.requirements if r.metric == m), 0.0)
+            vals = per_run.get(f"{m}@{after:g}")
+            if vals is None:
+                vals = per_run_metric(m, after=after, **common)
+            summary_metrics[m] = float(vals.mean()) if m == "diverged_fraction" else float(vals.max())
+            data[f"{fid}/metric/{m}"] = vals
+        n_bad = int((~ok).sum())
+        for req in spec.requirements:
+            if fid not in req.fidelity:
+                continue
+            vals = per_run[f"{req.metric}@{req.after:g}"]
+            value = float(vals.mean()) if req.metric == "diverged_fraction" else float(vals.max())
+            worst_i = int(np.argmax(vals))
+            detail = (f"{n_bad} of {res.n} runs did not reach the end" if n_bad
+                      else f"worst of {res.n} runs: run {worst_i}")
+            checks.append(Check(_metric_label(req), "requirement", bool(value <= req.max), value,
+                                req.max, METRICS[req.metric][0], "<=", fid, detail))
+        eul = quat_to_euler(res.x[..., 6:10])
+        tilt = np.abs(eul[..., :2]).max(axis=-1)
+        rp = next((r for r in spec.requirements if r.metric == "max_abs_roll_pitch"), None)
+        after = rp.after if rp is not None else 0.0
+        score = per_run_metric("max_abs_roll_pitch", after=after, **common)
+        worst = int(np.argmax(np.where(np.isfinite(score), score, np.inf)))
+        sat = (res.u_cmd[worst, :, :nr] >= res.u_max[:nr] * (1 - 1e-9)) & working
+        data.update({
+            f"{fid}/t": res.t,
+            f"{fid}/worst_roll": eul[worst, :, 0],
+            f"{fid}/worst_pitch": eul[worst, :, 1],
+            f"{fid}/worst_r": res.x[worst, :, 12],
+            f"{fid}/r_trim": np.array(rf.r_bar),
+            f"{fid}/worst_rotors": res.x[worst, :, 13:13 + nr],
+            f"{fid}/worst_saturated": sat.any(axis=-1),
+            f"{fid}/omega_max": res.u_max[:nr],
+            f"{fid}/env_tilt": envelope(tilt, res.valid),
+            f"{fid}/env_r_error": envelope(res.x[..., 12] - rf.r_bar, res.valid),
+            f"{fid}/outcome": np.array([o.code for o in res.outcome], np.int8),
+        })
+        counts = {}
+        for o in res.outcome:
+            counts[str(o)] = counts.get(str(o), 0) + 1
+        fids[fid] = {"n": res.n, "outcomes": counts, "metrics": summary_metrics,
+                     "seconds": round(seconds, 3), "worst_run": worst,
+                     "messages": [m for m, o in zip(res.messages(), ok) if not o][:5],
+                     "fidelity": fidelity.to_dict()}
+    ic = spec.initial_states
+    setup = (f"{ic.count} seeded initial states per fidelity (seed {spec.seed}; {ic.distribution}: "
+             f"roll and pitch ±{ic.attitude:g} rad, p and q ±{ic.rates:g} rad/s, r − r̄ "
+             f"±{ic.yaw_rate:g} rad/s), {spec.duration:g} s; physics {spec.physics_hz:g} Hz, "
+             f"controller {spec.controller_hz:g} Hz at realistic fidelity "
+             f"({'with' if spec.delay else 'without'} a one-sample computation delay); "
+             f"rotor {design.model.failed_rotor} lost at t = 0.")
+    notes = []
+    if design.model.ignore_limits:
+        notes.append("Rotor-speed limits and the thrust cap are removed in these simulations, "
+                     "as in the seed paper; they do not show what the real vehicle can do.")
+    summary = {"fidelities": fids, "metric_names": metric_names, "setup": setup, "notes": notes,
+               "controller": {"rate_hz": controller.rate_hz, "law": controller.law,
+                              "order": int(reduction.K_reduced.nstates)}}
+    return StageResult("verification", summary, data,
+                       {"results": results, "controller": controller, "x0": x0}, tuple(checks))
 
 
 STAGES = (
