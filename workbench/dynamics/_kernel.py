@@ -39,7 +39,7 @@ def _clip(v, lo, hi):
     return min(max(v, lo), hi)
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=False, inline="always")
 def _deriv(x, u, out, sp, J, body, rot, nf, e3, eff, iscale, flags):
     """xdot of one vehicle. ``x`` (nx,), ``u`` (nu,), ``out`` (nx,) written in place."""
     instant = (flags & 1) != 0
@@ -178,7 +178,7 @@ def rhs_batch(X, U, sp, J, body, rot, nf, E3, EFF, ISCALE, flags):
     return out
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=False, inline="always")
 def _prepare_one(x, u, sp, rot, nf, eff, flags):
     # instantaneous actuators follow the (clipped) command; lost rotors are forced to zero
     instant = (flags & 1) != 0
@@ -210,13 +210,14 @@ def prepare_state(X, U, sp, rot, nf, EFF, flags):
 
 
 @numba.njit(cache=True, fastmath=False)
-def _step_one(x, u, dt, nsteps, sp, J, body, rot, nf, e3, eff, iscale, flags):
+def _step_one(x, u, dt, nsteps, sp, J, body, rot, nf, e3, eff, iscale, flags, w):
+    """RK4 of one vehicle in place; ``w`` (5, nx) is scratch space."""
     nx = x.shape[0]
-    k1 = np.empty(nx)
-    k2 = np.empty(nx)
-    k3 = np.empty(nx)
-    k4 = np.empty(nx)
-    xt = np.empty(nx)
+    k1 = w[0]
+    k2 = w[1]
+    k3 = w[2]
+    k4 = w[3]
+    xt = w[4]
     h2 = 0.5 * dt
     h6 = dt / 6.0
     for _ in range(nsteps):
@@ -240,8 +241,9 @@ def _step_one(x, u, dt, nsteps, sp, J, body, rot, nf, e3, eff, iscale, flags):
 def step_serial(X, U, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, flags):
     """``nsteps`` RK4 steps of size ``dt`` with ``U`` held; returns the new (N, nx) state."""
     out = X.copy()
+    w = np.empty((5, X.shape[1]))
     for i in range(X.shape[0]):
-        _step_one(out[i], U[i], dt, nsteps, sp, J, body, rot, nf, E3[i], EFF[i], ISCALE[i], flags)
+        _step_one(out[i], U[i], dt, nsteps, sp, J, body, rot, nf, E3[i], EFF[i], ISCALE[i], flags, w)
     return out
 
 
@@ -249,6 +251,7 @@ def step_serial(X, U, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, flags):
 def step_parallel(X, U, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, flags):
     """As :func:`step_serial`, vehicles spread over threads (``numba.prange``)."""
     out = X.copy()
+    w = np.empty((X.shape[0], 5, X.shape[1]))
     for i in numba.prange(X.shape[0]):
-        _step_one(out[i], U[i], dt, nsteps, sp, J, body, rot, nf, E3[i], EFF[i], ISCALE[i], flags)
+        _step_one(out[i], U[i], dt, nsteps, sp, J, body, rot, nf, E3[i], EFF[i], ISCALE[i], flags, w[i])
     return out
