@@ -60,3 +60,39 @@ def test_measurement_noise_disturbance_reaches_the_controller(cf_model):
     y = np.array(ctrl.ys)[:, 0, :3]
     # 0.01 m from the disturbance plus 1 mm of the default position sensor
     assert y.std() == pytest.approx(math.sqrt(0.01**2 + 0.001**2), rel=0.05)
+
+
+class Recording:
+    """Wraps a disturbance and records the (t, dt) of every sample."""
+
+    def __init__(self, inner):
+        self.inner, self.calls = inner, []
+        self.target = inner.target
+
+    def reset(self, n, rng):
+        self.calls = []
+        self.inner.reset(n, rng)
+
+    def sample(self, t, dt):
+        self.calls.append((round(t, 9), round(dt, 9)))
+        return self.inner.sample(t, dt)
+
+
+def test_disturbances_on_their_own_grid_whatever_the_fidelity_and_logging(cf, cf_model):
+    def turb():
+        return Recording(DrydenTurbulence([0.5, 0.5, 0.2], [20.0, 20.0, 5.0], airspeed=3.0, force_gain=0.02))
+
+    runs = {}
+    for fid in ("ideal", "realistic"):
+        for dec in (1, 7):
+            d = turb()
+            r = simulate(cf, CascadedPD(cf), cf_model.hover_state(1), 0.3, fidelity=fid, seed=4,
+                         disturbances=[d], decimate=dec)
+            runs[fid, dec] = (d.calls, r)
+    grid = [(round(k * 2e-3, 9), 2e-3) for k in range(150)]  # the PD's 500 Hz
+    assert all(calls == grid for calls, _ in runs.values())
+    a, b = runs["realistic", 1][1], runs["realistic", 7][1]
+    np.testing.assert_array_equal(a.x[:, ::7], b.x)
+    c = simulate(cf, CascadedPD(cf), cf_model.hover_state(1), 0.3, fidelity="ideal", seed=4,
+                 disturbances=[turb()], disturbance_hz=1000.0)
+    assert c.info["disturbance_hz"] == 1000.0

@@ -98,6 +98,7 @@ def simulate(
     seed=0,
     decimate=1,
     bounds=None,
+    disturbance_hz=None,
 ) -> SimResult:
     """Simulate N vehicles in closed loop with a multirate controller.
 
@@ -128,9 +129,8 @@ def simulate(
         Disturbance objects with ``reset(n, rng)``, ``sample(t, dt)`` and a
         ``target`` (``workbench.dynamics.disturbances``). The rng is a batch
         generator whose row i comes from vehicle i's stream. Each is sampled
-        once per event interval [t, t + T) (T ≤ the controller period, one
-        physics step at ideal fidelity) and held over it; ``"measurement"``
-        targets are added to y[:, :dim] at each controller sample.
+        at ``disturbance_hz`` and held; ``"measurement"`` targets are added to
+        y[:, :dim] at each controller sample.
     faults : sequence or FaultSchedule
         Timed fault events with ``t`` and ``apply(env)``
         (``workbench.dynamics.faults``), applied at the first physics step at
@@ -146,6 +146,12 @@ def simulate(
         Log every ``decimate`` physics steps.
     bounds : Bounds, optional
         Divergence bounds (default :class:`Bounds()`); checked at every event.
+    disturbance_hz : float, optional
+        Rate at which the Env disturbances are sampled and held (ZOH). Default:
+        the controller's nominal ``rate_hz`` (the physics rate if that does not
+        divide it), at both fidelities, so that ideal and realistic runs with
+        the same seed see the same disturbance realisation, and the logging
+        rate changes nothing.
 
     Returns
     -------
@@ -212,14 +218,24 @@ def simulate(
 
     # -- seeds: child i of the root belongs to vehicle i
     root, per_vehicle = _vehicle_seeds(seed, n)
-    streams = [s.spawn(2) for s in per_vehicle]
-    sensor_rngs = [np.random.default_rng(s[0]) for s in streams]
-    dist_rngs = [np.random.default_rng(s[1]) for s in streams]
-    noise = _NoiseBuffer(sensor_rngs, 12, 256) if fid.sensor_noise else None
+    # per vehicle: child 0 feeds the sensors, child 1 + j disturbance j
+    sensor_rngs = [np.random.default_rng(_child(s, 0)) for s in per_vehicle] if fid.sensor_noise else []
+    dist_seeds = [[_child(s, 1 + j) for s in per_vehicle] for j in range(len(disturbances))]
+    noise = _NoiseBuffer(sensor_rngs, 3, 1024) if fid.sensor_noise else None
+    zeros3 = np.zeros((n, 3))
+
+    # -- disturbance grid (independent of the fidelity and of the logging)
+    if disturbance_hz is not None:
+        kd = _period_steps(disturbance_hz, dt, "disturbance_hz")
+    else:
+        try:
+            kd = _period_steps(controller.rate_hz, dt, "controller.rate_hz")
+        except SpecError:
+            kd = 1
 
     # -- plant environment, disturbances, faults
     env = _plant.make_env(model, n, fid)
-    dist = _plant.Disturbances(disturbances, n, dist_rngs, _root_int(root, per_vehicle), env)
+    dist = _plant.Disturbances(disturbances, n, dist_seeds, env)
     fault_list = _plant.schedule_faults(faults, dt, n_steps)
 
     # -- events
@@ -234,6 +250,8 @@ def simulate(
             need[g, (ctrl_steps // ks[g]) * ks[g]] = True
             marks.append(np.nonzero(need[g])[0])
     marks += [[k] for k, _ in fault_list]
+    if dist.env_items:
+        marks.append(np.arange(0, n_steps, kd))
     events = np.unique(np.concatenate([np.asarray(m, dtype=np.int64) for m in marks]))
     events = events[events <= n_steps].tolist()
     events.append(n_steps + 1)
@@ -303,7 +321,9 @@ def simulate(
                 groups[g] = need[g, i]
                 any_g = any_g or groups[g]
             if any_g:
-                measure(x, y, noise.next() if noise is not None else _ZEROS12(n), std, groups)
+                # one (N, 3) row of each vehicle's stream per sampled group, in group order
+                nz = [noise.next() if (noise is not None and groups[g]) else zeros3 for g in range(4)]
+                measure(x, y, nz[0], nz[1], nz[2], nz[3], std, groups)
             else:
                 y[:, 13:] = x[:, 13:]
         else:
@@ -356,7 +376,8 @@ def simulate(
         if i == n_steps:
             break
         k = events[e + 1] - i
-        dist.apply(t, k * dt)
+        if i % kd == 0:
+            dist.apply(t, kd * dt)
         x = model.step(x, u_app, dt, env, nsteps=k)
 
     info = {
@@ -372,6 +393,7 @@ def simulate(
         "sensors": sensors.to_dict() if use_y else None,
         "bounds": bounds.to_dict(),
         "disturbances": [type(d).__name__ for d in disturbances],
+        "disturbance_hz": 1.0 / (kd * dt),
         "faults": [repr(f) for f in getattr(faults, "events", faults)],
     }
     return SimResult(
@@ -402,10 +424,9 @@ def _vehicle_seeds(seed, n):
     return root, kids
 
 
-def _root_int(root, per_vehicle):
-    """A 128-bit integer seed for the root stream (non-per-vehicle draws)."""
-    ss = root if root is not None else per_vehicle[0]
-    return int(ss.generate_state(4, np.uint32).astype(object).dot([1, 2**32, 2**64, 2**96]))
+def _child(ss, k):
+    """Child k of a SeedSequence, from its spawn key (does not consume ``ss``)."""
+    return np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + (k,), pool_size=ss.pool_size)
 
 
 def vehicle_seed(seed, i):
@@ -421,15 +442,6 @@ def vehicle_seed(seed, i):
     """
     root, _ = _vehicle_seeds(seed, 0)
     return np.random.SeedSequence(root.entropy, spawn_key=tuple(root.spawn_key) + (int(i),), pool_size=root.pool_size)
-
-
-_Z = {}
-
-
-def _ZEROS12(n):
-    if n not in _Z:
-        _Z[n] = np.zeros((n, 12))
-    return _Z[n]
 
 
 def _reason(code, xv, bounds):

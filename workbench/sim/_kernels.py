@@ -55,25 +55,25 @@ def check_bounds(x, alive, max_tilt_cos, max_rate, lo, hi, codes):
 
 
 @numba.njit(cache=True)
-def measure(x, y, noise, std, groups):
+def measure(x, y, n_pos, n_vel, n_att, n_rate, std, groups):
     """Update the held measurement y (N, nx) from the state x for the sensor
     groups flagged in ``groups`` (4,) bool: position, velocity, attitude, rate.
-    ``noise`` (N, 12) standard normals, ``std`` (4,) per-group standard
+    ``n_*`` (N, 3) standard normals per group, ``std`` (4,) per-group standard
     deviations. The attitude noise is a small body-frame rotation δ:
-    q ← q ⊗ [1, δ/2], renormalised."""
+    q ← q ⊗ [1, δ/2], renormalised. Rotor and flap entries are copied."""
     n, nx = x.shape
     for i in range(n):
         if groups[0]:
             for j in range(3):
-                y[i, j] = x[i, j] + std[0] * noise[i, j]
+                y[i, j] = x[i, j] + std[0] * n_pos[i, j]
         if groups[1]:
             for j in range(3):
-                y[i, 3 + j] = x[i, 3 + j] + std[1] * noise[i, 3 + j]
+                y[i, 3 + j] = x[i, 3 + j] + std[1] * n_vel[i, j]
         if groups[2]:
             w, a, b, c = x[i, 6], x[i, 7], x[i, 8], x[i, 9]
-            dx = 0.5 * std[2] * noise[i, 6]
-            dy = 0.5 * std[2] * noise[i, 7]
-            dz = 0.5 * std[2] * noise[i, 8]
+            dx = 0.5 * std[2] * n_att[i, 0]
+            dy = 0.5 * std[2] * n_att[i, 1]
+            dz = 0.5 * std[2] * n_att[i, 2]
             qw = w - a * dx - b * dy - c * dz
             qx = a + w * dx + b * dz - c * dy
             qy = b + w * dy + c * dx - a * dz
@@ -85,7 +85,7 @@ def measure(x, y, noise, std, groups):
             y[i, 9] = qz / nq
         if groups[3]:
             for j in range(3):
-                y[i, 10 + j] = x[i, 10 + j] + std[3] * noise[i, 9 + j]
+                y[i, 10 + j] = x[i, 10 + j] + std[3] * n_rate[i, j]
         for j in range(13, nx):
             y[i, j] = x[i, j]
 
@@ -151,3 +151,4 @@ def clip_compensate(u, out, lo, hi, nr, v):
             elif x > hi[j]:
                 x = hi[j]
             out[i, j] = x
+

@@ -51,90 +51,101 @@ class BatchGenerator(np.random.Generator):
     i's own generator.
 
     ``standard_normal``, ``normal``, ``random`` and ``uniform`` with a size
-    whose first dimension is N draw each vehicle's values from its own stream
-    (buffered in chunks whose sizes do not depend on N), so a disturbance
-    reset with this generator gives vehicle i the same history in a batch of
-    1 or of 1000. Other methods and sizes draw from the root stream.
+    (N, ...) draw row i from vehicle i's stream, buffered in blocks whose
+    size does not depend on N, so a disturbance reset with this generator
+    gives vehicle i the same history in a batch of 1 or of 1000. Other
+    methods and sizes draw from a stream seeded by vehicle 0's seed.
+
+    Parameters
+    ----------
+    seeds : sequence of N SeedSequence
     """
 
-    CHUNK = 4096
+    BLOCK = 512
 
-    def __init__(self, rngs, root_seed):
-        super().__init__(np.random.PCG64(root_seed))
-        self._rngs = list(rngs)
-        self._n = len(self._rngs)
-        self._bufs = {"normal": np.empty((self._n, 0)), "uniform": np.empty((self._n, 0))}
+    def __init__(self, seeds):
+        seeds = list(seeds)
+        super().__init__(np.random.PCG64(seeds[0].spawn(1)[0] if seeds else None))
+        self._rngs = [np.random.default_rng(s) for s in seeds]
+        self._n = len(seeds)
+        self._bufs = {}
 
     def _take(self, kind, size):
-        shape = (size,) if np.isscalar(size) else tuple(size)
+        if size is None:
+            return None
+        shape = (size,) if isinstance(size, (int, np.integer)) else tuple(size)
         if not shape or shape[0] != self._n:
             return None
-        k = int(np.prod(shape[1:], dtype=np.int64))
-        buf = self._bufs[kind]
-        if buf.shape[1] < k:
-            m = max(self.CHUNK, k)
-            draw = (lambda g: g.standard_normal(m)) if kind == "normal" else (lambda g: g.random(m))
-            fresh = np.stack([draw(g) for g in self._rngs])
-            buf = np.concatenate([buf, fresh], axis=1)
-        out, self._bufs[kind] = buf[:, :k], buf[:, k:]
-        return out.reshape(shape)
+        k = math.prod(shape[1:])
+        key = (kind, k)
+        b = self._bufs.get(key)
+        if b is None or b[1] == self.BLOCK:
+            buf = np.empty((self.BLOCK, self._n, k))
+            for i, g in enumerate(self._rngs):
+                buf[:, i, :] = g.standard_normal((self.BLOCK, k)) if kind == "n" else g.random((self.BLOCK, k))
+            b = [buf, 0]
+            self._bufs[key] = b
+        row = b[0][b[1]]
+        b[1] += 1
+        return row.reshape(shape)
 
     def standard_normal(self, size=None, dtype=np.float64, out=None):
-        v = self._take("normal", size) if size is not None and out is None else None
-        return super().standard_normal(size, dtype=dtype, out=out) if v is None else v.astype(dtype)
+        v = self._take("n", size) if out is None and dtype is np.float64 else None
+        return super().standard_normal(size, dtype=dtype, out=out) if v is None else v
 
     def normal(self, loc=0.0, scale=1.0, size=None):
-        v = self._take("normal", size) if size is not None else None
+        v = self._take("n", size)
         return super().normal(loc, scale, size) if v is None else loc + scale * v
 
     def random(self, size=None, dtype=np.float64, out=None):
-        v = self._take("uniform", size) if size is not None and out is None else None
-        return super().random(size, dtype=dtype, out=out) if v is None else v.astype(dtype)
+        v = self._take("u", size) if out is None and dtype is np.float64 else None
+        return super().random(size, dtype=dtype, out=out) if v is None else v
 
     def uniform(self, low=0.0, high=1.0, size=None):
-        v = self._take("uniform", size) if size is not None else None
+        v = self._take("u", size)
         return super().uniform(low, high, size) if v is None else low + (high - low) * v
 
 
 class Disturbances:
     """Resets the disturbance objects (``reset(n, rng)`` with a
-    :class:`BatchGenerator`) and, for each event interval [t, t + T), writes
-    the sum of their ``sample(t, T)`` (a ``{Env field: (n, 3)}`` dict, or an
-    (n, 3) array for the ``target`` field) into the Env; the value is held
-    over the interval (at most one controller period).
-    Disturbances with target ``"measurement"`` are added to the measurement
-    at each controller sample instead (:meth:`measurement`)."""
+    :class:`BatchGenerator` of their own) and, for each event interval
+    [t, t + T), writes the sum of their ``sample(t, T)`` (a
+    ``{Env field: (n, 3)}`` dict, or an (n, 3) array for the ``target``
+    field) into the Env; the value is held over the interval (at most one
+    controller period). Disturbances with target ``"measurement"`` are added
+    to the measurement at each controller sample instead (:meth:`measurement`)."""
 
     ENV_TARGETS = ("wind_force", "wind_velocity", "ext_torque")
 
-    def __init__(self, items, n, rngs, root_seed, env):
+    def __init__(self, items, n, seeds, env):
         self.items = tuple(items)
         self.env = env
-        gen = BatchGenerator(rngs, root_seed)
-        for d in self.items:
+        for d, s in zip(self.items, seeds):
             if not (hasattr(d, "reset") and hasattr(d, "sample")):
                 raise SpecError("disturbances", f"{type(d).__name__} has no reset(n, rng)/sample(t, dt)")
             target = getattr(d, "target", "wind_force")
             if target not in self.ENV_TARGETS + ("measurement",):
                 raise SpecError("disturbances", f"{type(d).__name__}: unknown target {target!r}")
-            d.reset(n, gen)
+            d.reset(n, BatchGenerator(s))
         self.env_items = [d for d in self.items if getattr(d, "target", "wind_force") != "measurement"]
         self.meas_items = [d for d in self.items if getattr(d, "target", "wind_force") == "measurement"]
-        self.base = {k: np.array(getattr(env, k)) for k in self.ENV_TARGETS}
+        self.fields = [getattr(env, k) for k in self.ENV_TARGETS]  # views into the Env
+        self.base = [f.copy() for f in self.fields]
+        self.index = {k: i for i, k in enumerate(self.ENV_TARGETS)}
 
     def apply(self, t, interval):
         if not self.env_items:
             return
-        acc = {k: v.copy() for k, v in self.base.items()}
+        touched = set()
         for d in self.env_items:
             v = d.sample(t, interval)
-            if isinstance(v, dict):  # {Env field: (n, 3)}
-                for key, val in v.items():
-                    acc[key] += val
-            else:
-                acc[getattr(d, "target", "wind_force")] += v
-        for key, val in acc.items():
-            getattr(self.env, key)[...] = val
+            items = v.items() if isinstance(v, dict) else ((getattr(d, "target", "wind_force"), v),)
+            for key, val in items:
+                i = self.index[key]
+                if i not in touched:
+                    np.copyto(self.fields[i], self.base[i])
+                    touched.add(i)
+                self.fields[i] += val
 
     def measurement(self, t, period, y):
         """Add the measurement disturbances to y[:, :dim] in place (and

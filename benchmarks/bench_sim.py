@@ -1,0 +1,222 @@
+"""Simulator speed: workbench.sim against rotorpy and a plain-numpy floor.
+
+Cases (10 s of closed-loop Crazyflie hover in wind unless noted):
+
+(a) workbench, N = 1: 1 kHz RK4 physics, cascaded PD at 500 Hz (realistic fidelity: ZOH,
+    motor lag, saturation, noisy sampled sensors), constant wind force + Dryden gusts.
+(b) the same for N = 1000 vehicles in one call.
+(c) rotorpy 3.0 (if importable): its Crazyflie, SE3 controller and hover trajectory through
+    ``rotorpy.simulate.simulate`` with the default loop of ``rotorpy.environments.Environment``
+    (100 Hz; scipy ``solve_ivp`` per step), constant 1 m/s wind. rotorpy is an optional
+    benchmark dependency (``pip install "workbench[bench]"``).
+(d) a plain-numpy batched RK4 of the same rigid-body + motor-lag model with the same PD law
+    (1 kHz physics, 500 Hz control), N = 1 and N = 1000: the floor a direct vectorised
+    implementation gives.
+
+Prints vehicle-steps per second (vehicles × physics steps / wall time), real-time factors
+(simulated time / wall time, per call) and ratios. Best of ``--repeat`` runs; JIT compilation
+is excluded (a warm-up run first). Not a test: numbers depend on the machine and its load.
+
+Usage: ``python benchmarks/bench_sim.py [--repeat 3] [--duration 10]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from workbench.controllers.pd import CascadedPD
+from workbench.dynamics import Model
+from workbench.dynamics.disturbances import ConstantWind, DrydenTurbulence
+from workbench.sim import Fidelity, simulate
+from workbench.vehicles import load
+
+
+def best_of(fn, repeat):
+    times = []
+    out = None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return min(times), out
+
+
+# ----------------------------------------------------------------------------- workbench
+def workbench_case(n, duration, repeat):
+    cf = load("crazyflie21")
+    model = Model(cf)
+
+    def run(d=duration):
+        wind = [ConstantWind([0.005, 0.0, 0.0]),
+                DrydenTurbulence([0.5, 0.5, 0.2], [20.0, 20.0, 5.0], airspeed=2.0, force_gain=0.01)]
+        return simulate(model, CascadedPD(cf, rate_hz=500.0), model.hover_state(n), d,
+                        fidelity=Fidelity.realistic(), disturbances=wind, seed=1, decimate=10)
+
+    run(0.02)  # JIT warm-up (numba caches to disk as well)
+    wall, r = best_of(run, repeat)
+    assert all(o.value == "ok" for o in r.outcome), r.messages()[:3]
+    return wall, n * int(round(duration / 1e-3)), float(np.abs(r.x[:, -1, :3]).max())
+
+
+# ----------------------------------------------------------------------------- rotorpy
+def rotorpy_case(duration, repeat):
+    try:
+        from rotorpy.controllers.quadrotor_control import SE3Control
+        from rotorpy.estimators.nullestimator import NullEstimator
+        from rotorpy.sensors.external_mocap import MotionCapture
+        from rotorpy.sensors.imu import Imu
+        from rotorpy.simulate import simulate as rp_simulate
+        from rotorpy.trajectories.hover_traj import HoverTraj
+        from rotorpy.vehicles.crazyflie_params import quad_params
+        from rotorpy.vehicles.multirotor import Multirotor
+        from rotorpy.wind.default_winds import ConstantWind as RPWind
+        from rotorpy.world import World
+    except ImportError as exc:
+        return None, f"rotorpy not importable ({exc}); pip install 'workbench[bench]'"
+    sim_rate = 100  # rotorpy.environments.Environment default
+    mocap_params = {  # Environment's default mocap
+        "pos_noise_density": 0.0005 * np.ones(3), "vel_noise_density": 0.0010 * np.ones(3),
+        "att_noise_density": 0.0005 * np.ones(3), "rate_noise_density": 0.0005 * np.ones(3),
+        "vel_artifact_max": 5, "vel_artifact_prob": 0.001, "rate_artifact_max": 1,
+        "rate_artifact_prob": 0.0002,
+    }
+
+    def run():
+        veh = Multirotor(quad_params)
+        out = rp_simulate(
+            World.empty((-3, 3, -3, 3, -3, 3)), veh.initial_state, veh, SE3Control(quad_params),
+            HoverTraj(), RPWind(1.0, 0.0, 0.0),
+            Imu(p_BS=np.zeros(3), R_BS=np.eye(3), sampling_rate=sim_rate),
+            MotionCapture(sampling_rate=sim_rate, mocap_params=mocap_params, with_artifacts=False),
+            NullEstimator(), duration, 1.0 / sim_rate, 0.25, False, terminate=False,
+        )
+        return out
+
+    wall, out = best_of(run, repeat)
+    steps = len(out[0]) - 1
+    return (wall, steps, sim_rate), str(out[-2])
+
+
+# ----------------------------------------------------------------------------- numpy floor
+class NumpyQuad:
+    """The same physics as workbench.dynamics for a "+" quadrotor without drag terms other
+    than k_r: rigid body (quaternion), first-order motors with clipping, wind force;
+    batched numpy RK4."""
+
+    def __init__(self, v):
+        self.m, self.g = v.mass, v.g
+        self.J = np.diag(v.inertia).copy()
+        self.kr = np.asarray(v.k_r, float)
+        self.pos = np.array([r.position for r in v.rotors])
+        self.spin = np.array([r.spin for r in v.rotors], float)
+        self.kf, self.km = v.rotors[0].k_f, v.rotors[0].k_m
+        self.tau, self.wmax = v.rotors[0].tau_m, v.rotors[0].omega_max
+
+    def rhs(self, x, u, wf):
+        w = x[:, 13:17]
+        c = np.clip(u, 0.0, self.wmax)
+        f = self.kf * w * w
+        T = f.sum(1)
+        tau = np.stack([f @ self.pos[:, 1], -(f @ self.pos[:, 0]), (self.km * w * w) @ self.spin], 1)
+        qw, qx, qy, qz = x[:, 6], x[:, 7], x[:, 8], x[:, 9]
+        zb = np.stack([2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)], 1)
+        acc = zb * (T / self.m)[:, None] + wf / self.m
+        acc[:, 2] -= self.g
+        p, q, r = x[:, 10], x[:, 11], x[:, 12]
+        qd = 0.5 * np.stack([-qx * p - qy * q - qz * r, qw * p + qy * r - qz * q,
+                             qw * q + qz * p - qx * r, qw * r + qx * q - qy * p], 1)
+        om = x[:, 10:13]
+        wd = (tau - np.cross(om, self.J * om) - self.kr * om) / self.J
+        return np.concatenate([x[:, 3:6], acc, qd, wd, (c - w) / self.tau], 1)
+
+    def step(self, x, u, dt, wf):
+        k1 = self.rhs(x, u, wf)
+        k2 = self.rhs(x + 0.5 * dt * k1, u, wf)
+        k3 = self.rhs(x + 0.5 * dt * k2, u, wf)
+        k4 = self.rhs(x + dt * k3, u, wf)
+        return x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def numpy_pd(v, pd, x, Minv):
+    """The cascaded PD of workbench.controllers.pd, vectorised in numpy (ref = origin)."""
+    a = -pd.kd_pos * x[:, 3:6] - pd.kp_pos * x[:, 0:3]
+    phid, thed = -a[:, 1] / v.g, a[:, 0] / v.g
+    qw, qx, qy, qz = x[:, 6], x[:, 7], x[:, 8], x[:, 9]
+    phi = np.arctan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
+    the = np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1, 1))
+    psi = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
+    al = np.stack([-pd.kp_att[0] * (phi - phid) - pd.kd_att[0] * x[:, 10],
+                   -pd.kp_att[1] * (the - thed) - pd.kd_att[1] * x[:, 11],
+                   -pd.kp_att[2] * psi - pd.kd_att[2] * x[:, 12]], 1)
+    W = np.column_stack([v.mass * (v.g + a[:, 2]), al * np.diag(v.inertia)])
+    return np.sqrt(np.maximum(W @ Minv.T, 0.0))
+
+
+def numpy_case(n, duration, repeat):
+    v = load("crazyflie21")
+    model, quad, pd = Model(v), NumpyQuad(v), CascadedPD(v)
+    Minv = np.linalg.pinv(model.M)
+    wf = np.tile([0.005, 0.0, 0.0], (n, 1))
+    steps = int(round(duration / 1e-3))
+
+    def run():
+        x = model.hover_state(n)
+        for k in range(steps):
+            if k % 2 == 0:
+                u = numpy_pd(v, pd, x, Minv)
+            x = quad.step(x, u, 1e-3, wf)
+        return x
+
+    wall, x = best_of(run, repeat)
+    return wall, n * steps, float(np.abs(x[:, :3]).max())
+
+
+# ----------------------------------------------------------------------------- report
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds")
+    ap.add_argument("--numpy-duration", type=float, default=2.0,
+                    help="simulated seconds of the numpy floor (scaled)")
+    args = ap.parse_args(argv)
+    T = args.duration
+    rows = []
+
+    wa, sa, _ = workbench_case(1, T, args.repeat)
+    rows.append(("(a) workbench, N=1, realistic, 1 kHz / 500 Hz", 1, T, wa, sa))
+    wb, sb, _ = workbench_case(1000, T, args.repeat)
+    rows.append(("(b) workbench, N=1000, same", 1000, T, wb, sb))
+    rp, status = rotorpy_case(T, args.repeat)
+    if rp is not None:
+        wc, sc, rate = rp
+        rows.append((f"(c) rotorpy 3.0, N=1, Environment default {rate} Hz loop", 1, T, wc, sc))
+    Td = args.numpy_duration
+    wd1, sd1, _ = numpy_case(1, Td, args.repeat)
+    rows.append(("(d) numpy RK4 floor, N=1, 1 kHz / 500 Hz", 1, Td, wd1, sd1))
+    wd, sd, _ = numpy_case(1000, Td, max(1, args.repeat - 2))
+    rows.append(("(d) numpy RK4 floor, N=1000, same", 1000, Td, wd, sd))
+
+    print(f"{'case':58s} {'N':>5s} {'sim s':>6s} {'wall s':>8s} {'veh-steps/s':>12s} {'x real time':>12s}")
+    for name, n, sim_t, wall, steps in rows:
+        print(f"{name:58s} {n:5d} {sim_t:6.1f} {wall:8.3f} {steps / wall:12.3e} {sim_t / wall:12.1f}")
+    print()
+    va, vb = sa / wa, sb / wb
+    print(f"targets: one vehicle >= 100x real time: {T / wa:.0f}x  "
+          f"[{'met' if T / wa >= 100 else 'NOT met'}]")
+    print(f"         batch >= 5e6 vehicle-steps/s closed loop: {vb:.2e}  "
+          f"[{'met' if vb >= 5e6 else 'NOT met'}]")
+    if rp is not None:
+        vc = sc / wc
+        print(f"         >= 100x rotorpy per vehicle-step: N=1 {va / vc:.0f}x, N=1000 {vb / vc:.0f}x  "
+              f"[{'met' if va / vc >= 100 else 'NOT met'}]  (rotorpy exit: {status})")
+    else:
+        print(f"         rotorpy: {status}")
+    print(f"ratios to the numpy floor: N=1 {va / (sd1 / wd1):.1f}x, N=1000 {vb / (sd / wd):.1f}x")
+
+
+if __name__ == "__main__":
+    main()
