@@ -177,3 +177,13 @@ def test_rotor_validation():
         Rotor(position=[0, 0, 0], spin=0, k_f=1e-8, k_m=1e-10)
     with pytest.raises(ModelError, match="position"):
         Rotor(position=[0, 0], spin=1, k_f=1e-8, k_m=1e-10)
+
+
+def test_limits_can_be_lifted():
+    """The pipeline's ``ignore_limits``: no speed limit, no thrust cap."""
+    v = load("bebop2", omega_max=math.inf, thrust_cap=None)
+    assert v.thrust_cap is None and all(math.isinf(r.omega_max) for r in v.rotors)
+    from workbench.dynamics import Mixer
+
+    om = Mixer(v).allocate([[30.0, 0.0, 0.0, 0.0]])
+    assert math.isclose(Mixer(v).wrench(om)[0, 0], 30.0, rel_tol=1e-12)
