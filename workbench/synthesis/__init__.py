@@ -9,6 +9,7 @@ H∞ loop shaping (Glover–McFarlane)
     target_loop     -- a target loop shape from its features (DC gain, crossover, slopes)
     loopsyn         -- automatic pre-compensator + ncfsyn to a target loop
     hinfsyn         -- general H∞ synthesis, γ search started from a computed bound
+    ncf_plant       -- the NCF robust-stabilisation problem as a generalised plant
 
 Margins
     ncfmargin       -- normalised-coprime-factor stability margin b(P, K)
@@ -23,6 +24,7 @@ Reduction
 """
 
 from ._ncf import NcfsynResult, ncfsyn  # H∞ loop shaping
+from ._hinf import HinfsynResult, hinfsyn, ncf_plant  # general H∞ synthesis
 from ._loopsyn import FitRow, LoopsynResult, loopsyn, target_loop  # loop shaping to a target
 from ._margins import LoopMargins, Margins, margins, ncfmargin, nugap  # margins
 from ._reduction import (  # reduction
@@ -38,6 +40,7 @@ from ._reduction import (  # reduction
 
 __all__ = [
     "NcfsynResult", "ncfsyn",
+    "HinfsynResult", "hinfsyn", "ncf_plant",
     "FitRow", "LoopsynResult", "loopsyn", "target_loop",
     "LoopMargins", "Margins", "margins", "ncfmargin", "nugap",
     "NcfmrResult", "ReducedModel", "ReductionRow", "ReductionTable",
