@@ -360,3 +360,38 @@ def test_env_views_share_one_buffer():
     assert env.wind_force[0, 0] == 1.0
     env.clear()
     assert not env._e3.any() and env.rotor_effectiveness.min() == 1.0
+
+
+def test_octorotor_rhs_matches_seed_000_eqs_9_12_13():
+    """Newton-Euler of seed 000, eq. (12) with the coaxial mixer of 000-(d) and the
+    gyroscopic term (9), written out independently of the kernel."""
+    J_T = 2e-5
+    v = load("octorotor", rotor_inertia=J_T)
+    m = Model(v)
+    rng = np.random.default_rng(12)
+    phi, th, psi = 0.3, -0.2, 0.8
+    x = m.hover_state(1)
+    x[0, 6:10] = euler_to_quat([phi, th, psi])
+    pqr = np.array([0.4, -0.7, 0.25])
+    x[0, 10:13] = pqr
+    Om = m.hover_speeds() * rng.uniform(0.8, 1.2, 8)
+    x[0, m.ROTOR] = Om
+    xd = m.rhs(0.0, x, Om[None, :], m.env(1, instant_motors=True))[0]
+    b, d, l = v.rotors[0].k_f, v.rotors[0].k_m, 0.3
+    W = Om**2
+    U1 = b * W.sum()
+    U2 = b * l * ((W[0] + W[1]) - (W[4] + W[5]))
+    U3 = b * l * ((W[6] + W[7]) - (W[2] + W[3]))
+    U4 = d * np.sum(W * np.array([1, -1, 1, -1, 1, -1, 1, -1]))
+    c, s = np.cos, np.sin
+    acc = np.array([(s(psi) * s(phi) + c(psi) * s(th) * c(phi)) * U1 / v.mass,
+                    (-c(psi) * s(phi) + s(psi) * s(th) * c(phi)) * U1 / v.mass,
+                    c(th) * c(phi) * U1 / v.mass - v.g])
+    np.testing.assert_allclose(xd[3:6], acc, rtol=1e-12)
+    Ix, Iy, Iz = np.diag(v.inertia)
+    p, q, r = pqr
+    gyro = J_T * np.array([q, -p, 0.0]) * np.sum(np.array([1, -1, 1, -1, 1, -1, 1, -1]) * Om)
+    wdot = np.array([(U2 - (Iz - Iy) * q * r + gyro[0]) / Ix,
+                     (U3 - (Ix - Iz) * r * p + gyro[1]) / Iy,
+                     (U4 - (Iy - Ix) * p * q) / Iz])
+    np.testing.assert_allclose(xd[10:13], wdot, rtol=1e-10)
