@@ -11,10 +11,14 @@ Settings
 Results
     :class:`SimResult` (frozen; histories, outcomes, metric helpers, ``to_dict``/``arrays``),
     :class:`Outcome` (``"ok"``, ``"diverged"``, ``"left_box"`` with human messages).
+Campaigns
+    :func:`run_campaign` — independent tasks over any ``concurrent.futures.Executor``
+    (in-process, process pool, Dask), one ``SeedSequence`` child per task; :class:`Campaign`.
 Helpers
     :func:`tilt_angle` (Euler angles: ``workbench.dynamics.quat_to_euler``).
 """
 
+from ._campaign import Campaign, run_campaign  # campaigns over an Executor
 from ._engine import simulate, vehicle_seed  # the engine
 from ._fidelity import CLIPPING_STRATEGIES, Bounds, Fidelity, Sensors  # settings
 from ._geometry import tilt_angle  # attitude helper
@@ -30,4 +34,6 @@ __all__ = [
     "SimResult",
     "Outcome",
     "tilt_angle",
+    "run_campaign",
+    "Campaign",
 ]
