@@ -395,3 +395,11 @@ def test_octorotor_rhs_matches_seed_000_eqs_9_12_13():
                      (U3 - (Ix - Iz) * r * p + gyro[1]) / Iy,
                      (U4 - (Iy - Ix) * p * q) / Iz])
     np.testing.assert_allclose(xd[10:13], wdot, rtol=1e-10)
+
+
+def test_input_limits_and_names():
+    m = Model(load("spherical_uav"))
+    np.testing.assert_allclose(m.u_min, [298.455, 298.455, -np.pi / 4, -np.pi / 4])
+    np.testing.assert_allclose(m.u_max, [1000.0, 1000.0, np.pi / 4, np.pi / 4])
+    assert len(m.state_names) == m.nx == 17 and m.state_names[15:] == ["alpha1", "alpha2"]
+    assert m.input_names == ["omega1_cmd", "omega2_cmd", "alpha1_cmd", "alpha2_cmd"]

@@ -167,6 +167,19 @@ class Model:
         Rotor set: the nominal one, or ``vehicle.sil_rotors`` (realistic fidelity; falls back
         to the nominal set when the vehicle has none).
 
+    Attributes
+    ----------
+    nx, nu, n_rotors, n_flaps : int
+    ROTOR, FLAP : slice
+        Rotor-speed and flap-angle columns of the state (``POS``, ``VEL``, ``QUAT``, ``RATE``
+        are class attributes).
+    M : (4, n_rotors) array
+        Effectiveness of the rotor set (squared speeds -> [T, tau_x, tau_y, tau_z]).
+    u_min, u_max : (nu,) array
+        Input limits: rotor speeds (rad/s), then flap angles (rad).
+    state_names, input_names : list of str
+        Signal names (for named python-control systems).
+
     Examples
     --------
     The Crazyflie hovers at 1788.6 rad/s (SEED_NOTES 001-(a)):
@@ -217,6 +230,17 @@ class Model:
         from .allocation import effectiveness
 
         self.M = effectiveness(rotors)
+        lo = [r.omega_min for r in rotors] + ([fl.angle_min] * fl.count if fl else [])
+        hi = [r.omega_max for r in rotors] + ([fl.angle_max] * fl.count if fl else [])
+        self.u_min = np.array(lo, dtype=float)
+        self.u_max = np.array(hi, dtype=float)
+        self.u_min.setflags(write=False)
+        self.u_max.setflags(write=False)
+        flaps = [f"alpha{j + 1}" for j in range(self.n_flaps)]
+        rot = [f"omega{i + 1}" for i in range(self.n_rotors)]
+        self.state_names = (["x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "p", "q", "r"]
+                            + rot + flaps)
+        self.input_names = [f"{n}_cmd" for n in rot + flaps]
 
     # ------------------------------------------------------------------ helpers
     def env(self, n: int = 1, **flags) -> Env:
