@@ -67,13 +67,15 @@ def zoh(A, B, dt):
 def linear_x_response(cf, pd, step, dt, n_steps):
     """The x channel linearised at hover with the controller sampled every dt
     and held (what ``fidelity="ideal"`` runs): plant states [x, ẋ, θ, q],
-    ẍ = g θ, θ̇ = q, q̇ = α − (k_r/Iyy) q with the held angular-acceleration
+    ẍ = g θ − (c_x/m) ẋ (translational drag c, body axes), θ̇ = q, q̇ = α − (k_r/Iyy) q
+    with the held angular-acceleration
     command α_k = −k_p,θ (θ_k − θ_des,k) − k_d,θ q_k and
     θ_des,k = −(K_d ẋ_k + K_p (x_k − x_T))/g (eqs. 6, 9 and the desired attitude)."""
     g, Kp, Kd = cf.g, pd.kp_pos[0], pd.kd_pos[0]
     kp, kd = pd.kp_att[1], pd.kd_att[1]
     c = cf.k_r[1] / cf.inertia[1, 1]
-    A = np.array([[0, 1, 0, 0], [0, 0, g, 0], [0, 0, 0, 1], [0, 0, 0, -c]], float)
+    cx = cf.drag[0] / cf.mass
+    A = np.array([[0, 1, 0, 0], [0, -cx, g, 0], [0, 0, 0, 1], [0, 0, 0, -c]], float)
     B = np.array([[0], [0], [0], [1.0]])
     Phi, Gam = zoh(A, B, dt)
     z = np.zeros(4)
@@ -96,15 +98,16 @@ def test_small_step_matches_the_linearised_closed_loop(cf, model):
     np.testing.assert_allclose(r.x[0, :, 0], zs[:, 0], rtol=0, atol=1e-4 * step)
     np.testing.assert_allclose(r.x[0, :, 3], zs[:, 1], rtol=0, atol=1e-4 * np.abs(zs[:, 1]).max())
     np.testing.assert_allclose(r.euler()[0, :, 1], zs[:, 2], rtol=0, atol=1e-4 * np.abs(zs[:, 2]).max())
-    assert r.overshoot(0, step)[0] > 0.01  # the response is not trivially monotone
+    assert abs(r.x[0, -1, 0] - step) < 0.01 * step  # and it did arrive
 
 
 def test_vertical_loop_is_exactly_second_order(cf, model):
     pd = CascadedPD(cf)
     r = simulate(cf, pd, model.hover_state(1), 3.0, fidelity="ideal", ref=np.array([0.0, 0.0, 0.2]),
                  decimate=10)
-    # z'' = a_k held over each step, a_k = −K_d ż_k − K_p (z_k − z_T) (eqs. 6, 8; level flight)
-    A = np.array([[0, 1.0], [0, 0]])
+    # z'' = a_k − (c_z/m) ż with a_k = −K_d ż_k − K_p (z_k − z_T) held over each step
+    # (eqs. 6, 8; level flight, so the body-axis drag is −c_z ż)
+    A = np.array([[0, 1.0], [0, -cf.drag[2] / cf.mass]])
     Phi, Gam = zoh(A, np.array([[0], [1.0]]), 1e-3)
     z = np.zeros(2)
     zs = [z]

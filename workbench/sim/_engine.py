@@ -253,7 +253,10 @@ def simulate(
     if dist.env_items:
         marks.append(np.arange(0, n_steps, kd))
     events = np.unique(np.concatenate([np.asarray(m, dtype=np.int64) for m in marks]))
-    events = events[events <= n_steps].tolist()
+    events = events[events <= n_steps]
+    ev_groups = np.ascontiguousarray(need[:, events].T)  # (E, 4) sensor groups sampled at each event
+    ev_any = ev_groups.any(axis=1).tolist()
+    events = events.tolist()
     events.append(n_steps + 1)
 
     # -- limits and clipping
@@ -289,7 +292,6 @@ def simulate(
     u_cmd = u_hover.copy()
     u_app = np.empty_like(u_hover)
     y = x.copy()
-    groups = np.zeros(4, dtype=np.bool_)
     r_now = None
     first_update = True
     n_updates = 0
@@ -316,14 +318,14 @@ def simulate(
 
         # sensors
         if use_y:
-            any_g = False
-            for g in range(4):
-                groups[g] = need[g, i]
-                any_g = any_g or groups[g]
-            if any_g:
-                # one (N, 3) row of each vehicle's stream per sampled group, in group order
-                nz = [noise.next() if (noise is not None and groups[g]) else zeros3 for g in range(4)]
-                measure(x, y, nz[0], nz[1], nz[2], nz[3], std, groups)
+            if ev_any[e]:
+                groups = ev_groups[e]
+                if noise is None:
+                    measure(x, y, zeros3, zeros3, zeros3, zeros3, std, groups)
+                else:
+                    # one (N, 3) row of each vehicle's stream per sampled group, in group order
+                    nz = [noise.next() if groups[g] else zeros3 for g in range(4)]
+                    measure(x, y, nz[0], nz[1], nz[2], nz[3], std, groups)
             else:
                 y[:, 13:] = x[:, 13:]
         else:
