@@ -140,3 +140,30 @@ def stages(*, feasible=True, certificate=True, worst=0.01, fail=None, interrupt=
                 raise KeyboardInterrupt
         out.append(Stage(name, fn, needs, name))
     return out
+
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
+
+
+def small(name: str = "flagship", duration: float = 2.5, count: int = 4, **changes):
+    """A real design from designs/ with a short, small campaign (for fast tests).
+
+    Requirement times ``after`` are scaled by ``duration`` / the design's duration.
+    """
+    from workbench.pipeline import load_design, parse_design
+
+    d = load_design(ROOT / "designs" / f"{name}.toml")
+    raw = d.to_dict()
+    scale = duration / d.verification.duration
+    raw["verification"]["duration"] = duration
+    raw["verification"]["initial_states"]["count"] = count
+    for req in raw["verification"].get("requirements", []):
+        req["after"] = req["after"] * scale
+    raw["report"]["formats"] = ["html"]
+    for key, value in changes.items():
+        node = raw
+        *parts, last = key.split(".")
+        for part in parts:
+            node = node[part]
+        node[last] = value
+    return parse_design(raw)

@@ -3,7 +3,7 @@
 Design files
     :func:`load_design` (TOML -> frozen :class:`Design`, every error collected in
     :class:`DesignErrors`), :func:`parse_design`, :func:`design_to_toml`,
-    :func:`design_hash`, :func:`with_seed`, :func:`schema_markdown`, :data:`METRICS`.
+    :func:`design_hash`, :func:`with_seed`, :func:`with_changes`, :func:`schema_markdown`, :data:`METRICS`.
 Stages (plain functions from values to frozen :class:`StageResult`)
     :func:`build_vehicle`, :func:`build_model`, :func:`synthesise`, :func:`reduce_order`,
     :func:`certify`, :func:`verify`; :data:`STAGES` is their order.
@@ -19,12 +19,12 @@ from ._spec import (METRICS, SCHEMA_VERSION, CertificatesSpec, Design,  # design
                     ReductionSpec, ReportSpec, RequirementSpec, ScalingSpec, SynthesisSpec,
                     TargetSpec, VehicleSpec, VerificationSpec, WeightSpec, WindSpec,
                     design_hash, design_to_toml, load_design, parse_design, schema_markdown,
-                    with_seed)
+                    with_changes, with_seed)
 from ._stages import (STAGES, StageResult, build_model, build_vehicle, certify,  # stages
                       reduce_order, synthesise, verify)
 
 __all__ = [
-    "load_design", "parse_design", "design_to_toml", "design_hash", "with_seed",
+    "load_design", "parse_design", "design_to_toml", "design_hash", "with_seed", "with_changes",
     "schema_markdown", "METRICS", "SCHEMA_VERSION", "Design", "DesignErrors", "VehicleSpec",
     "ModelSpec", "TargetSpec", "WeightSpec", "ScalingSpec", "SynthesisSpec", "ReductionSpec",
     "CertificatesSpec", "InitialStatesSpec", "WindSpec", "NoiseSpec", "FaultSpec",

@@ -46,6 +46,7 @@ __all__ = [
     "design_to_toml",
     "design_hash",
     "with_seed",
+    "with_changes",
     "schema_markdown",
     "METRICS",
 ]
@@ -163,12 +164,13 @@ class CertificatesSpec:
     lyapunov: bool = option(True, kind=bool,
                             doc="Lyapunov LMI: the discrete closed loop is stable")
     bounded_real: bool = option(True, kind=bool,
-                                doc="bounded-real LMI: a certified bound on the closed loop's "
-                                    "H∞ norm from disturbance to output")
-    hinf_max: float = option(10.0, kind=float, gt=0, unit="-",
-                             doc="the certified H∞ bound must not exceed this")
-    ncfmargin_min: float = option(0.1, kind=float, gt=0, lt=1, unit="-",
-                                  doc="the reduced loop's ncfmargin must be at least this")
+                                doc="bounded-real LMI: a certified bound on the peak sensitivity "
+                                    "M_s = ‖(I + G K_r)⁻¹‖∞")
+    hinf_max: float = option(2.0, kind=float, gt=0, unit="-",
+                             doc="the certified M_s bound must not exceed this (2 = 6 dB)")
+    ncfmargin_min: float = option(0.01, kind=float, gt=0, lt=1, unit="-",
+                                  doc="the reduced loop's b(G, K_r) on the scaled plant must be "
+                                      "at least this")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -251,6 +253,10 @@ class VerificationSpec:
         if self.controller_hz > self.physics_hz:
             raise SpecError("controller_hz", f"got {self.controller_hz:g}; expected at most "
                                              f"physics_hz = {self.physics_hz:g} Hz")
+        for i, req in enumerate(self.requirements):
+            if req.after >= self.duration:
+                raise SpecError(f"requirements[{i}].after", f"got {req.after:g} s; expected less "
+                                                            f"than duration = {self.duration:g} s")
         ratio = self.physics_hz / self.controller_hz
         if abs(ratio - round(ratio)) > 1e-9:
             raise SpecError("controller_hz", f"got {self.controller_hz:g}; expected a divisor of "
@@ -393,6 +399,41 @@ def with_seed(design: Design, seed: int) -> Design:
         raise SpecError("verification.seed", f"got {seed!r}; expected an integer >= 0")
     return dataclasses.replace(design, verification=dataclasses.replace(design.verification,
                                                                         seed=seed))
+
+
+def with_changes(design: Design, changes: dict) -> Design:
+    """A copy of ``design`` with values replaced by dotted key, checked like a file.
+
+    Parameters
+    ----------
+    design : Design
+    changes : dict
+        Dotted key -> new value, e.g. ``{"verification.initial_states.count": 10}``.
+
+    Raises
+    ------
+    DesignErrors
+        When a key does not exist or a value is invalid.
+
+    Examples
+    --------
+    >>> d = parse_design({"schema_version": 1, "name": "x", "vehicle": {"preset": "bebop2"},
+    ...                   "model": {"kind": "rotor_failure", "failed_rotor": 4},
+    ...                   "synthesis": {"method": "loopsyn"},
+    ...                   "verification": {"duration": 5.0}}, check_vehicle=False)
+    >>> with_changes(d, {"verification.duration": 1.0}).verification.duration
+    1.0
+    """
+    raw = design.to_dict()
+    for key, value in changes.items():
+        node = raw
+        parts = key.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise DesignErrors([SpecError(key, "not a table key")])
+        node[parts[-1]] = list(value) if isinstance(value, tuple) else value
+    return parse_design(raw, check_vehicle=False)
 
 
 def design_hash(design: Design) -> str:

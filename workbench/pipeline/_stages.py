@@ -28,13 +28,13 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..errors import ModelError, NumericalError
+from ..errors import InfeasibleTrim, ModelError, NumericalError
 from ._metrics import envelope, per_run_metric
 from ._runner import Check, Stage
 from ._spec import METRICS, Design
 
 __all__ = ["StageResult", "build_vehicle", "build_model", "synthesise", "reduce_order", "certify",
-           "verify", "initial_states", "STAGES", "frequency_grid", "sigma"]
+           "verify", "initial_states", "closed_loops", "STAGES", "frequency_grid", "sigma"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -214,7 +214,13 @@ def build_model(design: Design, vehicle: StageResult) -> StageResult:
         raise ModelError(f"model.failed_rotor = {spec.failed_rotor}: {v.name} has rotors 1.."
                          f"{v.n_rotors}")
     scaling = _scaling(design, 3, 3)
-    model = rotor_failure_model(v, spec.failed_rotor, ignore_limits=True, scaling=scaling)
+    try:
+        model = rotor_failure_model(v, spec.failed_rotor, ignore_limits=spec.ignore_limits,
+                                    scaling=scaling)
+        message = model.feasibility.message
+    except InfeasibleTrim as exc:  # reported as a failed check; the design goes on
+        message = str(exc)
+        model = rotor_failure_model(v, spec.failed_rotor, ignore_limits=True, scaling=scaling)
     feas = model.feasibility
     plant = model.sys
     scaled = model.scaled()
@@ -237,7 +243,7 @@ def build_model(design: Design, vehicle: StageResult) -> StageResult:
         worst = max((float(n) / float(m) for n, m in zip(feas.speed_needed, feas.speed_max)
                      if math.isfinite(float(m)) and m > 0), default=0.0)
         checks = (Check("trim within the rotor-speed limits", "feasibility", bool(feas.feasible),
-                        worst, 1.0, "× ω_max", "<=", "", feas.message),)
+                        worst, 1.0, "× ω_max", "<=", "", message),)
     summary = {
         "kind": spec.kind,
         "description": f"{v.name}, rotor {spec.failed_rotor} lost: reduced spinning-hover "
@@ -245,7 +251,7 @@ def build_model(design: Design, vehicle: StageResult) -> StageResult:
         "failed_rotor": spec.failed_rotor,
         "opposite_rotor": model.opposite_rotor,
         "feasible": bool(feas.feasible),
-        "message": feas.message,
+        "message": message,
         "limits_ignored": bool(spec.ignore_limits),
         "feasibility": fd,
         "trim": trim_rows,
@@ -406,33 +412,72 @@ def reduce_order(design: Design, model: StageResult, synthesis: StageResult) -> 
 
 # ------------------------------------------------------------------ stage 5: certificates
 
+def closed_loops(G, K, rate_hz: float):
+    """The loops the certificates are about.
+
+    Returns
+    -------
+    S : StateSpace
+        Output sensitivity (I + G K)⁻¹ (negative feedback), continuous time: its H∞
+        norm is the peak sensitivity M_s.
+    discrete : StateSpace
+        The loop G (I + K G)⁻¹ with G discretised by zero-order hold and K by Tustin at
+        ``rate_hz`` (what the controller runs); its state matrix is the closed loop's.
+    """
+    import control as ct
+
+    dt = 1.0 / rate_hz
+    n = G.noutputs
+    S = ct.feedback(ct.ss([], [], [], np.eye(n)), ct.ss(G) * ct.ss(K))
+    disc = ct.feedback(ct.sample_system(ct.ss(G), dt, method="zoh"),
+                       ct.sample_system(ct.ss(K), dt, method="tustin"))
+    return S, disc
+
+
 def certify(design: Design, model: StageResult, reduction: StageResult) -> StageResult:
-    """Certificates of the reduced loop: Lyapunov LMI, bounded-real LMI, ncfmargin."""
+    """Certificates of the reduced loop.
+
+    * ncfmargin b(G, K_r) of the reduced loop against ``certificates.ncfmargin_min``;
+    * a Lyapunov LMI certificate that the discrete loop (G by ZOH, K_r by Tustin at the
+      controller rate) is stable;
+    * a bounded-real LMI certificate of an upper bound on the peak sensitivity
+      M_s = ‖(I + G K_r)⁻¹‖∞, against ``certificates.hinf_max``.
+    """
     from .. import synthesis as syn
     from ..certify import lmi
 
     spec = design.certificates
     G, Kr = model.scaled, reduction.K_reduced
+    S, disc = closed_loops(G, Kr, design.verification.controller_hz)
     items = []
     b = float(syn.ncfmargin(G, Kr))
-    items.append({"name": "ncfmargin of the reduced loop", "passed": b >= spec.ncfmargin_min,
+    items.append({"name": "ncfmargin b(G, K_r) of the reduced loop", "passed": b >= spec.ncfmargin_min,
                   "value": b, "limit": spec.ncfmargin_min, "relation": ">=",
-                  "detail": "b(G, K_r), robust stability to normalised coprime-factor "
-                            "perturbations of this size"})
+                  "detail": "robust stability to normalised coprime-factor perturbations of "
+                            "this size"})
+    rho = float(np.max(np.abs(np.linalg.eigvals(np.asarray(disc.A)))))
     if spec.lyapunov:
-        c = lmi.lyapunov_certificate(G, Kr)
-        items.append({"name": "Lyapunov LMI (closed loop stable)", "passed": bool(c.passed),
-                      "value": float(getattr(c, "value", float("nan"))), "limit": 0.0,
-                      "relation": ">=", "detail": getattr(c, "detail", "")})
+        c = lmi.lyapunov_certificate(disc)
+        items.append({"name": "Lyapunov LMI: discrete closed loop stable", "passed": bool(c.verdict),
+                      "value": rho, "limit": 1.0, "relation": "<",
+                      "detail": (f"P ≻ 0 with AᵀPA − P ≺ 0 at {design.verification.controller_hz:g} Hz"
+                                 f" (value: spectral radius; eigenvalues agree: "
+                                 f"{'yes' if c.agrees else 'NO'}). {c.message}")})
     if spec.bounded_real:
-        c = lmi.bounded_real_certificate(G, Kr)
-        items.append({"name": "bounded-real LMI (certified H∞ bound)",
-                      "passed": bool(c.passed) and float(c.value) <= spec.hinf_max,
-                      "value": float(c.value), "limit": spec.hinf_max, "relation": "<=",
-                      "detail": getattr(c, "detail", "")})
+        c = lmi.bounded_real_certificate(S)
+        bound = float(c.gamma)
+        items.append({"name": "bounded-real LMI: peak sensitivity ‖(I + G K_r)⁻¹‖∞", "passed":
+                      bool(c.verdict) and bound <= spec.hinf_max,
+                      "value": bound, "limit": spec.hinf_max, "relation": "<=",
+                      "detail": (f"certified upper bound on M_s (output disturbance to "
+                                 f"[φ, θ, r − r̄]); the Hamiltonian method gives "
+                                 f"{float(c.hinf_norm):.5g} (relative difference "
+                                 f"{float(c.rel_error):.1e})")})
     checks = tuple(Check(i["name"], "certificate", bool(i["passed"]), float(i["value"]),
                          float(i["limit"]), "", i["relation"], "", i["detail"]) for i in items)
-    return StageResult("certificates", {"items": items}, {}, {}, checks)
+    return StageResult("certificates", {"items": items}, {"cl_poles_discrete":
+                                                          np.linalg.eigvals(np.asarray(disc.A))},
+                       {"sensitivity": S, "closed_loop_discrete": disc}, checks)
 
 
 # ------------------------------------------------------------------ stage 6: verification
