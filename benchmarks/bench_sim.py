@@ -3,8 +3,9 @@
 Cases (10 s of closed-loop Crazyflie hover in wind unless noted):
 
 (a) workbench, N = 1: 1 kHz RK4 physics, cascaded PD at 500 Hz (realistic fidelity: ZOH,
-    motor lag, saturation, noisy sampled sensors), constant wind force + Dryden gusts.
+    motor lag, saturation, noisy sampled sensors), a steady wind force.
 (b) the same for N = 1000 vehicles in one call.
+(a'), (b') the same with Dryden turbulence on top (sampled at the controller rate).
 (c) rotorpy 3.0 (if importable): its Crazyflie, SE3 controller and hover trajectory through
     ``rotorpy.simulate.simulate`` with the default loop of ``rotorpy.environments.Environment``
     (100 Hz; scipy ``solve_ivp`` per step), constant 1 m/s wind. rotorpy is an optional
@@ -46,13 +47,15 @@ def best_of(fn, repeat):
 
 
 # ----------------------------------------------------------------------------- workbench
-def workbench_case(n, duration, repeat):
+def workbench_case(n, duration, repeat, turbulence=False):
     cf = load("crazyflie21")
     model = Model(cf)
 
     def run(d=duration):
-        wind = [ConstantWind([0.005, 0.0, 0.0]),
-                DrydenTurbulence([0.5, 0.5, 0.2], [20.0, 20.0, 5.0], airspeed=2.0, force_gain=0.01)]
+        wind = [ConstantWind([0.005, 0.0, 0.0])]
+        if turbulence:
+            wind.append(DrydenTurbulence([0.5, 0.5, 0.2], [20.0, 20.0, 5.0], airspeed=2.0,
+                                         force_gain=0.01))
         return simulate(model, CascadedPD(cf, rate_hz=500.0), model.hover_state(n), d,
                         fidelity=Fidelity.realistic(), disturbances=wind, seed=1, decimate=10)
 
@@ -187,9 +190,13 @@ def main(argv=None):
     rows = []
 
     wa, sa, _ = workbench_case(1, T, args.repeat)
-    rows.append(("(a) workbench, N=1, realistic, 1 kHz / 500 Hz", 1, T, wa, sa))
+    rows.append(("(a) workbench, N=1, realistic, 1 kHz / 500 Hz, steady wind", 1, T, wa, sa))
     wb, sb, _ = workbench_case(1000, T, args.repeat)
     rows.append(("(b) workbench, N=1000, same", 1000, T, wb, sb))
+    wa2, sa2, _ = workbench_case(1, T, args.repeat, turbulence=True)
+    rows.append(("(a') as (a) + Dryden turbulence sampled at 500 Hz", 1, T, wa2, sa2))
+    wb2, sb2, _ = workbench_case(1000, T, args.repeat, turbulence=True)
+    rows.append(("(b') as (b) + Dryden turbulence sampled at 500 Hz", 1000, T, wb2, sb2))
     rp, status = rotorpy_case(T, args.repeat)
     if rp is not None:
         wc, sc, rate = rp
@@ -200,9 +207,9 @@ def main(argv=None):
     wd, sd, _ = numpy_case(1000, Td, max(1, args.repeat - 2))
     rows.append(("(d) numpy RK4 floor, N=1000, same", 1000, Td, wd, sd))
 
-    print(f"{'case':58s} {'N':>5s} {'sim s':>6s} {'wall s':>8s} {'veh-steps/s':>12s} {'x real time':>12s}")
+    print(f"{'case':60s} {'N':>5s} {'sim s':>6s} {'wall s':>8s} {'veh-steps/s':>12s} {'x real time':>12s}")
     for name, n, sim_t, wall, steps in rows:
-        print(f"{name:58s} {n:5d} {sim_t:6.1f} {wall:8.3f} {steps / wall:12.3e} {sim_t / wall:12.1f}")
+        print(f"{name:60s} {n:5d} {sim_t:6.1f} {wall:8.3f} {steps / wall:12.3e} {sim_t / wall:12.1f}")
     print()
     va, vb = sa / wa, sb / wb
     print(f"targets: one vehicle >= 100x real time: {T / wa:.0f}x  "
