@@ -227,3 +227,42 @@ def test_wrong_x0_and_wrong_controller_output(cf_model):
     assert e.value.path == "x0"
     with pytest.raises(ModelError, match=r"\(N, nu\) = \(1, 4\)"):
         simulate(cf_model, ctrl, cf_model.hover_state(1), 0.1)
+
+
+def test_raise_if_stopped_names_the_vehicle(cf_model):
+    from workbench.errors import SimulationDiverged
+
+    def fn(t, n):
+        u = np.full((n, 4), W_HOVER)
+        u[1, 1] += 80.0
+        return u
+
+    r = simulate(cf_model, OpenLoop(fn), cf_model.hover_state(2), 1.0, fidelity="ideal")
+    with pytest.raises(SimulationDiverged, match=r"1 of 2 vehicles stopped: vehicle 1: diverged: attitude"):
+        r.raise_if_stopped()
+    assert r.vehicle(0).raise_if_stopped().n == 1
+
+
+def test_callable_reference_is_handed_over_and_logged(cf, cf_model):
+    from workbench.controllers.pd import CascadedPD
+
+    ref = lambda t: np.array([0.1 * t, 0.0, 0.0])
+    r = simulate(cf, CascadedPD(cf), cf_model.hover_state(1), 3.0, fidelity="realistic", ref=ref, decimate=50)
+    np.testing.assert_allclose(r.ref[0, :, 0], 0.1 * r.t, atol=1e-12)
+    # a ramp through a type-1 loop (PD on position): constant lag K_d v / K_p = 3 * 0.1 / 4 m
+    assert r.x[0, -1, 0] == pytest.approx(0.3 - 0.075, abs=0.01)
+
+
+@pytest.mark.parametrize("name", ["octorotor", "spherical_uav", "bebop2"])
+def test_hover_input_holds_hover_for_every_preset(name):
+    from workbench.vehicles import load
+
+    m = Model(load(name))
+    ctrl = OpenLoop(lambda t, n: m.hover_input(n))
+    for fid in ("ideal", "realistic"):
+        f = Fidelity.resolve(fid)
+        if fid == "realistic":
+            f = Fidelity.realistic(asymmetric_geometry=False, sensor_noise=False)
+        r = simulate(m, ctrl, m.hover_state(2), 0.5, fidelity=f, decimate=50)
+        assert r.ok.all()
+        np.testing.assert_allclose(r.x[:, -1, :13], m.hover_state(2)[:, :13], atol=1e-9)

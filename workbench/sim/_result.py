@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..errors import SimulationDiverged
 from ._geometry import quat_to_euler
 
 __all__ = ["Outcome", "SimResult"]
@@ -127,6 +128,17 @@ class SimResult:
             o.message(r, None if o is Outcome.OK else float(te))
             for o, r, te in zip(self.outcome, self.reason, self.t_end)
         ]
+
+    def raise_if_stopped(self) -> "SimResult":
+        """Raise :class:`~workbench.errors.SimulationDiverged` naming the first
+        vehicles that did not run to the end; return ``self`` otherwise."""
+        bad = [i for i, o in enumerate(self.outcome) if o is not Outcome.OK]
+        if bad:
+            msgs = self.messages()
+            head = "; ".join(f"vehicle {i}: {msgs[i]}" for i in bad[:3])
+            more = f" (and {len(bad) - 3} more)" if len(bad) > 3 else ""
+            raise SimulationDiverged(f"simulation: {len(bad)} of {self.n} vehicles stopped: {head}{more}")
+        return self
 
     def euler(self) -> np.ndarray:
         """(N, T, 3) ZYX Euler angles ``[φ, θ, ψ]`` of the logged attitude, rad."""
