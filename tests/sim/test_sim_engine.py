@@ -266,3 +266,10 @@ def test_hover_input_holds_hover_for_every_preset(name):
         r = simulate(m, ctrl, m.hover_state(2), 0.5, fidelity=f, decimate=50)
         assert r.ok.all()
         np.testing.assert_allclose(r.x[:, -1, :13], m.hover_state(2)[:, :13], atol=1e-9)
+
+
+def test_oversized_logs_ask_for_decimation(cf_model):
+    ctrl = OpenLoop(lambda t, n: np.full((n, 4), W_HOVER))
+    with pytest.raises(SpecError, match="use decimate >=") as e:
+        simulate(cf_model, ctrl, cf_model.hover_state(4000), 10.0, fidelity="ideal")
+    assert e.value.path == "decimate"

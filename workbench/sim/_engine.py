@@ -13,7 +13,10 @@ from ._fidelity import Bounds, Fidelity, Sensors, _period_steps
 from ._kernels import check_bounds, clip_compensate, clip_naive, measure
 from ._result import Outcome, SimResult
 
-__all__ = ["simulate", "vehicle_seed"]
+__all__ = ["simulate", "vehicle_seed", "MAX_LOG_BYTES"]
+
+#: Largest size of the logged histories (x, u, u_cmd) of one call, bytes.
+MAX_LOG_BYTES = 4e9
 
 
 def _positive(value, name):
@@ -266,6 +269,14 @@ def simulate(
 
     # -- logs
     n_log = n_steps // decimate + 1
+    log_bytes = 8 * n * n_log * (nx + 2 * nu)
+    if log_bytes > MAX_LOG_BYTES:
+        raise SpecError(
+            "decimate",
+            f"the histories of {n} vehicles x {n_log} samples would take {log_bytes / 1e9:.1f} GB "
+            f"(limit {MAX_LOG_BYTES / 1e9:.0f} GB); use decimate >= "
+            f"{math.ceil(decimate * log_bytes / MAX_LOG_BYTES)}",
+        )
     t_log = np.arange(n_log) * (decimate * dt)
     x_log = np.empty((n, n_log, nx))
     u_log = np.empty((n, n_log, nu))
