@@ -87,9 +87,9 @@ class StageResult:
 # ------------------------------------------------------------------ LTI helpers
 
 def frequency_grid(center: float, n: int = 300) -> np.ndarray:
-    """(n,) log-spaced frequencies, rad/s, five decades below to three above ``center``."""
+    """(n,) log-spaced frequencies, rad/s, three decades below to 2.5 above ``center``."""
     c = math.log10(center)
-    return np.logspace(c - 4, c + 3, n)
+    return np.logspace(c - 3, c + 2.5, n)
 
 
 def sigma(sys, omega: np.ndarray) -> np.ndarray:
@@ -654,7 +654,8 @@ def verify(design: Design, vehicle: StageResult, model: StageResult,
     notes = []
     if design.model.ignore_limits:
         notes.append("Rotor-speed limits and the thrust cap are removed in these simulations, "
-                     "as in the seed paper; they do not show what the real vehicle can do.")
+                     "as in the seed paper; they do not show what the real vehicle can do. A "
+                     "rotor still cannot pull: thrust stays at or above zero.")
     summary = {"fidelities": fids, "metric_names": metric_names, "setup": setup, "notes": notes,
                "controller": {"rate_hz": controller.rate_hz, "law": controller.law,
                               "order": int(reduction.K_reduced.nstates)}}

@@ -56,6 +56,21 @@ def _ax(ax):
     return ax
 
 
+#: Largest number of points drawn per time series (more only slows the PDF down).
+MAX_POINTS = 400
+
+
+def _thin(t, *ys):
+    """Every k-th sample so that at most :data:`MAX_POINTS` remain (the last one kept)."""
+    t = np.asarray(t)
+    k = max(1, int(np.ceil(t.size / MAX_POINTS)))
+    if k == 1:
+        return (t, *ys)
+    idx = np.r_[np.arange(0, t.size - 1, k), t.size - 1]
+    return (t[idx], *(np.asarray(y)[..., idx] if np.ndim(y) and np.shape(y)[-1] == t.size
+                      else np.asarray(y)[idx] for y in ys))
+
+
 def _db(x):
     return 20.0 * np.log10(np.maximum(np.asarray(x, float), 1e-300))
 
@@ -163,7 +178,8 @@ def history_plot(t, signals: dict, ax=None, *, title: str = "", ylabel: str = ""
     ax = _ax(ax)
     lines = []
     for i, (label, y) in enumerate(signals.items()):
-        lines += ax.plot(t, y, color=_COLORS[i % len(_COLORS)], lw=1.0, label=label)
+        tt, yy = _thin(t, np.asarray(y, float))
+        lines += ax.plot(tt, yy, color=_COLORS[i % len(_COLORS)], lw=1.0, label=label)
     for lim in limits or ():
         lines.append(ax.axhline(lim, color="k", lw=0.8, ls=":"))
     ax.set_xlabel("time (s)")
@@ -182,7 +198,7 @@ def envelope_plot(t, quantiles, ax=None, *, title: str = "", ylabel: str = "",
     Returns the artists (two bands and the median line).
     """
     ax = _ax(ax)
-    q = np.asarray(quantiles, float)
+    t, q = _thin(t, np.asarray(quantiles, float))
     c = color or _COLORS[0]
     arts = [ax.fill_between(t, q[0], q[4], color=c, alpha=0.15, lw=0,
                             label=f"{label} min–max".strip()),
@@ -206,7 +222,11 @@ def rotor_speed_plot(t, speeds, omega_max=None, ax=None, *, title: str = "", sat
     ``saturated`` is an optional (T,) bool array.
     """
     ax = _ax(ax)
-    speeds = np.asarray(speeds, float)
+    t_all = np.asarray(t)
+    t, speeds = _thin(t_all, np.asarray(speeds, float).T)
+    speeds = speeds.T
+    if saturated is not None:
+        _, saturated = _thin(t_all, np.asarray(saturated, bool))
     arts = []
     for i in range(speeds.shape[1]):
         arts += ax.plot(t, speeds[:, i], color=_COLORS[i % len(_COLORS)], lw=1.0,
