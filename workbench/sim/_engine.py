@@ -160,6 +160,19 @@ def simulate(
     -------
     SimResult
 
+    Examples
+    --------
+    The cascaded PD holds the Crazyflie at its hover speed, 1788.6 rad/s
+    (SEED_NOTES 001-(a)):
+
+    >>> from workbench.controllers.pd import CascadedPD
+    >>> from workbench.dynamics import Model
+    >>> from workbench.vehicles import load
+    >>> cf = load("crazyflie21")
+    >>> r = simulate(cf, CascadedPD(cf), Model(cf).hover_state(1), 1.0, decimate=100)
+    >>> r.outcome[0].value, round(float(r.u[0, -1, 0]), 1), r.x.shape
+    ('ok', 1788.6, (1, 11, 17))
+
     Notes
     -----
     Divergence is detected at event times (at least every controller

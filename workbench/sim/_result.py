@@ -60,7 +60,8 @@ class SimResult:
     Attributes
     ----------
     t : (T,) array
-        Log times, s (every ``decimate`` physics steps, from 0 to the duration).
+        Log times, s: ``k · decimate · dt`` for k = 0 … ⌊steps/decimate⌋ (the
+        last one is the duration when ``decimate`` divides the number of steps).
     x : (N, T, nx) array
         Logged states (layout of docs/interfaces.md). After a vehicle stops,
         its last valid state is repeated and ``valid`` is False; never NaN.
