@@ -181,6 +181,7 @@ def simulate(
     with ``valid`` False. The other vehicles go on.
     """
     fid = Fidelity.resolve(fidelity)
+    disturbances = tuple(disturbances)
     dt = _positive(dt, "dt")
     duration = _positive(duration, "duration")
     n_steps = int(round(duration / dt))
