@@ -92,6 +92,28 @@ def test_run_exit_0_prints_where_the_report_is(tmp_path, standin_stages, capsys)
     assert (tmp_path / "out" / "standin-seed0" / "report.html").exists()
 
 
+def test_real_flagship_exits_0_at_both_fidelities(tmp_path, capsys):
+    p = tmp_path / "flagship_small.toml"
+    p.write_text(design_to_toml(standins.small("flagship", duration=2.5, count=4)))
+    assert main(["run", str(p), "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert "[ideal]" in out and "[realistic]" in out and "FAIL" not in out
+    assert "every check passed" in out
+    assert (tmp_path / "out" / "flagship-seed1" / "report.html").exists()
+
+
+def test_real_crazyflie_reports_the_infeasible_trim_and_exits_1(tmp_path, capsys):
+    p = tmp_path / "cf_small.toml"
+    p.write_text(design_to_toml(standins.small("crazyflie_rotor_failure", duration=1.5,
+                                               count=3)))
+    assert main(["run", str(p), "--out", str(tmp_path)]) == 1
+    out = capsys.readouterr().out
+    line = next(x for x in out.splitlines() if x.startswith("FAIL feasibility"))
+    assert "rotors 1 and 3 need 2529 rad/s" in line and "limit 2500 rad/s" in line
+    html = (tmp_path / "crazyflie_rotor_failure-seed1" / "report.html").read_text()
+    assert "Infeasible trim." in html and "need 2529 rad/s" in html
+
+
 def test_run_exit_1_when_a_requirement_fails(tmp_path, standin_stages, capsys):
     standin_stages(worst=0.3)
     assert main(["run", str(_standin_file(tmp_path)), "--out", str(tmp_path)]) == 1

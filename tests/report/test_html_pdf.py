@@ -62,10 +62,24 @@ VOLATILE = re.compile(r'<span class="volatile">.*?</span>', re.S)
 @pytest.fixture(scope="module")
 def standin_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("runs")
-    return run(standins.design(), out=out, stages=standins.stages(), formats=("html", "pdf"))
+    return run(standins.design(), out=out, stages=standins.stages(), formats=("html",))
 
 
-def test_html_holds_every_section_and_figure(standin_run):
+@pytest.fixture(scope="module")
+def real_run(tmp_path_factory):
+    """The flagship through every real stage, on a small campaign."""
+    out = tmp_path_factory.mktemp("real")
+    return run(standins.small("flagship", duration=2.5, count=4), out=out,
+               formats=("html", "pdf"))
+
+
+@pytest.fixture(params=["standin", "real"])
+def any_run(request):
+    return request.getfixturevalue(f"{request.param}_run")
+
+
+def test_html_holds_every_section_and_figure(any_run):
+    standin_run = any_run
     html = (standin_run.run_dir / "report.html").read_text()
     p = parse(html)
     assert p.sections == [s for s, _ in SECTIONS]
@@ -117,17 +131,51 @@ def test_same_design_and_seed_give_the_same_report_apart_from_timestamps(standin
     assert a == b
 
 
-def test_pdf_has_pages_and_text(standin_run):
+def test_real_report_shows_the_numbers_of_every_stage(real_run):
+    import json
+
+    html = (real_run.run_dir / "report.html").read_text()
+    res = json.loads((real_run.run_dir / "results.json").read_text())
+    assert res["exit_code"] == 0
+    st = res["stages"]
+    assert "every requirement met" in html
+    assert "Stage <b>" not in html  # no failed stage
+    # trim and feasibility, γ, chosen order, certificates, each requirement verdict
+    assert "rotor 4 lost (spinning hover): feasible" in html
+    syn = st["synthesis"]["result"]
+    assert f"{syn['gamma_min']:.4g}" in html and f"{syn['gamma']:.4g}" in html
+    red = st["reduction"]["result"]
+    assert f"chosen order <b>{red['order']}</b>" in html
+    assert html.count("Lyapunov LMI") >= 2 and "bounded-real LMI" in html
+    for c in res["checks"]:
+        assert c["name"] in html
+    # provenance: package versions, seed, hash, wall times
+    prov = res["provenance"]
+    assert prov["design_hash"] in html and f"numpy {prov['packages']['numpy']}" in html
+    assert "pipeline wall time" in html
+
+
+def test_same_design_and_seed_give_the_same_real_report(real_run, tmp_path):
+    again = run(standins.small("flagship", duration=2.5, count=4), out=tmp_path,
+                formats=("html",))
+    a = VOLATILE.sub("", (real_run.run_dir / "report.html").read_text())
+    b = VOLATILE.sub("", (again.run_dir / "report.html").read_text())
+    assert a == b
+
+
+def test_pdf_has_pages_and_text(real_run):
     from pypdf import PdfReader
 
+    standin_run = real_run
     reader = PdfReader(standin_run.run_dir / "report.pdf")
     assert len(reader.pages) >= 3
     text = "\n".join(page.extract_text() for page in reader.pages)
     for _, heading in SECTIONS:
         assert heading.split(":")[0] in text, heading
-    assert "max_abs_roll_pitch after 0.5 s" in text
-    # figures are vector drawings in the PDF, not missing
-    assert "fidelity" in text
+    for c in standin_run.checks:
+        assert c.name.split(" after")[0] in text.replace("\n", " ")
+    # the figures' text is in the PDF (inline SVG rendered as vector graphics)
+    assert "time (s)" in text and "singular values (dB)" in text
 
 
 def test_infeasible_and_ignored_limits_are_said_plainly(tmp_path):

@@ -1,0 +1,203 @@
+"""The real stages on small versions of the designs, checked against independent numbers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import standins
+from workbench.pipeline import (STAGES, build_model, build_vehicle, certify, reduce_order,
+                                run_stages, synthesise, verify)
+from workbench.pipeline._metrics import envelope, per_run_metric
+from workbench.pipeline._stages import initial_states, sigma
+
+
+@pytest.fixture(scope="module")
+def flagship():
+    d = standins.small("flagship", duration=2.5, count=4)
+    v = build_vehicle(d)
+    m = build_model(d, v)
+    s = synthesise(d, m)
+    r = reduce_order(d, m, s)
+    return d, v, m, s, r
+
+
+def test_spinning_hover_trim_matches_the_closed_form(flagship):
+    d, v, m, *_ = flagship
+    veh = v.vehicle
+    k_f, k_m = veh.rotors[0].k_f, veh.rotors[0].k_m
+    r_bar = veh.mass * veh.g * (k_m / k_f) / veh.k_r[2]          # r̄ = m g d / k_r
+    assert abs(m.summary["r_bar"]) == pytest.approx(r_bar, rel=1e-9)
+    assert abs(r_bar) == pytest.approx(54.55, abs=0.01)
+    pair_speed = math.sqrt(veh.mass * veh.g / 2 / k_f)         # two rotors carry m g
+    assert pair_speed == pytest.approx(535.6, abs=0.1)           # SEED_NOTES 003: about 535
+    speeds = sorted(m.data["trim_speeds"])
+    assert speeds[-1] == pytest.approx(pair_speed, rel=1e-9) and speeds[0] == 0.0
+    (c,) = m.checks()
+    assert c.passed and c.value == pytest.approx(pair_speed / 1475.0, rel=1e-9)
+
+
+def test_crazyflie_trim_is_infeasible_with_the_seed_numbers():
+    d = standins.small("crazyflie_rotor_failure")
+    m = build_model(d, build_vehicle(d))
+    (c,) = m.checks()
+    need = math.sqrt(0.030 * 9.81 / 2 / 2.3e-8)                   # SEED_NOTES 001-(c): 2529
+    assert not c.passed
+    assert c.value == pytest.approx(need / 2500.0, rel=1e-6)
+    assert "2529 rad/s" in c.detail and "2500 rad/s" in c.detail and "29.3 g" in c.detail
+    assert m.summary["feasible"] is False
+
+
+def test_paper_design_reports_ignored_limits_and_no_feasibility_check():
+    d = standins.small("crazyflie_rotor_failure_paper")
+    v = build_vehicle(d)
+    m = build_model(d, v)
+    assert m.checks() == ()
+    assert m.summary["limits_ignored"] and not m.summary["feasible"]
+    assert all(math.isinf(r.omega_max) for r in v.sim_vehicle.rotors)
+    assert v.vehicle.rotors[0].omega_max == 2500.0
+
+
+def test_synthesis_loop_is_stable_and_gamma_is_the_asked_factor(flagship):
+    d, _, m, s, _ = flagship
+    assert np.all(s.data["cl_poles"].real < 0)
+    assert s.summary["gamma"] == pytest.approx(d.synthesis.gamma_factor * s.summary["gamma_min"],
+                                               rel=1e-6)
+    # the σ curves are those of G and G K, recomputed independently at one frequency
+    w = s.data["omega"][100]
+    G = m.scaled
+    Gjw = np.asarray(G(1j * w))
+    np.testing.assert_allclose(s.data["sv_plant"][:, 100], np.linalg.svd(Gjw, compute_uv=False),
+                               rtol=1e-8)
+    L = np.asarray((G * s.K)(1j * w))
+    np.testing.assert_allclose(s.data["sv_loop"][:, 100], np.linalg.svd(L, compute_uv=False),
+                               rtol=1e-7)
+
+
+def test_reduction_is_certified_and_keeps_the_margin(flagship):
+    d, _, m, s, r = flagship
+    table = {row["order"]: row for row in r.summary["table"]}
+    chosen = table[r.summary["order"]]
+    assert chosen["certified"] and chosen["stable"]
+    assert chosen["b_reduced"] >= d.reduction.margin_keep * r.summary["b_full"] * (1 - 1e-9)
+    assert all(not table[k]["certified"] for k in table if k < r.summary["order"])
+    assert r.K_reduced.nstates == r.summary["order"] < r.summary["full_order"]
+    assert r.K_discrete.dt == pytest.approx(1 / d.verification.controller_hz)
+    # Tustin keeps the low-frequency response
+    w = 1.0
+    Kc = np.asarray(r.K_reduced(1j * w))
+    Kd = np.asarray(r.K_discrete(np.exp(1j * w * r.K_discrete.dt)))
+    np.testing.assert_allclose(Kd, Kc, rtol=1e-4, atol=1e-9 * np.abs(Kc).max())
+
+
+def test_certificates_agree_with_independent_computations(flagship):
+    d, _, m, s, r = flagship
+    c = certify(d, m, r)
+    items = {i["name"].split(":")[0]: i for i in c.summary["items"]}
+    rho = np.max(np.abs(c.data["cl_poles_discrete"]))
+    lyap = items["Lyapunov LMI"]
+    assert lyap["passed"] == bool(rho < 1) and lyap["value"] == pytest.approx(rho)
+    # the certified M_s bound dominates the sampled peak of σ̄(S(jω)) and is close to it
+    S = c.sensitivity
+    w = np.logspace(-2, 4, 2000)
+    peak = sigma(S, w)[0].max()
+    bound = items["bounded-real LMI"]["value"]
+    assert bound >= peak * (1 - 1e-6)
+    assert bound <= peak * 1.02
+
+
+def test_initial_states_are_seeded_and_within_their_ranges(flagship):
+    d, _, m, *_ = flagship
+    from workbench.dynamics import quat_to_euler
+
+    x0 = initial_states(d, m.trim.state, m.summary["r_bar"])
+    again = initial_states(d, m.trim.state, m.summary["r_bar"])
+    np.testing.assert_array_equal(x0, again)
+    ic = d.verification.initial_states
+    e = quat_to_euler(x0[:, 6:10])
+    assert np.all(np.abs(e[:, :2]) <= ic.attitude) and np.allclose(e[:, 2], 0.0)
+    assert np.allclose(np.linalg.norm(x0[:, 6:10], axis=1), 1.0)
+    assert np.all(np.abs(x0[:, 10:12]) <= ic.rates)
+    assert np.all(np.abs(x0[:, 12] - m.summary["r_bar"]) <= ic.yaw_rate)
+    np.testing.assert_array_equal(x0[:, 13:17], np.tile(m.trim.state[13:17], (ic.count, 1)))
+
+
+def test_verification_checks_and_metrics_cross_checked(flagship):
+    d, v, m, s, r = flagship
+    ver = verify(d, v, m, r)
+    n_checks = sum(len(set(q.fidelity) & set(d.verification.fidelity))
+                   for q in d.verification.requirements)
+    assert len(ver.checks()) == n_checks
+    for fid, res in ver.results.items():
+        # roll and pitch from the quaternion, written out independently
+        q = res.x[..., 6:10]
+        w, x, y, z = (q[..., i] for i in range(4))
+        roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1, 1))
+        after = next(q.after for q in d.verification.requirements
+                     if q.metric == "max_abs_roll_pitch")
+        m_ = res.valid & (res.t >= after)[None]
+        expect = np.where(m_, np.maximum(np.abs(roll), np.abs(pitch)), 0).max(axis=1)
+        np.testing.assert_allclose(ver.data[f"{fid}/metric/max_abs_roll_pitch"], expect,
+                                   rtol=1e-12)
+        c = next(c for c in ver.checks() if c.fidelity == fid and c.name.startswith("max_abs"))
+        assert c.value == pytest.approx(expect.max()) and c.passed == (expect.max() <= c.limit)
+        # the envelope brackets every run
+        env = ver.data[f"{fid}/env_tilt"]
+        tilt = np.maximum(np.abs(roll), np.abs(pitch))
+        assert np.all(env[0] <= tilt.min(axis=0) + 1e-12) and np.all(env[4] >= tilt.max(axis=0) - 1e-12)
+    # seeded: the same campaign again gives the same numbers
+    again = verify(d, v, m, r)
+    for k, a in ver.data.items():
+        np.testing.assert_array_equal(a, again.data[k], err_msg=k)
+
+
+def test_full_small_flagship_meets_every_requirement(flagship):
+    d = flagship[0]
+    records, checks, code = run_stages(d, STAGES)
+    assert [rec.status for rec in records] == ["ok"] * 6, [rec.error for rec in records]
+    assert code == 0, [c for c in checks if not c.passed]
+
+
+# -------------------------------------------------------- metric definitions on known data
+
+def _metric(name, mutate=None, after=0.0):
+    """The metric on two runs of 6 samples (0.1 s apart) at the trim, after ``mutate(args)``."""
+    t = np.arange(6) * 0.1
+    n = 2
+    x = np.zeros((n, 6, 17))
+    x[..., 6] = 1.0  # identity quaternion
+    x[..., 12] = 50.0
+    args = dict(t=t, x=x, u_cmd=np.zeros((n, 6, 4)), valid=np.ones((n, 6), bool),
+                ok=np.ones(n, bool), u_max=np.full(4, 100.0), r_trim=50.0,
+                working=np.array([True, True, True, False]))
+    if mutate is not None:
+        mutate(args)
+    return per_run_metric(name, after=after, **args)
+
+
+def test_saturation_time_counts_samples_of_working_rotors_at_their_limit():
+    def sat(a):
+        a["u_cmd"][0, 1:4, 0] = 100.0   # 3 samples of rotor 1 at the limit
+        a["u_cmd"][1, :, 3] = 150.0     # the lost rotor does not count
+    np.testing.assert_allclose(_metric("max_saturation_time", sat), [0.3, 0.0])
+
+
+def test_max_metrics_respect_after_and_count_unfinished_runs_as_inf():
+    def yaw(a):
+        a["x"][0, :, 12] = 50.0 + np.array([9, 0, 1, 2, 0, 0])
+        a["x"][1, :, 12] = 50.0 - 3.0
+        a["ok"] = np.array([True, False])
+    out = _metric("max_yaw_rate_error", yaw, after=0.2)
+    assert out[0] == pytest.approx(2.0) and math.isinf(out[1])
+    np.testing.assert_array_equal(_metric("diverged_fraction", yaw), [0.0, 1.0])
+
+
+def test_envelope_quantiles_ignore_invalid_samples():
+    sig = np.array([[1.0, 2.0], [3.0, 100.0]])
+    valid = np.array([[True, True], [True, False]])
+    env = envelope(sig, valid)
+    np.testing.assert_allclose(env[:, 1], 2.0)
+    np.testing.assert_allclose(env[[0, 2, 4], 0], [1.0, 2.0, 3.0])
