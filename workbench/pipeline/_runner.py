@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import datetime as _dt
 import importlib.metadata
+import os
 import platform
 import sys
 import time
@@ -322,13 +323,16 @@ def run(design: Design, *, out: str | Path = "reports", formats: Sequence[str] |
 
         stages = STAGES
     created = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     records, checks, code = run_stages(design, stages, progress=progress)
     stage_seconds = time.perf_counter() - t0
+    cpu_seconds = time.process_time() - c0
     prov = provenance(design)
     prov["created"] = created
     prov["stage_seconds"] = {r.name: round(r.seconds, 3) for r in records}
     prov["pipeline_seconds"] = round(stage_seconds, 3)
+    prov["pipeline_cpu_seconds"] = round(cpu_seconds, 3)
+    prov["cpu_count"] = os.cpu_count()
     if not write:
         return RunResult(design, tuple(records), tuple(checks), code, provenance=prov)
 

@@ -78,9 +78,9 @@ class VehicleSpec:
 class ModelSpec:
     """The model the controller is designed on."""
 
-    kind: str = option(kind=str, choices=("hover", "rotor_failure"),
-                       doc="`hover`: full hover linearisation; `rotor_failure`: Lanzon's "
-                           "reduced spinning-hover model after a rotor loss")
+    kind: str = option(kind=str, choices=("rotor_failure",),
+                       doc="`rotor_failure`: Lanzon's reduced spinning-hover model after a "
+                           "rotor loss (the only kind the pipeline verifies so far)")
     failed_rotor: int | None = option(None, kind=int, ge=1,
                                       doc="1-based index of the lost rotor (rotor_failure only)")
     ignore_limits: bool = option(False, kind=bool,

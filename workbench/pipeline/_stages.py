@@ -207,9 +207,6 @@ def build_model(design: Design, vehicle: StageResult) -> StageResult:
 
     spec = design.model
     v = vehicle.vehicle
-    if spec.kind != "rotor_failure":
-        raise ModelError(f"model.kind = {spec.kind!r}: this pipeline verifies rotor-failure "
-                         f"designs only; expected 'rotor_failure'")
     if not 1 <= spec.failed_rotor <= v.n_rotors:
         raise ModelError(f"model.failed_rotor = {spec.failed_rotor}: {v.name} has rotors 1.."
                          f"{v.n_rotors}")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import html as _html
 import math
 from pathlib import Path
 
@@ -65,8 +64,6 @@ def _fmt(v, digits: int = 4) -> str:
             return f"{v:.{digits}g}"
         return f"{v:.{digits - 1}e}"
     if isinstance(v, (list, tuple)):
-        if len(v) == 2 and all(isinstance(x, (int, float)) for x in v) and False:
-            return ""
         return "[" + ", ".join(_fmt(x, digits) for x in v) + "]"
     return str(v)
 
@@ -309,6 +306,3 @@ def write_reports(run_dir: str | Path, formats=("html",)) -> list[Path]:
         out.append(write_pdf(html, run_dir / "report.pdf", base=run_dir))
     return out
 
-
-def escape(s: str) -> str:
-    return _html.escape(s)
