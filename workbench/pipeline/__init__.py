@@ -14,7 +14,7 @@ Runner and run folders
 
 from ._runfolder import SavedRun, load_run  # run folders
 from ._runner import Check, RunResult, Stage, StageRecord, run, run_stages  # the runner
-from ._spec import (METRICS, SCHEMA_VERSION, CertificatesSpec, Design,  # design files
+from ._spec import (METRICS, SCHEMA_VERSION, CertificatesSpec, ControllerSpec, Design,  # design files
                     DesignErrors, FaultSpec, InitialStatesSpec, ModelSpec, NoiseSpec,
                     ReductionSpec, ReportSpec, RequirementSpec, ScalingSpec, SynthesisSpec,
                     TargetSpec, VehicleSpec, VerificationSpec, WeightSpec, WindSpec,
@@ -27,7 +27,7 @@ __all__ = [
     "load_design", "parse_design", "design_to_toml", "design_hash", "with_seed", "with_changes",
     "schema_markdown", "METRICS", "SCHEMA_VERSION", "Design", "DesignErrors", "VehicleSpec",
     "ModelSpec", "TargetSpec", "WeightSpec", "ScalingSpec", "SynthesisSpec", "ReductionSpec",
-    "CertificatesSpec", "InitialStatesSpec", "WindSpec", "NoiseSpec", "FaultSpec",
+    "CertificatesSpec", "ControllerSpec", "InitialStatesSpec", "WindSpec", "NoiseSpec", "FaultSpec",
     "RequirementSpec", "VerificationSpec", "ReportSpec",
     "build_vehicle", "build_model", "synthesise", "reduce_order", "certify", "verify",
     "STAGES", "StageResult",

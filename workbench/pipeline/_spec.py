@@ -33,6 +33,7 @@ __all__ = [
     "SynthesisSpec",
     "ReductionSpec",
     "CertificatesSpec",
+    "ControllerSpec",
     "InitialStatesSpec",
     "WindSpec",
     "NoiseSpec",
@@ -174,6 +175,24 @@ class CertificatesSpec:
 
 
 @dataclass(frozen=True, kw_only=True)
+class ControllerSpec:
+    """The inner loop that runs in the simulator around the reduced K."""
+
+    law: str = option("rates", kind=str, choices=("rates", "exact"),
+                      doc="feedback-linearising law u = α(x) + β(x) v: `rates` cancels the "
+                          "gyroscopic terms, `exact` also the attitude kinematics")
+    clipping: str = option("priority", kind=str, choices=("priority", "naive"),
+                           doc="when the rotor opposite the lost one would need negative thrust:"
+                               " `priority` holds it at 0 and keeps thrust and the free moment "
+                               "(the yaw rate gives way); `naive` clips each force alone")
+    force_rate_max: float = option(0.0, kind=float, ge=0, unit="N/s",
+                                   doc="largest rate of change of each rotor force; 0: none")
+    altitude_kp: float = option(4.0, kind=float, ge=0, unit="1/s²", doc="altitude loop P gain")
+    altitude_kd: float = option(3.0, kind=float, ge=0, unit="1/s", doc="altitude loop D gain")
+    altitude_ki: float = option(0.0, kind=float, ge=0, unit="1/s³", doc="altitude loop I gain")
+
+
+@dataclass(frozen=True, kw_only=True)
 class InitialStatesSpec:
     """Random initial states about the trim point (seeded)."""
 
@@ -286,6 +305,8 @@ class Design:
     reduction: ReductionSpec = option(ReductionSpec, kind=ReductionSpec, doc="order reduction")
     certificates: CertificatesSpec = option(CertificatesSpec, kind=CertificatesSpec,
                                             doc="certificates")
+    controller: ControllerSpec = option(ControllerSpec, kind=ControllerSpec,
+                                        doc="the inner loop around K in the simulator")
     verification: VerificationSpec = option(kind=VerificationSpec,
                                             doc="verification campaign")
     report: ReportSpec = option(ReportSpec, kind=ReportSpec, doc="the report")

@@ -566,7 +566,11 @@ def verify(design: Design, vehicle: StageResult, model: StageResult,
     if design.model.ignore_limits:  # the controller clips to the limits of what it flies
         rf = rotor_failure_model(sim_vehicle, design.model.failed_rotor, ignore_limits=True,
                                  scaling={"u": list(rf.scaling.u), "y": list(rf.scaling.y)})
-    controller = RotorFailureController(rf, reduction.K_reduced, rate_hz=spec.controller_hz)
+    cs = design.controller
+    controller = RotorFailureController(
+        rf, reduction.K_reduced, rate_hz=spec.controller_hz, law=cs.law, clipping=cs.clipping,
+        force_rate_max=cs.force_rate_max or None,
+        altitude={"kp": cs.altitude_kp, "kd": cs.altitude_kd, "ki": cs.altitude_ki})
     x0 = initial_states(design, rf.trim.state, rf.r_bar)
     dt = 1.0 / spec.physics_hz
     decimate = max(1, int(round(spec.physics_hz / 200.0)))
@@ -647,7 +651,13 @@ def verify(design: Design, vehicle: StageResult, model: StageResult,
              f"±{ic.yaw_rate:g} rad/s), {spec.duration:g} s; physics {spec.physics_hz:g} Hz, "
              f"controller {spec.controller_hz:g} Hz at realistic fidelity "
              f"({'with' if spec.delay else 'without'} a one-sample computation delay); "
-             f"rotor {design.model.failed_rotor} lost at t = 0.")
+             f"rotor {design.model.failed_rotor} lost at t = 0. Inner loop: reduced K "
+             f"(Tustin at {spec.controller_hz:g} Hz), the '{cs.law}' feedback-linearising law, "
+             f"an altitude PID (kp {cs.altitude_kp:g}, kd {cs.altitude_kd:g}, ki "
+             f"{cs.altitude_ki:g}), allocation to the three remaining rotors with "
+             f"'{cs.clipping}' force clipping to [0, F_max]"
+             + (f" and a force-rate limit of {cs.force_rate_max:g} N/s." if cs.force_rate_max
+                else "; no force-rate limit."))
     notes = []
     if design.model.ignore_limits:
         notes.append("Rotor-speed limits and the thrust cap are removed in these simulations, "
@@ -655,6 +665,8 @@ def verify(design: Design, vehicle: StageResult, model: StageResult,
                      "rotor still cannot pull: thrust stays at or above zero.")
     summary = {"fidelities": fids, "metric_names": metric_names, "setup": setup, "notes": notes,
                "controller": {"rate_hz": controller.rate_hz, "law": controller.law,
+                              "clipping": cs.clipping,
+                              "force_rate_max": cs.force_rate_max or None,
                               "order": int(reduction.K_reduced.nstates)}}
     return StageResult("verification", summary, data,
                        {"results": results, "controller": controller, "x0": x0}, tuple(checks))
