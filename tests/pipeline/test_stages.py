@@ -92,6 +92,19 @@ def test_reduction_is_certified_and_keeps_the_margin(flagship):
     np.testing.assert_allclose(Kd, Kc, rtol=1e-4, atol=1e-9 * np.abs(Kc).max())
 
 
+def test_fixed_and_no_reduction(flagship):
+    from workbench.pipeline import with_changes
+
+    d, _, m, s, r = flagship
+    k = r.summary["order"] - 1
+    fixed = reduce_order(with_changes(d, {"reduction.method": "fixed", "reduction.order": k}), m, s)
+    assert fixed.K_reduced.nstates == fixed.summary["order"] == k
+    row = next(x for x in fixed.summary["table"] if x["order"] == k)
+    assert ("NOT certified" in fixed.summary["rule"]) == (not row["certified"])
+    none = reduce_order(with_changes(d, {"reduction.method": "none"}), m, s)
+    assert none.summary["order"] == none.summary["full_order"] == s.K.nstates
+
+
 def test_certificates_agree_with_independent_computations(flagship):
     d, _, m, s, r = flagship
     c = certify(d, m, r)
