@@ -113,7 +113,16 @@ def it2_gaussian_mf(x, m_lower, m_upper, sigma):
     return lower, upper
 
 
-def firing_interval(x, ante: IT2Antecedents):
+def _log_mf(x, m_lower, m_upper, sigma):
+    """log μ̲, log μ̄ (exact, no underflow)."""
+    l_lo = -0.5 * ((x - m_lower) / sigma) ** 2
+    l_hi = -0.5 * ((x - m_upper) / sigma) ** 2
+    upper = np.where(x < m_lower, l_lo, np.where(x > m_upper, l_hi, 0.0))
+    lower = np.where(x <= 0.5 * (m_lower + m_upper), l_hi, l_lo)
+    return lower, upper
+
+
+def firing_interval(x, ante: IT2Antecedents, normalise: bool = False):
     """Rule firing interval [f̲_j, f̄_j] with the product t-norm.
 
     Parameters
@@ -121,6 +130,10 @@ def firing_interval(x, ante: IT2Antecedents):
     x : (N, n_in) array
         Network inputs.
     ante : IT2Antecedents
+    normalise : bool
+        Divide each sample's firings by its largest upper firing (computed in the log
+        domain, so far-out inputs do not underflow to 0/0).  Type reduction is invariant
+        to this scaling.
 
     Returns
     -------
@@ -129,8 +142,12 @@ def firing_interval(x, ante: IT2Antecedents):
     x = np.atleast_2d(np.asarray(x, dtype=float))
     if x.shape[-1] != ante.n_in:
         raise ModelError(f"firing_interval: x has {x.shape[-1]} inputs; the network expects {ante.n_in}")
-    lo, up = it2_gaussian_mf(x[..., :, None], ante.m_lower, ante.m_upper, ante.sigma)
-    return np.prod(lo, axis=-2), np.prod(up, axis=-2)
+    lo, up = _log_mf(x[..., :, None], ante.m_lower, ante.m_upper, ante.sigma)
+    lf_lo, lf_up = lo.sum(axis=-2), up.sum(axis=-2)
+    if normalise:
+        top = lf_up.max(axis=-1, keepdims=True)
+        lf_lo, lf_up = lf_lo - top, lf_up - top
+    return np.exp(lf_lo), np.exp(lf_up)
 
 
 @dataclass(frozen=True)
@@ -171,7 +188,10 @@ def _switch_search(f_first, f_second, w, maximise):
     take_first = rank[:, None, :] < ks[None, :, None]
     c = np.where(take_first, f_first[:, None, :], f_second[:, None, :])
     den = c.sum(axis=2)
-    val = np.einsum("bkj,bj->bk", c, w) / den
+    with np.errstate(invalid="ignore", divide="ignore"):
+        val = np.einsum("bkj,bj->bk", c, w) / den
+    # a candidate whose firings all underflowed is undefined: never select it
+    val = np.where(den > 0, val, -np.inf if maximise else np.inf)
     k = np.argmax(val, axis=1) if maximise else np.argmin(val, axis=1)
     idx = np.arange(n_b)
     phi = c[idx, k, :] / den[idx, k][:, None]
@@ -189,7 +209,7 @@ def km_type_reduce(f_lower, f_upper, w_left, w_right) -> TypeReduced:
     Parameters
     ----------
     f_lower, f_upper : (N, n_rules) arrays
-        Firing interval, 0 < f̲ ≤ f̄.
+        Firing interval, 0 ≤ f̲ ≤ f̄, with some f̄ > 0 per sample.
     w_left, w_right : (N, n_rules) or (n_rules,) arrays
         Interval consequents w_L ≤ w_R.
 
@@ -211,8 +231,9 @@ def km_type_reduce(f_lower, f_upper, w_left, w_right) -> TypeReduced:
     nb, n = f_lower.shape
     wl = np.broadcast_to(np.asarray(w_left, dtype=float), (nb, n))
     wr = np.broadcast_to(np.asarray(w_right, dtype=float), (nb, n))
-    if np.any(f_lower <= 0) or np.any(f_upper < f_lower):
-        raise ModelError("km_type_reduce: expected firing intervals 0 < f_lower <= f_upper")
+    if np.any(f_lower < 0) or np.any(f_upper < f_lower) or np.any(f_upper.max(axis=1) <= 0):
+        raise ModelError("km_type_reduce: expected firing intervals 0 <= f_lower <= f_upper "
+                         "with some f_upper > 0 in every sample")
     y_r, R, phi_r = _switch_search(f_lower, f_upper, wr, maximise=True)
     y_l, L, phi_l = _switch_search(f_upper, f_lower, wl, maximise=False)
     return TypeReduced(
@@ -264,7 +285,8 @@ class IT2FNN:
         """Type-reduced output for inputs x (N, n_in) and weights w (N, 2n) or (2n,)."""
         w = self.w0 if w is None else np.asarray(w, dtype=float)
         n = self.antecedents.n_rules
-        fl, fu = firing_interval(np.asarray(x, dtype=float) * self.input_scale, self.antecedents)
+        fl, fu = firing_interval(np.asarray(x, dtype=float) * self.input_scale, self.antecedents,
+                                 normalise=True)
         return km_type_reduce(fl, fu, w[..., :n], w[..., n:])
 
     def __call__(self, x, w=None) -> np.ndarray:
