@@ -65,13 +65,16 @@ def test_synthesis_loop_is_stable_and_gamma_is_the_asked_factor(flagship):
     assert np.all(s.data["cl_poles"].real < 0)
     assert s.summary["gamma"] == pytest.approx(d.synthesis.gamma_factor * s.summary["gamma_min"],
                                                rel=1e-6)
-    # the σ curves are those of G and G K, recomputed independently at one frequency
+    # the σ curves are those of G and G K: C (jωI − A)⁻¹ B + D solved here directly
+    def response(sys, w):
+        A, B, C, D = (np.asarray(M, float) for M in (sys.A, sys.B, sys.C, sys.D))
+        return C @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, B) + D
+
     w = s.data["omega"][100]
     G = m.scaled
-    Gjw = np.asarray(G(1j * w))
-    np.testing.assert_allclose(s.data["sv_plant"][:, 100], np.linalg.svd(Gjw, compute_uv=False),
-                               rtol=1e-8)
-    L = np.asarray((G * s.K)(1j * w))
+    np.testing.assert_allclose(s.data["sv_plant"][:, 100],
+                               np.linalg.svd(response(G, w), compute_uv=False), rtol=1e-8)
+    L = response(G, w) @ response(s.K, w)
     np.testing.assert_allclose(s.data["sv_loop"][:, 100], np.linalg.svd(L, compute_uv=False),
                                rtol=1e-7)
 

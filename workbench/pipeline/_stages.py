@@ -96,22 +96,8 @@ def sigma(sys, omega: np.ndarray) -> np.ndarray:
     """Singular values (min(ny, nu), W) of a continuous LTI system at ``omega`` (rad/s)."""
     import control as ct
 
-    S = ct.ss(sys)
-    A, B, C, D = (np.asarray(M, float) for M in (S.A, S.B, S.C, S.D))
-    n = A.shape[0]
-    out = np.empty((min(C.shape[0], B.shape[1]), omega.size))
-    if n:
-        # Hessenberg form keeps the per-frequency solve cheap and accurate
-        import scipy.linalg as sla
-
-        H, Q = sla.hessenberg(A, calc_q=True)
-        Bh, Ch = Q.T @ B, C @ Q
-    for k, w in enumerate(omega):
-        G = D.astype(complex)
-        if n:
-            G = G + Ch @ np.linalg.solve(1j * w * np.eye(n) - H, Bh)
-        out[:, k] = np.linalg.svd(G, compute_uv=False)
-    return out
+    G = np.asarray(ct.ss(sys)(1j * np.asarray(omega, float), squeeze=False))  # (ny, nu, W)
+    return np.linalg.svd(np.moveaxis(G, -1, 0), compute_uv=False).T
 
 
 def _diag_tf(num, den, n: int):
