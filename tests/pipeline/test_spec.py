@@ -127,6 +127,9 @@ def test_unknown_vehicle_preset_and_override_are_named():
     raw["vehicle"] = {"preset": "bebop2", "overrides": {"omega_mx": 1000.0}}
     errs = {e.path: e.msg for e in _errors(raw)}
     assert "did you mean 'omega_max'" in errs["vehicle.overrides.omega_mx"]
+    raw["vehicle"] = {"preset": "bebop2", "overrides": {"mass": -0.5}}
+    errs = {e.path: e.msg for e in _errors(raw)}
+    assert "mass" in errs["vehicle.overrides"] and "-0.5" in errs["vehicle.overrides"]
 
 
 def test_bad_toml_and_missing_file(tmp_path):

@@ -348,6 +348,14 @@ def _check_vehicle(design: Design, file: str | None) -> list[SpecError]:
             errors.append(SpecError(f"vehicle.overrides.{key}", "unknown override"
                                     + (f"; did you mean {hint[0]!r}?" if hint
                                        else f"; expected one of {', '.join(names)}"), file=file))
+    if not errors:  # the values themselves: the vehicle must build
+        from ..errors import ModelError
+        from ..vehicles import load
+
+        try:
+            load(design.vehicle.preset, **design.vehicle.overrides.as_dict())
+        except ModelError as exc:
+            errors.append(SpecError("vehicle.overrides", str(exc), file=file))
     return errors
 
 
