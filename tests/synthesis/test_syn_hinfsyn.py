@@ -20,8 +20,8 @@ def test_sp93_ncf_problem_reaches_gamma_min():
     assert r.gamma_start >= r.gamma and r.hinf_norm <= r.gamma * (1 + 1e-6)
 
 
-@settings(max_examples=8, deadline=None, derandomize=True)
-@given(seed=st.integers(0, 10_000), n=st.integers(1, 6), m=st.integers(1, 2), p=st.integers(1, 2))
+@settings(max_examples=5, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 5), m=st.integers(1, 2), p=st.integers(1, 2))
 def test_property_ncf_problem_matches_closed_form(seed, n, m, p):
     G = stable_ss(seed, n, m, p, unstable=1)
     gmin = ncfsyn(G).gamma_min

@@ -162,3 +162,21 @@ def test_property_chosen_controller_stabilises(seed, n):
     tab = reduce_controller(P, K, use_nugap=False)
     assert np.max(closed_loop_poles(P, tab.K_reduced).real) < 0
     assert ncfmargin(P, tab.K_reduced) >= tab.min_fraction * tab.b_full - 1e-9
+
+
+def test_hsvd_never_nan_for_non_minimal_realisations():
+    """Duplicated (uncontrollable / unobservable) states make the Gramians singular;
+    the square-root method returns exact zeros, never NaN, and the nonzero values
+    equal those of the minimal realisation."""
+    G = stable_ss(8, 4, 1, 1)
+    A, B, C, D, _ = ss_data(G)
+    import scipy.linalg as sla
+
+    A2 = sla.block_diag(A, A)
+    B2 = np.vstack([B, B])
+    C2 = np.hstack([C, np.zeros_like(C)])  # the copy is unobservable
+    h2 = hsvd(control.ss(A2, B2, C2, D))
+    h = hsvd(G)
+    assert not np.any(np.isnan(h2))
+    assert np.allclose(h2[:4], h, rtol=1e-6)
+    assert np.all(np.abs(h2[4:]) < 1e-6 * h[0])

@@ -135,7 +135,7 @@ def freqresp(A, B, C, D, w, dt=0.0) -> np.ndarray:
     return out
 
 
-def hinfnorm(A, B, C, D, dt=0.0) -> tuple[float, float]:
+def hinfnorm(A, B, C, D, dt=0.0, *, stable: bool | None = None) -> tuple[float, float]:
     """H∞ norm and peak frequency (rad/s) of a stable system; ``inf`` if unstable.
 
     Uses SLICOT AB13DD (the level-set method of Bruinsma and Steinbuch 1990);
@@ -146,7 +146,7 @@ def hinfnorm(A, B, C, D, dt=0.0) -> tuple[float, float]:
     ny, nu = D.shape
     if n == 0:
         return float(np.linalg.norm(D, 2)) if D.size else 0.0, 0.0
-    if not is_stable(A, dt):
+    if not (is_stable(A, dt) if stable is None else stable):
         return math.inf, math.nan
     from slycot import ab13dd
 

@@ -109,7 +109,12 @@ def stability_margin(P, K, dt=0.0):
     Ak, Bk, Ck, Dk = K
     Acl, Bcl, Ccl, Dcl = _lti.closed_loop_4block(P, (Ak, Bk, -Ck, -Dk))
     poles = np.linalg.eigvals(Acl) if Acl.size else np.zeros(0, complex)
-    g, _ = _lti.hinfnorm(Acl, Bcl, Ccl, Dcl, dt)
+    if poles.size:
+        stable = bool(np.max(np.abs(poles)) < 1 - 1e-10) if dt else \
+            bool(np.max(poles.real) < -_lti.stability_tol(Acl))
+    else:
+        stable = True
+    g, _ = _lti.hinfnorm(Acl, Bcl, Ccl, Dcl, dt, stable=stable)
     return (0.0 if not math.isfinite(g) else 1.0 / g), poles
 
 
@@ -211,6 +216,18 @@ def ncfsyn(G, W1=1.0, W2=1.0, *, gamma: float | None = None, factor: float = 1.1
     >>> d = ncfsyn((s + 5) / (s**2 + 2*s + 10), 1 / s)
     >>> round(d.gamma_min, 4), round(d.b_achieved, 4)
     (1.4506, 0.6325)
+
+    SLICOT SB10ID example (3 × 2, D ≠ 0), at γ = 1.001 γ_min:
+
+    >>> import numpy as np
+    >>> A = np.array([[-1, 0, 4, 5, -3, -2], [-2, 4, -7, -2, 0, 3], [-6, 9, -5, 0, 2, -1],
+    ...               [-8, 4, 7, -1, -3, 0], [2, 5, 8, -9, 1, -4], [3, -5, 8, 0, 2, -6]])
+    >>> B = np.array([[-3, -4], [2, 0], [-5, -7], [4, -6], [-3, 9], [1, -2]])
+    >>> C = np.array([[1, -1, 2, -4, 0, -3], [-3, 0, 5, -1, 1, 1], [-7, 5, 0, -8, 2, -2]])
+    >>> D = np.array([[1, -2], [0, 4], [5, -3]])
+    >>> d = ncfsyn(control.ss(A, B, C, D), tol=1e-3)
+    >>> round(d.gamma_min, 4), bool(abs(d.b_achieved - 1 / d.gamma) < 1e-3)
+    (3.3209, True)
     """
     A0, B0, C0, D0, dt = _lti.ss_data(G, "G")
     ny, nu = D0.shape
@@ -241,14 +258,21 @@ def ncfsyn(G, W1=1.0, W2=1.0, *, gamma: float | None = None, factor: float = 1.1
         Kp = _lti.c2d_bilinear(*Kp, alpha)
     Ks = (Kp[0], Kp[1], -Kp[2], -Kp[3])  # negative-feedback convention
 
-    b_s, _ = stability_margin((As, Bs, Cs, Ds), Ks, dt)
+    b_s, poles_s = stability_margin((As, Bs, Cs, Ds), Ks, dt)
     if b_s <= 0:
-        raise SynthesisError("ncfsyn: the central controller does not stabilise the shaped plant")
+        raise SynthesisError(
+            f"ncfsyn: the central controller at gamma = {gamma:.6g} (gamma/gamma_min - 1 = "
+            f"{gamma / gmin - 1:.2g}) does not stabilise the shaped plant numerically; "
+            "the central formulas are ill-conditioned this close to gamma_min: raise factor/tol")
     if b_s < (1.0 / gamma) * (1 - 1e-6) - 1e-9:
         raise SynthesisError(
             f"ncfsyn: achieved margin b(Gs, Ks) = {b_s:.6g} is below 1/gamma = {1/gamma:.6g}")
     K = _lti.series(_lti.series(W2d, Ks), W1d)
-    b_p, poles = stability_margin((A0, B0, C0, D0), K, dt)
+    identity_weights = all(W[0].size == 0 and np.array_equal(W[3], np.eye(W[3].shape[0])) for W in (W1d, W2d))
+    if identity_weights:  # G = Gs and K = Ks: the same loop
+        b_p, poles = b_s, poles_s
+    else:
+        b_p, poles = stability_margin((A0, B0, C0, D0), K, dt)
     if b_p <= 0:
         raise SynthesisError("ncfsyn: K = W1 Ks W2 does not stabilise G (check the weights)")
     Pf = _prefilter((A0, B0, C0, D0), K, dt)
