@@ -10,7 +10,9 @@ code  meaning
 ====  =======================================================================
 0     every check (feasibility, certificate, requirement) passed
 1     a requirement or certificate failed (the run folder is written)
-3     a stage failed numerically (recorded; later stages are skipped)
+2     a stage rejected its input (a ModelError, e.g. a rotor the vehicle lacks)
+3     a stage failed numerically, or a room it needs is missing or broken
+      (recorded; the stages that need it are skipped)
 4     a missing optional dependency (e.g. WeasyPrint for ``--format pdf``)
 ====  =======================================================================
 """
@@ -285,9 +287,10 @@ def _folder_name(design: Design) -> str:
 
 
 def run(design: Design, *, out: str | Path = "reports", formats: Sequence[str] | None = None,
-        stages: Sequence[Stage] | None = None, progress: bool = False,
-        write: bool = True) -> RunResult:
+        stages: Sequence[Stage] | None = None, progress: bool = False) -> RunResult:
     """Run every stage of ``design`` and write its run folder and report.
+
+    :func:`run_stages` runs the stages without writing anything.
 
     Parameters
     ----------
@@ -301,8 +304,6 @@ def run(design: Design, *, out: str | Path = "reports", formats: Sequence[str] |
         Default :data:`workbench.pipeline.STAGES`.
     progress : bool
         tqdm bars on stderr.
-    write : bool
-        False: run the stages only, write nothing.
 
     Returns
     -------
@@ -316,8 +317,7 @@ def run(design: Design, *, out: str | Path = "reports", formats: Sequence[str] |
     from ..report import check_formats, write_reports
 
     formats = tuple(formats if formats is not None else design.report.formats)
-    if write:
-        check_formats(formats)
+    check_formats(formats)
     if stages is None:
         from ._stages import STAGES
 
@@ -333,9 +333,6 @@ def run(design: Design, *, out: str | Path = "reports", formats: Sequence[str] |
     prov["pipeline_seconds"] = round(stage_seconds, 3)
     prov["pipeline_cpu_seconds"] = round(cpu_seconds, 3)
     prov["cpu_count"] = os.cpu_count()
-    if not write:
-        return RunResult(design, tuple(records), tuple(checks), code, provenance=prov)
-
     out = Path(out)
     final = out / _folder_name(design)
     results = {

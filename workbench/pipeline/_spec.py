@@ -210,7 +210,8 @@ class WindSpec:
     """Wind (realistic fidelity only)."""
 
     mean: tuple = option((0.0, 0.0, 0.0), kind="floats", length=3, unit="m/s",
-                         doc="mean wind velocity in the world frame")
+                         doc="mean wind velocity in the world frame (acts through the vehicle's "
+                             "translational drag)")
     turbulence: float = option(0.0, kind=float, ge=0, unit="m/s",
                                doc="gust intensity (standard deviation)")
 
