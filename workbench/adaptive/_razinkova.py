@@ -127,6 +127,10 @@ class AxisLoop:
         Moment of inertia about the tilt axis, kg m² (needed for torque injection).
     g : float
         m/s².
+    drag : float
+        Translational drag over mass, 1/s (ẍ += −drag ẋ; vehicle ``drag``/``mass``).
+    rate_damping : float
+        Rotational drag over inertia, 1/s (θ̈ += −rate_damping θ̇; vehicle ``k_r``/I).
     """
 
     kp: float
@@ -135,6 +139,8 @@ class AxisLoop:
     kd_att: float | None = None
     inertia: float = 1.43e-5
     g: float = 9.81
+    drag: float = 0.0
+    rate_damping: float = 0.0
 
     def __post_init__(self):
         for name in ("kp", "kd", "inertia", "g"):
@@ -172,14 +178,14 @@ def razinkova_axis_matrix(loop: AxisLoop, gamma: float, injection: str = "accele
         if injection == "torque":
             # ideal inner loop with torque injection: θ = θ_des + A/(I k_p,att) is undefined
             raise ModelError("razinkova_axis_matrix: torque injection needs kp_att, kd_att")
-        return np.array([[0.0, 1.0, 0.0], [-loop.kp, -loop.kd, 1.0], [-gamma, 0.0, 0.0]])
+        return np.array([[0.0, 1.0, 0.0], [-loop.kp, -loop.kd - loop.drag, 1.0], [-gamma, 0.0, 0.0]])
     g, kpa, kda = loop.g, loop.kp_att, loop.kd_att
     c_tq = (1.0 - c_acc) / loop.inertia
     return np.array([
         [0.0, 1.0, 0.0, 0.0, 0.0],
-        [0.0, 0.0, g, 0.0, 0.0],
+        [0.0, -loop.drag, g, 0.0, 0.0],
         [0.0, 0.0, 0.0, 1.0, 0.0],
-        [-kpa * loop.kp / g, -kpa * loop.kd / g, -kpa, -kda, kpa * c_acc / g + c_tq],
+        [-kpa * loop.kp / g, -kpa * loop.kd / g, -kpa, -kda - loop.rate_damping, kpa * c_acc / g + c_tq],
         [-gamma, 0.0, 0.0, 0.0, 0.0],
     ])
 
@@ -391,7 +397,7 @@ def analyse_gamma(loop: AxisLoop, injection: str = "acceleration", gamma: float 
     reduced = None
     try:
         s = loop.gamma_scale(injection)
-        reduced = (0.0, loop.kp * loop.kd / s)
+        reduced = (0.0, float(loop.kp * loop.kd / s))
     except ModelError:
         pass
     dist = {float(w): _disturbance_gain(A, w) for w in disturbance_freqs}
