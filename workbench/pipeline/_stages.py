@@ -632,11 +632,15 @@ def verify(design: Design, vehicle: StageResult, model: StageResult,
                      "messages": [m for m, o in zip(res.messages(), ok) if not o][:5],
                      "fidelity": fidelity.to_dict()}
     ic = spec.initial_states
+    pm = "±" if ic.distribution == "uniform" else "σ "
     setup = (f"{ic.count} seeded initial states per fidelity (seed {spec.seed}; {ic.distribution}: "
-             f"roll and pitch ±{ic.attitude:g} rad, p and q ±{ic.rates:g} rad/s, r − r̄ "
-             f"±{ic.yaw_rate:g} rad/s), {spec.duration:g} s; physics {spec.physics_hz:g} Hz, "
-             f"controller {spec.controller_hz:g} Hz at realistic fidelity "
-             f"({'with' if spec.delay else 'without'} a one-sample computation delay); "
+             f"roll and pitch {pm}{ic.attitude:g} rad, p and q {pm}{ic.rates:g} rad/s, r − r̄ "
+             f"{pm}{ic.yaw_rate:g} rad/s), {spec.duration:g} s; physics {spec.physics_hz:g} Hz, "
+             f"controller {spec.controller_hz:g} Hz at realistic fidelity, which adds motor "
+             f"lag, rotor-speed saturation, sampled sensors with noise (attitude σ "
+             f"{spec.noise.attitude:g} rad, rates σ {spec.noise.rates:g} rad/s), the vehicle's "
+             f"as-built rotor geometry where it has one, and "
+             f"{'a' if spec.delay else 'no'} one-sample computation delay; "
              f"rotor {design.model.failed_rotor} lost at t = 0. Inner loop: reduced K "
              f"(Tustin at {spec.controller_hz:g} Hz), the '{cs.law}' feedback-linearising law, "
              f"an altitude PID (kp {cs.altitude_kp:g}, kd {cs.altitude_kd:g}, ki "
