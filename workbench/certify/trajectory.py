@@ -363,7 +363,8 @@ class LMIDecayCertificate:
         Decay rate asked for, 1/s (α = 0: plain Lyapunov stability).
     P : (n, n) array or None
     min_eig_P, max_eig_lhs : float
-        λ_min(P) and λ_max(AᵀP + PA + 2αP) of the returned P (normalised so λ_max(P) = 1).
+        λ_min(P̄) and λ_max(ĀᵀP̄ + P̄Ā + 2αP̄) of the solution in balanced coordinates
+        (normalised so λ_max(P̄) ≤ 1).
     eig_decay : float
         −max Re λ(A), the exact decay rate (independent cross-check).
     status : str
@@ -417,7 +418,7 @@ def _solve_decay_lmi(A, alpha, eps):
     return 0.5 * (P.value + P.value.T), str(prob.status)
 
 
-def lmi_decay_certificate(A, alpha: float = 0.0, eps: float = 1e-7) -> LMIDecayCertificate:
+def lmi_decay_certificate(A, alpha: float = 0.0, eps: float = 1e-7, balance: bool = True) -> LMIDecayCertificate:
     """LMI certificate that ẋ = A x decays at least as e^{−αt}: find P with
     εI ≼ P ≼ I and AᵀP + PA + 2αP ≼ −εI (cvxpy, solver Clarabel).
 
@@ -429,6 +430,11 @@ def lmi_decay_certificate(A, alpha: float = 0.0, eps: float = 1e-7) -> LMIDecayC
         Required decay rate ≥ 0, 1/s (the D-stability region Re s < −α).
     eps : float
         Strictness margin.
+    balance : bool
+        Solve for the diagonally balanced Ā = T⁻¹AT (``scipy.linalg.matrix_balance``; decay
+        rates are invariant under similarity) and map back, P = T⁻ᵀ P̄ T⁻¹.  Needed for
+        badly scaled loops (e.g. torque paths with 1/I ≈ 7e4).  The eigenvalue re-check is
+        done on the balanced problem.
 
     Examples
     --------
@@ -444,13 +450,23 @@ def lmi_decay_certificate(A, alpha: float = 0.0, eps: float = 1e-7) -> LMIDecayC
         raise ModelError(f"lmi_decay_certificate: alpha = {alpha!r}; expected a decay rate >= 0")
     ev = np.linalg.eigvals(A)
     eig_decay = float(-np.max(ev.real))
-    P, status = _solve_decay_lmi(A, alpha, eps)
-    if P is not None:
-        lam = np.linalg.eigvalsh(P)
-        lhs = A.T @ P + P @ A + 2 * alpha * P
+    if balance:
+        from scipy.linalg import matrix_balance
+
+        Ab, (sc, perm) = matrix_balance(A, permute=False, separate=True)
+        T = np.diag(sc)
+    else:
+        Ab, T = A, np.eye(A.shape[0])
+    Pb, status = _solve_decay_lmi(Ab, alpha, eps)
+    P = None
+    if Pb is not None:
+        lam = np.linalg.eigvalsh(Pb)
+        lhs = Ab.T @ Pb + Pb @ Ab + 2 * alpha * Pb
         mx = float(np.max(np.linalg.eigvalsh(0.5 * (lhs + lhs.T))))
         ok = bool(lam[0] > 0 and mx < 0)
         mn = float(lam[0])
+        Ti = np.linalg.inv(T)
+        P = Ti.T @ Pb @ Ti
     else:
         ok, mn, mx = False, float("nan"), float("nan")
     if ok:
