@@ -144,3 +144,10 @@ def test_sigint_to_a_real_process_leaves_no_partial_folder(tmp_path):
             proc.kill()
     assert proc.returncode != 0
     assert list(tmp_path.iterdir()) == []
+
+
+def test_progress_goes_to_stderr_only(capsys):
+    _, _, code = run_stages(standins.design(), standins.stages(), progress=True)
+    out, err = capsys.readouterr()
+    assert code == 0 and out == ""
+    assert "verification" in err and "6/6" in err
