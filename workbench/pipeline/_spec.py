@@ -207,7 +207,7 @@ class InitialStatesSpec:
 
 @dataclass(frozen=True, kw_only=True)
 class WindSpec:
-    """Wind (realistic fidelity only)."""
+    """Wind, at every fidelity (an environment condition, like the initial states)."""
 
     mean: tuple = option((0.0, 0.0, 0.0), kind="floats", length=3, unit="m/s",
                          doc="mean wind velocity in the world frame (acts through the vehicle's "
