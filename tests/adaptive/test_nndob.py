@@ -161,3 +161,17 @@ def test_validation():
         NNDOB(k=0.0)
     with pytest.raises(ModelError, match="widths"):
         RBFLayer(widths=np.zeros(9))
+
+
+def test_nl_mimo_batch_of_1000_equals_single():
+    rng = np.random.default_rng(44)
+    g = rng.normal(size=(1000, 2, 3))
+    big, one = NLMIMONNDOB(n=2), NLMIMONNDOB(n=2)
+    big.reset(1000)
+    one.reset(1)
+    for _ in range(20):
+        e, f = rng.normal(size=(1000, 2)), rng.normal(size=(1000, 2))
+        ub = big.step(1e-3, e, f, g)
+        u1 = one.step(1e-3, e[7:8], f[7:8], g[7:8])
+        np.testing.assert_allclose(ub[7:8], u1, rtol=1e-13, atol=1e-13)
+    np.testing.assert_array_equal(big.W[7:8], one.W)

@@ -413,6 +413,10 @@ def _solve_decay_lmi(A, alpha, eps):
             prob.solve(solver=cp.CLARABEL)
     except cp.error.SolverError as exc:
         return None, f"solver error: {exc}"
+    except BaseException as exc:  # Clarabel's Rust panics surface as pyo3 PanicException
+        if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+            raise
+        return None, f"solver failure: {type(exc).__name__}: {exc}"
     if P.value is None or prob.status not in ("optimal", "optimal_inaccurate"):
         return None, str(prob.status)
     return 0.5 * (P.value + P.value.T), str(prob.status)
