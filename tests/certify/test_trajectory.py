@@ -18,7 +18,8 @@ from workbench.certify.trajectory import (  # noqa: E402
     projection_invariance,
     tracking_convergence,
 )
-from workbench.errors import ModelError  # noqa: E402
+from workbench.certify.lmi import lyapunov_certificate  # noqa: E402
+from workbench.errors import CertificateFailed, ModelError  # noqa: E402
 
 
 def stable_matrix(seed, n):
@@ -101,3 +102,18 @@ def test_pd_integral_routh_boundary():
     r = pd_integral_lmi(4.0, 3.0, 2.0, alpha=0.95)  # poles −1, −1 ± j
     assert r.verdict and r.eig_decay == pytest.approx(1.0)
     assert not pd_integral_lmi(4.0, 3.0, 2.0, alpha=1.05).verdict
+
+
+def test_agrees_with_the_lmi_room_lyapunov_certificate():
+    for seed in (5, 6):
+        A = stable_matrix(seed, 4)
+        for M in (A, A + 0.7 * np.eye(4)):
+            assert lmi_decay_certificate(M).verdict == lyapunov_certificate(M).verdict
+
+
+def test_require_and_arrays():
+    t = np.linspace(0, 1, 3)
+    r = projection_invariance(t, np.array([[2.0, 0.0]] * 3), 1.0)
+    with pytest.raises(CertificateFailed, match="exceeds"):
+        r.require()
+    assert set(r.arrays()) == {"t", "ratio"}

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.errors import MissingDependency, ModelError
+from workbench.errors import CertificateFailed, MissingDependency, ModelError
 
 __all__ = [
     "ProjectionInvariance",
@@ -56,9 +56,25 @@ def _time(t, n, name):
     return t
 
 
+class _Check:
+    """Shared helpers: ``arrays()`` for npz and ``require()``."""
+
+    def arrays(self) -> dict:
+        import dataclasses
+
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
+                if isinstance(getattr(self, f.name), np.ndarray)}
+
+    def require(self):
+        """Raise :class:`~workbench.errors.CertificateFailed` unless the verdict holds."""
+        if not self.verdict:
+            raise CertificateFailed(f"{type(self).__name__}: {self.explanation}")
+        return self
+
+
 # --------------------------------------------------------------------------- projection
 @dataclass(frozen=True)
-class ProjectionInvariance:
+class ProjectionInvariance(_Check):
     """Result of :func:`projection_invariance`.
 
     Attributes
@@ -143,7 +159,7 @@ def projection_invariance(t, w, M, tol: float = 1e-6) -> ProjectionInvariance:
 
 # --------------------------------------------------------------------------- Lyapunov
 @dataclass(frozen=True)
-class LyapunovDecrease:
+class LyapunovDecrease(_Check):
     """Result of :func:`lyapunov_decrease`.
 
     Attributes
@@ -246,7 +262,7 @@ def lyapunov_decrease(t, V, Vdot=None, rtol: float = 1e-9, atol: float = 1e-12,
 
 # --------------------------------------------------------------------------- convergence
 @dataclass(frozen=True)
-class TrackingConvergence:
+class TrackingConvergence(_Check):
     """Result of :func:`tracking_convergence`.
 
     Attributes
@@ -351,7 +367,7 @@ def tracking_convergence(t, e, tol: float, tail: float = 0.2, bound: float = 1e6
 
 # --------------------------------------------------------------------------- LMI
 @dataclass(frozen=True)
-class LMIDecayCertificate:
+class LMIDecayCertificate(_Check):
     """Result of :func:`lmi_decay_certificate`.
 
     Attributes
