@@ -115,3 +115,11 @@ def test_terms_signs_batch_and_validation():
         RazinkovaTerms(-1.0)
     with pytest.raises(ModelError, match="injection"):
         RazinkovaTerms(1.0, "force")
+
+
+def test_min_gain_margin_is_met():
+    free = analyse_gamma(CF, "torque")
+    ga = analyse_gamma(CF, "torque", min_gain_margin=10.0)
+    assert ga.gain_margin >= 10.0 - 1e-9
+    assert ga.decay_rate <= free.decay_rate + 1e-12
+    assert ga.to_dict()["gamma"] == ga.gamma
