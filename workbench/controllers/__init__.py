@@ -1,1 +1,19 @@
-"""Controllers that run inside the simulator (controller protocol of docs/interfaces.md)."""
+"""Controllers that run inside the simulator (the controller protocol of docs/interfaces.md).
+
+Each has ``rate_hz``, ``reset(n)`` and ``update(t, y, ref) -> u`` on batched
+arrays; ``at_rate(hz)`` where its discrete dynamics depend on the sample time.
+"""
+
+from .pd import CascadedPD, allocation_matrix  # cascaded PD position/attitude (seed 001 eqs 6-9)
+from .adaptive_pd import AdaptivePD, axis_loops  # PD + Razinkova adaptive terms (seed 001)
+from .rotor_failure import (  # H∞ inner loop after a rotor failure (seed 001, Lanzon et al.)
+    AltitudeGains,
+    RotorFailureController,
+    tustin_to_continuous,
+)
+
+__all__ = [
+    "CascadedPD", "allocation_matrix",
+    "AdaptivePD", "axis_loops",
+    "RotorFailureController", "AltitudeGains", "tustin_to_continuous",
+]
