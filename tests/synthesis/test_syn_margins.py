@@ -145,3 +145,12 @@ def test_margins_loop_at_a_time_decoupled():
 def test_margins_unstable_loop():
     m = margins(-2 / (s + 1))
     assert not m.stable and m.disk_margin_multiloop == 0.0
+
+
+def test_nugap_discrete_equals_chordal_distance_on_the_unit_circle():
+    P1, P2 = control.tf([0.5], [1, -0.5], 0.1), control.tf([0.55], [1, -0.45], 0.1)
+    th = np.linspace(0, np.pi, 200001)
+    zz = np.exp(1j * th)
+    p1, p2 = 0.5 / (zz - 0.5), 0.55 / (zz - 0.45)
+    kappa = np.abs(p1 - p2) / np.sqrt((1 + abs(p1) ** 2) * (1 + abs(p2) ** 2))
+    assert abs(nugap(P1, P2) - kappa.max()) < 1e-6

@@ -180,3 +180,15 @@ def test_hsvd_never_nan_for_non_minimal_realisations():
     assert not np.any(np.isnan(h2))
     assert np.allclose(h2[:4], h, rtol=1e-6)
     assert np.all(np.abs(h2[4:]) < 1e-6 * h[0])
+
+
+def test_balred_truncation_matches_python_control_for_stable_continuous():
+    """For a stable continuous system with distinct HSVs balanced truncation is
+    unique as a transfer function: compare with python-control's (slycot AB09AD)."""
+    G = ab09()
+    ours = balred(G, 4).G
+    theirs = control.balred(G, 4, method="truncate")
+    w = np.geomspace(1e-2, 1e2, 50)
+    a = np.asarray(control.frequency_response(ours, w).complex)
+    b = np.asarray(control.frequency_response(theirs, w).complex)
+    assert np.allclose(a, b, rtol=1e-7, atol=1e-9)

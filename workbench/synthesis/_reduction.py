@@ -171,12 +171,14 @@ def balred(G, order: int, method: str = "truncate") -> ReducedModel:
     nu_ = Au.shape[0]
     if order < nu_:
         raise ModelError(f"order: {order} is below the number of unstable modes ({nu_}) of G")
-    hsv = hsvd(G)
     rs = order - nu_
     if As.size:
         Ar, Br, Cr, Dr, s = _reduce_stable(As, Bs, Cs, D, rs, dt, method)
     else:
         Ar, Br, Cr, Dr, s = np.zeros((0, 0)), np.zeros((0, B.shape[1])), np.zeros((C.shape[0], 0)), D, np.zeros(0)
+    hs = np.zeros(As.shape[0])
+    hs[: s.size] = s
+    hsv = np.concatenate([np.full(nu_, np.inf), hs])
     bound = 2.0 * float(np.sum(s[rs:])) if s.size else 0.0
     Af = sla.block_diag(Ar, Au) if nu_ else Ar
     Bf = np.vstack([Br, Bu])
