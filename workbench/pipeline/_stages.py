@@ -365,9 +365,9 @@ def reduce_order(design: Design, model: StageResult, synthesis: StageResult) -> 
                                             "NOT certified by the table's rule."))
     else:
         Kr, order = table.K_reduced, int(table.chosen_order)
-        rule = (f"Smallest certified order: the coprime-factor bound 2Σσ_i (or the ν-gap) below "
-                f"b(G, K) = {table.b_full:.4g}, the reduced loop stable and b(G, K_r) ≥ "
-                f"{table.min_fraction:.3g}·b(G, K).")
+        crit = "the coprime-factor bound 2Σσ_i" + (" or the ν-gap" if spec.nugap else "")
+        rule = (f"Smallest certified order: {crit} below b(G, K) = {table.b_full:.4g}, the "
+                f"reduced loop stable and b(G, K_r) ≥ {table.min_fraction:.3g}·b(G, K).")
     rate = design.verification.controller_hz
     Kd = ct.sample_system(ct.ss(Kr), 1.0 / rate, method="tustin")
     omega = synthesis.data["omega"]
@@ -384,7 +384,7 @@ def reduce_order(design: Design, model: StageResult, synthesis: StageResult) -> 
         "b_full": float(table.b_full),
         "rule": rule,
         "rate_hz": rate,
-        "discretisation": "Tustin (bilinear)",
+        "discretisation": "Tustin",
     }
     data = {"hsv": np.asarray(table.hsv, float), "omega": omega, "sv_full": sigma(K, omega),
             "sv_reduced": sigma(Kr, omega), "t_step": t_step, "step_full": _step(T_full, t_step),
