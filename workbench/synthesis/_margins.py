@@ -289,7 +289,10 @@ def margins(L) -> Margins:
     for i in range(n):
         Al, Bl, Cl, Dl = _close_others(A, B, C, D, i)
         li = _lti.make_ss(Al, Bl, Cl, Dl, dt)
-        with np.errstate(all="ignore"):
+        import warnings
+
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
             gm, pm, _, wpc, wgc, _ = control.stability_margins(li)
         a2 = _s_minus_t(Al, Bl, Cl, Dl)
         gi, _ = _lti.hinfnorm(*a2, dt)
