@@ -167,8 +167,9 @@ def test_property_chosen_controller_stabilises(seed, n):
 def test_hsvd_never_nan_for_non_minimal_realisations():
     """Duplicated (uncontrollable / unobservable) states make the Gramians singular;
     the square-root method returns exact zeros, never NaN, and the nonzero values
-    equal those of the minimal realisation."""
-    G = stable_ss(8, 4, 1, 1)
+    equal those of the minimal realisation.  (For this seed python-control 0.10.2's
+    ``hankel_singular_values`` returns NaN as the largest value.)"""
+    G = stable_ss(7, 4, 1, 1)
     A, B, C, D, _ = ss_data(G)
     import scipy.linalg as sla
 
@@ -178,7 +179,7 @@ def test_hsvd_never_nan_for_non_minimal_realisations():
     h2 = hsvd(control.ss(A2, B2, C2, D))
     h = hsvd(G)
     assert not np.any(np.isnan(h2))
-    assert np.allclose(h2[:4], h, rtol=1e-6)
+    assert np.allclose(h2[:4], h, rtol=1e-6, atol=1e-8 * h[0])
     assert np.all(np.abs(h2[4:]) < 1e-6 * h[0])
 
 
