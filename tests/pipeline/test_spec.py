@@ -117,6 +117,14 @@ def test_cross_field_rules():
     raw["verification"]["controller_hz"] = 300.0   # not a divisor of 2000 Hz
     errs = {e.path: e.msg for e in _errors(raw)}
     assert set(errs) == {"model.failed_rotor", "reduction.order", "verification.controller_hz"}
+    raw = copy.deepcopy(GOOD)
+    raw["verification"]["fidelity"] = ["ideal"]           # the requirement asks for both
+    raw["verification"]["requirements"].append({"metric": "diverged_fraction", "max": 0.0,
+                                                "after": 2.0})   # not before the end
+    errs = {e.path: e.msg for e in _errors(raw)}
+    assert "realistic is not in verification.fidelity" in errs["verification.requirements[0].fidelity"]
+    assert "expected less than duration = 2 s" in errs["verification.requirements[1].after"]
+    assert len(errs) == 3  # and requirements[1].fidelity: every cross-field problem is named
 
 
 def test_unknown_vehicle_preset_and_override_are_named():

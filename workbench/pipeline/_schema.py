@@ -268,10 +268,10 @@ def build(cls: type, raw: Any, path: str = "", file: str | None = None,
     if len(errors) == n_before:
         try:
             obj = cls(**values)
-        except SpecError as exc:  # cross-field checks in __post_init__
-            exc.file = exc.file or file
-            errors.append(SpecError(f"{path}.{exc.path}" if path and exc.path else (exc.path or path),
-                                    exc.msg, file=file))
+        except SpecError as exc:  # cross-field checks in __post_init__ (one or several)
+            for e in getattr(exc, "errors", None) or [exc]:
+                errors.append(SpecError(f"{path}.{e.path}" if path and e.path else (e.path or path),
+                                        e.msg, file=file))
     if top and errors:
         raise DesignErrors(errors, file)
     return obj

@@ -270,17 +270,29 @@ class VerificationSpec:
                                  doc="pass/fail requirements")
 
     def __post_init__(self):
+        errs = []
         if self.controller_hz > self.physics_hz:
-            raise SpecError("controller_hz", f"got {self.controller_hz:g}; expected at most "
-                                             f"physics_hz = {self.physics_hz:g} Hz")
+            errs.append(SpecError("controller_hz", f"got {self.controller_hz:g}; expected at most "
+                                                   f"physics_hz = {self.physics_hz:g} Hz"))
+        else:
+            ratio = self.physics_hz / self.controller_hz
+            if abs(ratio - round(ratio)) > 1e-9:
+                errs.append(SpecError("controller_hz", f"got {self.controller_hz:g}; expected a "
+                                                       f"divisor of physics_hz = "
+                                                       f"{self.physics_hz:g} Hz"))
         for i, req in enumerate(self.requirements):
+            missing = [f for f in req.fidelity if f not in self.fidelity]
+            if missing:
+                errs.append(SpecError(f"requirements[{i}].fidelity",
+                                      f"got {list(req.fidelity)}; {', '.join(missing)} is not in "
+                                      f"verification.fidelity = {list(self.fidelity)}, so it "
+                                      f"would never be checked"))
             if req.after >= self.duration:
-                raise SpecError(f"requirements[{i}].after", f"got {req.after:g} s; expected less "
-                                                            f"than duration = {self.duration:g} s")
-        ratio = self.physics_hz / self.controller_hz
-        if abs(ratio - round(ratio)) > 1e-9:
-            raise SpecError("controller_hz", f"got {self.controller_hz:g}; expected a divisor of "
-                                             f"physics_hz = {self.physics_hz:g} Hz")
+                errs.append(SpecError(f"requirements[{i}].after",
+                                      f"got {req.after:g} s; expected less than duration = "
+                                      f"{self.duration:g} s"))
+        if errs:
+            raise DesignErrors(errs)
 
 
 @dataclass(frozen=True, kw_only=True)
