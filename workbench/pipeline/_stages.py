@@ -627,7 +627,10 @@ def verify(design: Design, vehicle: StageResult, model: StageResult,
         counts = {}
         for o in res.outcome:
             counts[str(o)] = counts.get(str(o), 0) + 1
+        o = rf.opposite_rotor - 1
+        at_zero = (res.u_cmd[..., o] <= 0.0) & res.valid
         fids[fid] = {"n": res.n, "outcomes": counts, "metrics": summary_metrics,
+                     "opposite_rotor_zero_fraction": float(at_zero.sum() / max(res.valid.sum(), 1)),
                      "seconds": round(seconds, 3), "worst_run": worst,
                      "messages": [m for m, o in zip(res.messages(), ok) if not o][:5],
                      "fidelity": fidelity.to_dict()}
@@ -648,7 +651,10 @@ def verify(design: Design, vehicle: StageResult, model: StageResult,
              f"'{cs.clipping}' force clipping to [0, F_max]"
              + (f" and a force-rate limit of {cs.force_rate_max:g} N/s." if cs.force_rate_max
                 else "; no force-rate limit."))
-    notes = []
+    notes = ["The rotor opposite the lost one ({}) carries no thrust at the trim and can only "
+             "push, so it pulses: it is commanded to zero {} of the time.".format(
+                 rf.opposite_rotor, ", ".join(f"{100 * d['opposite_rotor_zero_fraction']:.0f} % "
+                                             f"({f})" for f, d in fids.items()))]
     if design.model.ignore_limits:
         notes.append("Rotor-speed limits and the thrust cap are removed in these simulations, "
                      "as in the seed paper; they do not show what the real vehicle can do. A "
