@@ -18,7 +18,7 @@ from typing import Any
 
 from ..errors import SpecError
 
-__all__ = ["option", "build", "to_plain", "DesignErrors", "schema_rows", "REQUIRED"]
+__all__ = ["option", "build", "to_plain", "DesignErrors", "FrozenTable", "schema_rows", "REQUIRED"]
 
 REQUIRED = MISSING
 
