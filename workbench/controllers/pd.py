@@ -23,6 +23,7 @@ import math
 import numba
 import numpy as np
 
+from ..dynamics.allocation import effectiveness
 from ..errors import ModelError, SpecError
 
 __all__ = ["CascadedPD", "allocation_matrix"]
@@ -31,6 +32,9 @@ __all__ = ["CascadedPD", "allocation_matrix"]
 def allocation_matrix(vehicle) -> np.ndarray:
     """(4, n_rotors) map from squared rotor speeds to ``[thrust N, τ_x, τ_y, τ_z N m]``.
 
+    The dynamics room's :func:`workbench.dynamics.allocation.effectiveness` of the
+    vehicle's nominal rotors (the matrix its :class:`~workbench.dynamics.Mixer` inverts).
+
     Examples
     --------
     >>> from workbench.vehicles import load
@@ -38,11 +42,7 @@ def allocation_matrix(vehicle) -> np.ndarray:
     >>> float(B[0].sum() * 1788.6**2 / 9.81)   # four rotors at hover speed carry 30 g
     0.0300...
     """
-    cols = []
-    for r in vehicle.rotors:
-        x, y, _ = r.position
-        cols.append([r.k_f, y * r.k_f, -x * r.k_f, r.spin * r.k_m])
-    return np.array(cols, dtype=float).T
+    return effectiveness(vehicle.rotors)
 
 
 @numba.njit(cache=True)
