@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from workbench.controllers.rotor_failure import AltitudeGains, RotorFailureController
+from workbench.dynamics import euler_to_quat
 from workbench.dynamics.faults import RotorLoss
 from workbench.errors import ModelError
 from workbench.linearize import rotor_failure_model
-from workbench.linearize._frames import quat_from_euler
 from workbench.sim import Fidelity, simulate
 from workbench.vehicles import load
 
@@ -41,7 +41,7 @@ def initial_states(rf):
     x0 = np.tile(rf.trim.state, (len(PERTURBATIONS), 1))
     x0[:, 2] = Z_REF
     for i, (phi, th, p, q, dr) in enumerate(PERTURBATIONS):
-        x0[i, 6:10] = quat_from_euler([phi, th, 0.0])
+        x0[i, 6:10] = euler_to_quat([phi, th, 0.0])
         x0[i, 10:13] = [p, q, rf.r_bar + dr]
     return x0
 
@@ -102,7 +102,7 @@ def test_at_trim_commands_trim_speeds(rf):
 def test_measurement(rf):
     c = RotorFailureController(rf, ct.ss([], [], [], np.zeros((3, 3))), rate_hz=100.0)
     x = rf.trim.state.copy()
-    x[6:10] = quat_from_euler([0.2, -0.1, 2.0])
+    x[6:10] = euler_to_quat([0.2, -0.1, 2.0])
     x[12] = rf.r_bar + 0.5
     np.testing.assert_allclose(c.measurement(x[None]), [[0.2, -0.1, 0.5]], atol=1e-12)
 
@@ -164,7 +164,7 @@ def test_crazyflie_holds_only_without_force_limits():
     x0 = np.tile(rf.trim.state, (2, 1))
     x0[:, 2] = Z_REF
     for i, (phi, th, p, q, dr) in enumerate(PERTURBATIONS[:2]):
-        x0[i, 6:10] = quat_from_euler([phi, th, 0.0])
+        x0[i, 6:10] = euler_to_quat([phi, th, 0.0])
         x0[i, 10:13] = [p, q, rf.r_bar + dr]
     z_end = {}
     for label, fmax in (("paper", np.inf), ("limited", None)):

@@ -5,10 +5,10 @@ import control as ct
 import numpy as np
 import pytest
 
-from workbench.dynamics import Env, Model
+from workbench.dynamics import Env, Model, euler_to_quat
 from workbench.errors import InfeasibleTrim, ModelError
 from workbench.linearize import check_minimal, linearize, pbh_check, rotor_failure_model
-from workbench.linearize._frames import body_rates_from_quat_rate, euler_rates, quat_from_euler
+from workbench.linearize._frames import body_rates_from_quat_rate, euler_rates
 from workbench.vehicles import load
 
 # The printed numbers of SEED_NOTES 001-(c) are reproduced, to every printed digit, by
@@ -181,7 +181,7 @@ def _sim_reduced_derivative(rf, x5, u_abs, gyro=False):
     m = Model(v)
     n = len(x5)
     X = np.zeros((n, m.nx))
-    X[:, 6:10] = quat_from_euler(np.column_stack([x5[:, 0], x5[:, 1], np.zeros(n)]))
+    X[:, 6:10] = euler_to_quat(np.column_stack([x5[:, 0], x5[:, 1], np.zeros(n)]))
     X[:, 10:13] = np.column_stack([x5[:, 2], x5[:, 3], x5[:, 4] + rf.r_bar])
     env = Env(n, m.n_rotors, instant_motors=True, saturate=False, rotor_gyro=gyro)
     env.rotor_effectiveness = np.broadcast_to(rf.trim.rotor_effectiveness, (n, 4))
@@ -244,7 +244,7 @@ def test_state_from_full():
     rf = paper_model(4)
     x5 = np.array([[0.1, -0.2, 0.3, 0.4, 0.5]])
     X = np.zeros((1, 17))
-    X[0, 6:10] = quat_from_euler([0.1, -0.2, 1.3])
+    X[0, 6:10] = euler_to_quat([0.1, -0.2, 1.3])
     X[0, 10:13] = [0.3, 0.4, 0.5 + rf.r_bar]
     np.testing.assert_allclose(rf.state_from_full(X), x5, atol=1e-12)
 

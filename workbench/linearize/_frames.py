@@ -1,5 +1,10 @@
 """Attitude conversions and rotor geometry shared by the linearisation room.
 
+Quaternion <-> Euler conversions and the rotor effectiveness come from the dynamics room
+(:func:`workbench.dynamics.euler_to_quat`, :func:`~workbench.dynamics.quat_to_euler`,
+:func:`~workbench.dynamics.allocation.effectiveness`); this module only adds what the
+linearisation needs on top of them.
+
 Conventions (docs/interfaces.md): world z up, body x forward / y left / z up,
 quaternion scalar first, body -> world; Euler angles ZYX (yaw ψ, pitch θ, roll φ).
 """
@@ -8,10 +13,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..dynamics import quat_to_euler
+from ..dynamics.allocation import effectiveness
 from ..errors import ModelError
 
 __all__ = [
-    "quat_from_euler",
     "euler_from_quat",
     "body_rates_from_quat_rate",
     "euler_rates",
@@ -21,34 +27,10 @@ __all__ = [
 ]
 
 
-def quat_from_euler(euler):
-    """Quaternion (scalar first, body -> world) of ZYX Euler angles.
-
-    Parameters
-    ----------
-    euler : (..., 3) array
-        [φ, θ, ψ] in rad.
-
-    Returns
-    -------
-    q : (..., 4) array
-    """
-    e = np.asarray(euler)
-    hr, hp, hy = e[..., 0] / 2, e[..., 1] / 2, e[..., 2] / 2
-    cr, sr, cp, sp, cy, sy = np.cos(hr), np.sin(hr), np.cos(hp), np.sin(hp), np.cos(hy), np.sin(hy)
-    return np.stack(
-        [
-            cr * cp * cy + sr * sp * sy,
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-        ],
-        axis=-1,
-    )
-
-
 def euler_from_quat(q):
     """ZYX Euler angles [φ, θ, ψ] (rad) of a quaternion (scalar first, body -> world).
+
+    :func:`workbench.dynamics.quat_to_euler` of the normalised quaternion.
 
     Parameters
     ----------
@@ -58,14 +40,14 @@ def euler_from_quat(q):
     Returns
     -------
     euler : (..., 3) array
+
+    Examples
+    --------
+    >>> np.round(euler_from_quat([2.0, 0.0, 0.0, 0.0]), 12) + 0.0
+    array([0., 0., 0.])
     """
     q = np.asarray(q, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    phi = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    theta = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    psi = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.stack([phi, theta, psi], axis=-1)
+    return quat_to_euler(q / np.linalg.norm(q, axis=-1, keepdims=True))
 
 
 def body_rates_from_quat_rate(q, qdot):
@@ -131,15 +113,14 @@ def wrench_matrix(vehicle) -> np.ndarray:
     """Map from rotor thrusts to the body wrench [f, τx, τy, τz].
 
     Rotor i at position r_i (m) gives thrust F_i along +z_B, the moment r_i × F_i e_z
-    and the reaction s_i (k_m,i / k_f,i) F_i about +z_B.
+    and the reaction s_i (k_m,i / k_f,i) F_i about +z_B: the dynamics room's
+    :func:`~workbench.dynamics.allocation.effectiveness` (squared speeds -> wrench) with
+    column i divided by k_f,i.
 
     Returns
     -------
     M : (4, n_rotors) array
         Rows: total thrust (1), τx (m), τy (m), τz (m); wrench = M @ F.
     """
-    cols = []
-    for rotor in vehicle.rotors:
-        px, py, _ = np.asarray(rotor.position, dtype=float)
-        cols.append([1.0, py, -px, rotor.spin * rotor.k_m / rotor.k_f])
-    return np.array(cols).T
+    rotors = vehicle.rotors
+    return effectiveness(rotors) / np.array([r.k_f for r in rotors], dtype=float)

@@ -18,8 +18,9 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
+from ..dynamics.allocation import effectiveness
 from ..errors import ModelError
-from ._frames import vehicle_inertia, vehicle_k_r, wrench_matrix
+from ._frames import vehicle_inertia, vehicle_k_r
 from ._jacobian import FULL_STATES, linearize
 from ._trim import resolve_vehicle, trim as make_trim
 
@@ -119,7 +120,6 @@ def hover_model(
     nf = 0 if flaps is None else int(flaps.count)
     T_bar = float(np.sum(t.forces))
     Om = t.speeds
-    k_f = np.array([r.k_f for r in rotors])
 
     A = np.zeros((12, 12))
     A[0:3, 3:6] = np.eye(3)
@@ -134,7 +134,8 @@ def hover_model(
     A[9:12, 9:12] = Iinv @ Jw
 
     # effect of the actuators (rotor speeds, flap angles) on the 12 rows
-    W = wrench_matrix(veh) * (2 * k_f * Om)  # d[T, tx, ty, tz]/dOmega, (4, nr)
+    Mw = effectiveness(rotors)  # squared speeds -> [T, tx, ty, tz], (4, nr)
+    W = Mw * (2 * Om)  # d[T, tx, ty, tz]/dOmega, (4, nr)
     if nf:
         W[1:3] = 0.0  # the simulator takes in-plane moments of a flapped vehicle from the flaps
     Bact = np.zeros((12, nr + nf))
@@ -170,7 +171,6 @@ def hover_model(
         B = Bact
         in_names = names_act
     else:
-        Mw = wrench_matrix(veh) * k_f  # squared speeds -> wrench
         if nf == 0:
             rows = [i for i in range(4) if np.linalg.norm(Mw[i]) > 1e-12 * np.abs(Mw).max()]
             mix = np.diag(1.0 / (2 * Om)) @ np.linalg.pinv(Mw[rows])

@@ -14,13 +14,9 @@ from __future__ import annotations
 import control as ct
 import numpy as np
 
+from ..dynamics import euler_to_quat
 from ..errors import ModelError
-from ._frames import (
-    body_rates_from_quat_rate,
-    euler_rates,
-    quat_from_euler,
-    wrench_matrix,
-)
+from ._frames import body_rates_from_quat_rate, euler_rates
 from ._trim import Trim, resolve_vehicle, trim as make_trim
 
 __all__ = ["jacobian", "linearize", "FULL_STATES", "REDUCED_STATES"]
@@ -140,14 +136,14 @@ class _Evaluator:
         X[:, 6] = 1.0
         if self.states == "reduced":
             eul = np.column_stack([Z[:, 0], Z[:, 1], np.zeros(n)])
-            X[:, 6:10] = quat_from_euler(eul)
+            X[:, 6:10] = euler_to_quat(eul)
             X[:, 10] = Z[:, 2]
             X[:, 11] = Z[:, 3]
             X[:, 12] = Z[:, 4] + self.trim.r_bar
             k = 5
         else:
             X[:, 0:6] = Z[:, 0:6]
-            X[:, 6:10] = quat_from_euler(Z[:, 6:9])
+            X[:, 6:10] = euler_to_quat(Z[:, 6:9])
             X[:, 10:13] = Z[:, 9:12]
             k = 12
         if self.actuators:
@@ -295,7 +291,7 @@ def linearize(
             B = np.hstack([Bw2 / k_f[active], Bfl])
             in_names = [f"F{i + 1}" for i in active] + flap_names
         elif inputs == "wrench" and nf == 0:
-            Mw = (wrench_matrix(veh) * k_f)[:, active]
+            Mw = model.M[:, active]  # squared speeds of the model's rotors -> wrench
             rows = [i for i in range(4) if np.linalg.norm(Mw[i]) > 1e-12 * np.abs(Mw).max()]
             Mw = Mw[rows]
             B = Bw2 @ np.linalg.pinv(Mw)
@@ -305,7 +301,7 @@ def linearize(
             # Jacobian of the dynamics room's flap wrench map at the trim.
             from ..dynamics.allocation import flap_wrench
 
-            Mw = (wrench_matrix(veh) * k_f)[:, active][[0, 3]]
+            Mw = model.M[:, active][[0, 3]]
             B_uR = np.hstack([Bw2 @ np.linalg.pinv(Mw), Bfl])
             d_V = float(veh.flaps.d_V)
             uR0 = np.array([float(np.sum(trim.forces)), float(trim.wrench[3]), 0.0, 0.0])
