@@ -128,7 +128,7 @@ def test_torque_free_tumbling_invariants():
 
 
 def test_gravity_free_fall_closed_form():
-    m = Model(load("bebop2"))
+    m = Model(load("bebop2", drag=0.0))
     x = m.hover_state(1)
     x[0, 3:6] = [1.0, 2.0, 3.0]
     u = np.zeros((1, m.nu))
@@ -136,6 +136,12 @@ def test_gravity_free_fall_closed_form():
     x2 = m.step(x, u, 1e-3, env, nsteps=1000)
     t = 1.0
     np.testing.assert_allclose(x2[0, :3], [1.0, 2.0, 3.0 * t - 0.5 * 9.81 * t**2], atol=1e-12)
+    # with the preset's horizontal drag c the level vehicle coasts as v e^{-c t / m}
+    m = Model(load("bebop2"))
+    c = m.vehicle.drag[0]
+    x2 = m.step(x, u, 1e-3, env, nsteps=1000)
+    np.testing.assert_allclose(x2[0, 3], math.exp(-c * t / 0.5), rtol=1e-10)
+    np.testing.assert_allclose(x2[0, 0], 0.5 / c * (1 - math.exp(-c * t / 0.5)), rtol=1e-10)
 
 
 # ------------------------------------------------------------------ motors

@@ -61,6 +61,10 @@ def test_crazyflie_constants_seed_001a():
     d = r[0].k_m / r[0].k_f
     assert round(v.weight * d / v.k_r[2], 2) == 90.96
     assert round(r[0].inertia, 10) == 3.5e-8
+    # horizontal drag estimate: rotor H-force k_d * sum(w_i) at hover (k_d as in 001-(c))
+    w_h = math.sqrt(v.weight / (4 * r[0].k_f))
+    assert math.isclose(v.drag[0], 1.025e-6 * 4 * w_h, rel_tol=1e-3) and v.drag[2] == 0.0
+    assert v.sources["drag"]["guess"]
 
 
 def test_bebop_constants_seed_003():
@@ -86,6 +90,8 @@ def test_bebop_constants_seed_003():
     # k_r estimate as in 001-(c): k_d l^2 (w1 + w3) at the spinning hover
     w = math.sqrt(v.weight / (2 * r[0].k_f))
     assert math.isclose(v.k_r[0], 8.06428e-5 * l**2 * 2 * w, rel_tol=1e-4)
+    w_h = math.sqrt(v.weight / (4 * r[0].k_f))
+    assert math.isclose(v.drag[1], 8.06428e-5 * 4 * w_h, rel_tol=1e-4) and v.drag[2] == 0.0
 
 
 def test_octorotor_both_mixers_seed_000d():
