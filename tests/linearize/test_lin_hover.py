@@ -90,6 +90,13 @@ def test_outputs_and_errors():
     assert list(G.output_labels) == ["z", "phi", "theta", "psi"] and G.C.shape == (4, 12)
     with pytest.raises(ModelError, match="unknown names"):
         hover_model("bebop2", outputs=["yaw"])
+    # the numerical linearisation selects its outputs the same way
+    N = linearize("bebop2", outputs=["z", "phi", "theta", "psi"])
+    assert list(N.output_labels) == ["z", "phi", "theta", "psi"]
+    np.testing.assert_array_equal(N.C, G.C)
+    assert not N.D.any()
+    with pytest.raises(ModelError, match=r"outputs = \['yaw'\]: unknown names \['yaw'\]"):
+        linearize("bebop2", outputs=["yaw"])
     with pytest.raises(ModelError, match="inputs"):
         hover_model("bebop2", inputs="speeds")
     with pytest.raises(ModelError, match="central"):

@@ -21,7 +21,7 @@ import numpy as np
 from ..dynamics.allocation import effectiveness
 from ..errors import ModelError
 from ._frames import vehicle_inertia, vehicle_k_r
-from ._jacobian import FULL_STATES, linearize
+from ._jacobian import FULL_STATES, linearize, named_ss
 from ._trim import resolve_vehicle, trim as make_trim
 
 __all__ = ["hover_model", "flap_jacobian"]
@@ -182,14 +182,4 @@ def hover_model(
             B_uR = np.hstack([Bact[:, :nr] @ mix_r, Bact[:, nr:]])
             B = B_uR @ np.linalg.inv(flap_jacobian(T_bar, float(flaps.d_V)))
             in_names = ["T", "tau_x", "tau_y", "tau_z"]
-    if outputs is None:
-        outputs = st_names
-    outputs = list(outputs)
-    bad = [o for o in outputs if o not in st_names]
-    if bad:
-        raise ModelError(f"outputs = {outputs!r}: unknown names {bad}; expected state names {st_names}")
-    C = np.zeros((len(outputs), len(st_names)))
-    for i, o in enumerate(outputs):
-        C[i, st_names.index(o)] = 1.0
-    return ct.ss(A, B, C, np.zeros((len(outputs), B.shape[1])), states=st_names, inputs=in_names,
-                 outputs=outputs, name=f"{veh.name}_hover")
+    return named_ss(A, B, st_names, in_names, outputs, f"{veh.name}_hover")

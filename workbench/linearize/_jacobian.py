@@ -19,7 +19,7 @@ from ..errors import ModelError
 from ._frames import body_rates_from_quat_rate, euler_rates
 from ._trim import Trim, resolve_vehicle, trim as make_trim
 
-__all__ = ["jacobian", "linearize", "FULL_STATES", "REDUCED_STATES"]
+__all__ = ["jacobian", "linearize", "named_ss", "FULL_STATES", "REDUCED_STATES"]
 
 FULL_STATES = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r")
 REDUCED_STATES = ("phi", "theta", "p", "q", "dr")
@@ -322,6 +322,31 @@ def linearize(
     st_names = list(REDUCED_STATES if states == "reduced" else FULL_STATES)
     if actuators:
         st_names += [f"Omega{i + 1}" for i in range(nr)] + [f"alpha{j + 1}" for j in range(nf)]
+    return named_ss(A, B, st_names, in_names, outputs, f"{veh.name}_{trim.kind}_numerical")
+
+
+def named_ss(A, B, st_names, in_names, outputs, name: str) -> ct.StateSpace:
+    """``StateSpace(A, B, C, 0)`` whose outputs are the named states ``outputs``.
+
+    Parameters
+    ----------
+    A : (n, n) array
+    B : (n, m) array
+    st_names : sequence of str
+        The n state names.
+    in_names : sequence of str
+        The m input names.
+    outputs : sequence of str or None
+        State names to output, in order (None: every state).
+    name : str
+        System name.
+
+    Returns
+    -------
+    control.StateSpace
+        C selects the ``outputs`` rows of the identity, D = 0.
+    """
+    st_names = list(st_names)
     if outputs is None:
         outputs = st_names
     outputs = list(outputs)
@@ -332,4 +357,4 @@ def linearize(
     for i, o in enumerate(outputs):
         C[i, st_names.index(o)] = 1.0
     return ct.ss(A, B, C, np.zeros((len(outputs), B.shape[1])), states=st_names, inputs=in_names,
-                 outputs=outputs, name=f"{veh.name}_{trim.kind}_numerical")
+                 outputs=outputs, name=name)
