@@ -15,15 +15,12 @@ import numpy as np
 
 from ..dynamics import quat_to_euler
 from ..dynamics.allocation import effectiveness
-from ..errors import ModelError
 
 __all__ = [
     "euler_from_quat",
     "body_rates_from_quat_rate",
     "euler_rates",
     "wrench_matrix",
-    "vehicle_inertia",
-    "vehicle_k_r",
 ]
 
 
@@ -85,28 +82,6 @@ def euler_rates(euler, omega):
     return np.stack(
         [p + (q * sf + r * cf) * tt, q * cf - r * sf, (q * sf + r * cf) / ct], axis=-1
     )
-
-
-def vehicle_inertia(vehicle) -> np.ndarray:
-    """The (3, 3) body inertia (kg m²) of a vehicle (diagonal given as (3,) accepted)."""
-    inertia = np.asarray(vehicle.inertia, dtype=float)
-    if inertia.shape == (3,):
-        inertia = np.diag(inertia)
-    if inertia.shape != (3, 3):
-        raise ModelError(
-            f"vehicle {vehicle.name!r}: inertia has shape {inertia.shape}, expected (3, 3) or (3,)"
-        )
-    return inertia
-
-
-def vehicle_k_r(vehicle) -> np.ndarray:
-    """The (3,) linear rotational-drag coefficients (N m s) of a vehicle."""
-    k_r = np.asarray(getattr(vehicle, "k_r", np.zeros(3)), dtype=float)
-    if k_r.shape == ():
-        k_r = np.full(3, float(k_r))
-    if k_r.shape != (3,):
-        raise ModelError(f"vehicle {vehicle.name!r}: k_r has shape {k_r.shape}, expected (3,)")
-    return k_r
 
 
 def wrench_matrix(vehicle) -> np.ndarray:

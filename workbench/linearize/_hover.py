@@ -20,7 +20,6 @@ import numpy as np
 
 from ..dynamics.allocation import effectiveness
 from ..errors import ModelError
-from ._frames import vehicle_inertia, vehicle_k_r
 from ._jacobian import FULL_STATES, linearize, named_ss
 from ._trim import resolve_vehicle, trim as make_trim
 
@@ -110,9 +109,9 @@ def hover_model(
         raise ModelError(f"actuators=True needs inputs='rotors', got inputs={inputs!r}")
     t = make_trim(veh, ignore_limits=True)
     m, g = veh.mass, veh.g
-    I = vehicle_inertia(veh)
+    I = np.array(veh.inertia, dtype=float)  # (3, 3), checked by Vehicle
     Iinv = np.linalg.inv(I)
-    k_r = vehicle_k_r(veh)
+    k_r = np.array(veh.k_r, dtype=float)  # (3,), checked by Vehicle
     drag = np.asarray(getattr(veh, "drag", np.zeros(3)), float)
     rotors = veh.rotors
     nr = len(rotors)

@@ -17,7 +17,7 @@ import control as ct
 import numpy as np
 
 from ..errors import ModelError
-from ._frames import euler_from_quat, vehicle_inertia, vehicle_k_r, wrench_matrix
+from ._frames import euler_from_quat, wrench_matrix
 from ._trim import Trim, resolve_vehicle, trim
 
 __all__ = ["Scaling", "RotorFailureModel", "rotor_failure_model"]
@@ -445,9 +445,9 @@ def rotor_failure_model(
     Gi = np.linalg.inv(G)
     T_u = M[1:, rem] @ Gi
     T_u[np.abs(T_u) < 1e-12 * np.abs(T_u).max()] = 0.0  # exact zeros of the geometry
-    inertia = vehicle_inertia(vehicle)
+    inertia = np.array(vehicle.inertia, dtype=float)  # (3, 3), checked by Vehicle
     Iinv = np.linalg.inv(inertia)
-    k_r = vehicle_k_r(vehicle)
+    k_r = np.array(vehicle.k_r, dtype=float)  # (3,), checked by Vehicle
     r_bar = t.r_bar
     wbar = np.array([0.0, 0.0, r_bar])
     h_bar = float(sum(r.spin * r.inertia * w for r, w in zip(vehicle.rotors, t.speeds)))

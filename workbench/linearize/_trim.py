@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InfeasibleTrim, ModelError
-from ._frames import vehicle_inertia, vehicle_k_r, wrench_matrix
+from ._frames import wrench_matrix
 
 __all__ = ["Feasibility", "Trim", "trim", "opposite_rotor", "resolve_vehicle", "format_mass"]
 
@@ -360,8 +360,8 @@ def trim(
     n = len(vehicle.rotors)
     m, g = float(vehicle.mass), float(vehicle.g)
     M = wrench_matrix(vehicle)
-    inertia = vehicle_inertia(vehicle)
-    k_r = vehicle_k_r(vehicle)
+    inertia = np.array(vehicle.inertia, dtype=float)  # (3, 3), checked by Vehicle
+    k_r = np.array(vehicle.k_r, dtype=float)  # (3,), checked by Vehicle
     active = np.ones(n, bool)
     notes = []
     if failed_rotor is None:
