@@ -268,3 +268,24 @@ def test_results_serialise():
     assert "2529 rad/s" in d["feasibility"]["message"]
     assert set(rf.arrays()) == {"A_r", "B_r", "C", "G", "T_u"}
     json.dumps(rf.trim.to_dict())
+
+
+def test_body_rates_from_quat_rate_of_a_constant_body_rotation():
+    # q(t) = q0 (x) [cos(|w| t / 2), sin(|w| t / 2) w / |w|] turns at the constant body rate w;
+    # its derivative by central differences of that closed form must give back w.
+    rng = np.random.default_rng(7)
+    q0 = rng.normal(size=(5, 4))
+    q0 /= np.linalg.norm(q0, axis=1, keepdims=True)
+    w = rng.normal(size=(5, 3))
+
+    def q_of(t):
+        a = np.linalg.norm(w, axis=1, keepdims=True)
+        dq = np.hstack([np.cos(a * t / 2), np.sin(a * t / 2) * w / a])
+        a0, av = q0[:, :1], q0[:, 1:]
+        b0, bv = dq[:, :1], dq[:, 1:]
+        return np.hstack([a0 * b0 - np.sum(av * bv, axis=1, keepdims=True),
+                          a0 * bv + b0 * av + np.cross(av, bv)])
+
+    h = 1e-6
+    qdot = (q_of(h) - q_of(-h)) / (2 * h)
+    np.testing.assert_allclose(body_rates_from_quat_rate(q0, qdot), w, rtol=1e-8, atol=1e-8)

@@ -1,7 +1,8 @@
 """Attitude conversions and rotor geometry shared by the linearisation room.
 
-Quaternion <-> Euler conversions and the rotor effectiveness come from the dynamics room
-(:func:`workbench.dynamics.euler_to_quat`, :func:`~workbench.dynamics.quat_to_euler`,
+Quaternion <-> Euler conversions, the quaternion product and the rotor effectiveness come
+from the dynamics room (:func:`workbench.dynamics.euler_to_quat`,
+:func:`~workbench.dynamics.quat_to_euler`, :func:`~workbench.dynamics.quat_multiply`,
 :func:`~workbench.dynamics.allocation.effectiveness`); this module only adds what the
 linearisation needs on top of them.
 
@@ -13,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..dynamics import quat_to_euler
+from ..dynamics import quat_multiply, quat_to_euler
 from ..dynamics.allocation import effectiveness
 
 __all__ = [
@@ -58,12 +59,8 @@ def body_rates_from_quat_rate(q, qdot):
     -------
     omega : (..., 3) array
     """
-    q = np.asarray(q)
-    qd = np.asarray(qdot)
-    w, v = q[..., :1], -q[..., 1:]  # conjugate
-    wd, vd = qd[..., :1], qd[..., 1:]
-    vec = w * vd + wd * v + np.cross(v, vd)
-    return 2.0 * vec
+    q_conj = np.asarray(q, dtype=float) * [1.0, -1.0, -1.0, -1.0]
+    return 2.0 * quat_multiply(q_conj, qdot)[..., 1:]
 
 
 def euler_rates(euler, omega):
