@@ -644,7 +644,13 @@ def verify(design: Design, vehicle: StageResult, model: StageResult,
              f"{spec.noise.attitude:g} rad, rates σ {spec.noise.rates:g} rad/s), the vehicle's "
              f"as-built rotor geometry where it has one, and "
              f"{'a' if spec.delay else 'no'} one-sample computation delay; "
-             f"rotor {design.model.failed_rotor} lost at t = 0. Inner loop: reduced K "
+             f"rotor {design.model.failed_rotor} lost at t = 0"
+             + (f", extra faults {[(f.rotor, f.effectiveness, f.at) for f in spec.faults]} "
+                f"(rotor, effectiveness, time)" if spec.faults else "")
+             + (f"; wind {list(spec.wind.mean)} m/s mean with {spec.wind.turbulence:g} m/s "
+                f"Dryden turbulence at both fidelities" if any(spec.wind.mean)
+                or spec.wind.turbulence else "; no wind")
+             + f". Inner loop: reduced K "
              f"(Tustin at {spec.controller_hz:g} Hz), the '{cs.law}' feedback-linearising law, "
              f"an altitude PID (kp {cs.altitude_kp:g}, kd {cs.altitude_kd:g}, ki "
              f"{cs.altitude_ki:g}), allocation to the three remaining rotors with "
