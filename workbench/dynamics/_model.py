@@ -18,8 +18,10 @@ VEL = slice(3, 6)
 QUAT = slice(6, 10)
 RATE = slice(10, 13)
 
-#: batch size from which :meth:`Model.step` spreads vehicles over threads
-PARALLEL_MIN_N = 4096
+#: batch size from which :meth:`Model.step` spreads vehicles over threads by default (None:
+#: only when asked; measured on a shared 2-core box, the threaded stepper gave 6.2e6
+#: vehicle-steps/s at N = 1e4 and 7.4e6 at 1e5 against 7.5e6 / 7.7e6 serial)
+PARALLEL_MIN_N = None
 
 
 class Env:
@@ -312,7 +314,8 @@ class Model:
         env : Env, optional
         nsteps : int, default 1
         parallel : bool, optional
-            Spread the batch over numba threads; default when N >= 4096 (measured: threads do not pay below that on a busy 2-core box).
+            Spread the batch over numba threads; default when N >= ``PARALLEL_MIN_N`` (None,
+            the default: never; threads did not pay on a shared 2-core box).
 
         Returns
         -------
@@ -325,7 +328,8 @@ class Model:
         if not (isinstance(nsteps, (int, np.integer)) and nsteps >= 1):
             raise ModelError(f"nsteps: expected an integer >= 1, got {nsteps!r}")
         if parallel is None:
-            parallel = X.shape[0] >= PARALLEL_MIN_N and numba.get_num_threads() > 1
+            parallel = (PARALLEL_MIN_N is not None and X.shape[0] >= PARALLEL_MIN_N
+                        and numba.get_num_threads() > 1)
         fn = K.step_parallel if parallel else K.step_serial
         out = fn(X, U, float(dt), int(nsteps), self._sp, self._J, self._body, self._rot,
                  self.n_flaps, env._e3, env._eff, env._iscale, env.flags)
