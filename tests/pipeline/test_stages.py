@@ -170,6 +170,25 @@ def test_verification_checks_and_metrics_cross_checked(flagship):
         np.testing.assert_array_equal(a, again.data[k], err_msg=k)
 
 
+def test_an_extra_partial_fault_reaches_the_simulator(flagship):
+    d, v, m, s, r = flagship
+    raw = d.to_dict()
+    raw["verification"]["faults"] = [{"kind": "partial", "rotor": 1, "effectiveness": 0.8,
+                                      "at": 0.5}]
+    raw["verification"]["fidelity"] = ["ideal"]
+    for q in raw["verification"]["requirements"]:
+        q["fidelity"] = ["ideal"]
+    from workbench.pipeline import parse_design
+
+    faulty = parse_design(raw)
+    clean = parse_design({**raw, "verification": {**raw["verification"], "faults": []}})
+    a, b = verify(faulty, v, m, r), verify(clean, v, m, r)
+    ra, rb = a.results["ideal"], b.results["ideal"]
+    k = int(np.searchsorted(ra.t, 0.5))
+    np.testing.assert_array_equal(ra.x[:, :k], rb.x[:, :k])      # identical before the fault
+    assert np.abs(ra.x[:, -1, 13] - rb.x[:, -1, 13]).max() > 1.0  # rotor 1 works harder after
+
+
 def test_full_small_flagship_meets_every_requirement(flagship):
     d = flagship[0]
     records, checks, code = run_stages(d, STAGES)
