@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import scipy.linalg as sla
 
@@ -133,11 +134,24 @@ class ConstantWind(_Deterministic):
     """
 
     def __init__(self, value, target: str = "wind_force"):
-        self.value = _vec3(value, "ConstantWind.value")
+        self.value = np.array(_vec3(value, "ConstantWind.value"))
+        self.value.setflags(write=False)
         self.target = _target(target)
+        self._held = None
+
+    def reset(self, n: int, rng=None) -> None:
+        """Start a batch of ``n`` vehicles (``rng`` is ignored)."""
+        super().reset(n, rng)
+        self._held = None
 
     def value_at(self, t: float, dt: float) -> np.ndarray:
-        return self._out(self.value)
+        # one read-only (n, 3) array, built once per reset (the engine samples every interval)
+        held = self._held
+        if held is None or held[1] is not self.value:
+            a = self._out(self.value)
+            a.setflags(write=False)
+            held = self._held = (a, self.value)
+        return held[0]
 
 
 class SinusoidalWind(_Deterministic):
@@ -412,24 +426,52 @@ class DrydenTurbulence:
         self._normals = _Normals(self.n, rng, 5)
         w, V = np.linalg.eigh(self._P)
         L0 = V * np.sqrt(np.clip(w, 0.0, None))
-        self.x = self._normals() @ L0.T
+        self.x = np.ascontiguousarray(self._normals() @ L0.T)
+        self._gain = np.ones(3) if self.force_gain is None else self.force_gain
 
     def value(self, t: float, dt: float) -> np.ndarray:
         """Turbulence (n, 3) to hold over [t, t + dt): velocity in W, m/s (or force, N).
         Advances the filters by ``dt``: call once per interval, in time order."""
         if self.n == 0:
             raise ModelError("DrydenTurbulence.sample: call reset(n, rng) first")
-        y = self.x @ self.C.T
         Phi, Lq = self.discretisation(float(dt))
-        self.x = self.x @ Phi.T + self._normals() @ Lq.T
-        y = y @ self._Rw.T
-        if self.force_gain is not None:
-            y = y * self.force_gain
+        y = np.empty((self.n, 3))
+        _dryden_step(self.x, self._normals(), self.C, Phi, Lq, self._Rw, self._gain, y)
         return y
 
     def sample(self, t: float, dt: float) -> dict:
         """``{target: value(t, dt)}``."""
         return {self.target: self.value(t, dt)}
+
+
+@numba.njit(cache=True)
+def _dryden_step(x, nrm, C, Phi, Lq, Rw, gain, y):
+    """Per vehicle i: ``y_i = gain * (Rw C x_i)``, then ``x_i <- Phi x_i + Lq n_i`` in place.
+    x (n, 5) filter states, nrm (n, 5) standard normals, y (n, 3) written."""
+    n, nx = x.shape
+    yc = np.empty(3)
+    xn = np.empty(nx)
+    for i in range(n):
+        for a in range(3):
+            acc = 0.0
+            for k in range(nx):
+                acc += C[a, k] * x[i, k]
+            yc[a] = acc
+        for a in range(3):
+            acc = 0.0
+            for b in range(3):
+                acc += Rw[a, b] * yc[b]
+            y[i, a] = acc * gain[a]
+        for a in range(nx):
+            acc = 0.0
+            for k in range(nx):
+                acc += Phi[a, k] * x[i, k]
+            acc2 = 0.0
+            for k in range(nx):
+                acc2 += Lq[a, k] * nrm[i, k]
+            xn[a] = acc + acc2
+        for a in range(nx):
+            x[i, a] = xn[a]
 
 
 class SensorNoise:

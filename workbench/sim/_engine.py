@@ -37,15 +37,17 @@ class _NoiseBuffer:
         self.rngs = rngs
         self.width = width
         self.block = block
-        self.buf = np.empty((block, len(rngs), width))
+        # vehicle-major, so each generator fills its own contiguous block in place
+        self.buf = np.empty((len(rngs), block, width))
         self.k = block
 
     def next(self):
+        """The next (N, width) row (a view, valid until the next refill)."""
         if self.k == self.block:
             for i, rng in enumerate(self.rngs):
-                self.buf[:, i, :] = rng.standard_normal((self.block, self.width))
+                rng.standard_normal(out=self.buf[i])
             self.k = 0
-        row = self.buf[self.k]
+        row = self.buf[:, self.k, :]
         self.k += 1
         return row
 
@@ -373,8 +375,9 @@ def simulate(
                     )
                 first_update = False
             if fid.controller_delay:
-                u_cmd = u_pending
-                u_pending = np.array(out, dtype=float)
+                # swap the two held buffers: the previous sample is applied, this one waits
+                u_cmd, u_pending = u_pending, u_cmd
+                np.copyto(u_pending, out)
             else:
                 u_cmd = out
             if fid.saturation:

@@ -80,14 +80,18 @@ class BatchGenerator(np.random.Generator):
         key = (kind, k)
         b = self._bufs.get(key)
         if b is None or b[1] == self.BLOCK:
-            buf = np.empty((self.BLOCK, self._n, k))
+            # vehicle-major, each generator fills its own contiguous block in place
+            buf = np.empty((self._n, self.BLOCK, k))  # fresh: rows handed out stay valid
             for i, g in enumerate(self._rngs):
-                buf[:, i, :] = g.standard_normal((self.BLOCK, k)) if kind == "n" else g.random((self.BLOCK, k))
+                if kind == "n":
+                    g.standard_normal(out=buf[i])
+                else:
+                    g.random(out=buf[i])
             b = [buf, 0]
             self._bufs[key] = b
-        row = b[0][b[1]]
+        row = b[0][:, b[1], :]
         b[1] += 1
-        return row.reshape(shape)
+        return row if len(shape) == 2 else row.reshape(shape)
 
     def standard_normal(self, size=None, dtype=np.float64, out=None):
         v = self._take("n", size) if out is None and dtype is np.float64 else None
