@@ -45,14 +45,15 @@ def allocation_matrix(vehicle) -> np.ndarray:
     return effectiveness(vehicle.rotors)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _pd_kernel(y, ref, nref, out, m, g, J, kp, kd, kpa, kda, Minv, gyro):
     n = y.shape[0]
     nr = Minv.shape[0]
-    rt = np.zeros(3)
-    vt = np.zeros(3)
-    at = np.zeros(3)
-    w2 = np.zeros(nr)
+    tmp = np.zeros(9 + nr)
+    rt = tmp[0:3]
+    vt = tmp[3:6]
+    at = tmp[6:9]
+    w2 = tmp[9:]
     for i in range(n):
         psit = 0.0
         psidt = 0.0
