@@ -14,11 +14,17 @@ Cases (10 s of closed-loop Crazyflie hover in wind unless noted):
     (1 kHz physics, 500 Hz control), N = 1 and N = 1000: the floor a direct vectorised
     implementation gives.
 
-Prints vehicle-steps per second (vehicles × physics steps / wall time), real-time factors
-(simulated time / wall time, per call) and ratios. Best of ``--repeat`` runs; JIT compilation
-is excluded (a warm-up run first). Not a test: numbers depend on the machine and its load.
+(b2) (b) with the RK4 kernel spread over numba threads (``Model.step(parallel=True)``; the
+    simulator's default is serial).
+(b10k) (b) for N = 10,000 (``--big-duration`` simulated seconds, one run).
 
-Usage: ``python benchmarks/bench_sim.py [--repeat 3] [--duration 10]``
+Prints, per case, the wall time and the process CPU time (all threads) of the fastest of
+``--repeat`` runs, vehicle-steps per second (vehicles × physics steps / time) from each,
+the real-time factor (simulated time / wall time, per call) and the target ratios (from wall
+time; on a shared machine the CPU-time figures are the steadier ones). JIT compilation is
+excluded (a warm-up run first). Not a test: numbers depend on the machine and its load.
+
+Usage: ``python benchmarks/bench_sim.py [--repeat 3] [--duration 10] [--big-duration 1]``
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ import time
 
 import numpy as np
 
+import workbench.dynamics._model as _model
 from workbench.controllers.pd import CascadedPD
 from workbench.dynamics import Model
 from workbench.dynamics.disturbances import ConstantWind, DrydenTurbulence
@@ -37,17 +44,30 @@ from workbench.vehicles import load
 
 
 def best_of(fn, repeat):
-    times = []
+    """((wall s, cpu s) of the fastest run, its output)."""
+    best = None
     out = None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
-        times.append(time.perf_counter() - t0)
-    return min(times), out
+        t = (time.perf_counter() - t0, time.process_time() - c0)
+        if best is None or t[0] < best[0]:
+            best = t
+    return best, out
 
 
 # ----------------------------------------------------------------------------- workbench
-def workbench_case(n, duration, repeat, turbulence=False):
+def workbench_case(n, duration, repeat, turbulence=False, threads=False):
+    """((wall, cpu), vehicle-steps, max |position| at the end)."""
+    saved = _model.PARALLEL_MIN_N
+    _model.PARALLEL_MIN_N = 1 if threads else None
+    try:
+        return _workbench_case(n, duration, repeat, turbulence)
+    finally:
+        _model.PARALLEL_MIN_N = saved
+
+
+def _workbench_case(n, duration, repeat, turbulence):
     cf = load("crazyflie21")
     model = Model(cf)
 
@@ -185,44 +205,59 @@ def main(argv=None):
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds")
     ap.add_argument("--numpy-duration", type=float, default=2.0,
                     help="simulated seconds of the numpy floor (scaled)")
+    ap.add_argument("--big-duration", type=float, default=1.0,
+                    help="simulated seconds of the N = 10,000 case (0 skips it)")
     args = ap.parse_args(argv)
     T = args.duration
     rows = []
 
-    wa, sa, _ = workbench_case(1, T, args.repeat)
-    rows.append(("(a) workbench, N=1, realistic, 1 kHz / 500 Hz, steady wind", 1, T, wa, sa))
-    wb, sb, _ = workbench_case(1000, T, args.repeat)
-    rows.append(("(b) workbench, N=1000, same", 1000, T, wb, sb))
-    wa2, sa2, _ = workbench_case(1, T, args.repeat, turbulence=True)
-    rows.append(("(a') as (a) + Dryden turbulence sampled at 500 Hz", 1, T, wa2, sa2))
-    wb2, sb2, _ = workbench_case(1000, T, args.repeat, turbulence=True)
-    rows.append(("(b') as (b) + Dryden turbulence sampled at 500 Hz", 1000, T, wb2, sb2))
+    ta, sa, _ = workbench_case(1, T, args.repeat)
+    rows.append(("(a) workbench, N=1, realistic, 1 kHz / 500 Hz, steady wind", 1, T, ta, sa))
+    tb, sb, _ = workbench_case(1000, T, args.repeat)
+    rows.append(("(b) workbench, N=1000, same", 1000, T, tb, sb))
+    tb2, sb2, _ = workbench_case(1000, T, args.repeat, threads=True)
+    rows.append(("(b2) as (b), RK4 kernel on numba threads", 1000, T, tb2, sb2))
+    ta2, sa2, _ = workbench_case(1, T, args.repeat, turbulence=True)
+    rows.append(("(a') as (a) + Dryden turbulence sampled at 500 Hz", 1, T, ta2, sa2))
+    tbt, sbt, _ = workbench_case(1000, T, args.repeat, turbulence=True)
+    rows.append(("(b') as (b) + Dryden turbulence sampled at 500 Hz", 1000, T, tbt, sbt))
+    if args.big_duration > 0:
+        Tk = args.big_duration
+        tk, sk, _ = workbench_case(10000, Tk, 1)
+        rows.append(("(b10k) as (b), N=10000 (one run)", 10000, Tk, tk, sk))
     rp, status = rotorpy_case(T, args.repeat)
     if rp is not None:
-        wc, sc, rate = rp
-        rows.append((f"(c) rotorpy 3.0, N=1, Environment default {rate} Hz loop", 1, T, wc, sc))
+        tc, sc, rate = rp
+        rows.append((f"(c) rotorpy 3.0, N=1, Environment default {rate} Hz loop", 1, T, tc, sc))
     Td = args.numpy_duration
-    wd1, sd1, _ = numpy_case(1, Td, args.repeat)
-    rows.append(("(d) numpy RK4 floor, N=1, 1 kHz / 500 Hz", 1, Td, wd1, sd1))
-    wd, sd, _ = numpy_case(1000, Td, max(1, args.repeat - 2))
-    rows.append(("(d) numpy RK4 floor, N=1000, same", 1000, Td, wd, sd))
+    td1, sd1, _ = numpy_case(1, Td, args.repeat)
+    rows.append(("(d) numpy RK4 floor, N=1, 1 kHz / 500 Hz", 1, Td, td1, sd1))
+    td, sd, _ = numpy_case(1000, Td, max(1, args.repeat - 2))
+    rows.append(("(d) numpy RK4 floor, N=1000, same", 1000, Td, td, sd))
 
-    print(f"{'case':60s} {'N':>5s} {'sim s':>6s} {'wall s':>8s} {'veh-steps/s':>12s} {'x real time':>12s}")
-    for name, n, sim_t, wall, steps in rows:
-        print(f"{name:60s} {n:5d} {sim_t:6.1f} {wall:8.3f} {steps / wall:12.3e} {sim_t / wall:12.1f}")
+    print(f"{'case':58s} {'N':>5s} {'sim s':>6s} {'wall s':>8s} {'cpu s':>8s} "
+          f"{'veh-steps/s':>11s} {'(per cpu s)':>11s} {'x real time':>11s}")
+    for name, n, sim_t, (wall, cpu), steps in rows:
+        print(f"{name:58s} {n:5d} {sim_t:6.1f} {wall:8.3f} {cpu:8.3f} {steps / wall:11.3e} "
+              f"{steps / cpu:11.3e} {sim_t / wall:11.1f}")
     print()
-    va, vb = sa / wa, sb / wb
-    print(f"targets: one vehicle >= 100x real time: {T / wa:.0f}x  "
-          f"[{'met' if T / wa >= 100 else 'NOT met'}]")
-    print(f"         batch >= 5e6 vehicle-steps/s closed loop: {vb:.2e}  "
-          f"[{'met' if vb >= 5e6 else 'NOT met'}]")
+    wa, wb, wb2 = ta[0], tb[0], tb2[0]
+    va, vb, vb2 = sa / wa, sb / wb, sb2 / wb2
+    print("targets (wall time):")
+    print(f"  one vehicle >= 100x real time: (a) {T / wa:.0f}x  [{'met' if T / wa >= 100 else 'NOT met'}]"
+          f"   (per CPU s: {T / ta[1]:.0f}x)")
+    print(f"  batch >= 5e6 vehicle-steps/s closed loop: (b) {vb:.2e} [{'met' if vb >= 5e6 else 'NOT met'}],"
+          f" (b2) threads {vb2:.2e} [{'met' if vb2 >= 5e6 else 'NOT met'}]"
+          f"   (per CPU s: {sb / tb[1]:.2e}, {sb2 / tb2[1]:.2e})")
     if rp is not None:
-        vc = sc / wc
-        print(f"         >= 100x rotorpy per vehicle-step: N=1 {va / vc:.0f}x, N=1000 {vb / vc:.0f}x  "
-              f"[{'met' if va / vc >= 100 else 'NOT met'}]  (rotorpy exit: {status})")
+        vc = sc / tc[0]
+        print(f"  >= 100x rotorpy per vehicle-step: N=1 {va / vc:.0f}x, N=1000 {vb / vc:.0f}x  "
+              f"[{'met' if va / vc >= 100 else 'NOT met'}]  (rotorpy exit: {status}; rotorpy steps at "
+              f"{rate} Hz, workbench at 1 kHz: per simulated second N=1 is {tc[0] / wa:.0f}x)")
     else:
-        print(f"         rotorpy: {status}")
-    print(f"ratios to the numpy floor: N=1 {va / (sd1 / wd1):.1f}x, N=1000 {vb / (sd / wd):.1f}x")
+        print(f"  rotorpy: {status}")
+    print(f"ratios to the numpy floor (wall): N=1 {va / (sd1 / td1[0]):.1f}x, "
+          f"N=1000 {vb / (sd / td[0]):.1f}x")
 
 
 if __name__ == "__main__":
