@@ -45,10 +45,13 @@ class Outcome(enum.Enum):
         return {Outcome.OK: 0, Outcome.DIVERGED: 1, Outcome.LEFT_BOX: 2}[self]
 
 
-def _frozen(a):
+def _frozen(a, take=False):
+    """Read-only array of ``a``: a copy, or, with ``take``, ``a`` itself when it owns its
+    data (the large histories the engine hands over, which nobody else holds)."""
     if a is None:
         return None
-    a = np.array(a, copy=True)
+    if not (take and isinstance(a, np.ndarray) and a.flags.owndata):
+        a = np.array(a, copy=True)
     a.setflags(write=False)
     return a
 
@@ -107,8 +110,11 @@ class SimResult:
     info: dict = field(default_factory=dict)
 
     def __post_init__(self):
+        # the histories are taken over (made read-only in place) rather than copied: a
+        # SimResult owns the arrays it is built from
         for name in ("t", "x", "u", "u_cmd", "valid", "t_end", "ref", "u_min", "u_max"):
-            object.__setattr__(self, name, _frozen(getattr(self, name)))
+            take = name in ("x", "u", "u_cmd", "valid")
+            object.__setattr__(self, name, _frozen(getattr(self, name), take=take))
         object.__setattr__(self, "outcome", tuple(self.outcome))
         object.__setattr__(self, "reason", tuple(self.reason))
 
