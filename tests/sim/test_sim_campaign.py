@@ -45,3 +45,16 @@ def test_bad_arguments():
         run_campaign(42, [1])
     with pytest.raises(SpecError):
         run_campaign(lambda p, s: p, [1], seed=-1)
+
+
+def test_dask_executor_gives_the_in_process_summaries():
+    # the `dask` extra (installed by `make`): an in-process Dask cluster on loopback, reached
+    # through the same Executor path a `tcp://host:8786` scheduler would use
+    from distributed import Client, LocalCluster
+
+    params = [{"mass_factor": f} for f in (0.9, 1.1)]
+    a = run_campaign(wind_task, params, seed=5)
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        b = run_campaign(wind_task, params, executor=client.get_executor(), seed=5)
+    assert a.results == b.results
