@@ -86,10 +86,19 @@ def test_property_lmi_and_riccati_agree_on_gamma(seed, n, m, p, with_d):
     assert not hamiltonian_norm_below(G.A, G.B, G.C, G.D, c.hinf_norm * (1 - 1e-4))
 
 
+def test_minimised_gamma_agrees_with_the_hamiltonian_just_above_it():
+    # the optimum sits on ‖G‖∞, where the Hamiltonian has imaginary-axis eigenvalues: the
+    # independent check is made at gamma (1 + rtol), and `agrees` must then hold
+    for G in (stable_ss(3, 6, 2, 2), stable_ss(8, 12, 1, 3, with_d=True)):
+        c = bounded_real_certificate(G)
+        assert c.verdict and c.hamiltonian_below and c.agrees
+        assert not hamiltonian_norm_below(G.A, G.B, G.C, G.D, c.hinf_norm * (1 - 1e-4))
+
+
 def test_bounded_real_discrete():
     G = control.c2d(stable_ss(4, 5, 2, 2), 0.1)
     c = bounded_real_certificate(G)
-    assert c.verdict and abs(c.gamma - c.hinf_norm) <= 1e-5 * c.hinf_norm
+    assert c.verdict and c.agrees and abs(c.gamma - c.hinf_norm) <= 1e-5 * c.hinf_norm
     # grid lower bound of the discrete norm
     w = np.linspace(0, math.pi / 0.1, 20000)
     H = np.asarray(control.frequency_response(G, w).complex).reshape(2, 2, -1)

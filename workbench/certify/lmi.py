@@ -129,7 +129,8 @@ class BoundedRealCertificate(_Result):
         (SLICOT AB13DD), ``inf`` for an unstable system.
     hamiltonian_below : bool
         Independent answer: the Hamiltonian at ``gamma`` has no imaginary-axis
-        eigenvalue (``‖G‖∞ < gamma``).
+        eigenvalue (``‖G‖∞ < gamma``); when ``gamma`` was minimised, at
+        ``gamma (1 + rtol)``, since the optimum sits on ``‖G‖∞`` itself.
     agrees : bool
         ``verdict == hamiltonian_below``; when ``gamma`` was minimised, also the
         relative difference to ``hinf_norm`` is below ``rtol``.
@@ -378,7 +379,15 @@ def bounded_real_certificate(G, gamma: float | None = None, *, rtol: float = 1e-
         return BoundedRealCertificate(False, gam, None, math.nan, hn, False, agrees=True,
                                       rel_error=math.nan, status="not solved",
                                       message="G is not stable: no bounded-real certificate exists")
-    Pb, gam, status = solve_at(gamma)
+    # the feasibility problem at a level just above the Hamiltonian norm: the fallback when
+    # the minimisation fails or its optimum does not re-check (ill-conditioned, large norms)
+    g_above = hn * (1 + rtol / 2) if hn > 0 else rtol
+    try:
+        Pb, gam, status = solve_at(gamma)
+    except NumericalError:
+        if gamma is not None:
+            raise
+        Pb, gam, status = solve_at(g_above)
     if Pb is None:
         gam = float(gamma) if gamma is not None else math.inf
         hb = hamiltonian_norm_below(A, B, C, D, gam, dt) if math.isfinite(gam) else False
@@ -388,17 +397,26 @@ def bounded_real_certificate(G, gamma: float | None = None, *, rtol: float = 1e-
     ml, mp = check(Pb, gam)
     if gamma is None and not (ml < 0 and mp > 0):
         # the optimum sits on the boundary: certify strictly just above it
-        P2, g2, st2 = solve_at(gam * (1 + rtol / 4))
-        if P2 is not None:
-            Pb, gam, status = P2, g2, st2
-            ml, mp = check(Pb, gam)
+        for g_try in (gam * (1 + rtol / 4), g_above):
+            try:
+                P2, g2, st2 = solve_at(g_try)
+            except NumericalError:
+                continue
+            if P2 is not None:
+                ml2, mp2 = check(P2, g2)
+                if ml2 < 0 and mp2 > 0:
+                    Pb, gam, status, ml, mp = P2, g2, st2, ml2, mp2
+                    break
     verdict = bool(ml < 0 and mp > 0)
     Pv = Tl.T @ Pb @ Tl
-    hb = hamiltonian_norm_below(A, B, C, D, gam, dt)
     if gamma is None:
+        # a minimised gamma sits on ‖G‖∞ itself, where the Hamiltonian has imaginary-axis
+        # eigenvalues by definition: check it just above, at gamma (1 + rtol)
+        hb = hamiltonian_norm_below(A, B, C, D, gam * (1 + rtol), dt)
         rel = abs(gam - hn) / hn if hn > 0 else abs(gam)
         agrees = bool(rel <= rtol and verdict == hb)
     else:
+        hb = hamiltonian_norm_below(A, B, C, D, gam, dt)
         rel = math.nan
         agrees = verdict == hb
     msg = (f"||G||inf < {gam:.6g} certified" if verdict
