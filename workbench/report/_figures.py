@@ -151,6 +151,20 @@ def hsv_plot(hsv, order: int | None = None, ax=None, *, bound=None):
     return arts
 
 
+def _time_axes(ax, ylabel, title, *, legend_size=7, ncol=1):
+    """The finish every time-history plot shares: time axis, grid, legend, title."""
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=legend_size, ncol=ncol)
+    if title:
+        ax.set_title(title, fontsize=9)
+
+
+def _limit_lines(ax, limits):
+    return [ax.axhline(lim, color="k", lw=0.8, ls=":") for lim in limits or ()]
+
+
 def step_plot(t, responses: dict, ax=None, *, title: str = "", ylabel: str = "output"):
     """Step responses: ``responses`` maps label -> (T, ny, nu) array; diagonal channels drawn."""
     ax = _ax(ax)
@@ -163,12 +177,7 @@ def step_plot(t, responses: dict, ax=None, *, title: str = "", ylabel: str = "ou
         for k in range(min(y.shape[1], y.shape[2])):
             lines += ax.plot(t, y[:, k, k], style, color=_COLORS[k % len(_COLORS)], lw=1.1,
                              label=f"{label} ch{k + 1}")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel(ylabel)
-    ax.grid(True, lw=0.3)
-    ax.legend(fontsize=6, ncol=2)
-    if title:
-        ax.set_title(title, fontsize=9)
+    _time_axes(ax, ylabel, title, legend_size=6, ncol=2)
     return lines
 
 
@@ -180,14 +189,8 @@ def history_plot(t, signals: dict, ax=None, *, title: str = "", ylabel: str = ""
     for i, (label, y) in enumerate(signals.items()):
         tt, yy = _thin(t, np.asarray(y, float))
         lines += ax.plot(tt, yy, color=_COLORS[i % len(_COLORS)], lw=1.0, label=label)
-    for lim in limits or ():
-        lines.append(ax.axhline(lim, color="k", lw=0.8, ls=":"))
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel(ylabel)
-    ax.grid(True, lw=0.3)
-    ax.legend(fontsize=7)
-    if title:
-        ax.set_title(title, fontsize=9)
+    lines += _limit_lines(ax, limits)
+    _time_axes(ax, ylabel, title)
     return lines
 
 
@@ -205,14 +208,8 @@ def envelope_plot(t, quantiles, ax=None, *, title: str = "", ylabel: str = "",
             ax.fill_between(t, q[1], q[3], color=c, alpha=0.35, lw=0,
                             label=f"{label} 5–95 %".strip())]
     arts += ax.plot(t, q[2], color=c, lw=1.0, label=f"{label} median".strip())
-    for lim in limits or ():
-        arts.append(ax.axhline(lim, color="k", lw=0.8, ls=":"))
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel(ylabel)
-    ax.grid(True, lw=0.3)
-    ax.legend(fontsize=7)
-    if title:
-        ax.set_title(title, fontsize=9)
+    arts += _limit_lines(ax, limits)
+    _time_axes(ax, ylabel, title)
     return arts
 
 
@@ -240,12 +237,7 @@ def rotor_speed_plot(t, speeds, omega_max=None, ax=None, *, title: str = "", sat
         arts.append(ax.fill_between(t, lo, hi, where=np.asarray(saturated, bool), color="r",
                                     alpha=0.12, lw=0, label="saturated"))
         ax.set_ylim(lo, hi)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("rotor speed (rad/s)")
-    ax.grid(True, lw=0.3)
-    ax.legend(fontsize=6, ncol=2)
-    if title:
-        ax.set_title(title, fontsize=9)
+    _time_axes(ax, "rotor speed (rad/s)", title, legend_size=6, ncol=2)
     return arts
 
 
