@@ -71,7 +71,7 @@ def test_synthesis_loop_is_stable_and_gamma_is_the_asked_factor(flagship):
         return C @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, B) + D
 
     w = s.data["omega"][100]
-    G = m.scaled
+    G = m.design_plant
     np.testing.assert_allclose(s.data["sv_plant"][:, 100],
                                np.linalg.svd(response(G, w), compute_uv=False), rtol=1e-8)
     L = response(G, w) @ response(s.K, w)
@@ -236,3 +236,64 @@ def test_envelope_quantiles_ignore_invalid_samples():
     env = envelope(sig, valid)
     np.testing.assert_allclose(env[:, 1], 2.0)
     np.testing.assert_allclose(env[[0, 2, 4], 0], [1.0, 2.0, 3.0])
+
+
+def test_actuated_design_plant_adds_motor_lag_and_pade_delay_per_input(flagship):
+    d, v, m, s, r = flagship
+    assert d.model.actuator
+    G0, Ga = m.scaled, m.design_plant
+    assert Ga.nstates == G0.nstates + 2 * G0.ninputs          # lag + first-order Padé per input
+    assert (Ga.ninputs, Ga.noutputs) == (G0.ninputs, G0.noutputs) == (3, 3)
+    assert s.G is Ga and s.K.ninputs == 3 and r.K_reduced.noutputs == 3
+    tau_m = v.vehicle.rotors[0].tau_m
+    T = 1.5 / d.verification.controller_hz
+    assert tau_m == pytest.approx(0.0125) and T == pytest.approx(0.003)
+    assert m.summary["actuator"]["tau_m"] == tau_m and m.summary["actuator"]["delay"] == T
+
+    def resp(sys, w):
+        A, B, C, D = (np.asarray(x) for x in (sys.A, sys.B, sys.C, sys.D))
+        return C @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, B) + D
+
+    # dc gain: the actuator has unit gain (the model has no pole at 0: 1e-6 rad/s suffices)
+    np.testing.assert_allclose(resp(Ga, 1e-6), resp(G0, 1e-6), rtol=1e-6)
+    for w in (3.0, 40.0, 400.0):   # G(jω) · 1/(τ_m jω + 1) · (1 − jωT/2)/(1 + jωT/2)
+        a = (1 - 0.5j * w * T) / (1 + 0.5j * w * T) / (1j * w * tau_m + 1)
+        np.testing.assert_allclose(resp(Ga, w), resp(G0, w) * a, rtol=1e-8, atol=1e-12)
+    assert "motor lag" in m.summary["design_plant"] and "Padé" in m.summary["design_plant"]
+
+
+def test_certificates_are_computed_on_the_actuated_plant(flagship):
+    import control as ct
+
+    from workbench.pipeline import with_changes
+
+    d, _, m, s, r = flagship
+    c = certify(d, m, r)
+    items = {i["name"].split(":")[0]: i for i in c.summary["items"]}
+    Kr, Ga, G0 = r.K_reduced, m.design_plant, m.scaled
+    w = np.logspace(-2, 4, 3000)
+    I3 = ct.ss([], [], [], np.eye(3))
+    peak_act = sigma(ct.feedback(I3, Ga * Kr), w)[0].max()
+    peak_bare = sigma(ct.feedback(I3, G0 * Kr), w)[0].max()
+    bound = items["bounded-real LMI"]["value"]
+    assert peak_act * (1 - 1e-6) <= bound <= peak_act * 1.02
+    assert abs(peak_act - peak_bare) > 0.05 * peak_bare          # the lag and delay matter
+    # input disk margins: α = 2/‖S_i − T_i‖∞ = 2/‖2 S_i − I‖∞ with S_i = (I + K_r G)⁻¹
+    Si = ct.feedback(I3, Kr * Ga)
+    alpha = 2.0 / sigma(2 * Si - I3, w)[0].max()
+    multi = items["multiloop disk margin at the plant input"]
+    assert alpha * 0.98 <= multi["value"] <= alpha * (1 + 1e-6)
+    assert multi["limit"] == d.certificates.disk_margin_multiloop_min
+    loops = []
+    for i in range(3):   # loop i broken at input i, the others closed: L_i = −(K_r G)_ii seen
+        Li = ct.feedback(Kr * Ga, np.delete(np.eye(3), i, 0).T @ np.delete(np.eye(3), i, 0))
+        li = np.asarray(ct.ss(Li)[i, i](1j * w)).ravel()
+        loops.append(2.0 / np.max(np.abs((1 - li) / (1 + li))))
+    loop = items["loop-at-a-time disk margin at the plant input"]
+    assert min(loops) * 0.98 <= loop["value"] <= min(loops) * (1 + 1e-6)
+    b_s = items["b(G_s, K_s) of the shaped design"]["value"]
+    assert b_s == pytest.approx(1.0 / s.result.gamma, rel=0.05) and b_s >= 1.0 / s.result.gamma
+    # the same design without the actuator model has a different design plant
+    d0 = with_changes(d, {"model.actuator": False})
+    m0 = build_model(d0, build_vehicle(d0))
+    assert m0.design_plant is m0.scaled and m0.design_plant.nstates == G0.nstates

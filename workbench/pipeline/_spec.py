@@ -87,6 +87,12 @@ class ModelSpec:
     ignore_limits: bool = option(False, kind=bool,
                                  doc="design and verify without rotor-speed limits (as the "
                                      "seed paper did); the report says so")
+    actuator: bool = option(False, kind=bool,
+                            doc="design on the scaled plant in series with, on each input, the "
+                                "rotors' first-order motor lag 1/(tau_m s + 1) and a first-order "
+                                "Padé approximation of 1.5 controller samples of delay (ZOH + "
+                                "one-sample computation delay); synthesis, reduction and "
+                                "certificates all use that plant")
 
     def __post_init__(self):
         if self.kind == "rotor_failure" and self.failed_rotor is None:
@@ -170,8 +176,22 @@ class CertificatesSpec:
     hinf_max: float = option(2.0, kind=float, gt=0, unit="-",
                              doc="the certified M_s bound must not exceed this (2 = 6 dB)")
     ncfmargin_min: float = option(0.01, kind=float, gt=0, lt=1, unit="-",
-                                  doc="the reduced loop's b(G, K_r) on the scaled plant must be "
-                                      "at least this")
+                                  doc="the reduced loop's b(G, K_r) on the scaled design plant "
+                                      "must be at least this (it depends on the scaling)")
+    disk_margin_min: float | None = option(None, kind=float, gt=0, unit="-",
+                                           doc="smallest loop-at-a-time disk margin α at the "
+                                               "plant input of the reduced loop on the design "
+                                               "plant (α = 0.54 guarantees ±30° and ±4.8 dB); "
+                                               "none: reported, not checked")
+    disk_margin_multiloop_min: float | None = option(
+        None, kind=float, gt=0, unit="-",
+        doc="smallest multiloop (all inputs at once) disk margin α at the plant input of the "
+            "reduced loop on the design plant (α = 0.5: ±28° and ±4.4 dB); none: reported, "
+            "not checked")
+    b_shaped_min: float | None = option(None, kind=float, gt=0, lt=1, unit="-",
+                                        doc="the shaped design's b(G_s, K_s) must be at least "
+                                            "this (0.3, i.e. γ ≤ 3.3, is the usual rule); "
+                                            "none: reported, not checked")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -34,7 +34,8 @@ from ._runner import Check, Stage
 from ._spec import METRICS, Design
 
 __all__ = ["StageResult", "build_vehicle", "build_model", "synthesise", "reduce_order", "certify",
-           "verify", "initial_states", "closed_loops", "STAGES", "frequency_grid", "sigma"]
+           "verify", "initial_states", "closed_loops", "STAGES", "frequency_grid", "sigma",
+           "actuator_dynamics"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -120,6 +121,35 @@ def _step(sys, t: np.ndarray) -> np.ndarray:
     return np.moveaxis(y, -1, 0)
 
 
+def actuator_dynamics(n: int, tau_m: float, delay: float):
+    """(n × n) diagonal actuator model: motor lag times a first-order Padé delay per input.
+
+    Parameters
+    ----------
+    n : int
+        Number of plant inputs.
+    tau_m : float
+        Motor time constant, s; 0 leaves the lag out.
+    delay : float
+        Input delay, s, approximated by (1 − s·delay/2)/(1 + s·delay/2); 0 leaves it out.
+
+    Returns
+    -------
+    StateSpace
+        ``diag(1/(tau_m s + 1) · Padé₁(delay))``: unit DC gain, up to 2 n states.
+    """
+    import control as ct
+
+    lag = ct.tf([1.0], [1.0])
+    if tau_m > 0:
+        lag = lag * ct.tf([1.0], [float(tau_m), 1.0])
+    if delay > 0:
+        num, den = ct.pade(float(delay), 1)
+        lag = lag * ct.tf(num, den)
+    one = ct.ss(lag)
+    return ct.append(*([one] * n)) if n > 1 else one
+
+
 # ------------------------------------------------------------------ stage 1: vehicle
 
 def _vehicle_overrides(design: Design) -> dict:
@@ -183,11 +213,20 @@ def build_model(design: Design, vehicle: StageResult) -> StageResult:
     built at the trim anyway and a failed ``feasibility`` check is recorded (unless
     ``model.ignore_limits``, when the report says plainly that limits are ignored).
 
+    With ``model.actuator`` the design plant is the scaled plant in series with
+    :func:`actuator_dynamics` on each input: the rotors' motor lag ``tau_m`` and a
+    first-order Padé approximation of 1.5 controller samples of delay (ZOH plus the
+    one-sample computation delay at ``verification.controller_hz``).  The controller
+    still acts on the same three scaled inputs and outputs; the lag and delay states
+    exist only in the design plant.
+
     Returns
     -------
     StageResult
-        Objects ``model`` (the linearize result), ``plant`` (physical units) and
-        ``scaled`` (the plant loop shaping works on).
+        Objects ``model`` (the linearize result), ``plant`` (physical units),
+        ``scaled`` (the scaled rotor-failure plant) and ``design_plant`` (the plant
+        synthesis, reduction and certificates use: ``scaled``, or ``scaled`` times the
+        actuator model).
     """
     from ..linearize import rotor_failure_model
 
@@ -207,8 +246,17 @@ def build_model(design: Design, vehicle: StageResult) -> StageResult:
     feas = model.feasibility
     plant = model.sys
     scaled = model.scaled()
-    poles = np.linalg.eigvals(np.asarray(plant.A))
-    zeros = np.asarray(plant.zeros() if hasattr(plant, "zeros") else [], complex)
+    design_plant, pz_plant, actuator = scaled, plant, None
+    if spec.actuator:
+        tau_m = max(float(r.tau_m) for r in v.rotors)
+        delay = 1.5 / design.verification.controller_hz
+        A_act = actuator_dynamics(scaled.ninputs, tau_m, delay)
+        design_plant = scaled * A_act
+        pz_plant = plant * A_act  # diagonal, equal channels: commutes with the input scaling
+        actuator = {"tau_m": tau_m, "delay": delay, "pade_order": 1,
+                    "states": int(A_act.nstates)}
+    poles = np.linalg.eigvals(np.asarray(pz_plant.A))
+    zeros = np.asarray(pz_plant.zeros() if hasattr(pz_plant, "zeros") else [], complex)
     t = model.trim
     trim_rows = [{"name": "spin rate r̄", "value": float(model.r_bar), "unit": "rad/s"},
                  {"name": "total thrust u_f", "value": float(model.u_bar[0]), "unit": "N"},
@@ -227,10 +275,26 @@ def build_model(design: Design, vehicle: StageResult) -> StageResult:
                      if math.isfinite(float(m)) and m > 0), default=0.0)
         checks = (Check("trim within the rotor-speed limits", "feasibility", bool(feas.feasible),
                         worst, 1.0, "× ω_max", "<=", "", message),)
+    description = (f"{v.name}, rotor {spec.failed_rotor} lost: reduced spinning-hover "
+                   f"model (A_r, B_r, C), {plant.nstates} states")
+    if actuator is None:
+        design_text = (f"the scaled rotor-failure model alone ({plant.nstates} states): no motor "
+                       f"lag and no sampling delay")
+    else:
+        design_text = (f"the scaled rotor-failure model in series with, on each of its "
+                       f"{scaled.ninputs} inputs, the motor lag 1/({actuator['tau_m']:g} s + 1) "
+                       f"and a first-order Padé approximation of {1e3 * actuator['delay']:g} ms "
+                       f"of delay (1.5 samples at {design.verification.controller_hz:g} Hz: ZOH "
+                       f"plus the one-sample computation delay); {design_plant.nstates} states. "
+                       f"The controller runs on the rotor-failure model's scaled inputs and "
+                       f"outputs; the lag and delay states are only in the design plant")
+        description += (f", with motor lag and {1e3 * actuator['delay']:g} ms delay: "
+                        f"{design_plant.nstates} states")
     summary = {
         "kind": spec.kind,
-        "description": f"{v.name}, rotor {spec.failed_rotor} lost: reduced spinning-hover "
-                       f"model (A_r, B_r, C), {plant.nstates} states",
+        "description": description,
+        "design_plant": design_text,
+        "actuator": actuator,
         "failed_rotor": spec.failed_rotor,
         "opposite_rotor": model.opposite_rotor,
         "feasible": bool(feas.feasible),
@@ -249,7 +313,8 @@ def build_model(design: Design, vehicle: StageResult) -> StageResult:
             "D": np.asarray(plant.D), "poles": poles, "zeros": zeros,
             "trim_speeds": np.asarray(t.speeds, float)}
     return StageResult("model", summary, data,
-                       {"model": model, "plant": plant, "scaled": scaled, "trim": t}, checks)
+                       {"model": model, "plant": plant, "scaled": scaled,
+                        "design_plant": design_plant, "trim": t}, checks)
 
 
 # ------------------------------------------------------------------ stage 3: synthesis
@@ -263,14 +328,16 @@ def synthesise(design: Design, model: StageResult) -> StageResult:
     Returns
     -------
     StageResult
-        Objects ``K`` (for the scaled plant, negative feedback), ``result`` (the
-        synthesis result), ``Gs`` (shaped plant) and ``G`` (scaled plant).
+        Objects ``K`` (for the design plant, negative feedback), ``result`` (the
+        synthesis result), ``Gs`` (shaped plant), ``Ks`` (its controller) and ``G``
+        (the design plant: the scaled plant, with the actuator model when
+        ``model.actuator``).
     """
     import control as ct
 
     from .. import synthesis as syn
 
-    G = model.scaled
+    G = model.design_plant
     n = G.noutputs
     spec = design.synthesis
     if spec.method == "loopsyn":
@@ -280,13 +347,13 @@ def synthesise(design: Design, model: StageResult) -> StageResult:
         else:
             Gd, tdesc = ct.tf([tg.gain], [tg.tau, 1.0]), f"G_d = {tg.gain:g}/({tg.tau:g} s + 1) per loop"
         res = syn.loopsyn(G, Gd, factor=spec.gamma_factor)
-        Gs, wc = res.design.Gs, float(res.crossover)
+        Gs, Ks, wc = res.design.Gs, res.design.Ks, float(res.crossover)
         m_out, m_in = res.margins_output, res.margins_input
     else:
         w = spec.weights
         W1 = _diag_tf([w.gain, w.gain * w.zero], [1.0, 0.0], n) if w.zero > 0 else w.gain
         res = syn.ncfsyn(G, W1=W1, factor=spec.gamma_factor)
-        Gd, Gs = None, res.Gs
+        Gd, Gs, Ks = None, res.Gs, res.Ks
         tdesc = f"W1 = {w.gain:g}(s + {w.zero:g})/s per loop" if w.zero else f"W1 = {w.gain:g}"
         m_out, m_in = syn.margins(G * res.K), syn.margins(res.K * G)
         wc = float(np.median([lm.pm_frequency for lm in m_out.loops
@@ -301,8 +368,10 @@ def synthesise(design: Design, model: StageResult) -> StageResult:
         data["sv_target"] = np.abs(np.asarray(ct.frequency_response(Gd, omega).magnitude)
                                    ).reshape(1, -1)
     b = float(syn.ncfmargin(G, K))
+    b_shaped = float(syn.ncfmargin(Gs, Ks))
     q = [{"name": "γ_min (optimal for the shaped plant)", "value": float(res.gamma_min), "unit": "-"},
          {"name": "γ (achieved)", "value": float(res.gamma), "unit": "-"},
+         {"name": "b(G_s, K_s) of the shaped design", "value": b_shaped, "unit": "-"},
          {"name": "b(G, K) = ncfmargin", "value": b, "unit": "-"},
          {"name": "multiloop disk margin at the plant output", "value":
           float(m_out.disk_margin_multiloop), "unit": "-"},
@@ -322,10 +391,12 @@ def synthesise(design: Design, model: StageResult) -> StageResult:
         "gamma_min": float(res.gamma_min),
         "gamma": float(res.gamma),
         "ncfmargin": b,
+        "b_shaped": b_shaped,
         "quantities": q,
         "fit": [r.to_dict() for r in getattr(res, "fit_achieved", ())],
     }
-    return StageResult("synthesis", summary, data, {"K": K, "result": res, "Gs": Gs, "G": G})
+    return StageResult("synthesis", summary, data, {"K": K, "result": res, "Gs": Gs, "Ks": Ks,
+                                                    "G": G})
 
 
 # ------------------------------------------------------------------ stage 4: reduction
@@ -341,15 +412,17 @@ def reduce_order(design: Design, model: StageResult, synthesis: StageResult) -> 
     Returns
     -------
     StageResult
-        Objects ``K_full``, ``K_reduced`` (continuous, scaled plant), ``K_discrete``
-        (Tustin at ``controller_hz``) and ``table``.
+        Objects ``K_full``, ``K_reduced`` (continuous, for the design plant, whose
+        inputs and outputs are the scaled plant's), ``K_discrete`` (Tustin at
+        ``controller_hz``) and ``table``.  The summary carries ``b_shaped`` (the
+        synthesis's b(G_s, K_s)) on to the certificates.
     """
     import control as ct
 
     from .. import synthesis as syn
 
     spec = design.reduction
-    G, K = model.scaled, synthesis.K
+    G, K = model.design_plant, synthesis.K
     full = int(K.nstates)
     table = syn.reduce_controller(G, K, min_fraction=spec.margin_keep, use_nugap=spec.nugap)
     rows = [r.to_dict() for r in table.rows]
@@ -385,6 +458,7 @@ def reduce_order(design: Design, model: StageResult, synthesis: StageResult) -> 
         "rule": rule,
         "rate_hz": rate,
         "discretisation": "Tustin",
+        "b_shaped": synthesis.summary.get("b_shaped"),
     }
     data = {"hsv": np.asarray(table.hsv, float), "omega": omega, "sv_full": sigma(K, omega),
             "sv_reduced": sigma(Kr, omega), "t_step": t_step, "step_full": _step(T_full, t_step),
@@ -418,21 +492,41 @@ def closed_loops(G, K, rate_hz: float):
 
 
 def certify(design: Design, model: StageResult, reduction: StageResult) -> StageResult:
-    """Certificates of the reduced loop.
+    """Certificates of the reduced loop on the design plant G.
+
+    G is ``model.design_plant``: the scaled rotor-failure plant, in series with the
+    motor lag and the Padé delay when ``model.actuator``.
 
     * ncfmargin b(G, K_r) of the reduced loop against ``certificates.ncfmargin_min``;
     * a Lyapunov LMI certificate that the discrete loop (G by ZOH, K_r by Tustin at the
       controller rate) is stable;
     * a bounded-real LMI certificate of an upper bound on the peak sensitivity
-      M_s = ‖(I + G K_r)⁻¹‖∞, against ``certificates.hinf_max``.
+      M_s = ‖(I + G K_r)⁻¹‖∞, against ``certificates.hinf_max``;
+    * the loop-at-a-time and multiloop disk margins at the plant input (loop K_r G),
+      against ``certificates.disk_margin_min`` and ``disk_margin_multiloop_min``;
+    * b(G_s, K_s) of the shaped design (from the synthesis, carried by ``reduction``)
+      against ``certificates.b_shaped_min``.
+
+    The last two are checks only when their threshold is set; their values are
+    always in the summary's ``margins``.
     """
     from .. import synthesis as syn
     from ..certify import lmi
 
     spec = design.certificates
-    G, Kr = model.scaled, reduction.K_reduced
+    G, Kr = model.design_plant, reduction.K_reduced
     S, disc = closed_loops(G, Kr, design.verification.controller_hz)
     items = []
+    b_shaped = reduction.summary.get("b_shaped")
+    if b_shaped is not None and spec.b_shaped_min is not None:
+        lim = spec.b_shaped_min
+        items.append({"name": "b(G_s, K_s) of the shaped design", "value": float(b_shaped),
+                      "passed": float(b_shaped) >= lim, "limit": lim, "relation": ">=",
+                      "detail": f"γ = 1/b = {1.0 / float(b_shaped):.4g}; b ≥ 0.3 (γ ≤ 3.3) is the "
+                                f"usual rule for a robust loop-shaping design"})
+    elif spec.b_shaped_min is not None:
+        raise ModelError("certificates.b_shaped_min is set but the reduction result carries no "
+                         "b_shaped (the synthesis's b(G_s, K_s))")
     b = float(syn.ncfmargin(G, Kr))
     items.append({"name": "ncfmargin b(G, K_r) of the reduced loop", "passed": b >= spec.ncfmargin_min,
                   "value": b, "limit": spec.ncfmargin_min, "relation": ">=",
@@ -456,9 +550,32 @@ def certify(design: Design, model: StageResult, reduction: StageResult) -> Stage
                                  f"[φ, θ, r − r̄]); the Hamiltonian method gives "
                                  f"{float(c.hinf_norm):.5g} (relative difference "
                                  f"{float(c.rel_error):.1e})")})
+    m_in = syn.margins(Kr * G)
+    loop_dm = float(min(lm.disk_margin for lm in m_in.loops))
+    for name, value, lim, detail in (
+            ("loop-at-a-time disk margin at the plant input", loop_dm, spec.disk_margin_min,
+             "smallest symmetric disk margin α = 2/‖S − T‖∞ of one input loop of K_r G broken "
+             "with the others closed; per loop α = " + ", ".join(
+                 f"{lm.disk_margin:.3g} (PM {lm.phase_margin:.0f}°)" for lm in m_in.loops)),
+            ("multiloop disk margin at the plant input", float(m_in.disk_margin_multiloop),
+             spec.disk_margin_multiloop_min,
+             "α = 2/‖S − T‖∞ of the MIMO loop K_r G: simultaneous independent gain and phase "
+             "changes on every input")):
+        if lim is None:
+            continue
+        a = max(min(value, 1.999), 0.0)
+        deg, db = math.degrees(2 * math.atan(a / 2)), 20 * math.log10((2 + a) / (2 - a))
+        items.append({"name": name, "value": value, "limit": lim,
+                      "passed": bool(m_in.stable) and value >= lim, "relation": ">=",
+                      "detail": f"{detail}; the disk guarantees ±{deg:.0f}° and ±{db:.1f} dB"})
     checks = tuple(Check(i["name"], "certificate", bool(i["passed"]), float(i["value"]),
                          float(i["limit"]), "", i["relation"], "", i["detail"]) for i in items)
-    return StageResult("certificates", {"items": items}, {"cl_poles_discrete":
+    margins = {"b_shaped": None if b_shaped is None else float(b_shaped),
+               "disk_margin_input_loops": [float(lm.disk_margin) for lm in m_in.loops],
+               "disk_margin_input_multiloop": float(m_in.disk_margin_multiloop),
+               "phase_margin_input_loops": [float(lm.phase_margin) for lm in m_in.loops],
+               "plant_states": int(G.nstates)}
+    return StageResult("certificates", {"items": items, "margins": margins}, {"cl_poles_discrete":
                                                           np.linalg.eigvals(np.asarray(disc.A))},
                        {"sensitivity": S, "closed_loop_discrete": disc}, checks)
 
