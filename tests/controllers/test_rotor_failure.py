@@ -136,7 +136,7 @@ def test_rates_and_discretisation(rf):
     with pytest.raises(ModelError, match="3 inputs"):
         RotorFailureController(rf, ct.ss([], [], [], np.zeros((2, 3))), rate_hz=100.0)
     with pytest.raises(ModelError, match="clipping"):
-        RotorFailureController(rf, K, rate_hz=100.0, clipping="none")
+        RotorFailureController(rf, K, rate_hz=100.0, clipping="floor")
 
 
 def test_priority_clipping_keeps_thrust_and_free_moment(rf):
@@ -178,3 +178,30 @@ def test_crazyflie_holds_only_without_force_limits():
             assert np.abs(z_end[label] - Z_REF).max() < 0.05
     # 2.4 % thrust deficit: at best (mg − 2 F_max)/m = 0.23 m/s² downwards, 4 m in 6 s
     assert np.all(z_end["limited"] < Z_REF - 2.0)
+
+
+def test_none_clipping_sends_a_signed_speed_without_a_force_floor(rf):
+    # the same command as above: the opposite rotor's force goes negative. "none" keeps it
+    # (no zero floor) and commands the signed speed sign(F) √(|F|/k_f); "naive" floors it at 0
+    gain = np.zeros((3, 3))
+    gain[2, 2] = -1e3
+    x = rf.trim.state.copy()
+    x[12] = rf.r_bar + 0.01
+    k_f = np.array([r.k_f for r in rf.vehicle.rotors])
+    u = {}
+    for mode in ("none", "naive"):
+        c = RotorFailureController(rf, ct.ss([], [], [], gain), rate_hz=100.0, scaled=False,
+                                   altitude=None, clipping=mode, force_max=np.inf)
+        c.reset(1)
+        u[mode] = c.update(0.0, x[None], None)[0, :4]
+    o = rf.opposite_rotor - 1
+    assert u["none"][o] < 0.0 and u["naive"][o] == 0.0
+    keep = np.arange(4) != o  # naive only floors the negative force: the others agree exactly
+    np.testing.assert_array_equal(u["none"][keep], u["naive"][keep])
+    F_none = np.sign(u["none"]) * k_f * u["none"] ** 2
+    assert F_none[o] < 0.0 and F_none[0] == 0.0  # rotor 1 is the lost one
+    # the signed forces still give the model's u_f: no floor raised the total thrust
+    np.testing.assert_allclose(F_none.sum(), rf.u_bar[0], rtol=1e-9)
+    assert F_none.sum() < (np.sign(u["naive"]) * k_f * u["naive"] ** 2).sum()
+    with pytest.raises(ModelError, match="'none'"):
+        RotorFailureController(rf, ct.ss([], [], [], gain), rate_hz=100.0, clipping="floor")

@@ -409,3 +409,76 @@ def test_input_limits_and_names():
     np.testing.assert_allclose(m.u_max, [1000.0, 1000.0, np.pi / 4, np.pi / 4])
     assert len(m.state_names) == m.nx == 17 and m.state_names[15:] == ["alpha1", "alpha2"]
     assert m.input_names == ["omega1_cmd", "omega2_cmd", "alpha1_cmd", "alpha2_cmd"]
+
+
+# ------------------------------------------------------------------ reversible rotors ("as in the paper")
+def _random_states(m, rng, n, signed):
+    x = m.hover_state(n)
+    x[:, 0:6] = rng.normal(0, 0.5, (n, 6))
+    q = rng.normal(0, 1, (n, 4))
+    x[:, 6:10] = q / np.linalg.norm(q, axis=1, keepdims=True)
+    x[:, 10:13] = rng.normal(0, 3.0, (n, 3))
+    lo = -2500.0 if signed else 0.0
+    x[:, m.ROTOR] = rng.uniform(lo, 2500.0, (n, m.n_rotors))
+    u = rng.uniform(lo, 2500.0, (n, m.nu))
+    return x, u
+
+
+def test_reversible_switch_off_is_todays_model_and_on_matches_it_for_pushing_rotors():
+    m = Model(load("crazyflie21"))
+    rng = np.random.default_rng(2024)
+    n = 40
+    x, u = _random_states(m, rng, n, signed=True)
+    env = m.env(n)
+    env.wind_force = rng.normal(0, 0.01, (n, 3))
+    env.wind_velocity = rng.normal(0, 1.0, (n, 3))
+    off = m.env(n, reversible=False)
+    off.wind_force = env.wind_force
+    off.wind_velocity = env.wind_velocity
+    assert off.flags == env.flags and not off.flags & 8
+    np.testing.assert_array_equal(m.rhs(0.0, x, u, off), m.rhs(0.0, x, u, env))
+    np.testing.assert_array_equal(m.step(x, u, 1e-3, off, nsteps=5), m.step(x, u, 1e-3, env, nsteps=5))
+    # off, a negative speed still pushes: level, at rest, vertical acceleration from k_f Ω²
+    xl = m.hover_state(1)
+    xl[0, m.ROTOR] = [-2000.0, 1500.0, -1000.0, 2200.0]
+    ez = m.rhs(0.0, xl, m.hover_input(1), m.env(1, saturate=False))[0, 5]
+    assert math.isclose(ez, 2.3e-8 * (2000.0**2 + 1500.0**2 + 1000.0**2 + 2200.0**2) / 0.030
+                        - 9.81, rel_tol=1e-12)
+    # on, with every speed >= 0, Ω|Ω| == Ω·Ω exactly: the same rhs bit for bit
+    xp, up = _random_states(m, rng, n, signed=False)
+    for kw in ({}, {"instant_motors": True}, {"saturate": False}):
+        np.testing.assert_array_equal(m.rhs(0.0, xp, up, m.env(n, reversible=True, **kw)),
+                                      m.rhs(0.0, xp, up, m.env(n, **kw)))
+
+
+def test_reversible_rotors_pull_with_signed_thrust_and_torque():
+    v = load("crazyflie21")
+    m = Model(v)
+    x = m.hover_state(1)
+    w = np.array([-2000.0, 1500.0, -1000.0, 2200.0])
+    x[0, m.ROTOR] = w
+    env = m.env(1, saturate=False, reversible=True)
+    assert env.flags & 8 and env.copy().reversible and "reversible=True" in repr(env)
+    xd = m.rhs(0.0, x, m.hover_input(1), env)[0]
+    # hand computation at rest and level: thrust k_f Ω|Ω| (negative speeds pull),
+    # yaw torque Σ spin k_m Ω|Ω|, no roll/pitch coupling into z
+    kf, km = v.rotors[0].k_f, v.rotors[0].k_m
+    s = w * np.abs(w)
+    assert math.isclose(xd[5], kf * s.sum() / v.mass - v.g, rel_tol=1e-12)
+    tau_z = sum(r.spin * r.k_m * si for r, si in zip(v.rotors, s))
+    assert math.isclose(xd[12], tau_z / v.inertia[2, 2], rel_tol=1e-12)
+    tau_x = sum(r.position[1] * r.k_f * si for r, si in zip(v.rotors, s))
+    assert math.isclose(xd[10], tau_x / v.inertia[0, 0], rel_tol=1e-12, abs_tol=1e-9)
+    assert km > 0 and kf > 0
+    # a single negative speed gives negative thrust
+    x1 = m.hover_state(1)
+    x1[0, m.ROTOR] = [-1000.0, 0.0, 0.0, 0.0]
+    assert math.isclose(m.rhs(0.0, x1, m.hover_input(1), env)[0, 5],
+                        -kf * 1000.0**2 / v.mass - v.g, rel_tol=1e-12)
+    # saturating, the speed limits become [-omega_max, omega_max] (a command of -3000 clips to
+    # -2500); without the switch they stay [omega_min, omega_max]
+    u = np.full((1, 4), -3000.0)
+    on = m.step(x, u, 1e-3, m.env(1, instant_motors=True, reversible=True))
+    off = m.step(x, u, 1e-3, m.env(1, instant_motors=True))
+    np.testing.assert_array_equal(on[0, m.ROTOR], -2500.0)
+    np.testing.assert_array_equal(off[0, m.ROTOR], v.rotors[0].omega_min)

@@ -297,3 +297,27 @@ def test_certificates_are_computed_on_the_actuated_plant(flagship):
     d0 = with_changes(d, {"model.actuator": False})
     m0 = build_model(d0, build_vehicle(d0))
     assert m0.design_plant is m0.scaled and m0.design_plant.nstates == G0.nstates
+
+
+def test_paper_design_as_in_the_paper_meets_its_requirements_at_ideal_fidelity():
+    # "as in the paper": no speed limits and rotors that can pull. SEED_NOTES 001: the
+    # paper's loop settles the tilt and holds the spin rate; with the zero-thrust floor it
+    # does not (checked at realistic fidelity, which keeps the floor)
+    d = standins.small("crazyflie_rotor_failure_paper", duration=3.0, count=6)
+    assert d.vehicle.reversible_rotors and d.controller.clipping == "none"
+    v = build_vehicle(d)
+    m = build_model(d, v)
+    s = synthesise(d, m)
+    r = reduce_order(d, m, s)
+    vr = verify(d, v, m, r)
+    res = vr.results["ideal"]
+    o = m.model.opposite_rotor - 1
+    assert res.u_cmd[..., o].min() < 0.0  # the opposite rotor is commanded to pull
+    checks = {c.name: c for c in vr.checks() if c.fidelity == "ideal"}
+    assert len(checks) == 4 and all(c.passed for c in checks.values()), checks
+    assert checks["max_abs_roll_pitch after 1 s"].value < 0.035
+    assert checks["max_yaw_rate_error after 2 s"].value < 5.0
+    # realistic fidelity keeps the zero-thrust floor: the opposite rotor only pushes there
+    assert vr.results["realistic"].x[..., 13 + o].min() >= 0.0
+    assert any("rotors that can pull (negative thrust)" in n and "physically impossible" in n
+               for n in vr.summary["notes"])

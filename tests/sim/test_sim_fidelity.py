@@ -125,3 +125,29 @@ def test_asymmetric_geometry_uses_the_sil_rotors():
     assert tau_y < 0
     q = b.x[0, -1, 11]
     assert np.sign(q) == np.sign(tau_y) and abs(q) > 1e-3
+
+
+def test_reversible_rotors_pull_only_when_asked(cf, cf_model):
+    # a negative speed on every rotor: with reversible rotors the vehicle is pulled down at
+    # a = -(4 k_f Ω² + m g)/m; without them (today's plant) the thrust is k_f Ω², upwards
+    w = -2000.0
+    ctrl = OpenLoop(lambda t, n: np.full((n, 4), w))
+    T = 0.1
+    rev = simulate(cf_model, ctrl, cf_model.hover_state(1), T,
+                   fidelity=Fidelity.ideal(reversible_rotors=True))
+    off = simulate(cf_model, ctrl, cf_model.hover_state(1), T, fidelity=Fidelity.ideal())
+    lift = 4 * cf.rotors[0].k_f * w**2
+    np.testing.assert_allclose(rev.x[0, -1, 2], 0.5 * (-lift - cf.mass * cf.g) / cf.mass * T**2,
+                               rtol=1e-9)
+    np.testing.assert_allclose(off.x[0, -1, 2], 0.5 * (lift - cf.mass * cf.g) / cf.mass * T**2,
+                               rtol=1e-9)
+    # saturating, the speed limits become ±omega_max
+    sat = simulate(cf_model, OpenLoop(lambda t, n: np.full((n, 4), -3000.0)),
+                   cf_model.hover_state(1), T,
+                   fidelity=Fidelity.ideal(reversible_rotors=True, saturation=True))
+    assert np.all(sat.u[0, :, :4] == -2500.0) and np.all(sat.x[0, 1:, 13:17] == -2500.0)
+    # off is left out of the result's fidelity record (existing results unchanged)
+    assert "reversible_rotors" not in Fidelity.ideal().to_dict()
+    assert Fidelity.ideal(reversible_rotors=True).to_dict()["reversible_rotors"] is True
+    with pytest.raises(SpecError):
+        Fidelity(reversible_rotors="yes")

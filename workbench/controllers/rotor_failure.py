@@ -115,10 +115,13 @@ class RotorFailureController:
         Largest |dF/dt| per rotor, N/s (None: unlimited).
     method : str, default "tustin"
         Discretisation of a continuous K (``control.sample_system``).
-    clipping : {"priority", "naive"}
+    clipping : {"priority", "naive", "none"}
         ``"priority"``: when the opposite rotor's force would be negative it is held at 0 and
         the pair rotors keep u_f and τ_c (τ_r, hence r, gives way); ``"naive"``: clip every
-        force to [0, F_max] on its own (the total thrust then rises by |F_o|).
+        force to [0, F_max] on its own (the total thrust then rises by |F_o|); ``"none"``: no
+        zero-thrust floor, only F ≤ F_max (inf when the limits are ignored), and signed speed
+        commands ``sign(F) √(|F|/k_f)`` — "as in the paper", for a plant whose rotors can pull
+        (``Env(reversible=True)``); physically impossible for fixed-pitch rotors.
 
     Examples
     --------
@@ -164,8 +167,8 @@ class RotorFailureController:
         self.decouple_altitude = bool(decouple_altitude)
         self.force_rate_max = force_rate_max
         self.method = method
-        if clipping not in ("priority", "naive"):
-            raise ModelError(f"clipping = {clipping!r}: expected 'priority' or 'naive'")
+        if clipping not in ("priority", "naive", "none"):
+            raise ModelError(f"clipping = {clipping!r}: expected 'priority', 'naive' or 'none'")
         self.clipping = clipping
         self._o = model.opposite_rotor - 1
         self._pair_idx = [i - 1 for i in model.pair]
@@ -328,12 +331,16 @@ class RotorFailureController:
                 Fp = np.linalg.solve(self._G_pair, u_abs[low][:, :2].T).T
                 F[np.ix_(low, self._pair_idx)] = Fp
                 F[low, self._o] = 0.0
-        F = np.clip(F, 0.0, self._f_max)
+        signed = self.clipping == "none"
+        F = np.minimum(F, self._f_max) if signed else np.clip(F, 0.0, self._f_max)
         if self.force_rate_max is not None and self._F_prev is not None:
             step = self.force_rate_max / self.rate_hz
             F = np.clip(F, self._F_prev - step, self._F_prev + step)
         F[:, rf.failed_rotor - 1] = 0.0
         self._F_prev = F
         u = np.zeros((n, self._nu))
-        u[:, : F.shape[1]] = np.sqrt(F / self._k_f)
+        if signed:  # rotors that can pull: a negative force is a negative speed
+            u[:, : F.shape[1]] = np.sign(F) * np.sqrt(np.abs(F) / self._k_f)
+        else:
+            u[:, : F.shape[1]] = np.sqrt(F / self._k_f)
         return u

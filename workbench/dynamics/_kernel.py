@@ -18,7 +18,10 @@ Packed arguments (built once by :class:`~workbench.dynamics.Model`):
 * ``rot`` (n_rotors, NR): x, y, z, spin, k_f, k_m, omega_min, omega_max, tau_m, rate_max, J_r
 * ``E3`` (N, 3, 3): per vehicle wind force (W, N), wind velocity (W, m/s), external torque (B, N m)
 * ``EFF`` (N, n_rotors): rotor effectiveness; ``ISCALE`` (N,): inertia scale
-* ``flags``: bit 1 instant motors, bit 2 saturate, bit 4 rotor gyroscopic torque
+* ``flags``: bit 1 instant motors, bit 2 saturate, bit 4 rotor gyroscopic torque, bit 8
+  reversible rotors (thrust ``k_f Ω|Ω|``, reaction torque ``k_m Ω|Ω|``, speeds clipped to
+  ``[-omega_max, omega_max]``; physically impossible for fixed-pitch rotors, "as in the paper"
+  runs only)
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ import numba
 import numpy as np
 
 __all__ = ["rhs_batch", "step_serial", "step_parallel", "prepare_state", "NP", "NR",
-           "INSTANT", "SATURATE", "GYRO", "LANES"]
+           "INSTANT", "SATURATE", "GYRO", "REVERSIBLE", "LANES"]
 
 # indices in the scalar parameter vector ``sp``
 _MASS, _G, _FTAU, _FMIN, _FMAX, _DV = range(6)
@@ -36,7 +39,7 @@ NP = 6
 _RX, _RY, _RZ, _SPIN, _KF, _KM, _OMIN, _OMAX, _TAU, _RMAX, _JR = range(11)
 NR = 11
 # bits of ``flags``
-INSTANT, SATURATE, GYRO = 1, 2, 4
+INSTANT, SATURATE, GYRO, REVERSIBLE = 1, 2, 4, 8
 
 
 #: vehicles per chunk. Chunks are stored lane-minor ((rows, LANES), a "structure of arrays")
@@ -62,6 +65,7 @@ def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, flags, acc):
     instant = (flags & 1) != 0
     saturate = (flags & 2) != 0
     gyro = (flags & 4) != 0
+    rev = (flags & 8) != 0
     nr = rot.shape[0]
     mass = sp[_MASS]
     g = sp[_G]
@@ -81,8 +85,8 @@ def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, flags, acc):
         hz[l] = 0.0
     # --- rotors: effective speeds and motor lag
     for i in range(nr):
-        lo = rot[i, _OMIN]
         hi = rot[i, _OMAX]
+        lo = -hi if rev else rot[i, _OMIN]
         tau = rot[i, _TAU]
         rm = rot[i, _RMAX]
         kf = rot[i, _KF]
@@ -111,7 +115,7 @@ def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, flags, acc):
             else:
                 w = c
                 oi[l] = 0.0
-            w2 = w * w
+            w2 = w * abs(w) if rev else w * w
             f = ei[l] * kf * w2
             fs[l] += f
             if nf == 0:
@@ -231,11 +235,12 @@ def _prepare(x, u, m, sp, rot, nf, eff, flags):
     # instantaneous actuators follow the (clipped) command; lost rotors are forced to zero
     instant = (flags & 1) != 0
     saturate = (flags & 2) != 0
+    rev = (flags & 8) != 0
     nr = rot.shape[0]
     for i in range(nr):
         inst = instant or rot[i, _TAU] == 0.0
-        lo = rot[i, _OMIN]
         hi = rot[i, _OMAX]
+        lo = -hi if rev else rot[i, _OMIN]
         xi = x[13 + i]
         ui = u[i]
         ei = eff[i]

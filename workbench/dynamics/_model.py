@@ -41,6 +41,11 @@ class Env:
         range. False reproduces "as in the paper" runs without input limits.
     rotor_gyro : bool, default True
         Include the rotor gyroscopic torque ``-omega x sum h_i`` (zero when J_r = 0).
+    reversible : bool, default False
+        Rotors that can pull: thrust ``k_f Ω|Ω|`` and reaction torque ``k_m Ω|Ω|`` (a negative
+        speed gives negative thrust), speed limits ``[-omega_max, omega_max]`` when
+        saturating. Physically impossible for fixed-pitch rotors; only for reproducing
+        "as in the paper" runs that simulated without a zero-thrust floor.
 
     Attributes
     ----------
@@ -62,7 +67,7 @@ class Env:
     """
 
     def __init__(self, n: int, n_rotors: int, *, instant_motors: bool = False,
-                 saturate: bool = True, rotor_gyro: bool = True):
+                 saturate: bool = True, rotor_gyro: bool = True, reversible: bool = False):
         if not (isinstance(n, (int, np.integer)) and n >= 1):
             raise ModelError(f"Env: n: expected an integer >= 1, got {n!r}")
         if not (isinstance(n_rotors, (int, np.integer)) and n_rotors >= 1):
@@ -75,6 +80,7 @@ class Env:
         self.instant_motors = bool(instant_motors)
         self.saturate = bool(saturate)
         self.rotor_gyro = bool(rotor_gyro)
+        self.reversible = bool(reversible)
 
     def _set(self, which, value, name):
         try:
@@ -124,14 +130,14 @@ class Env:
 
     @property
     def flags(self) -> int:
-        """Kernel flag bits (instant motors, saturate, rotor gyro)."""
+        """Kernel flag bits (instant motors, saturate, rotor gyro, reversible rotors)."""
         return ((K.INSTANT if self.instant_motors else 0) | (K.SATURATE if self.saturate else 0)
-                | (K.GYRO if self.rotor_gyro else 0))
+                | (K.GYRO if self.rotor_gyro else 0) | (K.REVERSIBLE if self.reversible else 0))
 
     def copy(self) -> "Env":
         """An independent copy."""
         e = Env(self.n, self.n_rotors, instant_motors=self.instant_motors,
-                saturate=self.saturate, rotor_gyro=self.rotor_gyro)
+                saturate=self.saturate, rotor_gyro=self.rotor_gyro, reversible=self.reversible)
         e._e3[...] = self._e3
         e._eff[...] = self._eff
         e._iscale[...] = self._iscale
@@ -145,7 +151,8 @@ class Env:
 
     def __repr__(self):
         return (f"Env(n={self.n}, n_rotors={self.n_rotors}, instant_motors={self.instant_motors}, "
-                f"saturate={self.saturate}, rotor_gyro={self.rotor_gyro})")
+                f"saturate={self.saturate}, rotor_gyro={self.rotor_gyro}, "
+                f"reversible={self.reversible})")
 
 
 class Model:

@@ -73,6 +73,11 @@ class VehicleSpec:
     preset: str = option(kind=str, doc="preset name (see `workbench list`)")
     overrides: FrozenTable = option(FrozenTable(), kind="table",
                                     doc="Vehicle fields to change, e.g. `mass = 0.028` (SI units)")
+    reversible_rotors: bool | None = option(
+        None, kind=bool,
+        doc="true: at ideal fidelity the simulated rotors can pull (thrust k_f Ω|Ω|, negative "
+            "speeds allowed), as in the seed paper — physically impossible for fixed-pitch "
+            "rotors; realistic fidelity keeps the zero-thrust floor. Omitted: rotors only push")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -201,10 +206,12 @@ class ControllerSpec:
     law: str = option("rates", kind=str, choices=("rates", "exact"),
                       doc="feedback-linearising law u = α(x) + β(x) v: `rates` cancels the "
                           "gyroscopic terms, `exact` also the attitude kinematics")
-    clipping: str = option("priority", kind=str, choices=("priority", "naive"),
+    clipping: str = option("priority", kind=str, choices=("priority", "naive", "none"),
                            doc="when the rotor opposite the lost one would need negative thrust:"
                                " `priority` holds it at 0 and keeps thrust and the free moment "
-                               "(the yaw rate gives way); `naive` clips each force alone")
+                               "(the yaw rate gives way); `naive` clips each force alone; "
+                               "`none`: no zero-thrust floor (F ≤ F_max only) and signed speed "
+                               "commands, for rotors that can pull (`vehicle.reversible_rotors`)")
     force_rate_max: float = option(0.0, kind=float, ge=0, unit="N/s",
                                    doc="largest rate of change of each rotor force; 0: none")
     altitude_kp: float = option(4.0, kind=float, ge=0, unit="1/s²", doc="altitude loop P gain")

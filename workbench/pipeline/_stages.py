@@ -686,8 +686,11 @@ def verify(design: Design, vehicle: StageResult, model: StageResult,
     needed = {r.metric for r in spec.requirements}
     metric_names = [m for m in METRICS if m in needed] or ["max_abs_roll_pitch"]
     for fid in spec.fidelity:
-        fidelity = (Fidelity.ideal() if fid == "ideal"
-                    else Fidelity.realistic(controller_delay=spec.delay))
+        if fid == "ideal":  # rotors that can pull only at ideal fidelity, when asked
+            fidelity = (Fidelity.ideal(reversible_rotors=True) if design.vehicle.reversible_rotors
+                        else Fidelity.ideal())
+        else:
+            fidelity = Fidelity.realistic(controller_delay=spec.delay)
         t0 = time.perf_counter()
         res = simulate(sim_vehicle, controller, x0, spec.duration, dt=dt, fidelity=fidelity,
                        disturbances=_disturbances(design), faults=_faults(design),
@@ -771,14 +774,21 @@ def verify(design: Design, vehicle: StageResult, model: StageResult,
              f"(Tustin at {spec.controller_hz:g} Hz), the '{cs.law}' feedback-linearising law, "
              f"an altitude PID (kp {cs.altitude_kp:g}, kd {cs.altitude_kd:g}, ki "
              f"{cs.altitude_ki:g}), allocation to the three remaining rotors with "
-             f"'{cs.clipping}' force clipping to [0, F_max]"
+             + (f"'{cs.clipping}' force clipping to [0, F_max]" if cs.clipping != "none"
+                else "no force clipping below (F ≤ F_max only) and signed speed commands")
              + (f" and a force-rate limit of {cs.force_rate_max:g} N/s." if cs.force_rate_max
                 else "; no force-rate limit."))
     notes = ["The rotor opposite the lost one ({}) carries no thrust at the trim and can only "
              "push, so it pulses: it is commanded to zero {} of the time.".format(
                  rf.opposite_rotor, ", ".join(f"{100 * d['opposite_rotor_zero_fraction']:.0f} % "
                                              f"({f})" for f, d in fids.items()))]
-    if design.model.ignore_limits:
+    if design.vehicle.reversible_rotors:
+        notes.append("As in the paper: no speed limits and rotors that can pull (negative "
+                     "thrust) — physically impossible for fixed-pitch rotors. At ideal fidelity "
+                     "the simulated thrust and reaction torque are k_f Ω|Ω| and k_m Ω|Ω| "
+                     "(a negative speed pulls); realistic fidelity keeps the zero-thrust floor, "
+                     "so there the rotor opposite the lost one can still only push.")
+    elif design.model.ignore_limits:
         notes.append("Rotor-speed limits and the thrust cap are removed in these simulations, "
                      "as in the seed paper; they do not show what the real vehicle can do. A "
                      "rotor still cannot pull: thrust stays at or above zero.")

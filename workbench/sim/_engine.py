@@ -280,6 +280,8 @@ def simulate(
 
     # -- limits and clipping
     u_min, u_max = _plant.input_limits(model)
+    if fid.reversible_rotors:  # rotors that can pull: speeds in [-omega_max, omega_max]
+        u_min[:nr] = -u_max[:nr]
     clip = clip_compensate if fid.clipping == "compensate" else clip_naive
     shift = _plant.shift_direction(model, vehicle, nr) if fid.clipping == "compensate" else np.ones(nr)
 

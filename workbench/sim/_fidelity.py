@@ -56,6 +56,11 @@ class Fidelity:
     asymmetric_geometry : bool
         Use ``Vehicle.sil_rotors`` for the plant when the vehicle has them
         (the controller keeps the nominal vehicle).
+    reversible_rotors : bool
+        Rotors that can pull: thrust ``k_f Ω|Ω|`` and reaction torque
+        ``k_m Ω|Ω|``, speeds in [−ω_max, ω_max] (``Env.reversible``). Physically
+        impossible for fixed-pitch rotors; only for reproducing "as in the paper"
+        runs without a zero-thrust floor. Left out of :meth:`to_dict` when False.
     """
 
     name: str = "custom"
@@ -67,6 +72,7 @@ class Fidelity:
     sensor_noise: bool = False
     sensor_rates: bool = False
     asymmetric_geometry: bool = False
+    reversible_rotors: bool = False
 
     def __post_init__(self):
         if self.clipping not in CLIPPING_STRATEGIES:
@@ -121,8 +127,9 @@ class Fidelity:
         )
 
     def to_dict(self) -> dict:
-        """JSON-able copy of the switches."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        """JSON-able copy of the switches (``reversible_rotors`` only when True)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if f.name != "reversible_rotors" or self.reversible_rotors}
 
 
 def _period_steps(rate_hz: float, dt: float, what: str) -> int:

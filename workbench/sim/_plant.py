@@ -43,6 +43,9 @@ def build_model(vehicle_or_model, fid):
 def make_env(model, n, fid):
     """A per-vehicle environment for n vehicles with the fidelity's actuator flags
     (``Env.saturate`` covers the speed limits and the motor rate limit)."""
+    if fid.reversible_rotors:
+        return model.env(n, instant_motors=not fid.motor_lag, saturate=fid.saturation,
+                         reversible=True)
     return model.env(n, instant_motors=not fid.motor_lag, saturate=fid.saturation)
 
 
