@@ -185,3 +185,15 @@ def test_infeasible_and_ignored_limits_are_said_plainly(tmp_path):
     html = (res.run_dir / "report.html").read_text()
     assert "Actuator limits ignored." in html
     assert "Infeasible trim." in html and "need 2529 rad/s, limit 2500 rad/s" in html
+
+
+@pytest.mark.parametrize("reversible", [False, True])
+def test_ignored_limits_say_whether_rotors_can_pull(tmp_path, reversible):
+    vehicle = {"preset": "crazyflie21", **({"reversible_rotors": True} if reversible else {})}
+    res = run(standins.design(vehicle=vehicle,
+                              model={"kind": "rotor_failure", "failed_rotor": 4,
+                                     "ignore_limits": True}),
+              out=tmp_path, stages=standins.stages())
+    html = (res.run_dir / "report.html").read_text()
+    assert ("rotors can also pull (negative thrust)" in html) == reversible
+    assert ("A rotor still cannot pull" in html) == (not reversible)
