@@ -44,8 +44,20 @@ RELATIONS = ("<=", ">=", "<", ">")
 
 
 def _is_lti(v: Any) -> bool:
+    """A python-control state-space system or transfer function."""
     mod = type(v).__module__ or ""
-    return mod.startswith("control") and all(hasattr(v, k) for k in ("A", "B", "C", "D"))
+    if not mod.startswith("control"):
+        return False
+    return all(hasattr(v, k) for k in ("A", "B", "C", "D")) or type(v).__name__ == "TransferFunction"
+
+
+def _ss(v: Any):
+    """``v`` as a state-space system (transfer functions are realised)."""
+    if all(hasattr(v, k) for k in ("A", "B", "C", "D")):
+        return v
+    import control
+
+    return control.ss(v)
 
 
 def _float(x: float) -> Any:
@@ -167,8 +179,9 @@ class Result:
             if isinstance(v, np.ndarray):
                 out[name] = v
             elif _is_lti(v):
+                sys = _ss(v)
                 for k in "ABCD":
-                    out[f"{name}_{k}"] = np.asarray(getattr(v, k), float)
+                    out[f"{name}_{k}"] = np.asarray(getattr(sys, k), float)
             elif _array_dict(v):
                 for k, a in v.items():
                     out[f"{name}/{k}"] = np.asarray(a)
