@@ -56,6 +56,13 @@ def test_loopsyn_simple_plant_follows_target():
     assert np.max(closed_loop_poles(G, r.K).real) < 0
     assert r.gamma < 1.6 and abs(r.b - ncfmargin(G, r.K)) < 1e-9
     assert r.K.nstates == r.order
+    # one encoding: nested results become dicts, systems (the TF target too) go to arrays()
+    import json
+
+    d = json.loads(json.dumps(r.to_dict()))
+    assert d["design"]["ks_convention"] == "negative" and "Gd" not in d
+    assert [row["band"] for row in d["fit_shaped"]] == [row.band for row in r.fit_shaped]
+    assert {"K_A", "W_A", "Gd_A", "Gd_D"} <= set(r.arrays())
 
 
 def test_loopsyn_user_weight_and_shape_errors():

@@ -125,7 +125,10 @@ def test_to_dict_is_json_serialisable():
     d = ncfsyn(*sp93())
     out = json.loads(json.dumps(d.to_dict()))
     assert out["ks_convention"] == "negative"
-    assert "K_A" in d.arrays()
+    assert "K" not in out and "closed_loop_poles" not in out  # systems and arrays go to arrays()
+    a = d.arrays()
+    assert {"K_A", "K_B", "K_C", "K_D", "Ks_A", "Gs_A", "W1_D", "closed_loop_poles"} <= set(a)
+    assert np.iscomplexobj(a["closed_loop_poles"])
 
 
 @settings(max_examples=12, deadline=None, derandomize=True)

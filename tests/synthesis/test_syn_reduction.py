@@ -8,8 +8,9 @@ from hypothesis import given, settings, strategies as st
 
 from syn_systems import closed_loop_poles, stable_ss
 from workbench.errors import ModelError
-from workbench.synthesis import balred, hsvd, ncfmargin, ncfmr, ncfsyn, nugap, reduce_controller
-from workbench.synthesis._lti import d2c_bilinear, hinfnorm, ss_data
+from workbench.synthesis import (balancing_projections, balred, hinfnorm, hsvd, ncfmargin, ncfmr,
+                                 ncfsyn, nugap, reduce_controller)
+from workbench.synthesis._lti import d2c_bilinear, ss_data
 
 AB09_A = np.array([[-0.04165, 0, 4.92, -4.92, 0, 0, 0], [-5.21, -12.5, 0, 0, 0, 0, 0],
                    [0, 3.33, -3.33, 0, 0, 0, 0], [0.545, 0, 0, 0, -0.545, 0, 0],
@@ -27,6 +28,19 @@ def ab09():
 
 def err_norm(G, Gr):
     return hinfnorm(*ss_data(control.ss(G) - control.ss(Gr))[:4], ss_data(G)[4])[0]
+
+
+def test_balancing_projections_balance_the_gramians():
+    import scipy.linalg as sla
+
+    hsv, Tl, Tr = balancing_projections(AB09_A, AB09_B, AB09_C)
+    np.testing.assert_allclose(np.round(hsv, 4), AB09_HSV)
+    np.testing.assert_allclose(Tl @ Tr, np.eye(7), atol=1e-9)
+    Ab, Bb, Cb = Tl @ AB09_A @ Tr, Tl @ AB09_B, AB09_C @ Tr
+    P = sla.solve_continuous_lyapunov(Ab, -Bb @ Bb.T)
+    Q = sla.solve_continuous_lyapunov(Ab.T, -Cb.T @ Cb)
+    np.testing.assert_allclose(P, np.diag(hsv), atol=1e-8 * hsv[0])
+    np.testing.assert_allclose(Q, np.diag(hsv), atol=1e-8 * hsv[0])
 
 
 def test_ab09ad_hsv():
@@ -144,11 +158,15 @@ def test_reduce_controller_table_and_choice():
     bounds = [r.bound for r in tab.rows]
     assert all(a >= b - 1e-12 for a, b in zip(bounds, bounds[1:]))
     ch = tab.chosen
-    assert ch.certified and ch.stable and ch.b_reduced >= tab.min_fraction * b0
+    assert ch.verdict and ch.stable and ch.b_reduced >= tab.min_fraction * b0
     assert min(ch.bound, ch.nugap) < b0
+    assert ch.explanation.startswith(f"order {ch.order} certified:") and f"{b0:.4g}" in ch.explanation
     for r in tab.rows:
         if r.order < tab.chosen_order:
-            assert not r.certified
+            assert not r.verdict and "not certified" in r.explanation
+    rows = [r.to_dict() for r in tab.rows]
+    assert all(set(d) == {"order", "bound", "nugap", "b_reduced", "stable", "verdict", "explanation"}
+               for d in rows)
     # independent check: python-control's negative-feedback loop with the chosen controller
     assert tab.K_reduced.nstates == tab.chosen_order
     assert np.max(closed_loop_poles(P, tab.K_reduced).real) < 0

@@ -15,23 +15,30 @@ Margins
     ncfmargin       -- normalised-coprime-factor stability margin b(P, K)
     nugap           -- Vinnicombe's ν-gap metric
     margins         -- loop-at-a-time classical and disk margins
+    hinfnorm        -- H∞ norm and peak frequency of (A, B, C, D) data (SLICOT AB13DD)
 
 Reduction
     hsvd            -- Hankel singular values (square-root method, inf for unstable modes)
     balred          -- balanced truncation / residualisation with stable-unstable split
     ncfmr           -- normalised-coprime-factor balanced truncation
     reduce_controller -- smallest certified controller order, with the whole table
+    balancing_projections -- square-root balancing projections of stable (A, B, C) data
+
+Every result is a frozen :class:`workbench.results.Result` (``to_dict()``, ``arrays()``);
+results that decide something carry ``verdict`` and ``explanation``.
 """
 
 from ._ncf import NcfsynResult, ncfsyn  # H∞ loop shaping
 from ._hinf import HinfsynResult, hinfsyn, ncf_plant  # general H∞ synthesis
 from ._loopsyn import FitRow, LoopsynResult, loopsyn, target_loop  # loop shaping to a target
+from ._lti import hinfnorm  # H∞ norm of state-space data
 from ._margins import LoopMargins, Margins, margins, ncfmargin, nugap  # margins
 from ._reduction import (  # reduction
     NcfmrResult,
     ReducedModel,
     ReductionRow,
     ReductionTable,
+    balancing_projections,
     balred,
     hsvd,
     ncfmr,
@@ -42,7 +49,7 @@ __all__ = [
     "NcfsynResult", "ncfsyn",
     "HinfsynResult", "hinfsyn", "ncf_plant",
     "FitRow", "LoopsynResult", "loopsyn", "target_loop",
-    "LoopMargins", "Margins", "margins", "ncfmargin", "nugap",
+    "LoopMargins", "Margins", "margins", "ncfmargin", "nugap", "hinfnorm",
     "NcfmrResult", "ReducedModel", "ReductionRow", "ReductionTable",
-    "balred", "hsvd", "ncfmr", "reduce_controller",
+    "balred", "hsvd", "ncfmr", "reduce_controller", "balancing_projections",
 ]

@@ -9,14 +9,14 @@ import control
 import numpy as np
 
 from ..errors import ModelError, SynthesisError
+from ..results import Result
 from . import _lti
-from ._lti import ResultMixin
 
 __all__ = ["HinfsynResult", "hinfsyn", "ncf_plant"]
 
 
 @dataclass(frozen=True)
-class HinfsynResult(ResultMixin):
+class HinfsynResult(Result):
     """Result of :func:`hinfsyn`.
 
     Attributes

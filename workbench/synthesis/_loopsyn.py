@@ -10,8 +10,8 @@ import numpy as np
 import scipy.optimize as so
 
 from ..errors import ModelError, SynthesisError
+from ..results import Result
 from . import _lti
-from ._lti import ResultMixin
 from ._margins import Margins, margins
 from ._ncf import NcfsynResult, ncfsyn
 
@@ -87,7 +87,7 @@ def target_loop(dc_gain_db: float = 60.0, crossover: float = 100.0, slope: float
 
 
 @dataclass(frozen=True)
-class FitRow(ResultMixin):
+class FitRow(Result):
     """How far a loop sits from the target in one frequency band.
 
     Attributes
@@ -117,7 +117,7 @@ class FitRow(ResultMixin):
 
 
 @dataclass(frozen=True)
-class LoopsynResult(ResultMixin):
+class LoopsynResult(Result):
     """Result of :func:`loopsyn`.
 
     Attributes

@@ -9,7 +9,6 @@ method) with the stability of ``A`` checked separately.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Any
 
@@ -36,7 +35,6 @@ __all__ = [
     "nlcf",
     "nrcf",
     "series",
-    "ResultMixin",
 ]
 
 
@@ -140,8 +138,31 @@ def hinfnorm(A, B, C, D, dt=0.0, *, stable: bool | None = None) -> tuple[float, 
 
     Uses SLICOT AB13DD (the level-set method of Bruinsma and Steinbuch 1990);
     stability of ``A`` is checked first because AB13DD returns the L∞ norm.
+
+    Parameters
+    ----------
+    A, B, C, D : ndarray
+        ``(n, n)``, ``(n, nu)``, ``(ny, n)``, ``(ny, nu)`` state-space data
+        (``ss_data`` of a python-control system gives them).
+    dt : float
+        Sample time, 0 for continuous time.
+    stable : bool, optional
+        Skip the stability check and take this answer instead.
+
+    Returns
+    -------
+    (norm, peak_frequency) : (float, float)
+        ``(inf, nan)`` when ``A`` is not stable.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> g, w = hinfnorm(np.array([[-1.0]]), np.array([[1.0]]), np.array([[2.0]]), np.zeros((1, 1)))
+    >>> round(g, 9), w
+    (2.0, 0.0)
     """
     A = np.asarray(A, dtype=float)
+    D = np.atleast_2d(np.asarray(D, dtype=float))
     n = A.shape[0]
     ny, nu = D.shape
     if n == 0:
@@ -344,48 +365,3 @@ def nrcf(A, B, C, D):
     F = -np.linalg.solve(S, B.T @ X + D.T @ C)
     _, Smh = _sqrtm_spd(S)
     return A + B @ F, B @ Smh, C + D @ F, F, D @ Smh, Smh
-
-
-# --------------------------------------------------------------------------- results
-def _jsonable(v):
-    if isinstance(v, control.StateSpace):
-        A, B, C, D, dt = ss_data(v)
-        return {"A": A.tolist(), "B": B.tolist(), "C": C.tolist(), "D": D.tolist(), "dt": dt}
-    if isinstance(v, control.TransferFunction):
-        return _jsonable(control.ss(v))
-    if isinstance(v, np.ndarray):
-        if np.iscomplexobj(v):
-            return {"real": _jsonable(v.real), "imag": _jsonable(v.imag)}
-        return [_jsonable(x) for x in v] if v.ndim else _jsonable(v.item())
-    if isinstance(v, complex):
-        return {"real": v.real, "imag": v.imag}
-    if isinstance(v, (np.floating, np.integer, np.bool_)):
-        return v.item()
-    if isinstance(v, float):
-        return v if math.isfinite(v) else str(v)
-    if dataclasses.is_dataclass(v) and hasattr(v, "to_dict"):
-        return v.to_dict()
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    return v
-
-
-class ResultMixin:
-    """``to_dict()`` (JSON-able) and ``arrays()`` (name → ndarray, for npz)."""
-
-    def to_dict(self) -> dict:
-        return {f.name: _jsonable(getattr(self, f.name)) for f in dataclasses.fields(self)}
-
-    def arrays(self) -> dict:
-        out = {}
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if isinstance(v, (control.StateSpace, control.TransferFunction)):
-                A, B, C, D, dt = ss_data(v)
-                for k, M in zip("ABCD", (A, B, C, D)):
-                    out[f"{f.name}_{k}"] = M
-            elif isinstance(v, np.ndarray):
-                out[f.name] = v
-        return out

@@ -10,8 +10,8 @@ import control
 import numpy as np
 
 from ..errors import ModelError
+from ..results import Result
 from . import _lti
-from ._lti import ResultMixin
 from ._ncf import stability_margin
 
 __all__ = ["ncfmargin", "nugap", "margins", "Margins", "LoopMargins"]
@@ -156,7 +156,7 @@ def nugap(P1, P2) -> float:
 
 
 @dataclass(frozen=True)
-class LoopMargins(ResultMixin):
+class LoopMargins(Result):
     """Margins of one loop (the others closed).
 
     Attributes
@@ -189,7 +189,7 @@ class LoopMargins(ResultMixin):
 
 
 @dataclass(frozen=True)
-class Margins(ResultMixin):
+class Margins(Result):
     """Result of :func:`margins`.
 
     Attributes

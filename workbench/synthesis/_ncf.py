@@ -10,14 +10,14 @@ import control
 import numpy as np
 
 from ..errors import ModelError, SynthesisError
+from ..results import Result
 from . import _lti
-from ._lti import ResultMixin
 
 __all__ = ["NcfsynResult", "ncfsyn", "ncf_gamma_min", "expand_weight", "stability_margin"]
 
 
 @dataclass(frozen=True)
-class NcfsynResult(ResultMixin):
+class NcfsynResult(Result):
     """Result of :func:`ncfsyn`.
 
     Attributes

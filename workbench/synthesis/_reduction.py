@@ -12,13 +12,13 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..errors import ModelError, SynthesisError
+from ..results import Result
 from . import _lti
-from ._lti import ResultMixin
 from ._margins import nugap
 from ._ncf import stability_margin
 
-__all__ = ["hsvd", "balred", "ncfmr", "reduce_controller", "ReducedModel", "NcfmrResult", "ReductionRow",
-           "ReductionTable"]
+__all__ = ["hsvd", "balred", "ncfmr", "reduce_controller", "balancing_projections", "ReducedModel",
+           "NcfmrResult", "ReductionRow", "ReductionTable"]
 
 
 def _gramian_factors(A, B, C, dt):
@@ -39,9 +39,26 @@ def _gramian_factors(A, B, C, dt):
     return fac(P), fac(Q)
 
 
-def _balance(A, B, C, dt):
-    """Balancing projections of a stable system: ``(hsv, Tl, Tr)`` with
-    ``Tl A Tr`` balanced for the ``k`` numerically nonzero HSVs."""
+def balancing_projections(A, B, C, dt: float = 0.0):
+    """Balancing projections of a stable system (square-root method).
+
+    Parameters
+    ----------
+    A, B, C : ndarray
+        ``(n, n)``, ``(n, nu)``, ``(ny, n)`` data of a stable system (``A`` Hurwitz, or
+        Schur in discrete time: the Gramians must exist).
+    dt : float
+        Sample time, 0 for continuous time.
+
+    Returns
+    -------
+    hsv : ndarray (n,)
+        Hankel singular values, largest first.
+    Tl, Tr : ndarray (k, n), (n, k)
+        ``Tl Tr = I`` and ``(Tl A Tr, Tl B, C Tr)`` is balanced (both Gramians
+        ``diag(hsv[:k])``), ``k`` the number of numerically nonzero HSVs; ``k = n``
+        for a minimal realisation, and then ``Tl = Tr⁻¹`` is a similarity.
+    """
     Lp, Lq = _gramian_factors(A, B, C, dt)
     U, s, Vt = np.linalg.svd(Lq.T @ Lp)
     k = int(np.sum(s > s[0] * 1e-14)) if s.size and s[0] > 0 else 0
@@ -83,14 +100,14 @@ def hsvd(G) -> np.ndarray:
     """
     A, B, C, D, dt = _lti.ss_data(G, "G")
     (As, Bs, Cs), (Au, _, _) = _lti.stable_unstable_split(A, B, C, dt)
-    s = _balance(As, Bs, Cs, dt)[0] if As.size else np.zeros(0)
+    s = balancing_projections(As, Bs, Cs, dt)[0] if As.size else np.zeros(0)
     full = np.zeros(As.shape[0])
     full[: s.size] = s
     return np.concatenate([np.full(Au.shape[0], np.inf), full])
 
 
 @dataclass(frozen=True)
-class ReducedModel(ResultMixin):
+class ReducedModel(Result):
     """Result of :func:`balred`.
 
     Attributes
@@ -116,7 +133,7 @@ class ReducedModel(ResultMixin):
 
 
 def _reduce_stable(A, B, C, D, r, dt, method):
-    s, Tl, Tr = _balance(A, B, C, dt)
+    s, Tl, Tr = balancing_projections(A, B, C, dt)
     k = Tl.shape[0]
     r = min(r, k)
     Ab, Bb, Cb = Tl @ A @ Tr, Tl @ B, C @ Tr
@@ -188,7 +205,7 @@ def balred(G, order: int, method: str = "truncate") -> ReducedModel:
 
 
 @dataclass(frozen=True)
-class NcfmrResult(ResultMixin):
+class NcfmrResult(Result):
     """Result of :func:`ncfmr`.
 
     Attributes
@@ -255,7 +272,7 @@ def ncfmr(K, order: int) -> NcfmrResult:
 
 
 @dataclass(frozen=True)
-class ReductionRow(ResultMixin):
+class ReductionRow(Result):
     """One candidate order of :func:`reduce_controller`.
 
     Attributes
@@ -269,9 +286,11 @@ class ReductionRow(ResultMixin):
         ``b(P, K_r)`` (0 when the loop is unstable).
     stable : bool
         Closed loop ``(P, K_r)`` internally stable.
-    certified : bool
-        ``min(bound, nugap) < b(P, K)``, stable, and
+    verdict : bool
+        The order is certified: ``min(bound, nugap) < b(P, K)``, stable, and
         ``b(P, K_r) ≥ min_fraction · b(P, K)``.
+    explanation : str
+        The comparison behind the verdict, with the numbers.
     """
 
     order: int
@@ -279,11 +298,12 @@ class ReductionRow(ResultMixin):
     nugap: float
     b_reduced: float
     stable: bool
-    certified: bool
+    verdict: bool
+    explanation: str = ""
 
 
 @dataclass(frozen=True)
-class ReductionTable(ResultMixin):
+class ReductionTable(Result):
     """Result of :func:`reduce_controller`.
 
     Attributes
@@ -311,6 +331,16 @@ class ReductionTable(ResultMixin):
     @property
     def chosen(self) -> ReductionRow:
         return next(r for r in self.rows if r.order == self.chosen_order)
+
+
+def _row_explanation(r, cert, stable, bound, ng, crit, b0, br, min_fraction, keeps) -> str:
+    """The sentence of one :class:`ReductionRow`: which conditions hold, with the numbers."""
+    what = "bound 2Σσ_i" if math.isnan(ng) or bound <= ng else "ν-gap"
+    parts = [f"{what} {crit:.4g} {'<' if crit < b0 else '≥'} b(P, K) = {b0:.4g}",
+             "closed loop stable" if stable else "closed loop (P, K_r) unstable",
+             f"b(P, K_r) = {br:.4g} {'≥' if keeps else '<'} {min_fraction:.3g}·b(P, K) "
+             f"= {min_fraction * b0:.4g}"]
+    return f"order {r} {'certified' if cert else 'not certified'}: " + "; ".join(parts)
 
 
 def reduce_controller(P, K, *, min_fraction: float = 2.0 / 3.0, use_nugap: bool = True,
@@ -374,9 +404,12 @@ def reduce_controller(P, K, *, min_fraction: float = 2.0 / 3.0, use_nugap: bool 
         stable = br > 0
         ng = nugap(Kmin, Kr) if (use_nugap and r < nk) else (0.0 if r == nk else math.nan)
         crit = min(bound, ng) if not math.isnan(ng) else bound
-        cert = bool(stable and crit < b0 and br >= min_fraction * b0 * (1 - 1e-12))
+        keeps = br >= min_fraction * b0 * (1 - 1e-12)
+        cert = bool(stable and crit < b0 and keeps)
         rows.append(ReductionRow(order=r, bound=float(bound), nugap=float(ng), b_reduced=float(br),
-                                 stable=bool(stable), certified=cert))
+                                 stable=bool(stable), verdict=cert,
+                                 explanation=_row_explanation(r, cert, bool(stable), bound, ng, crit,
+                                                              b0, br, min_fraction, keeps)))
         if cert and chosen is None:
             chosen, Kbest = r, Kr
     if chosen is None:
