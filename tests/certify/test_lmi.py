@@ -30,14 +30,16 @@ def test_lyapunov_certificate_matrices_check():
     assert np.allclose(P, P.T)
     assert np.linalg.eigvalsh(P).min() >= 1 - 1e-9
     assert np.linalg.eigvalsh(A.T @ P + P @ A).max() <= -1e-3 * (1 - 1e-8)
-    json.dumps(c.to_dict())
+    d = json.loads(json.dumps(c.to_dict()))
+    assert d["verdict"] is True and d["explanation"] == c.explanation and "P" not in d
+    assert set(c.arrays()) == {"P"}
 
 
 def test_lyapunov_unstable_and_marginal():
     for A in (np.array([[0.1, 1.0], [0.0, -2.0]]), np.array([[0.0, 1.0], [-1.0, 0.0]])):
         c = lyapunov_certificate(A)
         assert not c.verdict and c.agrees and not c.eig_stable
-        with pytest.raises(CertificateFailed):
+        with pytest.raises(CertificateFailed, match="LyapunovCertificate: no Lyapunov certificate"):
             c.require()
 
 

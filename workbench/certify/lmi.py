@@ -20,7 +20,8 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
-from ..errors import CertificateFailed, ModelError, NumericalError
+from ..errors import ModelError, NumericalError
+from ._certificate import Certificate
 
 __all__ = [
     "LyapunovCertificate",
@@ -44,37 +45,8 @@ def _data(G, name):
                      f"{type(G).__name__}")
 
 
-def _jsonable(v):
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, float) and not math.isfinite(v):
-        return str(v)
-    if isinstance(v, (np.floating, np.integer, np.bool_)):
-        return v.item()
-    return v
-
-
-class _Result:
-    def to_dict(self) -> dict:
-        import dataclasses
-
-        return {f.name: _jsonable(getattr(self, f.name)) for f in dataclasses.fields(self)}
-
-    def arrays(self) -> dict:
-        import dataclasses
-
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                if isinstance(getattr(self, f.name), np.ndarray)}
-
-    def require(self):
-        """Raise :class:`~workbench.errors.CertificateFailed` unless the verdict holds."""
-        if not self.verdict:
-            raise CertificateFailed(self.message)
-        return self
-
-
 @dataclass(frozen=True)
-class LyapunovCertificate(_Result):
+class LyapunovCertificate(Certificate):
     """Result of :func:`lyapunov_certificate`.
 
     Attributes
@@ -96,7 +68,8 @@ class LyapunovCertificate(_Result):
         a too large ε counts as disagreement only when ε is feasible).
     status : str
         Solver status.
-    message : str
+    explanation : str
+        One sentence: what was certified, or why not.
     """
 
     verdict: bool
@@ -107,11 +80,17 @@ class LyapunovCertificate(_Result):
     eig_stable: bool = False
     agrees: bool = False
     status: str = ""
-    message: str = ""
+    explanation: str = ""
+
+    def to_dict(self) -> dict:
+        """The scalars (``P`` is in :meth:`arrays`, and absent when no certificate was found)."""
+        d = super().to_dict()
+        d.pop("P", None)
+        return d
 
 
 @dataclass(frozen=True)
-class BoundedRealCertificate(_Result):
+class BoundedRealCertificate(Certificate):
     """Result of :func:`bounded_real_certificate`.
 
     Attributes
@@ -137,7 +116,8 @@ class BoundedRealCertificate(_Result):
     rel_error : float
         ``|gamma − hinf_norm| / hinf_norm`` when gamma was minimised, else NaN.
     status : str
-    message : str
+    explanation : str
+        One sentence: what was certified, or why not.
     """
 
     verdict: bool
@@ -149,7 +129,13 @@ class BoundedRealCertificate(_Result):
     agrees: bool = False
     rel_error: float = math.nan
     status: str = ""
-    message: str = ""
+    explanation: str = ""
+
+    def to_dict(self) -> dict:
+        """The scalars (``P`` is in :meth:`arrays`, and absent when no certificate was found)."""
+        d = super().to_dict()
+        d.pop("P", None)
+        return d
 
 
 def _solve(prob):
@@ -180,9 +166,9 @@ def _balanced(A, B, C, dt):
     minimal, else the identity: it conditions the LMI without changing γ."""
     n = A.shape[0]
     try:
-        from ..synthesis._reduction import _balance
+        from ..synthesis import balancing_projections
 
-        s, Tl, Tr = _balance(A, B, C, dt)
+        s, Tl, Tr = balancing_projections(A, B, C, dt)
     except Exception:
         return np.eye(n), np.eye(n)
     if Tl.shape[0] != n or np.linalg.cond(Tl) > 1e8:
@@ -254,7 +240,7 @@ def lyapunov_certificate(A, *, eps: float = 1e-6, dt: float | None = None) -> Ly
     if P.value is None or status not in ("optimal", "optimal_inaccurate"):
         return LyapunovCertificate(False, None, eps, math.nan, math.nan, eig_stable,
                                    agrees=not eig_stable, status=str(status),
-                                   message=f"no Lyapunov certificate found (solver status {status})")
+                                   explanation=f"no Lyapunov certificate found (solver status {status})")
     # x_b = D⁻¹ x with A_b = D⁻¹ A D: P = D⁻¹ P_b D⁻¹
     Di = np.diag(1.0 / sc)
     Pv = Di @ ((P.value + P.value.T) / 2) @ Di
@@ -270,7 +256,7 @@ def lyapunov_certificate(A, *, eps: float = 1e-6, dt: float | None = None) -> Ly
     msg = ("stable: Lyapunov certificate found" if verdict
            else f"no Lyapunov certificate: min eig P = {mp:.3g}, max eig of the Lyapunov matrix = {ml:.3g}")
     return LyapunovCertificate(verdict, Pv, eps, mp, ml, eig_stable, agrees=verdict == eig_stable,
-                               status=str(status), message=msg)
+                               status=str(status), explanation=msg)
 
 
 def hamiltonian_norm_below(A, B, C, D, gamma, dt=0.0) -> bool:
@@ -337,7 +323,7 @@ def bounded_real_certificate(G, gamma: float | None = None, *, rtol: float = 1e-
 
     A, B, C, D, dt = _data(G, "G")
     n, nu, ny = A.shape[0], B.shape[1], C.shape[0]
-    from ..synthesis._lti import hinfnorm
+    from ..synthesis import hinfnorm
 
     hn, _ = hinfnorm(A, B, C, D, dt)
     scale = max(1.0, hn if math.isfinite(hn) else 1.0)
@@ -378,7 +364,7 @@ def bounded_real_certificate(G, gamma: float | None = None, *, rtol: float = 1e-
         gam = float(gamma) if gamma is not None else math.inf
         return BoundedRealCertificate(False, gam, None, math.nan, hn, False, agrees=True,
                                       rel_error=math.nan, status="not solved",
-                                      message="G is not stable: no bounded-real certificate exists")
+                                      explanation="G is not stable: no bounded-real certificate exists")
     # the feasibility problem at a level just above the Hamiltonian norm: the fallback when
     # the minimisation fails or its optimum does not re-check (ill-conditioned, large norms)
     g_above = hn * (1 + rtol / 2) if hn > 0 else rtol
@@ -393,7 +379,7 @@ def bounded_real_certificate(G, gamma: float | None = None, *, rtol: float = 1e-
         hb = hamiltonian_norm_below(A, B, C, D, gam, dt) if math.isfinite(gam) else False
         return BoundedRealCertificate(False, gam, None, math.nan, hn, hb, agrees=not hb,
                                       rel_error=math.nan, status=str(status),
-                                      message=f"bounded-real LMI infeasible (solver status {status})")
+                                      explanation=f"bounded-real LMI infeasible (solver status {status})")
     ml, mp = check(Pb, gam)
     if gamma is None and not (ml < 0 and mp > 0):
         # the optimum sits on the boundary: certify strictly just above it
@@ -422,4 +408,4 @@ def bounded_real_certificate(G, gamma: float | None = None, *, rtol: float = 1e-
     msg = (f"||G||inf < {gam:.6g} certified" if verdict
            else f"bounded-real certificate at gamma = {gam:.6g} does not check (max eig {ml:.3g})")
     return BoundedRealCertificate(verdict, gam, Pv, ml, hn, hb, agrees=agrees, rel_error=rel,
-                                  status=str(status), message=msg)
+                                  status=str(status), explanation=msg)

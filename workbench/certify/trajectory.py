@@ -4,7 +4,9 @@ Each check is a plain function that returns a frozen result with
 
 * ``verdict`` (bool) and the key figures,
 * ``explanation``: one or two sentences a designer can read,
-* ``to_dict()`` for JSON, and ``plot(ax=None)`` returning matplotlib artists.
+* ``to_dict()`` for JSON (the one encoding of :mod:`workbench.results`), ``arrays()``
+  for npz, ``require()`` (raises :class:`~workbench.errors.CertificateFailed`), and
+  ``plot(ax=None)`` returning matplotlib artists.
 
 Checks
 ------
@@ -23,7 +25,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from workbench.errors import CertificateFailed, MissingDependency, ModelError
+from ..errors import MissingDependency, ModelError
+from ..results import jsonable
+from ._certificate import Certificate
 
 __all__ = [
     "ProjectionInvariance",
@@ -56,25 +60,9 @@ def _time(t, n, name):
     return t
 
 
-class _Check:
-    """Shared helpers: ``arrays()`` for npz and ``require()``."""
-
-    def arrays(self) -> dict:
-        import dataclasses
-
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)
-                if isinstance(getattr(self, f.name), np.ndarray)}
-
-    def require(self):
-        """Raise :class:`~workbench.errors.CertificateFailed` unless the verdict holds."""
-        if not self.verdict:
-            raise CertificateFailed(f"{type(self).__name__}: {self.explanation}")
-        return self
-
-
 # --------------------------------------------------------------------------- projection
 @dataclass(frozen=True)
-class ProjectionInvariance(_Check):
+class ProjectionInvariance(Certificate):
     """Result of :func:`projection_invariance`.
 
     Attributes
@@ -103,9 +91,11 @@ class ProjectionInvariance(_Check):
     ratio: np.ndarray = field(repr=False)
 
     def to_dict(self) -> dict:
-        return {"check": "projection_invariance", "verdict": self.verdict, "max_ratio": self.max_ratio,
-                "t_worst": self.t_worst, "index_worst": list(self.index_worst), "tol": self.tol,
-                "explanation": self.explanation}
+        return jsonable({
+            "check": "projection_invariance", "verdict": self.verdict, "max_ratio": self.max_ratio,
+            "t_worst": self.t_worst, "index_worst": list(self.index_worst), "tol": self.tol,
+            "explanation": self.explanation,
+        })
 
     def plot(self, ax=None):
         ax = _ax(ax)
@@ -159,7 +149,7 @@ def projection_invariance(t, w, M, tol: float = 1e-6) -> ProjectionInvariance:
 
 # --------------------------------------------------------------------------- Lyapunov
 @dataclass(frozen=True)
-class LyapunovDecrease(_Check):
+class LyapunovDecrease(Certificate):
     """Result of :func:`lyapunov_decrease`.
 
     Attributes
@@ -190,10 +180,12 @@ class LyapunovDecrease(_Check):
     Vdot: np.ndarray | None = field(repr=False, default=None)
 
     def to_dict(self) -> dict:
-        return {"check": "lyapunov_decrease", "verdict": self.verdict, "max_increase": self.max_increase,
-                "t_max_increase": self.t_max_increase, "tol_increase": self.tol_increase,
-                "derivative_error": self.derivative_error, "derivative_rtol": self.derivative_rtol,
-                "explanation": self.explanation}
+        return jsonable({
+            "check": "lyapunov_decrease", "verdict": self.verdict,
+            "max_increase": self.max_increase, "t_max_increase": self.t_max_increase,
+            "tol_increase": self.tol_increase, "derivative_error": self.derivative_error,
+            "derivative_rtol": self.derivative_rtol, "explanation": self.explanation,
+        })
 
     def plot(self, ax=None):
         ax = _ax(ax)
@@ -262,7 +254,7 @@ def lyapunov_decrease(t, V, Vdot=None, rtol: float = 1e-9, atol: float = 1e-12,
 
 # --------------------------------------------------------------------------- convergence
 @dataclass(frozen=True)
-class TrackingConvergence(_Check):
+class TrackingConvergence(Certificate):
     """Result of :func:`tracking_convergence`.
 
     Attributes
@@ -296,10 +288,12 @@ class TrackingConvergence(_Check):
     enorm: np.ndarray = field(repr=False)
 
     def to_dict(self) -> dict:
-        return {"check": "tracking_convergence", "verdict": self.verdict, "tail_error": self.tail_error,
-                "peak_error": self.peak_error, "ise": self.ise, "tail_ise_fraction": self.tail_ise_fraction,
-                "max_rate": self.max_rate, "tol": self.tol, "t_tail": self.t_tail,
-                "explanation": self.explanation}
+        return jsonable({
+            "check": "tracking_convergence", "verdict": self.verdict,
+            "tail_error": self.tail_error, "peak_error": self.peak_error, "ise": self.ise,
+            "tail_ise_fraction": self.tail_ise_fraction, "max_rate": self.max_rate,
+            "tol": self.tol, "t_tail": self.t_tail, "explanation": self.explanation,
+        })
 
     def plot(self, ax=None):
         ax = _ax(ax)
@@ -367,7 +361,7 @@ def tracking_convergence(t, e, tol: float, tail: float = 0.2, bound: float = 1e6
 
 # --------------------------------------------------------------------------- LMI
 @dataclass(frozen=True)
-class LMIDecayCertificate(_Check):
+class LMIDecayCertificate(Certificate):
     """Result of :func:`lmi_decay_certificate`.
 
     Attributes
@@ -399,9 +393,11 @@ class LMIDecayCertificate(_Check):
     eigenvalues: np.ndarray = field(repr=False, default=None)
 
     def to_dict(self) -> dict:
-        return {"check": "lmi_decay_certificate", "verdict": self.verdict, "alpha": self.alpha,
-                "min_eig_P": self.min_eig_P, "max_eig_lhs": self.max_eig_lhs, "eig_decay": self.eig_decay,
-                "status": self.status, "explanation": self.explanation}
+        return jsonable({
+            "check": "lmi_decay_certificate", "verdict": self.verdict, "alpha": self.alpha,
+            "min_eig_P": self.min_eig_P, "max_eig_lhs": self.max_eig_lhs,
+            "eig_decay": self.eig_decay, "status": self.status, "explanation": self.explanation,
+        })
 
     def plot(self, ax=None):
         ax = _ax(ax)
