@@ -124,7 +124,7 @@ def test_numerical_jacobian_in_rotor_thrusts():
 
 def test_bebop_model_is_feasible_and_crazyflie_is_not():
     rf = rotor_failure_model("bebop2", 1)
-    assert rf.feasibility.feasible and not rf.limits_ignored
+    assert rf.feasibility.verdict and not rf.limits_ignored
     with pytest.raises(InfeasibleTrim, match="2529 rad/s"):
         rotor_failure_model("crazyflie21", 4)
     assert paper_model(4).limits_ignored
@@ -265,7 +265,9 @@ def test_results_serialise():
     rf = paper_model(4)
     d = json.loads(json.dumps(rf.to_dict()))
     assert d["failed_rotor"] == 4 and d["sigma"] == 1 and d["limits_ignored"] is True
-    assert "2529 rad/s" in d["feasibility"]["message"]
+    assert "2529 rad/s" in d["feasibility"]["explanation"] and d["feasibility"]["verdict"] is False
+    poles = np.asarray(d["poles"]["re"]) + 1j * np.asarray(d["poles"]["im"])  # one encoding
+    np.testing.assert_allclose(np.sort_complex(poles), np.sort_complex(np.linalg.eigvals(rf.A)))
     assert set(rf.arrays()) == {"A_r", "B_r", "C", "G", "T_u"}
     json.dumps(rf.trim.to_dict())
 

@@ -26,6 +26,7 @@ def test_crazyflie_rotor_failure_is_infeasible_with_the_numbers():
     # 2.4 % short of force (SEED_NOTES 001-(c))
     assert d["thrust_needed"][0] / d["thrust_available"][0] - 1 == pytest.approx(0.0237, abs=5e-4)
     assert d["max_feasible_mass"] == pytest.approx(0.0293068, rel=1e-5)
+    assert d["verdict"] is False and d["explanation"] == msg  # details: Feasibility.to_dict()
     assert exc.value.exit_code == 3
 
 
@@ -37,17 +38,17 @@ def test_crazyflie_every_rotor_failure_infeasible(failed):
 
 def test_largest_feasible_mass_is_the_boundary():
     m_max = trim("crazyflie21", 4, ignore_limits=True).feasibility.max_feasible_mass
-    assert trim(load("crazyflie21", mass=0.999 * m_max), 4).feasibility.feasible
+    assert trim(load("crazyflie21", mass=0.999 * m_max), 4).feasibility.verdict
     with pytest.raises(InfeasibleTrim):
         trim(load("crazyflie21", mass=1.001 * m_max), 4)
     # a higher speed limit also makes the paper's trim feasible
-    assert trim(load("crazyflie21", omega_max=2530.0), 4).feasibility.feasible
+    assert trim(load("crazyflie21", omega_max=2530.0), 4).feasibility.verdict
 
 
 def test_limits_ignored_are_recorded():
     t = trim("crazyflie21", 2, ignore_limits=True)
-    assert t.limits_ignored and t.feasibility.limits_ignored and not t.feasibility.feasible
-    assert "limits ignored" in t.feasibility.message
+    assert t.limits_ignored and t.feasibility.limits_ignored and not t.feasibility.verdict
+    assert "limits ignored" in t.feasibility.explanation
     assert t.to_dict()["limits_ignored"] is True
     # equilibrium of the notes: opposite rotor (4) at zero, rotors 1, 3 at mg/2
     np.testing.assert_allclose(t.forces, [0.14715, 0.0, 0.14715, 0.0], rtol=1e-12, atol=1e-15)
@@ -59,12 +60,12 @@ def test_bebop_rotor_failure_is_feasible():
     for j in range(1, 5):
         t = trim("bebop2", failed_rotor=j)
         f = t.feasibility
-        assert f.feasible and not t.limits_ignored
+        assert f.verdict and not t.limits_ignored
         m, g, kf = 0.5, 9.81, 8.54858e-6
         # two rotors at m g / 2 each: sqrt(2.4525 / b_f) = 535.6 rad/s < 1475
         assert np.sort(t.speeds)[-1] == pytest.approx(np.sqrt(m * g / 2 / kf), rel=1e-12)
         assert t.speeds[t.opposite_index] == 0.0 and t.speeds[j - 1] == 0.0
-        assert "feasible" in f.message and "536 rad/s" in f.message
+        assert "feasible" in f.explanation and "536 rad/s" in f.explanation
         # the 18.6 N total-thrust cap binds first: largest mass 18.6 / g
         assert f.max_feasible_mass == pytest.approx(18.6 / 9.81, rel=1e-12)
 
@@ -94,7 +95,7 @@ def test_minimum_speed_makes_rotor_failure_infeasible():
 def test_hover_trims(name):
     v = load(name)
     t = trim(v)
-    assert t.feasibility.feasible and t.r_bar == 0.0
+    assert t.feasibility.verdict and t.r_bar == 0.0
     np.testing.assert_allclose(t.wrench, [v.mass * v.g, 0, 0, 0], atol=1e-12 * v.mass * v.g)
     # the dynamics room's own hover speeds agree (independent min-norm solve)
     np.testing.assert_allclose(t.speeds, Model(v).hover_speeds(), rtol=1e-12)
@@ -109,7 +110,7 @@ def test_crazyflie_hover_speed():
 
 def _hold(vehicle, t, dt=2e-4, T=1.0):
     m = Model(vehicle)
-    env = Env(1, m.n_rotors, instant_motors=False, saturate=t.feasibility.feasible)
+    env = Env(1, m.n_rotors, instant_motors=False, saturate=t.feasibility.verdict)
     env.rotor_effectiveness = t.rotor_effectiveness[None]
     x0 = t.state[None].copy()
     return m.step(x0, t.input[None], dt, env, nsteps=int(round(T / dt)))[0]
@@ -138,11 +139,12 @@ def test_asymmetric_sil_geometry():
     # and asks for a negative one (impossible) when a back rotor is lost.
     v = load("bebop2")
     t = trim(v, 1, geometry="sil")
-    assert t.feasibility.feasible and t.forces[2] > 0
+    assert t.feasibility.verdict and t.forces[2] > 0
     # independent check: forces balance weight and both tilting moments about the centre
     pos = np.array([r.position for r in v.sil_rotors])
     F = t.forces
     np.testing.assert_allclose([F.sum(), F @ pos[:, 1], -F @ pos[:, 0]], [0.5 * 9.81, 0, 0], atol=1e-12)
     for j in (2, 3):
-        with pytest.raises(InfeasibleTrim, match="cannot push down"):
+        with pytest.raises(InfeasibleTrim, match="cannot push down") as exc:
             trim(v, j, geometry="sil", ignore_limits=True)
+        assert exc.value.details["verdict"] is False

@@ -17,6 +17,7 @@ import control as ct
 import numpy as np
 
 from ..errors import ModelError
+from ..results import Result, jsonable
 from ._frames import euler_from_quat, wrench_matrix
 from ._trim import Trim, resolve_vehicle, trim
 
@@ -32,7 +33,7 @@ def _skew(v):
 
 
 @dataclass(frozen=True, eq=False)
-class Scaling:
+class Scaling(Result):
     """Input and output scales for loop shaping: G_s = diag(1/y) G diag(u).
 
     Attributes
@@ -47,11 +48,11 @@ class Scaling:
     y: np.ndarray
 
     def to_dict(self) -> dict:
-        return {"u": [float(v) for v in self.u], "y": [float(v) for v in self.y]}
+        return jsonable({"u": self.u, "y": self.y})
 
 
 @dataclass(frozen=True, eq=False)
-class RotorFailureModel:
+class RotorFailureModel(Result):
     """Reduced spinning-hover model of a quadrotor with one rotor lost.
 
     Attributes
@@ -328,8 +329,8 @@ class RotorFailureModel:
 
     # ------------------------------------------------------------- results
     def to_dict(self) -> dict:
-        """JSON-able summary."""
-        return {
+        """JSON-able summary (``poles`` complex as ``{"re": [...], "im": [...]}``)."""
+        return jsonable({
             "vehicle": getattr(self.vehicle, "name", ""),
             "failed_rotor": self.failed_rotor,
             "opposite_rotor": self.opposite_rotor,
@@ -347,12 +348,12 @@ class RotorFailureModel:
             "A": self.A.tolist(),
             "B": self.B.tolist(),
             "C": self.C.tolist(),
-            "poles": [[float(p.real), float(p.imag)] for p in np.linalg.eigvals(self.A)],
+            "poles": np.linalg.eigvals(self.A).astype(complex),
             "rotor_gyro": bool(self.rotor_gyro),
             "scaling": self.scaling.to_dict(),
             "limits_ignored": bool(self.limits_ignored),
             "feasibility": self.feasibility.to_dict(),
-        }
+        })
 
     def arrays(self) -> dict:
         """Name -> array, for npz."""

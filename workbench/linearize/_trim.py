@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InfeasibleTrim, ModelError
+from ..results import Result, jsonable
 from ._frames import wrench_matrix
 
 __all__ = ["Feasibility", "Trim", "trim", "opposite_rotor", "resolve_vehicle", "format_mass"]
@@ -69,13 +70,14 @@ def opposite_rotor(vehicle, failed_rotor: int) -> int:
 
 
 @dataclass(frozen=True, eq=False)
-class Feasibility:
+class Feasibility(Result):
     """Actuator-limit check of a trim.
 
     Attributes
     ----------
-    feasible : bool
-        Every active rotor inside [omega_min, omega_max] and the total thrust under the cap.
+    verdict : bool
+        Feasible: every active rotor inside [omega_min, omega_max] and the total thrust under
+        the cap.
     limits_ignored : bool
         The trim was computed with ``ignore_limits=True`` (as in the papers).
     violating : tuple of int
@@ -89,12 +91,12 @@ class Feasibility:
         Largest mass for which the same trim fits the limits (inf if unbounded).
     min_feasible_mass : float, kg
         Smallest such mass (rotors with a minimum speed); nan if no mass works.
-    message : str
+    explanation : str
         A sentence for reports, e.g. "rotors 1 and 3 need 2529 rad/s, limit 2500 rad/s;
         largest feasible mass 29.3 g".
     """
 
-    feasible: bool
+    verdict: bool
     limits_ignored: bool
     violating: tuple
     speed_needed: np.ndarray
@@ -107,12 +109,12 @@ class Feasibility:
     mass: float
     max_feasible_mass: float
     min_feasible_mass: float
-    message: str
+    explanation: str
 
     def to_dict(self) -> dict:
-        """JSON-able summary."""
-        return {
-            "feasible": bool(self.feasible),
+        """JSON-able summary (the per-rotor arrays as lists: they are short)."""
+        return jsonable({
+            "verdict": bool(self.verdict),
             "limits_ignored": bool(self.limits_ignored),
             "violating": [int(i) for i in self.violating],
             "speed_needed": [float(v) for v in self.speed_needed],
@@ -125,12 +127,12 @@ class Feasibility:
             "mass": float(self.mass),
             "max_feasible_mass": float(self.max_feasible_mass),
             "min_feasible_mass": float(self.min_feasible_mass),
-            "message": self.message,
-        }
+            "explanation": self.explanation,
+        })
 
 
 @dataclass(frozen=True, eq=False)
-class Trim:
+class Trim(Result):
     """An equilibrium of the nonlinear model with its inputs.
 
     Attributes
@@ -187,7 +189,7 @@ class Trim:
 
     def to_dict(self) -> dict:
         """JSON-able summary (scalars and short lists)."""
-        return {
+        return jsonable({
             "vehicle": getattr(self.vehicle, "name", str(self.vehicle)),
             "kind": self.kind,
             "r_bar": float(self.r_bar),
@@ -198,7 +200,7 @@ class Trim:
             "opposite_rotor": self.opposite_rotor,
             "limits_ignored": bool(self.limits_ignored),
             "feasibility": self.feasibility.to_dict(),
-        }
+        })
 
     def arrays(self) -> dict:
         """Name -> array, for npz."""
@@ -292,7 +294,7 @@ def _check_limits(vehicle, forces, active, *, context, ignore_limits) -> Feasibi
         if ignore_limits:
             msg += " [limits ignored on request]"
     return Feasibility(
-        feasible=feasible,
+        verdict=feasible,
         limits_ignored=bool(ignore_limits),
         violating=violating,
         speed_needed=speeds,
@@ -305,7 +307,7 @@ def _check_limits(vehicle, forces, active, *, context, ignore_limits) -> Feasibi
         mass=m,
         max_feasible_mass=float(m_max),
         min_feasible_mass=float(m_min),
-        message=msg,
+        explanation=msg,
     )
 
 
@@ -353,7 +355,7 @@ def trim(
     --------
     >>> from workbench.linearize import trim
     >>> t = trim("bebop2", failed_rotor=1)
-    >>> t.feasibility.feasible, round(float(t.speeds[1]), 1)
+    >>> t.feasibility.verdict, round(float(t.speeds[1]), 1)
     (True, 535.6)
     """
     vehicle = resolve_vehicle(vehicle, geometry)
@@ -397,7 +399,7 @@ def trim(
                 f"{vehicle.name}, rotor {failed_rotor} lost (spinning hover): trim infeasible: "
                 f"{_rotor_list(neg)} would need {forces[neg[0] - 1]:.4g} N of thrust (a rotor "
                 "cannot push down, at any mass or speed limit); this holds even with limits ignored",
-                details={"feasible": False, "violating": neg, "thrust_needed": [float(f) for f in forces],
+                details={"verdict": False, "violating": neg, "thrust_needed": [float(f) for f in forces],
                          "mass": m, "max_feasible_mass": float("nan")},
             )
         tau_z = float(M[3] @ forces)
@@ -416,8 +418,8 @@ def trim(
         context = f"{vehicle.name}, rotor {failed_rotor} lost (spinning hover)"
         kind = "rotor_failure"
     feas = _check_limits(vehicle, forces, active, context=context, ignore_limits=ignore_limits)
-    if not feas.feasible and not ignore_limits:
-        raise InfeasibleTrim(feas.message, details=feas.to_dict())
+    if not feas.verdict and not ignore_limits:
+        raise InfeasibleTrim(feas.explanation, details=feas.to_dict())
     k_f = np.array([r.k_f for r in vehicle.rotors], float)
     speeds = np.sqrt(np.maximum(forces, 0.0) / k_f)
     n_flaps = _n_flaps(vehicle)
