@@ -97,6 +97,12 @@ def test_frozen_and_serialisable():
     d = json.loads(json.dumps(r.to_dict()))
     assert d["outcomes"]["ok"] == 2 and len(d["vehicles"]) == 2
     assert "position_rms_error_m" in d["metrics"]
+    # the package's one encoding: numpy values and non-finite floats become strict JSON
+    import dataclasses
+
+    r2 = dataclasses.replace(r, info={"rate_hz": np.float64(np.inf), "seeds": np.arange(2)})
+    d2 = json.loads(json.dumps(r2.to_dict(), allow_nan=False))
+    assert d2["info"] == {"rate_hz": "inf", "seeds": [0, 1]}
     a = r.arrays()
     assert set(a) >= {"t", "x", "u", "u_cmd", "valid", "t_end", "outcome", "ref"}
     assert a["x"].shape == (2, 10, 17)

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import SpecError
+from ..results import Result, jsonable
 
 __all__ = ["run_campaign", "Campaign"]
 
@@ -26,7 +27,7 @@ class _InProcess(cf.Executor):
 
 
 @dataclass(frozen=True)
-class Campaign:
+class Campaign(Result):
     """Summaries of a campaign, in the order of its parameters.
 
     Attributes
@@ -54,14 +55,15 @@ class Campaign:
         return len(self.results)
 
     def to_dict(self) -> dict:
-        """JSON-able record (results must themselves be JSON-able)."""
-        return {
+        """JSON-able record (results must themselves be JSON-able: plain data, numpy values,
+        results with ``to_dict()``)."""
+        return jsonable({
             "n_tasks": len(self.results),
             "entropy": str(self.entropy),
             "executor": self.executor,
             "params": list(self.params),
             "results": list(self.results),
-        }
+        })
 
 
 def run_campaign(fn, params, executor: cf.Executor | None = None, seed=0) -> Campaign:

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from ..errors import SpecError
+from ..results import Result
 
 __all__ = ["Fidelity", "Sensors", "Bounds", "CLIPPING_STRATEGIES"]
 
@@ -23,7 +24,7 @@ CLIPPING_STRATEGIES = ("naive", "compensate")
 
 
 @dataclass(frozen=True)
-class Fidelity:
+class Fidelity(Result):
     """What the simulator models (ARCHITECTURE.md "Fidelity levels").
 
     Every switch is independent; the two presets are :meth:`ideal`
@@ -128,8 +129,10 @@ class Fidelity:
 
     def to_dict(self) -> dict:
         """JSON-able copy of the switches (``reversible_rotors`` only when True)."""
-        return {f.name: getattr(self, f.name) for f in fields(self)
-                if f.name != "reversible_rotors" or self.reversible_rotors}
+        d = super().to_dict()
+        if not self.reversible_rotors:
+            d.pop("reversible_rotors")
+        return d
 
 
 def _period_steps(rate_hz: float, dt: float, what: str) -> int:
@@ -153,7 +156,7 @@ def _period_steps(rate_hz: float, dt: float, what: str) -> int:
 
 
 @dataclass(frozen=True)
-class Sensors:
+class Sensors(Result):
     """Sampled, noisy measurement of the full state (layout of docs/interfaces.md).
 
     Each group is sampled at its own rate and held in between (at
@@ -197,12 +200,9 @@ class Sensors:
             if not ok:
                 raise SpecError(f"sensors.{f.name}", f"expected a finite {'positive' if f.name.endswith('_hz') else 'non-negative'} number, got {v!r}")
 
-    def to_dict(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
-
 
 @dataclass(frozen=True)
-class Bounds:
+class Bounds(Result):
     """Per-vehicle validity bounds; leaving them stops that vehicle.
 
     Parameters
@@ -235,6 +235,3 @@ class Bounds:
             )
         object.__setattr__(self, "box_lo", tuple(float(v) for v in lo))
         object.__setattr__(self, "box_hi", tuple(float(v) for v in hi))
-
-    def to_dict(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in fields(self)}

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import enum
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..errors import SimulationDiverged
+from ..results import Result, jsonable
 from ._geometry import quat_to_euler
 
 __all__ = ["Outcome", "SimResult"]
@@ -57,7 +57,7 @@ def _frozen(a, take=False):
 
 
 @dataclass(frozen=True, eq=False)
-class SimResult:
+class SimResult(Result):
     """Time histories and per-vehicle outcomes of one batched simulation.
 
     Attributes
@@ -264,7 +264,8 @@ class SimResult:
 
     # ------------------------------------------------------------ serialising
     def to_dict(self) -> dict:
-        """JSON-able summary: outcomes, per-vehicle ends, a few metrics, provenance."""
+        """JSON-able summary: outcomes, per-vehicle ends, a few metrics, provenance (one
+        encoding: :func:`workbench.results.jsonable`)."""
         counts = {o.value: 0 for o in Outcome}
         for o in self.outcome:
             counts[o.value] += 1
@@ -282,7 +283,7 @@ class SimResult:
         if self.ref is not None and self.ref.shape[-1] >= 3:
             metrics["position_rms_error_m"] = [float(v) for v in self.rms_error()]
             metrics["position_max_error_m"] = [float(v) for v in self.max_error()]
-        return {
+        return jsonable({
             "n": self.n,
             "duration": float(self.t[-1]),
             "dt": float(self.dt),
@@ -291,8 +292,8 @@ class SimResult:
             "outcomes": counts,
             "vehicles": vehicles,
             "metrics": metrics,
-            "info": _jsonable(self.info),
-        }
+            "info": self.info,
+        })
 
     def arrays(self) -> dict:
         """Name → numpy array, for ``numpy.savez``."""
@@ -304,19 +305,3 @@ class SimResult:
         if self.ref is not None:
             out["ref"] = self.ref
         return out
-
-
-def _jsonable(v):
-    if isinstance(v, dict):
-        return {str(k): _jsonable(w) for k, w in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(w) for w in v]
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, (np.floating, np.integer, np.bool_)):
-        return v.item()
-    if isinstance(v, float) and not math.isfinite(v):
-        return str(v)
-    if v is None or isinstance(v, (str, int, float, bool)):
-        return v
-    return repr(v)
