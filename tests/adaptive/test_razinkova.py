@@ -1,5 +1,7 @@
 """Razinkova adaptive terms: the γ analysis (Routh–Hurwitz, decay rate, LMI) and the stepper."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -122,4 +124,8 @@ def test_min_gain_margin_is_met():
     ga = analyse_gamma(CF, "torque", min_gain_margin=10.0)
     assert ga.gain_margin >= 10.0 - 1e-9
     assert ga.decay_rate <= free.decay_rate + 1e-12
-    assert ga.to_dict()["gamma"] == ga.gamma
+    d = json.loads(json.dumps(ga.to_dict(), allow_nan=False))
+    assert d["gamma"] == ga.gamma and d["injection"] == "torque" and "A" not in d
+    assert {"region", "decay_rate", "gain_margin", "gain_reduction_margin", "reduced_region",
+            "disturbance_gain"} <= set(d)
+    assert set(ga.arrays()) == {"A"}

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from workbench.errors import ModelError
+from workbench.results import Result
 
 from ._projection import check_bound, projection_step
 
@@ -151,7 +152,7 @@ def firing_interval(x, ante: IT2Antecedents, normalise: bool = False):
 
 
 @dataclass(frozen=True)
-class TypeReduced:
+class TypeReduced(Result):
     """Result of Karnik–Mendel type reduction for a batch.
 
     Attributes

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from workbench.errors import ModelError, SynthesisError
+from workbench.results import Result
 
 __all__ = [
     "RazinkovaTerms",
@@ -256,7 +257,7 @@ def gamma_stability_region(loop: AxisLoop, injection: str = "acceleration"):
 
 
 @dataclass(frozen=True)
-class GammaAnalysis:
+class GammaAnalysis(Result):
     """Outcome of the γ analysis for one axis.
 
     Attributes
@@ -277,7 +278,8 @@ class GammaAnalysis:
     disturbance_gain : dict
         |x/F| (m per N, times m for force) at the given disturbance frequencies, rad/s → m/(m/s²).
     A : (n, n) array
-        Closed-loop matrix at the chosen γ (for an LMI certificate).
+        Closed-loop matrix at the chosen γ (for an LMI certificate); in :meth:`arrays`, the
+        rest in :meth:`to_dict`.
     """
 
     gamma: float
@@ -293,18 +295,6 @@ class GammaAnalysis:
     def contains(self, gamma: float) -> bool:
         """Whether γ lies in the exact stability region."""
         return any(lo < gamma < hi for lo, hi in self.region)
-
-    def to_dict(self) -> dict:
-        return {
-            "gamma": self.gamma,
-            "injection": self.injection,
-            "region": [list(r) for r in self.region],
-            "decay_rate": self.decay_rate,
-            "gain_margin": self.gain_margin,
-            "gain_reduction_margin": self.gain_reduction_margin,
-            "reduced_region": None if self.reduced_region is None else list(self.reduced_region),
-            "disturbance_gain": {str(k): v for k, v in self.disturbance_gain.items()},
-        }
 
     def summary(self) -> str:
         lo, hi = next(((a, b) for a, b in self.region if a < self.gamma < b), (np.nan, np.nan))
