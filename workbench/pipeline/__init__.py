@@ -1,35 +1,39 @@
-"""The design pipeline: design files, stages, the runner and run folders.
+"""The design pipeline: design files, controller kinds, stages, the runner.
 
-Design files
-    :func:`load_design` (TOML -> frozen :class:`Design`, every error collected in
-    :class:`DesignErrors`), :func:`parse_design`, :func:`design_to_toml`,
-    :func:`design_hash`, :func:`with_seed`, :func:`with_changes`, :func:`schema_markdown`, :data:`METRICS`.
-Stages (plain functions from values to frozen :class:`StageResult`)
-    :func:`build_vehicle`, :func:`build_model`, :func:`synthesise`, :func:`reduce_order`,
-    :func:`certify`, :func:`verify`; :data:`STAGES` is their order.
-Runner and run folders
-    :func:`run` (stages + run folder + report), :func:`run_stages` (no files),
-    :class:`RunResult`, :class:`Check`, :class:`Stage`, :func:`load_run`, :class:`SavedRun`.
+Design files (schema version 2)
+    :func:`load_design` (TOML -> frozen, validated :class:`Design`; every error
+    collected in :class:`DesignErrors`), :func:`parse_design`, :func:`design_to_toml`,
+    :func:`design_hash`, :func:`with_seed`, :func:`with_changes`, :func:`json_schema`,
+    :func:`schema_markdown`, :data:`METRICS`.
+Controller kinds (one module each in ``pipeline/kinds/``)
+    :func:`all_kinds`, :func:`get_kind`, :class:`Kind`, :class:`VariantStage`,
+    :class:`VariantContext`, :func:`register`.
+Stages (plain functions from values to typed frozen results)
+    :func:`build_vehicle`, :func:`build_model`, :func:`variant_context`,
+    :func:`run_variant`, :func:`verify`; :func:`design_stages` lists them for a design.
+Runner
+    :func:`run` (stages + run folder, with a ``finalize`` hook for the report),
+    :func:`run_stages` (no files), :class:`RunResult`, :class:`Stage`, :class:`StageRecord`.
 """
 
-from ._runfolder import SavedRun, load_run  # run folders
-from ._runner import Check, RunResult, Stage, StageRecord, run, run_stages  # the runner
-from ._spec import (METRICS, SCHEMA_VERSION, CertificatesSpec, ControllerSpec, Design,  # design files
-                    DesignErrors, FaultSpec, InitialStatesSpec, ModelSpec, NoiseSpec,
-                    ReductionSpec, ReportSpec, RequirementSpec, ScalingSpec, SynthesisSpec,
-                    TargetSpec, VehicleSpec, VerificationSpec, WeightSpec, WindSpec,
-                    design_hash, design_to_toml, load_design, parse_design, schema_markdown,
+from ._kinds import Kind, VariantContext, VariantStage, all_kinds, get_kind, register  # kinds
+from ._results import FlightResult, ModelResult, VehicleResult, VerificationResult  # results
+from ._runner import (RunResult, Stage, StageRecord, design_stages, provenance,  # the runner
+                      run, run_stages)
+from ._spec import (FIDELITIES, METRICS, SCHEMA_VERSION, Design, DesignErrors,  # design files
+                    InitialStatesSpec, ModelSpec, NoiseSpec, ReportSpec, RequirementSpec,
+                    ScenarioSpec, SimulationSpec, VehicleSpec, WindSpec, design_hash,
+                    design_to_toml, json_schema, load_design, parse_design, schema_markdown,
                     with_changes, with_seed)
-from ._stages import (STAGES, StageResult, build_model, build_vehicle, certify,  # stages
-                      reduce_order, synthesise, verify)
+from ._stages import build_model, build_vehicle, run_variant, variant_context, verify  # stages
 
 __all__ = [
     "load_design", "parse_design", "design_to_toml", "design_hash", "with_seed", "with_changes",
-    "schema_markdown", "METRICS", "SCHEMA_VERSION", "Design", "DesignErrors", "VehicleSpec",
-    "ModelSpec", "TargetSpec", "WeightSpec", "ScalingSpec", "SynthesisSpec", "ReductionSpec",
-    "CertificatesSpec", "ControllerSpec", "InitialStatesSpec", "WindSpec", "NoiseSpec", "FaultSpec",
-    "RequirementSpec", "VerificationSpec", "ReportSpec",
-    "build_vehicle", "build_model", "synthesise", "reduce_order", "certify", "verify",
-    "STAGES", "StageResult",
-    "run", "run_stages", "RunResult", "Check", "Stage", "StageRecord", "load_run", "SavedRun",
+    "json_schema", "schema_markdown", "METRICS", "SCHEMA_VERSION", "FIDELITIES", "Design",
+    "DesignErrors", "VehicleSpec", "ModelSpec", "SimulationSpec", "NoiseSpec", "ScenarioSpec",
+    "InitialStatesSpec", "WindSpec", "RequirementSpec", "ReportSpec",
+    "all_kinds", "get_kind", "Kind", "VariantStage", "VariantContext", "register",
+    "build_vehicle", "build_model", "variant_context", "run_variant", "verify",
+    "VehicleResult", "ModelResult", "FlightResult", "VerificationResult",
+    "run", "run_stages", "design_stages", "provenance", "RunResult", "Stage", "StageRecord",
 ]

@@ -18,7 +18,8 @@ QUANTILES = (0.0, 0.05, 0.5, 0.95, 1.0)
 
 def per_run_metric(metric: str, *, t: np.ndarray, x: np.ndarray, u_cmd: np.ndarray,
                    valid: np.ndarray, ok: np.ndarray, u_max: np.ndarray, r_trim: float,
-                   working: np.ndarray, after: float = 0.0) -> np.ndarray:
+                   working: np.ndarray, after: float = 0.0,
+                   p_ref: np.ndarray | None = None) -> np.ndarray:
     """One requirement metric per run.
 
     Parameters
@@ -40,6 +41,8 @@ def per_run_metric(metric: str, *, t: np.ndarray, x: np.ndarray, u_cmd: np.ndarr
     working : (n_rotors,) bool array
         Rotors that are not lost.
     after : float, s
+    p_ref : (T, 3) array, m, optional
+        The reference position at the log times (default: each run's start position).
 
     Returns
     -------
@@ -48,6 +51,10 @@ def per_run_metric(metric: str, *, t: np.ndarray, x: np.ndarray, u_cmd: np.ndarr
         reach the end; for ``diverged_fraction`` every entry is 0 or 1).
     """
     t = np.asarray(t, float)
+    if p_ref is None:
+        p_ref = x[:, :1, :3]
+    else:
+        p_ref = np.asarray(p_ref, float)[None, :, :]
     valid = np.asarray(valid, bool)
     ok = np.asarray(ok, bool)
     mask = valid & (t >= after - 1e-12)[None, :]
@@ -72,7 +79,17 @@ def per_run_metric(metric: str, *, t: np.ndarray, x: np.ndarray, u_cmd: np.ndarr
     elif metric == "max_yaw_rate_error":
         sig = np.abs(x[..., 12] - r_trim)
     elif metric == "max_altitude_error":
-        sig = np.abs(x[..., 2] - x[:, :1, 2])
+        sig = np.abs(x[..., 2] - p_ref[..., 2])
+    elif metric in ("max_position_error", "final_position_error", "rms_position_error"):
+        sig = np.linalg.norm(x[..., :3] - p_ref, axis=-1)
+        if metric == "final_position_error":
+            last = np.where(mask.any(axis=1), mask.shape[1] - 1 - np.argmax(mask[:, ::-1], axis=1), 0)
+            out = sig[np.arange(n), last]
+            return np.where(ok, out, np.inf)
+        if metric == "rms_position_error":
+            cnt = np.maximum(mask.sum(axis=1), 1)
+            out = np.sqrt(np.where(mask, sig**2, 0.0).sum(axis=1) / cnt)
+            return np.where(ok, out, np.inf)
     else:
         raise KeyError(metric)
     out = np.where(mask, sig, -np.inf).max(axis=1) if sig.shape[1] else np.zeros(n)

@@ -1,9 +1,11 @@
 """The runner: sequence the stages, collect the checks, write the run folder.
 
-The runner knows nothing of what a stage computes.  A stage is a plain
-function ``func(design, **inputs) -> result`` whose result has ``to_dict()``
-(JSON-able) and ``arrays()`` (name -> ndarray) and may have ``checks()``
-(a sequence of :class:`Check`).  The verdict of a run is its exit code:
+The runner knows nothing of what a stage computes, nor of any controller kind.  It
+runs the common stages (``vehicle``, ``model``), then each variant's own stages
+(``<variant>/<stage>``, from its kind's registration), then ``verification`` over
+the variants whose stages succeeded.  A result has ``to_dict()`` (JSON-able),
+``arrays()`` (name -> ndarray) and ``checks()``.  The verdict of a run is its exit
+code:
 
 ====  =======================================================================
 code  meaning
@@ -15,11 +17,15 @@ code  meaning
       (recorded; the stages that need it are skipped)
 4     a missing optional dependency (e.g. WeasyPrint for ``--format pdf``)
 ====  =======================================================================
+
+The runner does not render reports: :func:`run` takes a ``finalize(tmp_dir)``
+callback (the CLI passes the report's ``write_reports``) that runs inside the
+temporary run folder before it is moved into place, so a report is never
+half-written either.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import datetime as _dt
 import importlib.metadata
 import os
@@ -33,55 +39,17 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from ..errors import EXIT_NUMERICAL, EXIT_OK, EXIT_REQUIREMENT, WorkbenchError
-from ._runfolder import ARRAYS, DESIGN, RESULTS, atomic_folder, write_json
+from ..errors import EXIT_NUMERICAL, EXIT_OK, EXIT_REQUIREMENT, NumericalError, WorkbenchError
+from ..results import Check, write_json
+from ..runs import ARRAYS, DESIGN, RESULTS, RESULTS_SCHEMA, atomic_folder
+from ._kinds import get_kind
 from ._spec import Design, design_to_toml
 
 __all__ = ["Stage", "Check", "StageRecord", "RunResult", "run", "run_stages", "provenance",
-           "RESULTS_SCHEMA"]
-
-RESULTS_SCHEMA = 1
+           "design_stages", "RESULTS_SCHEMA"]
 
 _PACKAGES = ("workbench", "numpy", "scipy", "control", "slycot", "cvxpy", "clarabel",
-             "matplotlib", "numba", "jinja2", "weasyprint")
-
-
-@dataclass(frozen=True)
-class Check:
-    """One pass/fail verdict with its number.
-
-    Attributes
-    ----------
-    name : str
-        Short label, e.g. ``"max_abs_roll_pitch after 2 s"``.
-    kind : str
-        ``"feasibility"``, ``"certificate"`` or ``"requirement"``.
-    passed : bool
-    value : float
-        The measured number (NaN when it could not be measured).
-    limit : float
-        The threshold it is compared with.
-    unit : str
-    relation : str
-        ``"<="`` or ``">="``: how value must compare to limit.
-    fidelity : str
-        ``"ideal"``, ``"realistic"`` or ``""``.
-    detail : str
-        A human sentence (e.g. which rotors need how much speed).
-    """
-
-    name: str
-    kind: str
-    passed: bool
-    value: float
-    limit: float
-    unit: str = ""
-    relation: str = "<="
-    fidelity: str = ""
-    detail: str = ""
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+             "matplotlib", "numba", "jinja2", "pydantic", "weasyprint")
 
 
 @dataclass(frozen=True)
@@ -91,21 +59,23 @@ class Stage:
     Attributes
     ----------
     name : str
-        Key in results.json and prefix of its arrays.
+        Stage id: key in results.json and prefix of its arrays.
     func : callable
-        ``func(design, **inputs)``; ``inputs`` are the results of the stages
-        named in ``needs``, passed by those names.
+        ``func(**inputs)``; ``inputs`` are the results of the stages named in ``needs``
+        (by the names given in ``args``, default the stage ids).
     needs : tuple of str
+        Stage ids this stage needs.
     title : str
         Human name for progress and the report.
+    args : tuple of str, optional
+        Keyword names under which the ``needs`` results are passed.
     """
 
     name: str
     func: Callable[..., Any]
     needs: tuple = ()
     title: str = ""
-
-
+    args: tuple = ()
 @dataclass(frozen=True)
 class StageRecord:
     """What happened to one stage: ``status`` is ``"ok"``, ``"failed"`` or ``"skipped"``."""
@@ -175,7 +145,7 @@ def provenance(design: Design) -> dict:
     return {
         "design_name": design.name,
         "design_hash": design.hash,
-        "seed": design.verification.seed,
+        "seed": design.simulation.seed,
         "python": platform.python_version(),
         "platform": platform.platform(terse=True),
         "packages": {p: _version(p) for p in _PACKAGES},
@@ -200,7 +170,7 @@ def _error_record(exc: BaseException, stage: Stage) -> dict:
 
 
 def _summary_line(code: int, checks: Sequence[Check], records: Sequence[StageRecord]) -> str:
-    failed = [c for c in checks if not c.passed]
+    failed = [c for c in checks if not c.verdict]
     if code == EXIT_OK:
         return f"every check passed ({len(checks)} checks)"
     if code == EXIT_REQUIREMENT:
@@ -211,18 +181,56 @@ def _summary_line(code: int, checks: Sequence[Check], records: Sequence[StageRec
     return "failed"
 
 
-def run_stages(design: Design, stages: Sequence[Stage], *, progress: bool = False,
+def design_stages(design: Design) -> list[Stage]:
+    """The stages of ``design`` in order: vehicle, model, each variant's own, verification."""
+    from ._stages import build_model, build_vehicle, variant_context, verify
+
+    stages = [Stage("vehicle", lambda: build_vehicle(design), (), "vehicle"),
+              Stage("model", lambda vehicle: build_model(design, vehicle), ("vehicle",),
+                    "trim and linearisation")]
+    variant_ids = {}
+    for vname, vspec in design.controllers.items():
+        kind = get_kind(vspec.kind)
+        ids = []
+        for st in kind.stages:
+
+            def func(vehicle, model, _st=st, _v=vname, **inputs):
+                return _st.func(variant_context(design, _v, vehicle, model), **inputs)
+            sid = f"{vname}/{st.name}"
+            stages.append(Stage(sid, func, ("vehicle", "model")
+                                + tuple(f"{vname}/{n}" for n in st.needs),
+                                f"{vname}: {st.title or st.name}",
+                                ("vehicle", "model") + tuple(st.needs)))
+            ids.append((st.name, sid))
+        variant_ids[vname] = ids
+
+    def verification(vehicle, model, _done):
+        variants = {}
+        for vname, ids in variant_ids.items():
+            if all(sid in _done for _, sid in ids):
+                variants[vname] = (variant_context(design, vname, vehicle, model),
+                                   {n: _done[sid] for n, sid in ids})
+        if not variants:
+            raise NumericalError("no controller variant has a result to fly")
+        return verify(design, vehicle, model, variants)
+
+    stages.append(Stage("verification", verification, ("vehicle", "model"),
+                        "nonlinear verification", ("vehicle", "model", "_done")))
+    return stages
+
+
+def run_stages(design: Design, stages: Sequence[Stage] | None = None, *, progress: bool = False,
                inputs: dict | None = None) -> tuple[list[StageRecord], list[Check], int]:
-    """Run ``stages`` in order on ``design``; no files are written.
+    """Run ``stages`` (default :func:`design_stages`) in order on ``design``; no files.
 
     Parameters
     ----------
     design : Design
-    stages : sequence of Stage
+    stages : sequence of Stage, optional
     progress : bool
         Show a tqdm bar over the stages on stderr.
     inputs : dict, optional
-        Results given in advance, by stage name (they are not re-run).
+        Results given in advance, by stage id (they are not re-run).
 
     Returns
     -------
@@ -231,6 +239,8 @@ def run_stages(design: Design, stages: Sequence[Stage], *, progress: bool = Fals
     exit_code : int
         0, 1 or the failed stage's code (3 for a numerical failure).
     """
+    if stages is None:
+        stages = design_stages(design)
     done: dict[str, Any] = dict(inputs or {})
     records: list[StageRecord] = []
     checks: list[Check] = []
@@ -253,9 +263,14 @@ def run_stages(design: Design, stages: Sequence[Stage], *, progress: bool = Fals
                 if bar is not None:
                     bar.update()
                 continue
+            # "_done" in args: the stage also sees every earlier result (verification
+            # flies whichever variants succeeded)
+            kwargs = {a: done[n] for a, n in zip(stage.args or stage.needs, stage.needs)}
+            if "_done" in stage.args:
+                kwargs["_done"] = done
             t0 = time.perf_counter()
             try:
-                result = stage.func(design, **{n: done[n] for n in stage.needs})
+                result = stage.func(**kwargs)
             except (KeyboardInterrupt, SystemExit):
                 raise
             except Exception as exc:  # every failure of a stage is reported, none is hidden
@@ -270,9 +285,9 @@ def run_stages(design: Design, stages: Sequence[Stage], *, progress: bool = Fals
             seconds = time.perf_counter() - t0
             done[stage.name] = result
             records.append(StageRecord(stage.name, stage.title, "ok", seconds, result=result))
-            for c in (result.checks() if hasattr(result, "checks") else ()):
+            for c in result.checks():
                 checks.append(c)
-                if not c.passed and code == EXIT_OK:
+                if not c.verdict and code == EXIT_OK:
                     code = EXIT_REQUIREMENT
             if bar is not None:
                 bar.update()
@@ -283,12 +298,13 @@ def run_stages(design: Design, stages: Sequence[Stage], *, progress: bool = Fals
 
 
 def _folder_name(design: Design) -> str:
-    return f"{design.name}-seed{design.verification.seed}"
+    return f"{design.name}-seed{design.simulation.seed}"
 
 
-def run(design: Design, *, out: str | Path = "reports", formats: Sequence[str] | None = None,
-        stages: Sequence[Stage] | None = None, progress: bool = False) -> RunResult:
-    """Run every stage of ``design`` and write its run folder and report.
+def run(design: Design, *, out: str | Path = "reports", stages: Sequence[Stage] | None = None,
+        progress: bool = False,
+        finalize: Callable[[Path], Sequence[Path]] | None = None) -> RunResult:
+    """Run every stage of ``design`` and write its run folder.
 
     :func:`run_stages` runs the stages without writing anything.
 
@@ -298,30 +314,19 @@ def run(design: Design, *, out: str | Path = "reports", formats: Sequence[str] |
         From :func:`load_design`.
     out : path-like
         Parent folder; the run folder is ``out/<name>-seed<seed>`` (replaced if it exists).
-    formats : sequence of {"html", "pdf"}, optional
-        Report formats; default ``design.report.formats``.
     stages : sequence of Stage, optional
-        Default :data:`workbench.pipeline.STAGES`.
+        Default :func:`design_stages`.
     progress : bool
         tqdm bars on stderr.
+    finalize : callable, optional
+        ``finalize(tmp_run_dir) -> [paths]``, called once the folder's results are
+        written and before it is moved into place (the CLI renders the report here);
+        the returned paths are reported relative to the final folder.
 
     Returns
     -------
     RunResult
-
-    Raises
-    ------
-    MissingDependency
-        Before any stage runs, when ``"pdf"`` is asked for and WeasyPrint is missing.
     """
-    from ..report import check_formats, write_reports
-
-    formats = tuple(formats if formats is not None else design.report.formats)
-    check_formats(formats)
-    if stages is None:
-        from ._stages import STAGES
-
-        stages = STAGES
     created = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
     t0, c0 = time.perf_counter(), time.process_time()
     records, checks, code = run_stages(design, stages, progress=progress)
@@ -354,7 +359,7 @@ def run(design: Design, *, out: str | Path = "reports", formats: Sequence[str] |
         (tmp / DESIGN).write_text(design_to_toml(design), encoding="utf-8")
         write_json(tmp / RESULTS, results)
         np.savez_compressed(tmp / ARRAYS, **arrays)
-        written = write_reports(tmp, formats)
-    reports = tuple(final / p.name for p in written)
+        written = list(finalize(tmp)) if finalize is not None else []
+    reports = tuple(final / Path(p).name for p in written)
     return RunResult(design, tuple(records), tuple(checks), code, run_dir=final,
                      reports=reports, provenance=prov)

@@ -1,403 +1,563 @@
-"""Design files: TOML -> frozen dataclasses, with every error collected.
+"""Design files (schema version 2): TOML -> a frozen, validated :class:`Design`.
 
-A design file describes one design end to end: the vehicle, the model to
-design on, the synthesis, the order reduction, the certificates, the
-verification campaign with its pass/fail requirements, and the report.
-``designs/README.md`` lists every key with its type, unit and default; it is
-generated from the classes below (:func:`schema_markdown`).
+A design file states the vehicle, the plant model the controllers are designed on,
+one or more named controller **variants** (``[controllers.<name>]``, each with a
+``kind`` from the registry of :mod:`workbench.pipeline.kinds`), the simulation
+settings, one or more named **scenarios** (``[scenarios.<name>]``: initial states,
+reference, wind, disturbances, timed faults), the requirements and the report.
+Every variant flies every scenario at every fidelity with the same seeds.
+
+The models are pydantic v2 (frozen, unknown keys refused, discriminated unions on
+``kind``); :func:`json_schema` exports their JSON Schema (``designs/schema.json``)
+and :func:`schema_markdown` the reference of ``designs/README.md``.  Every error
+names the file, the dotted key, the value and what was expected, with a
+did-you-mean for a misspelt key, all at once (:class:`DesignErrors`, exit code 2).
 """
 
 from __future__ import annotations
 
-import dataclasses
+import difflib
 import hashlib
 import json
-import math
 import os
 import tomllib
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal, Union
+
+import tomli_w
+from pydantic import Field, ValidationError, model_validator
 
 from ..errors import SpecError
-from ._schema import DesignErrors, FrozenTable, build, option, schema_rows, to_plain
+from ._base import Bool, Int, Name, Num, Spec, Str, field
+from ._kinds import all_kinds
 
 __all__ = [
-    "SCHEMA_VERSION",
-    "Design",
-    "VehicleSpec",
-    "ModelSpec",
-    "TargetSpec",
-    "WeightSpec",
-    "ScalingSpec",
-    "SynthesisSpec",
-    "ReductionSpec",
-    "CertificatesSpec",
-    "ControllerSpec",
-    "InitialStatesSpec",
-    "WindSpec",
-    "NoiseSpec",
-    "FaultSpec",
-    "RequirementSpec",
-    "VerificationSpec",
-    "ReportSpec",
-    "DesignErrors",
-    "load_design",
-    "parse_design",
-    "design_to_toml",
-    "design_hash",
-    "with_seed",
-    "with_changes",
-    "schema_markdown",
-    "METRICS",
+    "SCHEMA_VERSION", "METRICS", "Design", "VehicleSpec", "ModelSpec", "SimulationSpec",
+    "NoiseSpec", "ScenarioSpec", "InitialStatesSpec", "WindSpec", "ReferenceSpec",
+    "DisturbanceSpec", "FaultSpec", "RequirementSpec", "ReportSpec", "DesignErrors",
+    "load_design", "parse_design", "design_to_toml", "design_hash", "with_seed",
+    "with_changes", "json_schema", "schema_markdown", "FIDELITIES",
 ]
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+FIDELITIES = ("ideal", "realistic")
+Fid = Literal["ideal", "realistic"]
+Vec3 = tuple[Num, Num, Num]
 
-#: Requirement metrics: name -> (unit, meaning).  Each is evaluated per fidelity
-#: over every Monte-Carlo run and every time t >= ``after``; the worst run counts.
+#: Requirement metrics: name -> (unit, meaning).  Each is evaluated per flight (variant,
+#: scenario, fidelity) over every Monte-Carlo run and every time t >= ``after``; the
+#: worst run counts.
 METRICS = {
     "max_abs_roll_pitch": ("rad", "largest |φ| or |θ| (ZYX Euler angles)"),
-    "max_yaw_rate_error": ("rad/s", "largest |r − r̄| (body yaw rate minus its trim value)"),
-    "max_altitude_error": ("m", "largest |z − z(0)|"),
+    "max_yaw_rate_error": ("rad/s", "largest |r − r̄| (body yaw rate minus its trim value; "
+                                    "r̄ = 0 at hover)"),
+    "max_altitude_error": ("m", "largest |z − z_ref| (z_ref: the reference altitude, or z(0) "
+                                "when the reference holds the start)"),
+    "max_position_error": ("m", "largest ‖p − p_ref‖ (position minus the reference)"),
+    "final_position_error": ("m", "‖p − p_ref‖ at the end of the flight"),
+    "rms_position_error": ("m", "root mean square of ‖p − p_ref‖ over t >= after"),
     "max_saturation_time": ("s", "longest total time a working rotor is commanded at or above "
                                  "its speed limit"),
     "diverged_fraction": ("-", "fraction of runs that left the simulator's validity bounds"),
 }
 
+CHANGES_FROM_V1 = (
+    "schema_version 2 (this file says 1): the design is now variants and scenarios. "
+    "[synthesis], [reduction], [certificates] and [controller] move into a controller variant "
+    "[controllers.<name>] with kind = \"hinf_loopsyn\" (as its [..synthesis], [..reduction], "
+    "[..certificates] and [..inner_loop]; verification.controller_hz becomes its rate_hz); "
+    "[verification] splits into [simulation] (physics_hz, fidelity, delay, seed, noise) and one "
+    "or more [scenarios.<name>] (duration, initial_states, wind, faults); "
+    "[[verification.requirements]] becomes top-level [[requirements]] (optionally per variant and "
+    "scenario). See designs/README.md and designs/flagship.toml")
 
-@dataclass(frozen=True, kw_only=True)
-class VehicleSpec:
+
+class DesignErrors(SpecError):
+    """Every error found in one design file.
+
+    Attributes
+    ----------
+    errors : list of SpecError
+        One per problem, each naming the file and the dotted key.
+    """
+
+    def __init__(self, errors: list[SpecError], file: str | None = None):
+        self.errors = list(errors)
+        first = self.errors[0] if self.errors else SpecError("", "no errors")
+        super().__init__(first.path, first.msg, file=file)
+        self.args = ("\n".join(str(e) for e in self.errors),)
+
+    def __str__(self) -> str:
+        return "\n".join(str(e) for e in self.errors)
+
+
+# ------------------------------------------------------------------ common sections
+
+class VehicleSpec(Spec):
     """The vehicle: a preset of :mod:`workbench.vehicles` plus overrides."""
 
-    preset: str = option(kind=str, doc="preset name (see `workbench list`)")
-    overrides: FrozenTable = option(FrozenTable(), kind="table",
-                                    doc="Vehicle fields to change, e.g. `mass = 0.028` (SI units)")
-    reversible_rotors: bool | None = option(
-        None, kind=bool,
-        doc="true: at ideal fidelity the simulated rotors can pull (thrust k_f Ω|Ω|, negative "
-            "speeds allowed), as in the seed paper — physically impossible for fixed-pitch "
-            "rotors; realistic fidelity keeps the zero-thrust floor. Omitted: rotors only push")
+    preset: Str = field(doc="preset name (see `workbench list`)")
+    overrides: dict[Str, Num | Bool | Str | list[Num] | None] = field(
+        {}, doc="Vehicle fields to change, e.g. `mass = 0.028` (SI units); checked by the "
+                "vehicles room")
+    reversible_rotors: Bool = field(
+        False, doc="true: at ideal fidelity the simulated rotors can pull (thrust k_f Ω|Ω|, "
+                   "negative speeds allowed) — physically impossible for fixed-pitch rotors; "
+                   "realistic fidelity keeps the zero-thrust floor")
 
 
-@dataclass(frozen=True, kw_only=True)
-class ModelSpec:
-    """The model the controller is designed on."""
+class ModelSpec(Spec):
+    """The plant model the controllers are designed on."""
 
-    kind: str = option(kind=str, choices=("rotor_failure",),
-                       doc="`rotor_failure`: Lanzon's reduced spinning-hover model after a "
-                           "rotor loss (the only kind the pipeline verifies so far)")
-    failed_rotor: int | None = option(None, kind=int, ge=1,
-                                      doc="1-based index of the lost rotor (rotor_failure only)")
-    ignore_limits: bool = option(False, kind=bool,
-                                 doc="design and verify without rotor-speed limits (as the "
-                                     "seed paper did); the report says so")
-    actuator: bool = option(False, kind=bool,
-                            doc="design on the scaled plant in series with, on each input, the "
-                                "rotors' first-order motor lag 1/(tau_m s + 1) and a first-order "
-                                "Padé approximation of 1.5 controller samples of delay (ZOH + "
-                                "one-sample computation delay); synthesis, reduction and "
-                                "certificates all use that plant")
+    kind: Literal["hover", "rotor_failure"] = field(
+        doc="`hover`: the hover linearisation (position, velocity, attitude, rates); "
+            "`rotor_failure`: the reduced spinning-hover model (A_r, B_r) after a rotor loss")
+    failed_rotor: Int | None = field(None, ge=1, doc="1-based index of the lost rotor "
+                                                     "(rotor_failure only)")
+    ignore_limits: Bool = field(False, doc="design and verify without rotor-speed limits "
+                                           "(as a paper did); the report says so")
+    actuator: Bool = field(False, doc="design on the plant in series with, on each input, the "
+                                      "rotors' motor lag 1/(τ_m s + 1) and a first-order Padé "
+                                      "approximation of 1.5 controller samples of delay (ZOH "
+                                      "plus one sample of computation delay)")
 
-    def __post_init__(self):
+    @model_validator(mode="after")
+    def _rotor(self):
         if self.kind == "rotor_failure" and self.failed_rotor is None:
-            raise SpecError("failed_rotor", "missing; expected the 1-based index of the lost "
-                                            "rotor when kind = 'rotor_failure'")
+            raise ValueError("failed_rotor: missing; expected the 1-based index of the lost "
+                             "rotor when kind = 'rotor_failure'")
+        if self.kind == "hover" and self.failed_rotor is not None:
+            raise ValueError(f"failed_rotor: got {self.failed_rotor}; a hover model has no "
+                             f"lost rotor (use a scenario fault for a rotor loss in flight)")
+        return self
 
 
-@dataclass(frozen=True, kw_only=True)
-class TargetSpec:
-    """Target loop shape G_d(s), the same on every channel."""
-
-    kind: str = option("integrator", kind=str, choices=("integrator", "lag"),
-                       doc="`integrator`: G_d = ω_c/s; `lag`: G_d = gain/(tau s + 1)")
-    crossover: float = option(10.0, kind=float, gt=0, unit="rad/s",
-                              doc="ω_c of the integrator target")
-    gain: float = option(1000.0, kind=float, gt=0, unit="-", doc="DC gain of the lag target")
-    tau: float = option(10.0, kind=float, gt=0, unit="s", doc="time constant of the lag target")
-
-
-@dataclass(frozen=True, kw_only=True)
-class WeightSpec:
-    """ncfsyn pre-compensator W1 = gain (s + zero)/s on every channel (zero = 0: W1 = gain)."""
-
-    gain: float = option(1.0, kind=float, gt=0, unit="-", doc="W1 gain")
-    zero: float = option(0.0, kind=float, ge=0, unit="rad/s", doc="W1 PI zero; 0 for a static W1")
-
-
-@dataclass(frozen=True, kw_only=True)
-class ScalingSpec:
-    """Input and output scalings of the design plant, G_scaled = Dy⁻¹ G Du."""
-
-    inputs: Any = option("auto", kind="floats|auto", gt=0, unit="plant input units",
-                         doc="Du diagonal; `auto` takes the model's physical scales")
-    outputs: Any = option("auto", kind="floats|auto", gt=0, unit="plant output units",
-                          doc="Dy diagonal; `auto` takes the model's physical scales")
-
-
-@dataclass(frozen=True, kw_only=True)
-class SynthesisSpec:
-    """H∞ loop-shaping synthesis."""
-
-    method: str = option(kind=str, choices=("loopsyn", "ncfsyn"),
-                         doc="`loopsyn`: shape to a target loop; `ncfsyn`: Glover–McFarlane "
-                             "with the weight W1")
-    gamma_factor: float = option(1.1, kind=float, ge=1.0, unit="-",
-                                 doc="γ = gamma_factor · γ_min")
-    target: TargetSpec = option(TargetSpec, kind=TargetSpec, doc="loopsyn target loop")
-    weights: WeightSpec = option(WeightSpec, kind=WeightSpec, doc="ncfsyn weight W1")
-    scaling: ScalingSpec = option(ScalingSpec, kind=ScalingSpec, doc="plant scalings")
-
-
-@dataclass(frozen=True, kw_only=True)
-class ReductionSpec:
-    """Controller order reduction."""
-
-    method: str = option("certified", kind=str, choices=("certified", "fixed", "none"),
-                         doc="`certified`: smallest order whose closed loop is stable and keeps "
-                             "the margin; `fixed`: the given order; `none`: keep the full order")
-    order: int | None = option(None, kind=int, ge=1, doc="the order for method = 'fixed'")
-    nugap: bool = option(False, kind=bool,
-                         doc="also certify with the ν-gap δν(K, K_r) (less conservative than the "
-                             "coprime-factor bound, and much slower)")
-    margin_keep: float = option(2 / 3, kind=float, gt=0, le=1, unit="-",
-                                doc="the reduced loop must keep this fraction of the full "
-                                    "loop's ncfmargin (certified)")
-
-    def __post_init__(self):
-        if self.method == "fixed" and self.order is None:
-            raise SpecError("order", "missing; expected an integer >= 1 when method = 'fixed'")
-
-
-@dataclass(frozen=True, kw_only=True)
-class CertificatesSpec:
-    """Certificates computed on the reduced, discretised loop."""
-
-    lyapunov: bool = option(True, kind=bool,
-                            doc="Lyapunov LMI: the discrete closed loop is stable")
-    bounded_real: bool = option(True, kind=bool,
-                                doc="bounded-real LMI: a certified bound on the peak sensitivity "
-                                    "M_s = ‖(I + G K_r)⁻¹‖∞")
-    hinf_max: float = option(2.0, kind=float, gt=0, unit="-",
-                             doc="the certified M_s bound must not exceed this (2 = 6 dB)")
-    ncfmargin_min: float = option(0.01, kind=float, gt=0, lt=1, unit="-",
-                                  doc="the reduced loop's b(G, K_r) on the scaled design plant "
-                                      "must be at least this (it depends on the scaling)")
-    disk_margin_min: float | None = option(None, kind=float, gt=0, unit="-",
-                                           doc="smallest loop-at-a-time disk margin α at the "
-                                               "plant input of the reduced loop on the design "
-                                               "plant (α = 0.54 guarantees ±30° and ±4.8 dB); "
-                                               "none: reported, not checked")
-    disk_margin_multiloop_min: float | None = option(
-        None, kind=float, gt=0, unit="-",
-        doc="smallest multiloop (all inputs at once) disk margin α at the plant input of the "
-            "reduced loop on the design plant (α = 0.5: ±28° and ±4.4 dB); none: reported, "
-            "not checked")
-    b_shaped_min: float | None = option(None, kind=float, gt=0, lt=1, unit="-",
-                                        doc="the shaped design's b(G_s, K_s) must be at least "
-                                            "this (0.3, i.e. γ ≤ 3.3, is the usual rule); "
-                                            "none: reported, not checked")
-
-
-@dataclass(frozen=True, kw_only=True)
-class ControllerSpec:
-    """The inner loop that runs in the simulator around the reduced K."""
-
-    law: str = option("rates", kind=str, choices=("rates", "exact"),
-                      doc="feedback-linearising law u = α(x) + β(x) v: `rates` cancels the "
-                          "gyroscopic terms, `exact` also the attitude kinematics")
-    clipping: str = option("priority", kind=str, choices=("priority", "naive", "none"),
-                           doc="when the rotor opposite the lost one would need negative thrust:"
-                               " `priority` holds it at 0 and keeps thrust and the free moment "
-                               "(the yaw rate gives way); `naive` clips each force alone; "
-                               "`none`: no zero-thrust floor (F ≤ F_max only) and signed speed "
-                               "commands, for rotors that can pull (`vehicle.reversible_rotors`)")
-    force_rate_max: float = option(0.0, kind=float, ge=0, unit="N/s",
-                                   doc="largest rate of change of each rotor force; 0: none")
-    altitude_kp: float = option(4.0, kind=float, ge=0, unit="1/s²", doc="altitude loop P gain")
-    altitude_kd: float = option(3.0, kind=float, ge=0, unit="1/s", doc="altitude loop D gain")
-    altitude_ki: float = option(0.0, kind=float, ge=0, unit="1/s³", doc="altitude loop I gain")
-
-
-@dataclass(frozen=True, kw_only=True)
-class InitialStatesSpec:
-    """Random initial states about the trim point (seeded)."""
-
-    count: int = option(100, kind=int, ge=1, doc="number of Monte-Carlo runs per fidelity")
-    distribution: str = option("uniform", kind=str, choices=("uniform", "normal"),
-                               doc="uniform on [−a, a] or normal with standard deviation a")
-    attitude: float = option(0.1, kind=float, ge=0, unit="rad", doc="a for roll and pitch")
-    rates: float = option(0.5, kind=float, ge=0, unit="rad/s", doc="a for p and q")
-    yaw_rate: float = option(2.0, kind=float, ge=0, unit="rad/s",
-                             doc="a for r about its trim value r̄")
-
-
-@dataclass(frozen=True, kw_only=True)
-class WindSpec:
-    """Wind, at every fidelity (an environment condition, like the initial states)."""
-
-    mean: tuple = option((0.0, 0.0, 0.0), kind="floats", length=3, unit="m/s",
-                         doc="mean wind velocity in the world frame (acts through the vehicle's "
-                             "translational drag)")
-    turbulence: float = option(0.0, kind=float, ge=0, unit="m/s",
-                               doc="gust intensity (standard deviation)")
-
-
-@dataclass(frozen=True, kw_only=True)
-class NoiseSpec:
+class NoiseSpec(Spec):
     """Sensor noise (realistic fidelity only), standard deviations."""
 
-    attitude: float = option(0.0, kind=float, ge=0, unit="rad", doc="on the attitude")
-    rates: float = option(0.0, kind=float, ge=0, unit="rad/s", doc="on the body rates")
+    attitude: Num = field(0.0, ge=0, unit="rad", doc="on the attitude")
+    rates: Num = field(0.0, ge=0, unit="rad/s", doc="on the body rates")
+    position: Num = field(0.0, ge=0, unit="m", doc="on the position")
+    velocity: Num = field(0.0, ge=0, unit="m/s", doc="on the velocity")
 
 
-@dataclass(frozen=True, kw_only=True)
-class FaultSpec:
-    """An extra fault besides the model's rotor loss."""
+class SimulationSpec(Spec):
+    """Settings every flight shares."""
 
-    kind: str = option(kind=str, choices=("partial",), doc="`partial`: a rotor loses "
-                                                          "effectiveness")
-    rotor: int = option(kind=int, ge=1, doc="1-based rotor index")
-    effectiveness: float = option(1.0, kind=float, ge=0, le=1, unit="-",
-                                  doc="remaining fraction of thrust")
-    at: float = option(0.0, kind=float, ge=0, unit="s", doc="onset time")
+    physics_hz: Num = field(2000.0, gt=0, le=100000, unit="Hz", doc="physics (RK4) rate")
+    log_hz: Num = field(200.0, gt=0, unit="Hz", doc="logging rate (histories in the run folder)")
+    fidelity: tuple[Fid, ...] = field(FIDELITIES, min_length=1,
+                                      doc="fidelity levels every variant flies")
+    delay: Bool = field(True, doc="one-sample computation delay at realistic fidelity")
+    seed: Int = field(0, ge=0, doc="random seed (`--seed` overrides it); the same for every "
+                                   "variant")
+    noise: NoiseSpec = field(NoiseSpec, doc="sensor noise at realistic fidelity")
 
 
-@dataclass(frozen=True, kw_only=True)
-class RequirementSpec:
+class InitialStatesSpec(Spec):
+    """Random initial states about the trim (seeded; the same for every variant)."""
+
+    count: Int = field(100, ge=1, le=100000, doc="Monte-Carlo runs per flight")
+    distribution: Literal["uniform", "normal"] = field(
+        "uniform", doc="uniform on [−a, a] or normal with standard deviation a")
+    attitude: Num = field(0.0, ge=0, unit="rad", doc="a for roll and pitch")
+    rates: Num = field(0.0, ge=0, unit="rad/s", doc="a for p and q")
+    yaw_rate: Num = field(0.0, ge=0, unit="rad/s", doc="a for r about its trim value r̄")
+    position: Num = field(0.0, ge=0, unit="m", doc="a for each position component")
+    velocity: Num = field(0.0, ge=0, unit="m/s", doc="a for each velocity component")
+
+
+class WindSpec(Spec):
+    """Wind at every fidelity."""
+
+    mean: Vec3 = field((0.0, 0.0, 0.0), unit="m/s",
+                       doc="mean wind velocity, world frame (acts through translational drag)")
+    turbulence: Num = field(0.0, ge=0, unit="m/s", doc="Dryden gust intensity σ")
+    force: Vec3 = field((0.0, 0.0, 0.0), unit="N", doc="constant wind force, world frame")
+
+
+class HoldReference(Spec):
+    """Hold the start position (and yaw 0)."""
+
+    kind: Literal["hold"] = "hold"
+    position: Vec3 | None = field(None, unit="m", doc="position to hold; omitted: the trim "
+                                                      "position")
+    yaw: Num = field(0.0, unit="rad", doc="yaw to hold")
+
+
+class StepReference(Spec):
+    """A position (and yaw) step at a given time."""
+
+    kind: Literal["step"] = "step"
+    start: Vec3 = field((0.0, 0.0, 0.0), unit="m", doc="position before the step (the start)")
+    target: Vec3 = field(unit="m", doc="position after the step")
+    at: Num = field(0.0, ge=0, unit="s", doc="time of the step")
+    yaw: Num = field(0.0, unit="rad", doc="yaw after the step")
+
+
+class ScheduleReference(Spec):
+    """Piecewise-constant positions and yaws: each holds from its time on."""
+
+    kind: Literal["schedule"] = "schedule"
+    times: tuple[Num, ...] = field(unit="s", min_length=1, doc="start time of each entry, "
+                                                              "increasing; the first is 0")
+    positions: tuple[Vec3, ...] = field(unit="m", min_length=1, doc="position of each entry")
+    yaws: tuple[Num, ...] | None = field(None, unit="rad", doc="yaw of each entry (default 0)")
+
+    @model_validator(mode="after")
+    def _lengths(self):
+        _check_times(self.times, len(self.positions), "positions")
+        if self.yaws is not None and len(self.yaws) != len(self.times):
+            raise ValueError(f"yaws: got {len(self.yaws)} values; expected {len(self.times)} "
+                             f"(one per time)")
+        return self
+
+
+class WaypointsReference(Spec):
+    """Straight lines at constant speed between waypoints, held at the last."""
+
+    kind: Literal["waypoints"] = "waypoints"
+    points: tuple[Vec3, ...] = field(unit="m", min_length=2, doc="waypoints, the first the start")
+    durations: tuple[Num, ...] = field(unit="s", doc="time of each leg (one fewer than points)")
+
+    @model_validator(mode="after")
+    def _lengths(self):
+        _check_legs(self.points, self.durations)
+        return self
+
+
+class MinJerkReference(Spec):
+    """Minimum-jerk legs between waypoints, at rest at each, with optional stops."""
+
+    kind: Literal["min_jerk"] = "min_jerk"
+    points: tuple[Vec3, ...] = field(unit="m", min_length=2, doc="waypoints, the first the start")
+    durations: tuple[Num, ...] = field(unit="s", doc="time of each leg (one fewer than points)")
+    stop: Num = field(0.0, ge=0, unit="s", doc="rest at each intermediate waypoint")
+
+    @model_validator(mode="after")
+    def _lengths(self):
+        _check_legs(self.points, self.durations)
+        return self
+
+
+def _check_times(times, n, what):
+    if len(times) != n:
+        raise ValueError(f"times: got {len(times)} values; expected {n} (one per {what[:-1]})")
+    if times[0] != 0 or any(b <= a for a, b in zip(times, times[1:])):
+        raise ValueError(f"times: got {list(times)}; expected increasing times starting at 0")
+
+
+def _check_legs(points, durations):
+    if len(durations) != len(points) - 1:
+        raise ValueError(f"durations: got {len(durations)} values; expected {len(points) - 1} "
+                         f"(one per leg between {len(points)} points)")
+    if any(d <= 0 for d in durations):
+        raise ValueError(f"durations: got {list(durations)}; expected every leg > 0 s")
+
+
+ReferenceSpec = Annotated[Union[HoldReference, StepReference, ScheduleReference,
+                                WaypointsReference, MinJerkReference],
+                          Field(discriminator="kind")]
+
+
+class ProfileDisturbance(Spec):
+    """A force or torque as a function of time: offset + amplitude sin(2π f (t − start))."""
+
+    kind: Literal["force", "torque"] = field(doc="`force`: world-frame force on the body, N; "
+                                                 "`torque`: body torque, N m")
+    offset: Vec3 = field((0.0, 0.0, 0.0), unit="N or N m", doc="constant part")
+    amplitude: Vec3 = field((0.0, 0.0, 0.0), unit="N or N m", doc="sinusoid amplitude")
+    frequency: Num = field(0.0, ge=0, unit="Hz", doc="sinusoid frequency")
+    start: Num = field(0.0, ge=0, unit="s", doc="zero before this time")
+
+
+class GustDisturbance(Spec):
+    """'1 − cos' force bursts at given times."""
+
+    kind: Literal["gusts"] = "gusts"
+    amplitude: Vec3 = field(unit="N", doc="peak force of each burst, world frame")
+    duration: Num = field(gt=0, unit="s", doc="length of each burst")
+    times: tuple[Num, ...] = field(unit="s", min_length=1, doc="start time of each burst")
+
+
+DisturbanceSpec = Annotated[Union[ProfileDisturbance, GustDisturbance],
+                            Field(discriminator="kind")]
+
+
+class RotorLossFault(Spec):
+    """A rotor stops."""
+
+    kind: Literal["rotor_loss"] = "rotor_loss"
+    rotor: Int = field(ge=1, doc="1-based rotor index")
+    at: Num = field(0.0, ge=0, unit="s", doc="onset time")
+
+
+class PartialFault(Spec):
+    """A rotor loses effectiveness."""
+
+    kind: Literal["partial"] = "partial"
+    rotor: Int = field(ge=1, doc="1-based rotor index")
+    effectiveness: Num = field(ge=0, le=1, unit="-", doc="remaining fraction of thrust")
+    at: Num = field(0.0, ge=0, unit="s", doc="onset time")
+
+
+class InertiaFault(Spec):
+    """The inertia changes (the controllers keep the nominal value)."""
+
+    kind: Literal["inertia"] = "inertia"
+    factor: Num = field(gt=0, unit="-", doc="inertia multiplier")
+    at: Num = field(0.0, ge=0, unit="s", doc="onset time")
+
+
+FaultSpec = Annotated[Union[RotorLossFault, PartialFault, InertiaFault],
+                      Field(discriminator="kind")]
+
+
+class ScenarioSpec(Spec):
+    """One scenario every variant flies: initial states, reference, wind, disturbances, faults."""
+
+    label: Str = field("", doc="human name; default: the scenario's key")
+    description: Str = field("", doc="one line on what it tests")
+    duration: Num = field(gt=0, le=3600, unit="s", doc="simulated time")
+    initial_states: InitialStatesSpec = field(InitialStatesSpec, doc="random initial states")
+    reference: ReferenceSpec = field(HoldReference, doc="the reference (kind: hold, step, "
+                                                       "schedule, waypoints, min_jerk)")
+    wind: WindSpec = field(WindSpec, doc="wind")
+    disturbances: tuple[DisturbanceSpec, ...] = field((), doc="force/torque profiles and gusts")
+    faults: tuple[FaultSpec, ...] = field((), doc="timed faults (rotor_failure models add "
+                                                  "their rotor loss at t = 0 themselves)")
+
+
+class RequirementSpec(Spec):
     """One pass/fail requirement."""
 
-    metric: str = option(kind=str, choices=tuple(METRICS), doc="what is measured (see below)")
-    max: float = option(kind=float, ge=0, unit="metric's unit", doc="largest acceptable value")
-    after: float = option(0.0, kind=float, ge=0, unit="s", doc="evaluate for t >= after")
-    fidelity: tuple = option(("ideal", "realistic"), kind="strs",
-                             choices=("ideal", "realistic"), doc="where it must hold")
+    metric: Literal[tuple(METRICS)] = field(doc="what is measured (see the table below)")
+    max: Num = field(ge=0, unit="metric's unit", doc="largest acceptable value")
+    after: Num = field(0.0, ge=0, unit="s", doc="evaluate for t >= after")
+    fidelity: tuple[Fid, ...] = field(FIDELITIES, min_length=1, doc="where it must hold")
+    variants: tuple[Name, ...] = field((), doc="variants it applies to; empty: all")
+    scenarios: tuple[Name, ...] = field((), doc="scenarios it applies to; empty: all")
 
 
-@dataclass(frozen=True, kw_only=True)
-class VerificationSpec:
-    """Nonlinear-simulation verification campaign."""
-
-    duration: float = option(kind=float, gt=0, unit="s", doc="simulated time")
-    physics_hz: float = option(2000.0, kind=float, gt=0, unit="Hz", doc="physics rate")
-    controller_hz: float = option(500.0, kind=float, gt=0, unit="Hz",
-                                  doc="controller rate (realistic fidelity; ideal runs at the "
-                                      "physics rate)")
-    fidelity: tuple = option(("ideal", "realistic"), kind="strs",
-                             choices=("ideal", "realistic"), doc="fidelity levels to run")
-    delay: bool = option(True, kind=bool,
-                         doc="one-sample computation delay at realistic fidelity")
-    seed: int = option(0, kind=int, ge=0, doc="random seed (`--seed` overrides it)")
-    initial_states: InitialStatesSpec = option(InitialStatesSpec, kind=InitialStatesSpec,
-                                               doc="random initial states")
-    wind: WindSpec = option(WindSpec, kind=WindSpec, doc="wind")
-    noise: NoiseSpec = option(NoiseSpec, kind=NoiseSpec, doc="sensor noise")
-    faults: tuple = option((), kind=("list", FaultSpec), doc="extra faults")
-    requirements: tuple = option((), kind=("list", RequirementSpec),
-                                 doc="pass/fail requirements")
-
-    def __post_init__(self):
-        errs = []
-        if self.controller_hz > self.physics_hz:
-            errs.append(SpecError("controller_hz", f"got {self.controller_hz:g}; expected at most "
-                                                   f"physics_hz = {self.physics_hz:g} Hz"))
-        else:
-            ratio = self.physics_hz / self.controller_hz
-            if abs(ratio - round(ratio)) > 1e-9:
-                errs.append(SpecError("controller_hz", f"got {self.controller_hz:g}; expected a "
-                                                       f"divisor of physics_hz = "
-                                                       f"{self.physics_hz:g} Hz"))
-        for i, req in enumerate(self.requirements):
-            missing = [f for f in req.fidelity if f not in self.fidelity]
-            if missing:
-                errs.append(SpecError(f"requirements[{i}].fidelity",
-                                      f"got {list(req.fidelity)}; {', '.join(missing)} is not in "
-                                      f"verification.fidelity = {list(self.fidelity)}, so it "
-                                      f"would never be checked"))
-            if req.after >= self.duration:
-                errs.append(SpecError(f"requirements[{i}].after",
-                                      f"got {req.after:g} s; expected less than duration = "
-                                      f"{self.duration:g} s"))
-        if errs:
-            raise DesignErrors(errs)
-
-
-@dataclass(frozen=True, kw_only=True)
-class ReportSpec:
+class ReportSpec(Spec):
     """The report."""
 
-    formats: tuple = option(("html",), kind="strs", choices=("html", "pdf"),
-                            doc="`html`, `pdf` or both (`--format` overrides it)")
-    title: str = option("", kind=str, doc="report title; empty: the design's description")
+    formats: tuple[Literal["html", "pdf"], ...] = field(
+        ("html",), min_length=1, doc="`html`, `pdf` or both (`--format` overrides it)")
+    title: Str = field("", doc="report title; empty: the design's description")
 
 
-@dataclass(frozen=True, kw_only=True)
-class Design:
+def _variant_union():
+    configs = [k.config for k in all_kinds().values()]
+    if len(configs) == 1:
+        return configs[0]
+    return Annotated[Union[tuple(configs)], Field(discriminator="kind")]
+
+
+VariantSpec = _variant_union()
+
+
+class Design(Spec):
     """A whole design file, resolved (defaults filled in)."""
 
-    schema_version: int = option(kind=int, choices=(SCHEMA_VERSION,),
-                                 doc=f"must be {SCHEMA_VERSION}")
-    name: str = option(kind=str, doc="short name; default: the file name without .toml")
-    description: str = option("", kind=str, doc="one line on what the design is")
-    vehicle: VehicleSpec = option(kind=VehicleSpec, doc="the vehicle")
-    model: ModelSpec = option(kind=ModelSpec, doc="the design model")
-    synthesis: SynthesisSpec = option(kind=SynthesisSpec, doc="the synthesis")
-    reduction: ReductionSpec = option(ReductionSpec, kind=ReductionSpec, doc="order reduction")
-    certificates: CertificatesSpec = option(CertificatesSpec, kind=CertificatesSpec,
-                                            doc="certificates")
-    controller: ControllerSpec = option(ControllerSpec, kind=ControllerSpec,
-                                        doc="the inner loop around K in the simulator")
-    verification: VerificationSpec = option(kind=VerificationSpec,
-                                            doc="verification campaign")
-    report: ReportSpec = option(ReportSpec, kind=ReportSpec, doc="the report")
+    schema_version: Literal[2] = field(doc="must be 2")
+    name: Name = field(doc="short name (letters, digits, _ and -); default: the file name")
+    description: Str = field("", doc="one line on what the design is")
+    vehicle: VehicleSpec = field(doc="the vehicle")
+    model: ModelSpec = field(doc="the plant model used for design")
+    controllers: dict[Name, VariantSpec] = field(
+        min_length=1, doc="the controller variants, by name; each has a `kind` (see "
+                          "`workbench list`)")
+    simulation: SimulationSpec = field(SimulationSpec, doc="settings every flight shares")
+    scenarios: dict[Name, ScenarioSpec] = field(min_length=1, doc="the scenarios, by name")
+    requirements: tuple[RequirementSpec, ...] = field((), doc="pass/fail requirements")
+    report: ReportSpec = field(ReportSpec, doc="the report")
+
+    @model_validator(mode="after")
+    def _cross(self):
+        errs = []
+        for i, req in enumerate(self.requirements):
+            for key, names, known in (("variants", req.variants, self.controllers),
+                                      ("scenarios", req.scenarios, self.scenarios)):
+                for n in names:
+                    if n not in known:
+                        errs.append(f"requirements[{i}].{key}: got {n!r}; expected one of "
+                                    f"{', '.join(map(repr, known))}" + _hint(n, known))
+            missing = [f for f in req.fidelity if f not in self.simulation.fidelity]
+            if missing:
+                errs.append(f"requirements[{i}].fidelity: got {list(req.fidelity)}; "
+                            f"{', '.join(missing)} is not in simulation.fidelity = "
+                            f"{list(self.simulation.fidelity)}, so it would never be checked")
+            for s in (req.scenarios or tuple(self.scenarios)):
+                sc = self.scenarios.get(s)
+                if sc is not None and req.after >= sc.duration:
+                    errs.append(f"requirements[{i}].after: got {req.after:g} s; expected less "
+                                f"than scenarios.{s}.duration = {sc.duration:g} s")
+        ph = self.simulation.physics_hz
+        for name, v in self.controllers.items():
+            kind = all_kinds()[v.kind]
+            if self.model.kind not in kind.plants:
+                errs.append(f"controllers.{name}.kind: {v.kind!r} cannot be designed on "
+                            f"model.kind = {self.model.kind!r}; it takes "
+                            f"{', '.join(map(repr, kind.plants))}")
+            rate = v.rate_hz
+            if rate > ph:
+                errs.append(f"controllers.{name}.rate_hz: got {rate:g}; expected at most "
+                            f"simulation.physics_hz = {ph:g} Hz")
+            elif abs(ph / rate - round(ph / rate)) > 1e-9:
+                errs.append(f"controllers.{name}.rate_hz: got {rate:g}; expected a divisor of "
+                            f"simulation.physics_hz = {ph:g} Hz")
+            if kind.check is not None:
+                errs.extend(f"controllers.{name}.{key}: {msg}"
+                            for key, msg in kind.check(self, name, v))
+        if errs:
+            raise ValueError("\n".join(errs))
+        return self
 
     def to_dict(self) -> dict:
         """The resolved design as plain TOML-able data."""
-        return to_plain(self)
+        return self.to_plain()
 
     @property
     def hash(self) -> str:
         """sha256 of the resolved design (hex)."""
         return design_hash(self)
 
+    @property
+    def seed(self) -> int:
+        return self.simulation.seed
 
-def _check_vehicle(design: Design, file: str | None) -> list[SpecError]:
-    """Check the preset name and override keys against workbench.vehicles, if it is there."""
-    try:
-        from ..vehicles import list_presets
-    except ImportError:  # the vehicles room is missing: the run's vehicle stage will say so
-        return []
-    import difflib
 
-    errors = []
-    presets = list(list_presets())
-    if design.vehicle.preset not in presets:
-        hint = difflib.get_close_matches(design.vehicle.preset, presets, n=1)
-        errors.append(SpecError("vehicle.preset", f"got {design.vehicle.preset!r}; expected one of "
-                                + ", ".join(presets)
-                                + (f"; did you mean {hint[0]!r}?" if hint else ""), file=file))
-        return errors
-    try:
-        from ..vehicles import OVERRIDES
-    except ImportError:
-        return errors
-    names = list(OVERRIDES)
-    for key, _ in design.vehicle.overrides:
-        if key not in names:
-            hint = difflib.get_close_matches(key, names, n=1)
-            errors.append(SpecError(f"vehicle.overrides.{key}", "unknown override"
-                                    + (f"; did you mean {hint[0]!r}?" if hint
-                                       else f"; expected one of {', '.join(names)}"), file=file))
-    if not errors:  # the values themselves: the vehicle must build
-        from ..errors import ModelError
-        from ..vehicles import load
+def _hint(word: str, choices) -> str:
+    m = difflib.get_close_matches(str(word), [str(c) for c in choices], n=1)
+    return f"; did you mean {m[0]!r}?" if m else ""
 
-        try:
-            load(design.vehicle.preset, **design.vehicle.overrides.as_dict())
-        except ModelError as exc:
-            errors.append(SpecError("vehicle.overrides", str(exc), file=file))
-    return errors
 
+# ------------------------------------------------------------------ errors
+
+def _dotted(loc) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out
+
+
+def _model_at(loc):
+    """The pydantic model class that owns the last key of ``loc`` (for did-you-mean)."""
+    from pydantic import BaseModel
+
+    cls: Any = Design
+    for part in loc[:-1]:
+        if isinstance(part, int) or cls is None:
+            continue
+        if isinstance(cls, type) and issubclass(cls, BaseModel):
+            f = cls.model_fields.get(part)
+            if f is None:
+                # a discriminated-union tag (e.g. "hinf_loopsyn") or a dict key
+                cls = _by_tag(part) or cls
+                continue
+            cls = _inner_model(f.annotation)
+    return cls if isinstance(cls, type) else None
+
+
+def _by_tag(tag):
+    """The model a discriminated-union tag in an error location stands for."""
+    for k in all_kinds().values():
+        if k.name == tag:
+            return k.config
+    for union in (ReferenceSpec, DisturbanceSpec, FaultSpec):
+        for m in _union_models(union):
+            if tag in _tags(m):
+                return m
+    return None
+
+
+def _tags(m) -> tuple:
+    from typing import get_args
+
+    f = m.model_fields.get("kind")
+    return get_args(f.annotation) if f is not None else ()
+
+
+def _inner_model(ann):
+    from typing import get_args
+
+    from pydantic import BaseModel
+
+    if isinstance(ann, type) and issubclass(ann, BaseModel):
+        return ann
+    for a in get_args(ann):
+        m = _inner_model(a)
+        if m is not None:
+            return m
+    return None
+
+
+def _fmt_input(v: Any) -> str:
+    s = repr(v)
+    return s if len(s) <= 60 else s[:57] + "..."
+
+
+def _errors_from(exc: ValidationError, file: str | None) -> list[SpecError]:
+    out = []
+    for e in exc.errors(include_url=False):
+        loc = tuple(e["loc"])
+        typ = e["type"]
+        if typ == "value_error" and "\n" in str(e.get("ctx", {}).get("error", "")) or (
+                typ == "value_error" and not loc):
+            msg = str(e["ctx"]["error"]) if "ctx" in e else e["msg"]
+            for line in msg.splitlines():
+                key, _, rest = line.partition(": ")
+                prefix = _dotted(loc)
+                out.append(SpecError(f"{prefix}.{key}" if prefix else key, rest, file=file))
+            continue
+        path = _dotted(loc)
+        if typ == "extra_forbidden":
+            cls = _model_at(loc)
+            names = list(cls.model_fields) if cls is not None else []
+            hint = _hint(loc[-1], names)
+            out.append(SpecError(path, "unknown key" + (hint or (
+                f"; expected one of {', '.join(names)}" if names else "")), file=file))
+        elif typ == "missing":
+            out.append(SpecError(path, "missing; " + _expected_for(loc), file=file))
+        elif typ == "value_error":
+            msg = str(e["ctx"]["error"]) if "ctx" in e else e["msg"]
+            key, sep, rest = msg.partition(": ")
+            if sep and " " not in key:
+                out.append(SpecError(f"{path}.{key}" if path else key, rest, file=file))
+            else:
+                out.append(SpecError(path, msg, file=file))
+        elif typ in ("union_tag_invalid", "union_tag_not_found"):
+            tags = e.get("ctx", {}).get("expected_tags", "")
+            got = e.get("ctx", {}).get("tag")
+            out.append(SpecError(path + ".kind", (f"got {got!r}; " if got else "missing; ")
+                                 + f"expected one of {tags}"
+                                 + (_hint(got, [t.strip(" '") for t in str(tags).split(",")])
+                                    if got else ""), file=file))
+        else:
+            out.append(SpecError(path, f"got {_fmt_input(e.get('input'))}; {_lower(e['msg'])}",
+                                 file=file))
+    return out
+
+
+def _lower(msg: str) -> str:
+    msg = msg.replace("Input should be", "expected")
+    return msg[:1].lower() + msg[1:]
+
+
+def _expected_for(loc) -> str:
+    cls = _model_at(loc)
+    if cls is not None:
+        f = cls.model_fields.get(loc[-1])
+        if f is not None and f.description:
+            return f"expected {f.description}"
+    return "expected a value"
+
+
+# ------------------------------------------------------------------ reading and writing
 
 def parse_design(raw: dict, *, file: str | None = None, name: str | None = None,
                  check_vehicle: bool = True) -> Design:
@@ -419,14 +579,61 @@ def parse_design(raw: dict, *, file: str | None = None, name: str | None = None,
     DesignErrors
         With every error found (exit code 2).
     """
-    errors: list[SpecError] = []
-    context = {"name": name} if name is not None else {}
-    design = build(Design, raw, "", file, errors, context)
-    if design is not None and check_vehicle:
-        errors.extend(_check_vehicle(design, file))
-    if errors:
-        raise DesignErrors(errors, file)
+    if not isinstance(raw, dict):
+        raise DesignErrors([SpecError("<toml>", "expected a table", file=file)], file)
+    version = raw.get("schema_version")
+    if version == 1:
+        raise DesignErrors([SpecError("schema_version", CHANGES_FROM_V1, file=file)], file)
+    if name is not None and "name" not in raw:
+        raw = {**raw, "name": name}
+    try:
+        design = Design.model_validate(raw)
+    except ValidationError as exc:
+        raise DesignErrors(_errors_from(exc, file), file) from None
+    except RecursionError:
+        raise DesignErrors([SpecError("<toml>", "nested too deeply", file=file)], file) from None
+    if check_vehicle:
+        errors = _check_vehicle(design, file)
+        if errors:
+            raise DesignErrors(errors, file)
     return design
+
+
+def _check_vehicle(design: Design, file: str | None) -> list[SpecError]:
+    """The preset, override keys and values against workbench.vehicles; rotor indices."""
+    from ..errors import ModelError
+    from ..vehicles import OVERRIDES, list_presets, load
+
+    presets = list(list_presets())
+    if design.vehicle.preset not in presets:
+        return [SpecError("vehicle.preset", f"got {design.vehicle.preset!r}; expected one of "
+                          + ", ".join(presets) + _hint(design.vehicle.preset, presets),
+                          file=file)]
+    names = list(OVERRIDES)
+    errors = []
+    for key in design.vehicle.overrides:
+        if key not in names or key == "name":
+            errors.append(SpecError(f"vehicle.overrides.{key}", "unknown override"
+                                    + (_hint(key, names) or f"; expected one of "
+                                       f"{', '.join(n for n in names if n != 'name')}"),
+                                    file=file))
+    if errors:
+        return errors
+    try:
+        v = load(design.vehicle.preset, **design.vehicle.overrides)
+    except (ModelError, TypeError, ValueError) as exc:
+        return [SpecError("vehicle.overrides", str(exc), file=file)]
+    n = v.n_rotors
+    if design.model.failed_rotor is not None and design.model.failed_rotor > n:
+        errors.append(SpecError("model.failed_rotor", f"got {design.model.failed_rotor}; "
+                                f"{v.name} has rotors 1..{n}", file=file))
+    for s, sc in design.scenarios.items():
+        for i, f in enumerate(sc.faults):
+            r = getattr(f, "rotor", None)
+            if r is not None and r > n:
+                errors.append(SpecError(f"scenarios.{s}.faults[{i}].rotor",
+                                        f"got {r}; {v.name} has rotors 1..{n}", file=file))
+    return errors
 
 
 def load_design(path: str | os.PathLike, *, seed: int | None = None) -> Design:
@@ -437,11 +644,7 @@ def load_design(path: str | os.PathLike, *, seed: int | None = None) -> Design:
     path : path-like
         The ``.toml`` file.
     seed : int, optional
-        Overrides ``verification.seed``.
-
-    Returns
-    -------
-    Design
+        Overrides ``simulation.seed``.
 
     Raises
     ------
@@ -458,39 +661,30 @@ def load_design(path: str | os.PathLike, *, seed: int | None = None) -> Design:
         raw = tomllib.loads(text.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise DesignErrors([SpecError("<toml>", f"not valid TOML: {exc}", file=file)], file)
+    except RecursionError:
+        raise DesignErrors([SpecError("<toml>", "nested too deeply", file=file)], file) from None
     design = parse_design(raw, file=file, name=p.stem)
     return with_seed(design, seed) if seed is not None else design
 
 
 def with_seed(design: Design, seed: int) -> Design:
-    """A copy of ``design`` with ``verification.seed`` replaced."""
+    """A copy of ``design`` with ``simulation.seed`` replaced."""
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise SpecError("verification.seed", f"got {seed!r}; expected an integer >= 0")
-    return dataclasses.replace(design, verification=dataclasses.replace(design.verification,
-                                                                        seed=seed))
+        raise SpecError("simulation.seed", f"got {seed!r}; expected an integer >= 0")
+    return design.model_copy(update={"simulation": design.simulation.model_copy(
+        update={"seed": seed})})
 
 
 def with_changes(design: Design, changes: dict) -> Design:
     """A copy of ``design`` with values replaced by dotted key, checked like a file.
 
-    Parameters
-    ----------
-    design : Design
-    changes : dict
-        Dotted key -> new value, e.g. ``{"verification.initial_states.count": 10}``.
-
-    Raises
-    ------
-    DesignErrors
-        When a key does not exist or a value is invalid.
-
     Examples
     --------
-    >>> d = parse_design({"schema_version": 1, "name": "x", "vehicle": {"preset": "bebop2"},
-    ...                   "model": {"kind": "rotor_failure", "failed_rotor": 4},
-    ...                   "synthesis": {"method": "loopsyn"},
-    ...                   "verification": {"duration": 5.0}}, check_vehicle=False)
-    >>> with_changes(d, {"verification.duration": 1.0}).verification.duration
+    >>> d = parse_design({"schema_version": 2, "name": "x", "vehicle": {"preset": "bebop2"},
+    ...                   "model": {"kind": "hover"},
+    ...                   "controllers": {"pd": {"kind": "cascaded_pd"}},
+    ...                   "scenarios": {"hold": {"duration": 5.0}}}, check_vehicle=False)
+    >>> with_changes(d, {"scenarios.hold.duration": 1.0}).scenarios["hold"].duration
     1.0
     """
     raw = design.to_dict()
@@ -511,62 +705,120 @@ def design_hash(design: Design) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
-# --- a TOML writer for the plain shapes a Design has ------------------------------------------
-
-def _toml_scalar(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
-    if isinstance(v, list):
-        return "[" + ", ".join(_toml_scalar(x) for x in v) + "]"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
-
-
-def _toml_table(d: dict, prefix: str, lines: list[str]) -> None:
-    scalars = {k: v for k, v in d.items()
-               if not isinstance(v, dict) and not (isinstance(v, list) and v
-                                                   and all(isinstance(x, dict) for x in v))}
-    for k, v in scalars.items():
-        lines.append(f"{k} = {_toml_scalar(v)}")
-    for k, v in d.items():
-        if k in scalars:
-            continue
-        key = f"{prefix}.{k}" if prefix else k
-        if isinstance(v, dict):
-            lines.append("")
-            lines.append(f"[{key}]")
-            _toml_table(v, key, lines)
-        else:
-            for item in v:
-                lines.append("")
-                lines.append(f"[[{key}]]")
-                _toml_table(item, key, lines)
-
-
 def design_to_toml(design: Design) -> str:
     """The resolved design as TOML text; ``load_design`` of it gives ``design`` back."""
-    lines = [f"# resolved design {design.name}, sha256 {design.hash}"]
-    _toml_table(design.to_dict(), "", lines)
-    return "\n".join(lines) + "\n"
+    return (f"# resolved design {design.name}, sha256 {design.hash}\n"
+            + tomli_w.dumps(design.to_dict()))
+
+
+# ------------------------------------------------------------------ schema exports
+
+def json_schema() -> dict:
+    """The JSON Schema of a design file (what ``designs/schema.json`` holds)."""
+    schema = Design.model_json_schema(mode="validation")
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "workbench design file"
+    schema["description"] = ("A workbench design (schema_version 2). Generated from the "
+                             "pydantic models of workbench.pipeline; do not edit by hand.")
+    return schema
+
+
+def _type_name(ann) -> str:
+    from typing import get_args, get_origin
+
+    origin = get_origin(ann)
+    if origin is Literal:
+        return " \\| ".join(repr(a) for a in get_args(ann))
+    if origin is Annotated:
+        return _type_name(get_args(ann)[0])
+    if origin in (Union,) or type(ann).__name__ == "UnionType":
+        return " or ".join(_type_name(a) for a in get_args(ann) if a is not type(None))
+    if origin is tuple:
+        args = get_args(ann)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"array of {_type_name(args[0])}"
+        return f"array of {len(args)} {_type_name(args[0])}"
+    if origin is dict:
+        return f"table of {_type_name(get_args(ann)[1])}"
+    if origin is list:
+        return f"array of {_type_name(get_args(ann)[0])}"
+    return {float: "number", int: "integer", bool: "boolean", str: "string"}.get(
+        ann, getattr(ann, "__name__", str(ann)))
+
+
+def _rows(cls, prefix: str):
+    from pydantic_core import PydanticUndefined
+
+    for name, f in cls.model_fields.items():
+        key = f"{prefix}{name}"
+        ann = f.annotation
+        sub = _inner_model(ann)
+        unit = (f.json_schema_extra or {}).get("unit", "") if isinstance(
+            f.json_schema_extra, dict) else ""
+        bounds = [f"{sym} {getattr(m, attr):g}" for m in f.metadata
+                  for attr, sym in (("ge", "≥"), ("gt", ">"), ("le", "≤"), ("lt", "<"))
+                  if getattr(m, attr, None) is not None]
+        if f.default is not PydanticUndefined:
+            d = f.default
+            default = "`" + json.dumps(d.to_plain() if hasattr(d, "to_plain") else
+                                       (list(d) if isinstance(d, tuple) else d),
+                                       ensure_ascii=False) + "`"
+        elif f.default_factory is not None:
+            default = "(table)"
+        else:
+            default = "required"
+        yield key, _type_name(ann) + (" " + ", ".join(bounds) if bounds else ""), unit, \
+            default, f.description or ""
+        from typing import get_origin
+
+        if sub is not None and get_origin(ann) is not dict and sub is not cls:
+            sub_models = _union_models(ann)
+            if len(sub_models) > 1:
+                for m in sub_models:
+                    tag = m.model_fields["kind"].default
+                    yield from _rows(m, f"{key}{'[]' if get_origin(ann) is tuple else ''}"
+                                        f" (kind = {tag!r}).")
+            else:
+                yield from _rows(sub, f"{key}{'[]' if get_origin(ann) is tuple else ''}.")
+
+
+def _union_models(ann) -> list:
+    from typing import get_args
+
+    from pydantic import BaseModel
+
+    out = []
+    if isinstance(ann, type) and issubclass(ann, BaseModel):
+        return [ann]
+    for a in get_args(ann):
+        for m in _union_models(a):
+            if m not in out:
+                out.append(m)
+    return out
 
 
 def schema_markdown() -> str:
-    """A Markdown table of every key: dotted key, type, unit, default, meaning."""
+    """The design-file reference (``designs/README.md`` body): every key, type, unit, default."""
     out = ["| key | type | unit | default | meaning |", "|---|---|---|---|---|"]
-    for key, tname, unit, default, doc in schema_rows(Design):
-        cells = [f"`{key}`", tname, unit, default, doc]
-        out.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+
+    def table(cls, prefix):
+        for key, tname, unit, default, doc in _rows(cls, prefix):
+            cells = [f"`{key}`", tname, unit, default, doc]
+            out.append("| " + " | ".join(c.replace("|", "\\|").replace("\\\\|", "\\|")
+                                         for c in cells) + " |")
+
+    table(Design, "")
+    for kind in all_kinds().values():
+        out.append("")
+        out.append(f"### `controllers.<name>` with kind = `{kind.name}`")
+        out.append("")
+        out.append(f"{kind.summary} Plant models: {', '.join(kind.plants)}. Needs: {kind.needs}")
+        out.append("")
+        out.append("| key | type | unit | default | meaning |")
+        out.append("|---|---|---|---|---|")
+        table(kind.config, "controllers.<name>.")
     out.append("")
-    out.append("Requirement metrics (`verification.requirements[].metric`):")
+    out.append("### Requirement metrics (`requirements[].metric`)")
     out.append("")
     out.append("| metric | unit | meaning |")
     out.append("|---|---|---|")

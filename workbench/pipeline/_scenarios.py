@@ -1,0 +1,184 @@
+"""Scenarios as simulator inputs: initial states, references, disturbances and faults.
+
+Everything here is a plain function of the design's scenario table; the same seed
+gives the same initial states and noise for every variant and fidelity.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["initial_states", "reference_function", "disturbances", "faults", "start_position"]
+
+
+def _draw(rng: np.random.Generator, dist: str, a: float, size) -> np.ndarray:
+    if dist == "uniform":
+        return rng.uniform(-a, a, size)
+    return rng.normal(0.0, a, size)
+
+
+def start_position(scenario) -> np.ndarray | None:
+    """Where the reference starts (None: the trim position)."""
+    ref = scenario.reference
+    if ref.kind == "hold":
+        return None if ref.position is None else np.asarray(ref.position, float)
+    if ref.kind == "step":
+        return np.asarray(ref.start, float)
+    if ref.kind == "schedule":
+        return np.asarray(ref.positions[0], float)
+    return np.asarray(ref.points[0], float)
+
+
+def initial_states(seed: int, scenario, trim_state: np.ndarray, r_bar: float) -> np.ndarray:
+    """(N, nx) seeded random initial states about the trim.
+
+    Roll and pitch, p and q, r − r̄, and (when asked) position and velocity are drawn
+    (uniform on [−a, a] or normal with standard deviation a) from
+    ``scenario.initial_states``; everything else stays at the trim, the position at the
+    reference's start.  The draws for position and velocity come after the attitude
+    ones, so adding them does not change the attitude draws.
+    """
+    from ..dynamics import euler_to_quat
+
+    spec = scenario.initial_states
+    rng = np.random.default_rng(np.random.SeedSequence(seed))
+    n = spec.count
+    att = _draw(rng, spec.distribution, spec.attitude, (n, 2))
+    pq = _draw(rng, spec.distribution, spec.rates, (n, 2))
+    dr = _draw(rng, spec.distribution, spec.yaw_rate, n)
+    x0 = np.tile(np.asarray(trim_state, float), (n, 1))
+    p0 = start_position(scenario)
+    if p0 is not None:
+        x0[:, 0:3] = p0
+    x0[:, 6:10] = euler_to_quat(np.column_stack([att, np.zeros(n)]))
+    x0[:, 10:12] = pq
+    x0[:, 12] = r_bar + dr
+    if spec.position > 0:
+        x0[:, 0:3] += _draw(rng, spec.distribution, spec.position, (n, 3))
+    if spec.velocity > 0:
+        x0[:, 3:6] += _draw(rng, spec.distribution, spec.velocity, (n, 3))
+    return x0
+
+
+def _min_jerk(s):
+    """Position, velocity, acceleration shape of a rest-to-rest minimum-jerk leg, s in [0, 1]."""
+    return (10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4,
+            60 * s - 180 * s**2 + 120 * s**3)
+
+
+def reference_function(scenario, trim_position):
+    """``f(t) -> (11,)`` [position, velocity, acceleration, ψ, ψ̇] of the scenario's reference.
+
+    Examples
+    --------
+    >>> from workbench.pipeline._spec import ScenarioSpec
+    >>> sc = ScenarioSpec.model_validate({"duration": 4.0, "reference": {
+    ...     "kind": "min_jerk", "points": [[0, 0, 0], [1, 0, 0]], "durations": [2.0]}})
+    >>> f = reference_function(sc, [0, 0, 0])
+    >>> [round(float(v), 3) for v in (f(1.0)[0], f(1.0)[3], f(2.0)[0], f(3.0)[0])]
+    [0.5, 0.938, 1.0, 1.0]
+    """
+    ref = scenario.reference
+    out = np.zeros(11)
+    p0 = np.asarray(trim_position, float)
+    if ref.kind == "hold":
+        pos = p0 if ref.position is None else np.asarray(ref.position, float)
+        out[:3], out[9] = pos, ref.yaw
+
+        def hold(t, _o=out):
+            return _o
+        return hold
+    if ref.kind == "step":
+        a, b = np.asarray(ref.start, float), np.asarray(ref.target, float)
+
+        def stepf(t):
+            r = np.zeros(11)
+            if t >= ref.at:
+                r[:3], r[9] = b, ref.yaw
+            else:
+                r[:3] = a
+            return r
+        return stepf
+    if ref.kind == "schedule":
+        times = np.asarray(ref.times, float)
+        pos = np.asarray(ref.positions, float)
+        yaws = np.zeros(len(times)) if ref.yaws is None else np.asarray(ref.yaws, float)
+
+        def sched(t):
+            i = int(np.searchsorted(times, t, side="right")) - 1
+            r = np.zeros(11)
+            r[:3], r[9] = pos[max(i, 0)], yaws[max(i, 0)]
+            return r
+        return sched
+    pts = np.asarray(ref.points, float)
+    dur = np.asarray(ref.durations, float)
+    stop = getattr(ref, "stop", 0.0)
+    starts = np.concatenate([[0.0], np.cumsum(dur + stop)[:-1]])
+    smooth = ref.kind == "min_jerk"
+
+    def legs(t):
+        r = np.zeros(11)
+        k = int(np.searchsorted(starts, t, side="right")) - 1
+        k = min(max(k, 0), len(dur) - 1)
+        tau = t - starts[k]
+        d = pts[k + 1] - pts[k]
+        if tau >= dur[k]:
+            r[:3] = pts[k + 1]
+            return r
+        s = max(tau, 0.0) / dur[k]
+        if smooth:
+            p, v, a = _min_jerk(s)
+            r[:3] = pts[k] + d * p
+            r[3:6] = d * v / dur[k]
+            r[6:9] = d * a / dur[k] ** 2
+        else:
+            r[:3] = pts[k] + d * s
+            r[3:6] = d / dur[k]
+        return r
+    return legs
+
+
+def disturbances(scenario):
+    """Disturbance objects of :mod:`workbench.dynamics.disturbances` for the scenario."""
+    from ..dynamics.disturbances import (ConstantWind, DiscreteGust, DrydenTurbulence,
+                                         SinusoidalWind)
+
+    w = scenario.wind
+    out = []
+    if any(w.mean):
+        out.append(ConstantWind(list(w.mean), target="wind_velocity"))
+    if w.turbulence > 0:
+        speed = max(float(np.linalg.norm(w.mean)), 1.0)
+        out.append(DrydenTurbulence([w.turbulence] * 3, [50.0, 50.0, 10.0], airspeed=speed,
+                                    heading=math.atan2(w.mean[1], w.mean[0])))
+    if any(w.force):
+        out.append(ConstantWind(list(w.force), target="wind_force"))
+    for d in scenario.disturbances:
+        if d.kind == "gusts":
+            out.append(DiscreteGust(list(d.amplitude), duration=d.duration, times=list(d.times)))
+            continue
+        target = "wind_force" if d.kind == "force" else "ext_torque"
+        if any(d.amplitude) and d.frequency > 0:
+            out.append(SinusoidalWind(list(d.amplitude), frequency=d.frequency,
+                                      offset=list(d.offset), t0=d.start, target=target))
+        elif any(d.offset):
+            out.append(SinusoidalWind([0.0, 0.0, 0.0], frequency=0.0, offset=list(d.offset),
+                                      t0=d.start, target=target))
+    return out
+
+
+def faults(scenario, failed_rotor: int | None):
+    """Fault events: the model's rotor loss at t = 0 (rotor_failure), then the scenario's."""
+    from ..dynamics.faults import InertiaChange, RotorEffectiveness, RotorLoss
+
+    out = [] if failed_rotor is None else [RotorLoss(t=0.0, rotor=failed_rotor)]
+    for f in scenario.faults:
+        if f.kind == "rotor_loss":
+            out.append(RotorLoss(t=f.at, rotor=f.rotor))
+        elif f.kind == "partial":
+            out.append(RotorEffectiveness(t=f.at, rotor=f.rotor, factor=f.effectiveness))
+        else:
+            out.append(InertiaChange(t=f.at, factor=f.factor))
+    return out
