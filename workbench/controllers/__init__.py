@@ -1,8 +1,12 @@
-"""Controllers that run inside the simulator (the controller protocol of docs/interfaces.md).
+"""Controllers that run inside the simulator.
 
-Each has ``rate_hz``, ``reset(n)`` and ``update(t, y, ref) -> u`` on batched
-arrays; ``at_rate(hz)`` where its discrete dynamics depend on the sample time.
+Each implements :class:`workbench.protocols.Controller` (re-exported here as
+``Controller``): ``rate_hz``, ``reset(n)`` and ``update(t, y, ref) -> u`` on batched
+arrays, y (N, nx) the state layout, u (N, nu) rotor-speed (and flap) commands; plus
+``at_rate(hz)`` where its discrete dynamics depend on the sample time.
 """
+
+from ..protocols import Controller  # the controller protocol every class here implements
 
 from .pd import CascadedPD, allocation_matrix  # cascaded PD position/attitude (seed 001 eqs 6-9)
 from .adaptive_pd import AdaptivePD, axis_loops  # PD + Razinkova adaptive terms (seed 001)
@@ -13,6 +17,7 @@ from .rotor_failure import (  # H∞ inner loop after a rotor failure (seed 001,
 )
 
 __all__ = [
+    "Controller",
     "CascadedPD", "allocation_matrix",
     "AdaptivePD", "axis_loops",
     "RotorFailureController", "AltitudeGains", "tustin_to_continuous",

@@ -48,7 +48,8 @@ def axis_loops(pd: CascadedPD) -> tuple:
 
 
 class AdaptivePD:
-    """PD + Razinkova adaptive terms, following the controller protocol.
+    """PD + Razinkova adaptive terms, following the controller protocol
+    (:class:`workbench.protocols.Controller`).
 
     Parameters
     ----------

@@ -123,7 +123,7 @@ def _gains(value, name):
 class CascadedPD:
     """Cascaded PD position/attitude controller (SEED_NOTES 001-(b), eqs. 6–9).
 
-    Follows the controller protocol of docs/interfaces.md.
+    Implements the controller protocol :class:`workbench.protocols.Controller`.
 
     Parameters
     ----------

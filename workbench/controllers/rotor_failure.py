@@ -15,7 +15,7 @@ In series, every sample (SEED_NOTES 001-(c), 001-(d)):
    [0, F_max], an optional force-rate limit, and conversion to speeds Ω = sqrt(F/k_f); the
    failed rotor is commanded to 0.
 
-The class follows the controller protocol of docs/interfaces.md (``rate_hz``, ``reset(n)``,
+The class implements :class:`workbench.protocols.Controller` (``rate_hz``, ``reset(n)``,
 ``update(t, y, ref) -> u``) and offers ``at_rate(hz)``, which rediscretises the continuous K.
 """
 
@@ -27,8 +27,8 @@ from dataclasses import dataclass
 import control as ct
 import numpy as np
 
+from ..dynamics import quat_to_euler
 from ..errors import ModelError
-from ..linearize._frames import euler_from_quat
 
 __all__ = ["AltitudeGains", "RotorFailureController", "tustin_to_continuous"]
 
@@ -266,7 +266,8 @@ class RotorFailureController:
     def measurement(self, y_full) -> np.ndarray:
         """y = [φ, θ, r − r̄] (N, 3) from simulator states (N, nx)."""
         x = np.atleast_2d(np.asarray(y_full, float))
-        eul = euler_from_quat(x[:, 6:10])
+        q = x[:, 6:10]
+        eul = quat_to_euler(q / np.linalg.norm(q, axis=-1, keepdims=True))
         return np.column_stack([eul[:, 0], eul[:, 1], x[:, 12] - self.model.r_bar])
 
     def update(self, t: float, y, ref) -> np.ndarray:

@@ -3,7 +3,8 @@
 Engine
     :func:`simulate` — N vehicles in closed loop, fixed-step RK4 physics, controllers
     and sensors at their own rates with zero-order hold, per-vehicle divergence detection;
-    :func:`vehicle_seed` (the seed of one vehicle of a batch, to rerun it alone).
+    :func:`vehicle_seed` (the seed of one vehicle of a batch, to rerun it alone);
+    :class:`Controller` (``workbench.protocols.Controller``, what it calls).
 Settings
     :class:`Fidelity` (presets :meth:`Fidelity.ideal`, :meth:`Fidelity.realistic`),
     :class:`Sensors` (rates and noise), :class:`Bounds` (divergence bounds),
@@ -18,6 +19,7 @@ Helpers
     :func:`tilt_angle` (Euler angles: ``workbench.dynamics.quat_to_euler``).
 """
 
+from ..protocols import Controller  # what simulate() calls
 from ._campaign import Campaign, run_campaign  # campaigns over an Executor
 from ._engine import simulate, vehicle_seed  # the engine
 from ._fidelity import CLIPPING_STRATEGIES, Bounds, Fidelity, Sensors  # settings
@@ -27,6 +29,7 @@ from ._result import Outcome, SimResult  # results
 __all__ = [
     "simulate",
     "vehicle_seed",
+    "Controller",
     "Fidelity",
     "Sensors",
     "Bounds",

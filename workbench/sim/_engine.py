@@ -8,6 +8,7 @@ import numbers
 import numpy as np
 
 from ..errors import ModelError, SpecError
+from ..protocols import Controller
 from . import _plant
 from ._fidelity import Bounds, Fidelity, Sensors, _period_steps
 from ._kernels import check_bounds, clip_compensate, clip_naive, measure
@@ -90,7 +91,7 @@ def _ref_source(ref, n):
 
 def simulate(
     vehicle_or_model,
-    controller,
+    controller: Controller,
     x0,
     duration,
     *,
@@ -117,9 +118,9 @@ def simulate(
         The plant. A Vehicle is turned into a ``Model``; at
         ``asymmetric_geometry=True`` a vehicle with ``sil_rotors`` is simulated
         with those rotors (the controller keeps its own copy of the nominal one).
-    controller : Controller
-        Follows the protocol of docs/interfaces.md: ``rate_hz``,
-        ``reset(n)``, ``update(t, y, ref) -> u`` with y (N, nx), u (N, nu).
+    controller : workbench.protocols.Controller
+        ``rate_hz``, ``reset(n)``, ``update(t, y, ref) -> u`` with y (N, nx),
+        u (N, nu); optionally ``at_rate(hz)``.
     x0 : (nx,) or (N, nx) array
         Initial states (layout of docs/interfaces.md); a single state means N = 1.
     duration : float
