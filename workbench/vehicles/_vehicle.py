@@ -96,7 +96,7 @@ class Rotor:
 
 @dataclass(frozen=True, eq=False)
 class Flaps:
-    """Thrust-vectoring flaps (the spherical UAV of seed 002).
+    """Thrust-vectoring flaps (the spherical UAV, docs/studies/spherical_uav_nndob.md).
 
     Attributes
     ----------
@@ -350,7 +350,7 @@ def load(name: str, **overrides) -> Vehicle:
 
     Examples
     --------
-    Hover speed of the Crazyflie 2.1 (SEED_NOTES 001-(a)):
+    Hover speed of the Crazyflie 2.1 (docs/studies/crazyflie_wind_and_rotor_failure.md):
 
     >>> v = load("crazyflie21")
     >>> r = v.rotors[0]
