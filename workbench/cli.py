@@ -64,7 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--format", choices=("html", "pdf", "both"), default=None,
                      help="default: the formats the run was made with")
 
-    sub.add_parser("list", help="list design files and vehicle presets")
+    sub.add_parser("list", help="list design files, controller kinds and vehicle presets")
     return p
 
 
@@ -94,11 +94,15 @@ def _cmd_check(args) -> int:
 
 def _cmd_run(args) -> int:
     from .pipeline import load_design, run
+    from .report import check_formats, write_reports
 
     t0 = time.perf_counter()
     design = load_design(args.design, seed=args.seed)
+    formats = _formats(args.format) or tuple(design.report.formats)
+    check_formats(formats)  # before any stage runs: a missing WeasyPrint is exit 4 at once
     progress = (not args.json) and sys.stderr.isatty()
-    res = run(design, out=args.out, formats=_formats(args.format), progress=progress)
+    res = run(design, out=args.out, progress=progress,
+              finalize=lambda tmp: write_reports(tmp, formats))
     total = time.perf_counter() - t0
     if args.json:
         print(json.dumps({
@@ -115,10 +119,12 @@ def _cmd_run(args) -> int:
             for k, v in (r.error.get("details") or {}).items():
                 print(f"    {k}: {v}")
     for c in res.checks:
-        mark = "pass" if c.passed else "FAIL"
-        fid = f" [{c.fidelity}]" if c.fidelity else ""
-        print(f"{mark} {c.kind}: {c.name}{fid}: {c.value:.4g} {c.unit} "
-              f"({c.relation} {c.limit:.4g}){' — ' + c.detail if c.detail and not c.passed else ''}")
+        mark = "pass" if c.verdict else "FAIL"
+        where = "/".join(x for x in (c.variant, c.scenario, c.fidelity) if x)
+        where = f" [{where}]" if where else ""
+        expl = " — " + c.explanation if c.explanation and not c.verdict else ""
+        print(f"{mark} {c.kind}: {c.name}{where}: {c.value:.4g} {c.unit} "
+              f"({c.relation} {c.limit:.4g}){expl}")
     print(f"{design.name}: {res.summary} (exit code {res.exit_code}); "
           f"pipeline {res.provenance['pipeline_seconds']:.1f} s, total {total:.1f} s")
     print(f"run folder: {res.run_dir}")
@@ -128,8 +134,8 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    from .pipeline import load_run
     from .report import write_reports
+    from .runs import load_run
 
     run = load_run(args.run_dir)
     formats = _formats(args.format)
@@ -157,6 +163,14 @@ def _cmd_list(args) -> int:
                   f"run `workbench check {p}`)")
     if not found:
         print("  (no designs/ folder here)")
+    from .pipeline import all_kinds
+
+    print("controller kinds:")
+    for k in all_kinds().values():
+        print(f"  {k.name:14s} {k.summary}")
+        print(f"  {'':14s} plant models: {', '.join(k.plants)}; needs: {k.needs}")
+        stages = ", ".join(s.name for s in k.stages)
+        print(f"  {'':14s} stages per variant: {stages or '(none)'}")
     print("vehicles:")
     try:
         from .vehicles import list_presets

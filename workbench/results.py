@@ -40,7 +40,7 @@ __all__ = ["Result", "Check", "live", "jsonable", "decode", "dumps", "write_json
            "RELATIONS"]
 
 #: How a check's value must compare with its limit.
-RELATIONS = ("<=", ">=", "<", ">")
+RELATIONS = ("<=", ">=", "<", ">", "==")
 
 
 def _is_lti(v: Any) -> bool:
@@ -214,7 +214,8 @@ class Check(Result):
         The threshold it is compared with.
     unit : str
     relation : str
-        One of :data:`RELATIONS`: how ``value`` must compare with ``limit``.
+        One of :data:`RELATIONS`: how ``value`` must compare with ``limit`` (``"=="``: a
+        prediction, equal within the tolerance the explanation states).
     fidelity : str
         ``"ideal"``, ``"realistic"`` or ``""``.
     variant : str

@@ -87,6 +87,9 @@ class Kind:
         simulator; ``results`` maps this variant's stage names to their results.
     describe : callable, optional
         ``describe(ctx, results) -> str``: one sentence on the controller as flown.
+    analyse : callable, optional
+        ``analyse(ctx, results, scenario, fidelity, sim, p_ref) -> [Check]``: checks of
+        a flight against the kind's own linear predictions (kind ``"prediction"``).
     check : callable, optional
         ``check(design, variant_name, spec) -> list[(dotted key, message)]``:
         cross-field checks against the rest of the design (run by ``check``).
@@ -100,6 +103,7 @@ class Kind:
     stages: tuple = ()
     controller: Callable[..., Any] | None = None
     describe: Callable[..., str] | None = field(default=None, compare=False)
+    analyse: Callable[..., list] | None = field(default=None, compare=False)
     check: Callable[..., list] | None = field(default=None, compare=False)
 
 

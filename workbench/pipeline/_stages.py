@@ -153,7 +153,8 @@ def _rotor_failure_model(design, v, actuator) -> ModelResult:
 
 
 def _hover_model(design, v, actuator) -> ModelResult:
-    from ..linearize import hover_design_model, trim
+    from ..controllers.hover_loop import hover_loop_model
+    from ..linearize import trim
 
     spec = design.model
     try:
@@ -163,7 +164,7 @@ def _hover_model(design, v, actuator) -> ModelResult:
         explanation = str(exc)
         t = trim(v, ignore_limits=True)
     feas = t.feasibility
-    model = hover_design_model(v)
+    model = hover_loop_model(v)
     plant, scaled = model.sys, model.scaled()
     fd = feas.to_dict()
     trim_rows = [{"name": "hover thrust", "value": float(v.mass * v.g), "unit": "N"}]
@@ -336,6 +337,9 @@ def verify(design: Design, vehicle: VehicleResult, model: ModelResult,
                     checks.append(Check(_label(req), "requirement", bool(value <= req.max),
                                         value, req.max, METRICS[req.metric][0], "<=", fid,
                                         vname, sname, expl))
+                kind = get_kind(ctx.spec.kind)
+                if kind.analyse is not None:
+                    checks.extend(kind.analyse(ctx, vres, sname, scen, fid, res, p_ref))
                 eul = quat_to_euler(res.x[..., 6:10])
                 tilt = np.abs(eul[..., :2]).max(axis=-1)
                 rp = next((r for r in reqs if r.metric == "max_abs_roll_pitch"), None)

@@ -144,6 +144,41 @@ def gains(ctx) -> GainsResult:
                        controller=ctl)
 
 
+def analyse(ctx, results, sname, scenario, fidelity, sim, p_ref) -> list:
+    """The PD's static offset under a constant wind force against F/(m k_p), per axis.
+
+    Only for plain PD variants in scenarios whose one steady force is ``wind.force``
+    (turbulence is zero-mean; no mean wind, no other disturbance, no fault).  Measured:
+    the mean over runs and over the last quarter of the flight of p − p_ref.  It must be
+    within 10 % (plus 5 mm) of the prediction on every axis with a force.
+    """
+    from ...results import Check
+
+    if ctx.spec.kind != "cascaded_pd" or ctx.spec.adaptive is not None:
+        return []
+    w = scenario.wind
+    if (not any(w.force) or any(w.mean) or scenario.disturbances or scenario.faults
+            or not sim.ok.any()):
+        return []
+    g = results["gains"]
+    pred = np.asarray(w.force, float) * np.asarray(g.static_offset_per_newton, float)
+    tail = sim.t >= 0.75 * sim.t[-1]
+    err = (sim.x[:, :, :3] - p_ref[None])[sim.ok][:, tail].mean(axis=(0, 1))
+    out = []
+    for i, axis in enumerate("xyz"):
+        if w.force[i] == 0:
+            continue
+        dev = abs(err[i] - pred[i])
+        tol = 0.1 * abs(pred[i]) + 0.005
+        out.append(Check(f"static offset in {axis} = F/(m k_p)", "prediction", bool(dev <= tol),
+                         float(err[i]), float(pred[i]), "m", "==", fidelity, ctx.name, sname,
+                         f"measured mean offset {err[i]:.4g} m over the last quarter of the "
+                         f"flight; the linear loop predicts F/(m k_p) = {w.force[i]:g}/"
+                         f"({ctx.vehicle.mass:g}·{ctx.spec.kp_pos[i]:g}) = {pred[i]:.4g} m; "
+                         f"allowed difference {tol:.3g} m"))
+    return out
+
+
 def controller(ctx, results):
     return build(ctx)
 
@@ -161,4 +196,4 @@ for _name, _cfg, _summary in (
         name=_name, config=_cfg, summary=_summary, plants=("hover",),
         needs="a rotor vehicle without flaps, flown about hover; position references",
         stages=(VariantStage("gains", gains, (), "gains and linear predictions"),),
-        controller=controller, describe=describe))
+        controller=controller, describe=describe, analyse=analyse))
