@@ -1,5 +1,5 @@
 """Hover models: analytic against the simulator's numerical Jacobian for every preset, plus
-closed-form entries from the seeds, and the generic Jacobian routine."""
+closed-form entries from the papers (docs/studies/), and the generic Jacobian routine."""
 
 import numpy as np
 import pytest
@@ -48,7 +48,7 @@ def test_sil_geometry_hover():
 
 
 def test_wrench_inputs_of_a_quadrotor_are_the_rigid_body():
-    # through the mixer: vz' = T/m, omega' = I^-1 tau, exactly (Bebop 2, SEED_NOTES 003-(a))
+    # through the mixer: vz' = T/m, omega' = I^-1 tau, exactly (Bebop 2, docs/studies/bebop2_sil.md)
     G = hover_model("bebop2", inputs="wrench")
     assert list(G.input_labels) == ["T", "tau_x", "tau_y", "tau_z"]
     B = np.zeros((12, 4))
@@ -69,7 +69,7 @@ def test_crazyflie_rotor_inputs():
 
 
 def test_spherical_flaps():
-    # seed 002 eqs. (3)-(4): flap alpha1 tilts the thrust towards -y_B and rolls by -d_V T
+    # Matassini et al. eqs. (3)-(4): flap alpha1 tilts the thrust towards -y_B and rolls by -d_V T
     v = load("spherical_uav")
     G = hover_model(v)
     assert list(G.input_labels) == ["Omega1", "Omega2", "alpha1", "alpha2"]
@@ -77,7 +77,8 @@ def test_spherical_flaps():
     assert G.B[4, 2] == pytest.approx(-T / 0.590) and G.B[3, 3] == pytest.approx(-T / 0.590)
     Iinv = np.linalg.inv(v.inertia)
     np.testing.assert_allclose(G.B[9:12, 2], Iinv @ [-8.572e-3 * T, 0, 0], rtol=1e-12)
-    # the linearised flap allocation is invertible: det = -F^2 d_V^2 (SEED_NOTES 002-(e))
+    # the linearised flap allocation is invertible: det = -F^2 d_V^2
+    # (docs/studies/spherical_uav_nndob.md, control allocation)
     assert np.linalg.det(flap_jacobian(T, 8.572e-3)) == pytest.approx(-(T * 8.572e-3) ** 2, rel=1e-12)
     W = hover_model(v, inputs="wrench")
     assert list(W.input_labels) == ["T", "tau_x", "tau_y", "tau_z"]

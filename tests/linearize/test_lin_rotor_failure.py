@@ -1,5 +1,6 @@
-"""The reduced rotor-failure model (Lanzon et al.; SEED_NOTES 001-(c)) against published
-numbers, the simulator's numerical Jacobian and the simulator's own right-hand side."""
+"""The reduced rotor-failure model (Lanzon et al.; docs/studies/crazyflie_wind_and_rotor_failure.md,
+rotor-failure model) against the published numbers, the simulator's numerical Jacobian and the
+simulator's own right-hand side."""
 
 import control as ct
 import numpy as np
@@ -11,9 +12,11 @@ from workbench.linearize import check_minimal, linearize, pbh_check, rotor_failu
 from workbench.linearize._frames import body_rates_from_quat_rate, euler_rates
 from workbench.vehicles import load
 
-# The printed numbers of SEED_NOTES 001-(c) are reproduced, to every printed digit, by
-# k_r = 1.09727e-5 N m s (the notes' "k_r = 1.0973e-5" is this value rounded: with
-# 1.0973e-5 exactly, r̄ would be 90.956, not the printed 90.959).
+# The printed A_r and B_r of the Crazyflie study (rotor 4 lost) are reproduced, to every
+# printed digit, by k_r = 1.09727e-5 N m s; the quoted "k_r = 1.0973e-5" is this value
+# rounded: with 1.0973e-5 exactly, r̄ would be 90.956, not the printed 90.959, and 1.09726e-5
+# already gives 92.868 for the printed 92.867 (docs/studies/crazyflie_wind_and_rotor_failure.md,
+# findings of the workbench).
 K_R_NOTES = 1.09727e-5
 A_NOTES = np.array(
     [
@@ -67,7 +70,7 @@ def test_rotor_2_flips_row_3_of_B():
 
 
 def test_published_poles():
-    # SEED_NOTES 001-(c): ±90.96 j, −0.767 ± 92.87 j, −0.380
+    # the published poles: ±90.96 j, −0.767 ± 92.87 j, −0.380
     p = np.sort_complex(np.linalg.eigvals(paper_model(4).A))
     expected = np.sort_complex(np.array([90.959j, -90.959j, -0.76732 + 92.867j, -0.76732 - 92.867j, -0.37968]))
     np.testing.assert_allclose(p, expected, atol=1e-3)
@@ -106,7 +109,7 @@ def test_analytic_equals_numerical_jacobian(name, failed, gyro):
         # 1e-5 relative per entry; entries that are zero analytically to 1e-9 of the largest
         np.testing.assert_allclose(b, a, rtol=1e-5, atol=1e-9 * np.abs(a).max())
     # the gyroscopic coupling is really there for the Crazyflie (J_r = 3.5e-8): ~13 % of
-    # (Ixx − Izz) r̄ (SEED_NOTES 001-(c), model caveat)
+    # (Ixx − Izz) r̄ (docs/studies/crazyflie_wind_and_rotor_failure.md, linearisation)
     if name == "crazyflie21" and gyro:
         paper = rotor_failure_model(v, failed, ignore_limits=True, rotor_gyro=False)
         ratio = abs(rf.A[2, 3] - paper.A[2, 3]) / abs(paper.A[2, 3])
@@ -218,7 +221,8 @@ def test_rates_only_law_makes_rate_rows_linear(name, failed):
 
 @pytest.mark.parametrize("name,failed", [("bebop2", 1), ("crazyflie21", 2)])
 def test_exact_law_linearises_exactly(name, failed):
-    # SEED_NOTES 001-(c) option 2: ξ̇ = A_ξ ξ + B_ξ v with ξ = [φ, θ, φ̇, θ̇, r − r̄].
+    # the robust feedback linearisation: ξ̇ = A_ξ ξ + B_ξ v with ξ = [φ, θ, φ̇, θ̇, r − r̄]
+    # (docs/studies/crazyflie_wind_and_rotor_failure.md, feedback-linearising laws).
     v = load(name)
     rf = rotor_failure_model(v, failed, ignore_limits=True, rotor_gyro=False)
     x, vv, u = _samples(rf, "exact", n=200, seed=3)

@@ -1,4 +1,5 @@
-"""Trims and their actuator-limit feasibility (SEED_NOTES 001-(c), 003-(a))."""
+"""Trims and their actuator-limit feasibility (docs/studies/crazyflie_wind_and_rotor_failure.md,
+spinning hover and feasibility; docs/studies/bebop2_sil.md, vehicle data)."""
 
 import numpy as np
 import pytest
@@ -11,7 +12,7 @@ from workbench.vehicles import list_presets, load
 
 
 def test_crazyflie_rotor_failure_is_infeasible_with_the_numbers():
-    # SEED_NOTES 001-(c): F1 = F3 = mg/2 needs 2529 rad/s > 2500; largest mass 29.3 g.
+    # Crazyflie spinning hover: F1 = F3 = mg/2 needs 2529 rad/s > 2500; largest mass 29.3 g.
     with pytest.raises(InfeasibleTrim) as exc:
         trim("crazyflie21", failed_rotor=4)
     msg = str(exc.value)
@@ -23,7 +24,7 @@ def test_crazyflie_rotor_failure_is_infeasible_with_the_numbers():
     assert d["speed_needed"][0] == pytest.approx(2529.39, abs=0.01)
     assert d["thrust_needed"][0] == pytest.approx(0.14715, rel=1e-9)
     assert d["thrust_available"][0] == pytest.approx(0.14375, rel=1e-9)
-    # 2.4 % short of force (SEED_NOTES 001-(c))
+    # 2.4 % short of force
     assert d["thrust_needed"][0] / d["thrust_available"][0] - 1 == pytest.approx(0.0237, abs=5e-4)
     assert d["max_feasible_mass"] == pytest.approx(0.0293068, rel=1e-5)
     assert d["verdict"] is False and d["explanation"] == msg  # details: Feasibility.to_dict()
@@ -50,7 +51,7 @@ def test_limits_ignored_are_recorded():
     assert t.limits_ignored and t.feasibility.limits_ignored and not t.feasibility.verdict
     assert "limits ignored" in t.feasibility.explanation
     assert t.to_dict()["limits_ignored"] is True
-    # equilibrium of the notes: opposite rotor (4) at zero, rotors 1, 3 at mg/2
+    # the spinning-hover equilibrium: opposite rotor (4) at zero, rotors 1, 3 at mg/2
     np.testing.assert_allclose(t.forces, [0.14715, 0.0, 0.14715, 0.0], rtol=1e-12, atol=1e-15)
     d = 7.8e-11 / 2.3e-8
     assert t.r_bar == pytest.approx(0.030 * 9.81 * d / 1.0972e-5, rel=1e-12)
@@ -102,7 +103,7 @@ def test_hover_trims(name):
 
 
 def test_crazyflie_hover_speed():
-    # SEED_NOTES 001-(a): hover at 1788.6 rad/s, T/W = 1.954
+    # Crazyflie vehicle data: hover at 1788.6 rad/s, T/W = 1.954
     t = trim("crazyflie21")
     np.testing.assert_allclose(t.speeds, 1788.55, atol=0.01)
     assert t.feasibility.max_feasible_mass / 0.030 == pytest.approx(1.954, abs=5e-4)

@@ -11,7 +11,7 @@ Jacobians of the simulator model
 Hover models
     :func:`hover_model` (12 states [x y z vx vy vz φ θ ψ p q r], analytic or numerical,
     rotor or wrench inputs, flaps for the spherical UAV), :func:`flap_jacobian`.
-Rotor-failure model (Lanzon, Freddi and Longhi; SEED_NOTES 001-(c))
+Rotor-failure model (Lanzon, Freddi and Longhi; docs/studies/crazyflie_wind_and_rotor_failure.md)
     :func:`rotor_failure_model` -> :class:`RotorFailureModel` (A_r, B_r, C as a StateSpace,
     r̄, σ, force/speed maps, the α(x)/β(x) laws, :class:`Scaling`).
 Structural checks

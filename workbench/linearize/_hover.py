@@ -9,7 +9,7 @@ actuator lags are kept. At hover (R = I, ω = 0, total thrust T̄ = m g):
 * I ω̇ = −k_r ω + H̄ (q, −p, 0) + δτ, with H̄ = Σ s_i J_i Ω̄_i (rotor gyroscopic term).
 
 Rotor i changes thrust by 2 k_f Ω̄_i δΩ_i and reaction by 2 s_i k_m Ω̄_i δΩ_i; flaps
-(seed 002 eqs. (3)–(4), body z up) tilt the thrust: δF_B = T̄ (−δα₂, −δα₁, 0) acting d_V
+(Matassini et al. eqs. (3)–(4), body z up) tilt the thrust: δF_B = T̄ (−δα₂, −δα₁, 0) acting d_V
 below the centre, δτ = d_V T̄ (−δα₁, δα₂, 0).
 """
 
@@ -27,7 +27,7 @@ __all__ = ["hover_model", "flap_jacobian"]
 
 
 def flap_jacobian(thrust: float, d_V: float) -> np.ndarray:
-    """∂[F_z, L, M, N]/∂[F, τ, α₁, α₂] at zero flap angles (seed 002 eq. (45), body z up).
+    """∂[F_z, L, M, N]/∂[F, τ, α₁, α₂] at zero flap angles (Matassini et al. eq. (45), body z up).
 
     Parameters
     ----------
@@ -70,7 +70,7 @@ def hover_model(
         ``"rotors"``: rotor speed deviations δΩ (rad/s), then flap angles (rad).
         ``"wrench"``: [T (N), τx, τy, τz (N m)] through the minimum-norm mixer; for the
         flap-vectored vehicle τx, τy come from the flaps through the linearised flap
-        allocation (seed 002 eq. (46)).
+        allocation (docs/studies/spherical_uav_nndob.md, eq. (46)).
     outputs : sequence of str, optional
         State names to output (default every state).
     actuators : bool
@@ -90,7 +90,7 @@ def hover_model(
 
     Examples
     --------
-    Bebop 2 (SEED_NOTES 003): v̇x = g θ, and 1/m on the thrust channel.
+    Bebop 2 (docs/studies/bebop2_sil.md, vehicle data): v̇x = g θ, and 1/m on the thrust channel.
 
     >>> from workbench.linearize import hover_model
     >>> G = hover_model("bebop2", inputs="wrench")

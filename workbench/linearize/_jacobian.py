@@ -297,7 +297,7 @@ def linearize(
             B = Bw2 @ np.linalg.pinv(Mw)
             in_names = [["T", "tau_x", "tau_y", "tau_z"][i] for i in rows]
         elif inputs == "wrench":
-            # rotors give [F, tau]; the flap allocation (seed 002 eq. (46)) inverts the
+            # rotors give [F, tau]; the flap allocation (Matassini et al. eq. (46)) inverts the
             # Jacobian of the dynamics room's flap wrench map at the trim.
             from ..dynamics.allocation import flap_wrench
 

@@ -1,12 +1,12 @@
 """The reduced model of a quadrotor that has lost one rotor (Lanzon, Freddi and Longhi 2014).
 
-SEED_NOTES 001-(c). States x = [φ, θ, p, q, r − r̄], inputs
-u = [u_f − m g, τ_c, τ_r − τ̄_r], outputs y = [φ, θ, r − r̄]. τ_c is the in-plane moment
-the two rotors of the remaining pair set freely (τ_q on a "+" quadrotor that lost rotor 2
-or 4); the other in-plane moment is fixed by (u_f, τ_r) through the opposite rotor:
-τ_p = σ[(L/2) u_f − (L/(2d)) τ_r] in the notes' case. Everything is computed from the
-rotor geometry, so any quadrotor and any failed rotor work, and the "+"-layout closed
-forms of the notes come out as special cases.
+See docs/studies/crazyflie_wind_and_rotor_failure.md, rotor-failure model. States
+x = [φ, θ, p, q, r − r̄], inputs u = [u_f − m g, τ_c, τ_r − τ̄_r], outputs y = [φ, θ, r − r̄].
+τ_c is the in-plane moment the two rotors of the remaining pair set freely (τ_q on a "+"
+quadrotor that lost rotor 2 or 4); the other in-plane moment is fixed by (u_f, τ_r) through the
+opposite rotor: τ_p = σ[(L/2) u_f − (L/(2d)) τ_r] on the "+" Crazyflie. Everything is computed
+from the rotor geometry, so any quadrotor and any failed rotor work, and the "+"-layout closed
+forms of that page come out as special cases.
 """
 
 from __future__ import annotations
@@ -67,8 +67,9 @@ class RotorFailureModel(Result):
     sigma : int
         +1 or −1: sign with which the opposite rotor's thrust enters the dependent
         in-plane moment measured about its nearest positive body axis (x on a tie, as on
-        an "x" quadrotor) (SEED_NOTES 001-(c):
-        +1 for rotor 4 lost, −1 for rotor 2 lost on the "+" Crazyflie).
+        an "x" quadrotor): +1 for rotor 4 lost, −1 for rotor 2 lost on the "+" Crazyflie
+        (the paper's printed B_r is the rotor-4 case; see the corrections of
+        docs/studies/crazyflie_wind_and_rotor_failure.md).
     failed_rotor, opposite_rotor : int
         Rotor numbers (1-based).
     pair : tuple of int
@@ -234,8 +235,9 @@ class RotorFailureModel(Result):
             Reduced state.
         law : {"rates", "exact"}
             ``"rates"``: cancel the gyroscopic products so that rows 3–5 are exactly
-            linear (SEED_NOTES 001-(c) option 1). ``"exact"``: the robust feedback
-            linearisation (option 2), ż = A_r z + B_r v exactly with z = T⁻¹ ξ(x).
+            linear. ``"exact"``: the robust feedback linearisation, ż = A_r z + B_r v
+            exactly with z = T⁻¹ ξ(x) (docs/studies/crazyflie_wind_and_rotor_failure.md,
+            feedback-linearising laws).
         """
         return self.law(x, np.zeros((np.atleast_2d(x).shape[0], 3)), law)
 
@@ -400,7 +402,8 @@ def rotor_failure_model(
         paper"); recorded in ``limits_ignored``.
     rotor_gyro : bool
         Include the rotors' gyroscopic coupling (nonzero when the vehicle's rotors have
-        inertia; SEED_NOTES 001-(c) "model caveat"). ``False`` gives Lanzon's model.
+        inertia; about 13 % of (Ixx − Izz) r̄ on the Crazyflie). ``False`` gives Lanzon's
+        model.
     scaling : dict or Scaling, optional
         ``{"u": (3,), "y": (3,)}``; default u = (m g, m g L, m g d), y = (1, 1, 1).
     geometry : {"nominal", "sil"}
@@ -417,7 +420,8 @@ def rotor_failure_model(
 
     Examples
     --------
-    SEED_NOTES 001-(c), Crazyflie with rotor 4 lost, k_r = 1.09727e-5 N m s:
+    The paper's printed A_r and B_r (Crazyflie, rotor 4 lost) need k_r = 1.09727e-5 N m s
+    (docs/studies/crazyflie_wind_and_rotor_failure.md, findings of the workbench):
 
     >>> from workbench.vehicles import load
     >>> from workbench.linearize import rotor_failure_model

@@ -320,7 +320,8 @@ def trim(
     ``wrench_matrix(vehicle) @ F = [m g, 0, 0, 0]`` (equal thrusts on symmetric vehicles),
     flaps at zero.
 
-    Spinning hover (Lanzon, Freddi and Longhi; SEED_NOTES 001-(c)): rotor ``failed_rotor`` at
+    Spinning hover (Lanzon, Freddi and Longhi; docs/studies/crazyflie_wind_and_rotor_failure.md,
+    spinning hover and feasibility): rotor ``failed_rotor`` at
     zero speed; the three others satisfy Σ F = m g and zero roll/pitch moment, which on a
     symmetric quadrotor puts the opposite rotor at zero thrust and the other two at m g / 2.
     The reaction moment τ_z = s d m g is balanced by rotational drag, r̄ = τ_z / k_r,z
