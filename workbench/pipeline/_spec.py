@@ -771,7 +771,9 @@ def _rows(cls, prefix: str):
             default, f.description or ""
         from typing import get_origin
 
-        if sub is not None and get_origin(ann) is not dict and sub is not cls:
+        if get_origin(ann) is dict and sub is not None and len(_union_models(ann)) == 1:
+            yield from _rows(sub, f"{key}.<name>.")
+        elif sub is not None and get_origin(ann) is not dict and sub is not cls:
             sub_models = _union_models(ann)
             if len(sub_models) > 1:
                 for m in sub_models:
