@@ -42,7 +42,7 @@ def test_adaptive_terms_remove_the_static_error(injection):
 
 
 def test_gamma_outside_the_region_is_reported_and_fails_in_flight():
-    ctl = AdaptivePD(CF, injection="torque", gamma=0.0157)  # seed 001 Table II case 2
+    ctl = AdaptivePD(CF, injection="torque", gamma=0.0157)  # Crazyflie study, Table II case 2
     assert not ctl.stable
     assert ctl.analysis[0].decay_rate < 0
     t, e = run(ctl)

@@ -1,4 +1,5 @@
-"""RBF-NN disturbance observer on seed 002's single integrator, and the NL-MIMO form."""
+"""RBF-NN disturbance observer on the single integrator of Matassini et al., and the NL-MIMO form
+(docs/studies/spherical_uav_nndob.md)."""
 
 import numpy as np
 import pytest
@@ -8,7 +9,7 @@ from workbench.adaptive import NLMIMONNDOB, NNDOB, RBFLayer, nndob_lyapunov, nnd
 from workbench.certify.trajectory import lyapunov_decrease, tracking_convergence
 from workbench.errors import ModelError, NumericalError
 
-XC = 1.5  # rad/s, r-channel step (seed 002 Fig. 4 axis) [U]
+XC = 1.5  # rad/s, r-channel step (the paper's Fig. 4 axis; not given)
 
 
 def closed_loop(alpha, eta, D, T=20.0, k=1.0, n_t=4001, W_star=None):
@@ -90,7 +91,7 @@ def test_constant_plus_sinusoid_converges_to_the_linear_prediction():
 
 
 def test_fig4_trends_faster_with_larger_alpha_and_eta():
-    """Seed 002 Fig. 4: step responses faster (here: smaller ∫|e|) with larger α and η."""
+    """Matassini et al. Fig. 4: step responses faster (here: smaller ∫|e|) with larger α and η."""
     iae = {}
     for alpha in (6.0, 15.0):
         for eta in (0.2, 2.0, 6.0):

@@ -1,4 +1,5 @@
-"""Projection operator: SEED_NOTES 000-(e) recipe."""
+"""Projection operator: the recipe of docs/studies/octorotor_it2fnn.md (control law, adaptive law
+and projection; findings of the workbench)."""
 
 import numpy as np
 import pytest

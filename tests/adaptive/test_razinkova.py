@@ -84,7 +84,7 @@ def test_reduced_loop_lmi_matches_routh():
 
 
 def test_paper_gammas_against_the_region():
-    """Torque injection (seed-literal), CF gains above: Table I γ inside, Table II γ outside."""
+    """Torque injection (the paper's form), CF gains above: Table I γ inside, Table II γ outside."""
     (lo, hi), = gamma_stability_region(CF, "torque")
     assert 0.005 < hi < 0.0157
     inside = {k: analyse_gamma(CF, "torque", gamma=g).contains(g) for k, g in PAPER_GAMMAS.items()}

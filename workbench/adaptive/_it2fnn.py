@@ -1,4 +1,5 @@
-"""Interval type-2 fuzzy-neural network (seed 000, SEED_NOTES 000-(b)) and its adaptive law.
+"""Interval type-2 fuzzy-neural network and its adaptive law (Chen, Li, Bai and Xu; see
+docs/studies/octorotor_it2fnn.md, IT2 fuzzy-neural network).
 
 Structure: one network per attitude channel, two inputs (e, ė), three rules; Gaussian
 membership functions with an uncertain mean m ∈ [m̲, m̄] and a fixed σ; product t-norm;
@@ -295,7 +296,7 @@ class IT2FNN:
         return self.reduce(x, w).y
 
 
-# Paper's "initial formation" (SEED_NOTES 000-(b)); rows: input 1 (e), input 2 (ė).
+# Paper's "initial formation" (docs/studies/octorotor_it2fnn.md); rows: input 1 (e), input 2 (ė).
 _PAPER_ANTE = {
     "theta": ([[0.3, 0.1, 0.6], [0.3, 0.1, 1.6]], [[-0.5, -0.2, -0.2], [-1.5, -0.2, -0.2]],
               [[5.2, 7.5, 3.5], [4.6, 5.5, 6.3]]),
@@ -312,13 +313,13 @@ _PAPER_GROUPS = {
 
 
 def paper_networks(psi_group: int = 2, input_scale: float = float(np.degrees(1.0))) -> dict:
-    """The three networks of seed 000 with the paper's initial values.
+    """The three networks of the octorotor study with the paper's initial values.
 
     Parameters
     ----------
     psi_group : {1, 2}
         Which printed consequent group the yaw network copies (the paper prints only two
-        groups for three channels; SEED_NOTES 000-(b) proposes group 2).
+        groups for three channels; group 2 by default, see docs/studies/octorotor_it2fnn.md).
     input_scale : float
         Multiplier on the inputs (default 180/π: errors in rad, table in degrees [I/U]).
 
@@ -390,7 +391,7 @@ class IT2FNNLaw:
     Lam : (m,) array
         Diagonal of Λ > 0 (1/s).
     M : (m,) array, optional
-        Ball radii; default ‖w_i(0)‖ (seed's Γ_i).
+        Ball radii; default ‖w_i(0)‖ (the paper's Γ_i).
     M_eta : (m, m) array, optional
         Used only with ``residual="paper"``.
     residual : {"ebar", "paper"}

@@ -1,4 +1,5 @@
-"""RBF neural-network disturbance observer (seed 002, eqs. (10)–(40), SEED_NOTES 002-(c)/(d)).
+"""RBF neural-network disturbance observer (Matassini et al., eqs. (10)–(40); see
+docs/studies/spherical_uav_nndob.md, NN disturbance observer).
 
 Single integrator per channel, ẋ = k u + D.  With e = x_C − x, D̂ = WᵀΦ(e) + δ̂:
 
@@ -37,7 +38,7 @@ class RBFLayer:
     Attributes
     ----------
     centres : (n,) array
-        μ_i (input units).  Default: seed 002's 9 centres −1, −0.75, …, 1.
+        μ_i (input units).  Default: the paper's 9 centres −1, −0.75, …, 1.
     widths : (n,) array
         σ_i > 0.  Default 0.25.
     exponent : {"half", "unit"}
@@ -101,7 +102,7 @@ class NNDOB:
     Notes
     -----
     State: ``W`` (N, m, n_neurons) and ``delta`` (N, m), zero after ``reset(n)``
-    (SEED_NOTES 002-(c) defaults).  ``step`` integrates the laws (27)–(28) over dt with
+    (docs/studies/spherical_uav_nndob.md).  ``step`` integrates the laws (27)–(28) over dt with
     the exact solution for a held e (a forward-Euler step, since e is held).
     """
 

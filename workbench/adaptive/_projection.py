@@ -1,8 +1,9 @@
-"""Projection operator onto a ball ‖w‖ ≤ M (seed 000, eqs. (25)–(27), Theorem 1).
+"""Projection operator onto a ball ‖w‖ ≤ M (octorotor study, eqs. (25)–(27), Theorem 1).
 
 The continuous form removes the outward radial component of an update on the
 boundary; the discrete form takes an explicit Euler step with that projection and
-then clamps radially, which keeps the bound exactly (SEED_NOTES 000-(e)).
+then clamps radially, which keeps the bound exactly (docs/studies/octorotor_it2fnn.md,
+control law, adaptive law and projection).
 """
 
 from __future__ import annotations

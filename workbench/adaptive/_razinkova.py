@@ -1,9 +1,10 @@
-"""Razinkova's adaptive (integral) terms for wind (seed 001, eqs. (11)–(14), SEED_NOTES 001-(b))
-and a principled choice of the gain γ.
+"""Razinkova's adaptive (integral) terms for wind (Crazyflie study, eqs. (11)–(14)) and a
+principled choice of the gain γ (docs/studies/crazyflie_wind_and_rotor_failure.md, Razinkova
+adaptive terms and the choice of γ).
 
 Ȧ_x = γ (x_des − x), Ȧ_y = γ (y_des − y), A(0) = 0.  Two injection paths:
 
-* ``"torque"`` (seed-literal): τ_θ' = τ_θ + A_x, τ_φ' = τ_φ − A_y (γ in N m per m s);
+* ``"torque"`` (the paper's form): τ_θ' = τ_θ + A_x, τ_φ' = τ_φ − A_y (γ in N m per m s);
 * ``"acceleration"``: r̈₁ᵈᵉˢ += A_x, r̈₂ᵈᵉˢ += A_y (γ in 1/s³, dimensionally sane).
 
 Gain analysis.  Per horizontal axis the linearised PD + adaptive loop about hover is
@@ -43,7 +44,7 @@ __all__ = [
 
 INJECTIONS = ("torque", "acceleration")
 
-# seed 001 Tables I and II (γ of the adaptive cases), SEED_NOTES 001-(b)
+# the Crazyflie study's Tables I and II (γ of the adaptive cases)
 PAPER_GAMMAS = {
     "table1_case2": 0.004,
     "table1_case3": 0.005,
@@ -326,7 +327,7 @@ def analyse_gamma(loop: AxisLoop, injection: str = "acceleration", gamma: float 
         Require γ_max/γ ≥ this (the maximiser is moved down if needed).
     disturbance_freqs : sequence of float
         Frequencies (rad/s) of the disturbance class (0 = constant force, 1 = sin t of
-        seed 001's Tables I/II) at which to report |x/(F/m)|.
+        the Crazyflie study's Tables I/II) at which to report |x/(F/m)|.
 
     Returns
     -------
