@@ -66,7 +66,7 @@ def test_bebop_closed_form_mixer_seed_003b():
     f = W[:, 3] / (4 * b_f * b_m)
     closed = np.column_stack([a - c - e - f, a - c + e + f, a + c + e - f, a + c - e + f])
     np.testing.assert_allclose(mix.squared_speeds(W), closed, rtol=1e-9)
-    # the numbers of 003-(b): 1/(4 b_f) = 29244.6, sqrt2/(4 b_f l) = 320481.5, 1/(4 b_f b_m) = 1827789
+    # the numbers of docs/studies/bebop2_sil.md (mixer): 1/(4 b_f) = 29244.6, sqrt2/(4 b_f l) = 320481.5, 1/(4 b_f b_m) = 1827789
     P = mix.M_pinv
     assert round(P[0, 0], 1) == 29244.6
     assert round(-P[0, 1], 1) == 320481.5
@@ -105,7 +105,8 @@ def test_octorotor_closed_form_mixer_seed_000d(mixer):
 
 
 def _algorithm1(w, wmin2, wmax2):
-    """Algorithm 1 of seed 003 exactly as listed in SEED_NOTES 003-(f)."""
+    """Algorithm 1 of the Bebop 2 SIL study on the squared speeds, exactly as listed in
+    docs/studies/bebop2_sil.md (clipping compensation)."""
     w = np.array(w, dtype=float)
     fix = 0.0
     if w.min() < wmin2:
@@ -172,7 +173,7 @@ def test_bebop_thrust_cap():
     mix = Mixer(load("bebop2"))
     om = mix.allocate([[30.0, 0.0, 0.0, 0.0]])
     assert math.isclose(mix.wrench(om)[0, 0], 18.6, rel_tol=1e-12)
-    np.testing.assert_allclose(om, 737.5, rtol=1e-3)  # 18.6 N <=> Omega_max / 2 (003-(e))
+    np.testing.assert_allclose(om, 737.5, rtol=1e-3)  # 18.6 N <=> Omega_max / 2 (docs/studies/bebop2_sil.md)
 
 
 def test_naive_clipping_of_seed_003f():
@@ -192,7 +193,7 @@ def test_bad_strategy_and_shapes():
         mix.allocate(np.zeros((2, 3)))
 
 
-# ------------------------------------------------------------------ spherical UAV (002-(e))
+# ------------------------------------------------------------------ spherical UAV (allocation, eq. (46))
 def test_flap_allocation_jacobian_determinant_seed_002e():
     v = load("spherical_uav")
     mix = Mixer(v)

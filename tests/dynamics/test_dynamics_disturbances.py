@@ -135,14 +135,14 @@ def test_dryden_validation():
 
 
 def test_wind_forces():
-    c = ConstantWind([0.08, 0.08, 0.0])  # seed 001 Table II case 3
+    c = ConstantWind([0.08, 0.08, 0.0])  # Crazyflie study, Table II case 3
     c.reset(3)
     np.testing.assert_array_equal(c.sample(1.0, 1e-3)["wind_force"], [[0.08, 0.08, 0.0]] * 3)
     s = SinusoidalWind([0.5, 0, 0], frequency=1 / (2 * np.pi))  # Table II case 4: 0.5 sin t
     s.reset(1)
     for t in (0.3, 1.7, 4.0):
         np.testing.assert_allclose(s.value(t, 1e-3)[0], [0.5 * math.sin(t), 0, 0], atol=1e-15)
-    # seed 002 scenario 2 suggestion: 0.005 + 0.005 sin(2 pi 0.5 t) N m on the torques
+    # spherical-UAV scenario 2 suggestion (docs/studies/spherical_uav_nndob.md): 0.005 + 0.005 sin(2 pi 0.5 t) N m on the torques
     s2 = SinusoidalWind([0.005] * 3, frequency=0.5, offset=[0.005] * 3, target="ext_torque")
     s2.reset(1)
     assert list(s2.sample(0.5, 1e-3)) == ["ext_torque"]

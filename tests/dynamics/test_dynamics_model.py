@@ -195,7 +195,7 @@ def test_speed_saturation_switch_and_instant_motors():
     assert math.isclose(a_on, 4 * 2.3e-8 * 2500**2 / 0.030 - 9.81, rel_tol=1e-12)
 
 
-# ------------------------------------------------------------------ rotor loss (001-(c))
+# ------------------------------------------------------------------ rotor loss (spinning hover)
 def test_rotor_loss_open_loop_spin_rate():
     v = load("crazyflie21")
     m = Model(v)
@@ -276,7 +276,7 @@ def test_flap_vectoring_seed_002_eqs_3_4():
     env = m.env(1, instant_motors=True)
     xd = m.rhs(0.0, x, u, env)[0]
     F = v.weight
-    # seed 002 eq. (3) in NED body axes, converted to ours (y, z flip)
+    # Matassini et al. eq. (3) in NED body axes, converted to ours (y, z flip)
     n = math.sqrt(math.cos(a1) ** 2 * math.sin(a2) ** 2 + math.cos(a2) ** 2)
     f_ned = F / n * np.array([-math.cos(a1) * math.sin(a2), math.sin(a1) * math.cos(a2),
                               -math.cos(a1) * math.cos(a2)])
@@ -369,8 +369,9 @@ def test_env_views_share_one_buffer():
 
 
 def test_octorotor_rhs_matches_seed_000_eqs_9_12_13():
-    """Newton-Euler of seed 000, eq. (12) with the coaxial mixer of 000-(d) and the
-    gyroscopic term (9), written out independently of the kernel."""
+    """Newton-Euler of the octorotor study, eq. (12) with the coaxial mixer and the
+    gyroscopic term (9) of docs/studies/octorotor_it2fnn.md, written out independently of the
+    kernel."""
     J_T = 2e-5
     v = load("octorotor", rotor_inertia=J_T)
     m = Model(v)

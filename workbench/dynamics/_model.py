@@ -58,7 +58,7 @@ class Env:
     rotor_effectiveness : (N, n_rotors) array
         Thrust and reaction-torque factor in [0, 1]; 0 = rotor lost (speed forced to zero).
     inertia_scale : (N,) array
-        Factor on the vehicle inertia (seed 002 scenario 3: 0.3).
+        Factor on the vehicle inertia (the spherical-UAV study's scenario 3: 0.3).
 
     Notes
     -----
@@ -163,7 +163,8 @@ class Model:
     (n_flaps, rad). Input (N, nu): rotor speed commands (rad/s), flap angle commands (rad).
 
     Physics: rotor i gives thrust ``e_i k_f Omega_i^2`` along +z_B at its position (or, with
-    flaps, the total thrust vectored by seed 002 eq. (3), acting d_V below the origin, eq. (4))
+    flaps, the total thrust vectored by Matassini et al. eq. (3), acting d_V below the origin,
+    eq. (4); docs/studies/spherical_uav_nndob.md)
     and reaction torque ``e_i s_i k_m Omega_i^2`` about +z_B; first-order motor lag
     ``tau_m dOmega/dt + Omega = Omega_cmd`` with optional rate limit and speed limits; rotor
     gyroscopic torque ``-omega x sum_i (-s_i J_r Omega_i e_z)``; rotational drag ``-k_r omega``;
@@ -191,7 +192,7 @@ class Model:
 
     Examples
     --------
-    The Crazyflie hovers at 1788.6 rad/s (SEED_NOTES 001-(a)):
+    The Crazyflie hovers at 1788.6 rad/s (docs/studies/crazyflie_wind_and_rotor_failure.md):
 
     >>> from workbench.vehicles import load
     >>> m = Model(load("crazyflie21"))

@@ -4,7 +4,8 @@
 * :class:`Mixer` — minimum-norm inverse with a named clipping strategy:
 
   - ``"naive"``: ``w = M^+ W``; ``Omega = min(sqrt(max(w, omega_min^2)), omega_max)``;
-  - ``"compensate"``: Algorithm 1 of seed 003 (SEED_NOTES 003-(f)) on the squared speeds,
+  - ``"compensate"``: Algorithm 1 of the Bebop 2 SIL study (docs/studies/bebop2_sil.md,
+    clipping compensation) on the squared speeds,
     generalised: the squared speeds are shifted along the direction of the null space of the
     torque rows closest to the all-ones vector (all-ones when the torque rows sum to zero, as
     for every preset layout), so the three torques stay exactly as requested and only the
@@ -12,7 +13,7 @@
 
   Both first apply the vehicle's total-thrust cap (Bebop 2: 18.6 N).
 * For the flap-vectored spherical UAV, ``Mixer.allocate`` maps [F_z, L, M, N] to
-  [Omega_1, Omega_2, alpha_1, alpha_2] by one Newton step (seed 002 eq. (46)) from the previous
+  [Omega_1, Omega_2, alpha_1, alpha_2] by one Newton step (Matassini et al. eq. (46)) from the previous
   input, then clips to the actuator ranges.
 """
 
@@ -43,7 +44,7 @@ def effectiveness(rotors) -> np.ndarray:
 
     Examples
     --------
-    The Bebop 2 mixer (6) of seed 003 (SEED_NOTES 003-(b)): 1/(4 b_f) = 29244.6.
+    The Bebop 2 mixer (6) (docs/studies/bebop2_sil.md, mixer): 1/(4 b_f) = 29244.6.
 
     >>> from workbench.vehicles import load
     >>> M = effectiveness(load("bebop2").rotors)
@@ -57,7 +58,7 @@ def effectiveness(rotors) -> np.ndarray:
 
 
 def flap_wrench(F, tau, a1, a2, d_V):
-    """Body wrench [F_z, L, M, N] of the flap-vectored thrust (seed 002 eqs. (3)-(4), our axes).
+    """Body wrench [F_z, L, M, N] of the flap-vectored thrust (Matassini et al. eqs. (3)-(4), our axes).
 
     Parameters
     ----------
@@ -187,7 +188,7 @@ class Mixer:
 
         Examples
         --------
-        Algorithm 1 keeps the torques and gives up thrust (SEED_NOTES 003-(f)):
+        Algorithm 1 keeps the torques and gives up thrust (docs/studies/bebop2_sil.md):
 
         >>> from workbench.vehicles import load
         >>> mix = Mixer(load("crazyflie21"))

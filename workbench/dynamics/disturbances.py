@@ -171,7 +171,7 @@ class SinusoidalWind(_Deterministic):
 
     Examples
     --------
-    Seed 001 Table I case 4, F_x = 0.002 sin t N:
+    The Crazyflie study's Table I case 4, F_x = 0.002 sin t N:
 
     >>> d = SinusoidalWind([0.002, 0, 0], frequency=1 / (2 * np.pi)); d.reset(1)
     >>> round(float(d.sample(np.pi / 2, 1e-3)["wind_force"][0, 0]), 6)
@@ -198,7 +198,7 @@ class DiscreteGust(_Deterministic):
     """Discrete "1 - cos" gusts.
 
     ``shape="burst"`` (default): at each start time t_k, ``A/2 (1 - cos(2 pi (t - t_k)/d))``
-    for ``t_k <= t <= t_k + d`` (a burst that returns to zero; seed 000's "small bursts at
+    for ``t_k <= t <= t_k + d`` (a burst that returns to zero; the octorotor study's "small bursts at
     discrete times"). ``shape="ramp"`` (MIL-F-8785C discrete gust): ``A/2 (1 - cos(pi (t -
     t_k)/d))`` up to ``t_k + d``, then held at A.
 

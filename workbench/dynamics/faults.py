@@ -91,8 +91,8 @@ class RotorEffectiveness:
 
 @dataclass(frozen=True)
 class InertiaChange:
-    """At time ``t`` the plant inertia becomes ``factor`` times the nominal one (seed 002
-    scenario 3: 0.3); the controller is not told."""
+    """At time ``t`` the plant inertia becomes ``factor`` times the nominal one (the
+    spherical-UAV study's scenario 3: 0.3); the controller is not told."""
 
     t: float
     factor: float
