@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test install bench clean
+.PHONY: demo lint test install bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -17,7 +17,13 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/workbench run designs/flagship.toml --format both
 
-test: $(STAMP)
+# ruff (pyflakes, pycodestyle, isort, bugbear, pyupgrade) and the import rules of
+# pyproject.toml's [tool.importlinter]; `ruff format --check` joins after the whole-tree reformat
+lint: $(STAMP)
+	$(VENV)/bin/ruff check workbench tests benchmarks
+	$(VENV)/bin/lint-imports
+
+test: $(STAMP) lint
 	$(PY) -m pytest -q -n 2 --durations=15
 
 bench: $(STAMP)
@@ -25,4 +31,4 @@ bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
 
 clean:
-	rm -rf $(VENV) reports/ .pytest_cache build *.egg-info
+	rm -rf $(VENV) reports/ .pytest_cache .ruff_cache .import_linter_cache .grimp_cache build *.egg-info
