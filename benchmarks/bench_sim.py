@@ -30,7 +30,6 @@ Usage: ``python benchmarks/bench_sim.py [--repeat 3] [--duration 10] [--big-dura
 from __future__ import annotations
 
 import argparse
-import math
 import time
 
 import numpy as np

@@ -25,7 +25,6 @@ import warnings
 
 import control
 import numpy as np
-import scipy.linalg as sla
 
 from workbench.synthesis import balred, hinfsyn, hsvd, ncf_plant, ncfsyn
 
@@ -60,8 +59,8 @@ def main(argv=None) -> int:
     for n in args.sizes:
         G = random_plant(n, n, unstable=2)
         P = ncf_plant(G)
-        t_ncf, d = best_of(lambda: ncfsyn(G, tol=1e-4), 3 if n <= 20 else 1)
-        t_wb, r = best_of(lambda: hinfsyn(P, 3, 3), 1)
+        t_ncf, d = best_of(lambda G=G: ncfsyn(G, tol=1e-4), 3 if n <= 20 else 1)
+        t_wb, r = best_of(lambda P=P: hinfsyn(P, 3, 3), 1)
         t0 = time.perf_counter()
         _, _, gam, _ = control.hinfsyn(P, 3, 3)
         t_ct = time.perf_counter() - t0
@@ -75,11 +74,11 @@ def main(argv=None) -> int:
           f"{'balred s':>10} {'ct.balred s':>12} {'ratio':>7}")
     for n in args.sizes:
         G = random_plant(100 + n, n)
-        t_h, h = best_of(lambda: hsvd(G), 5)
-        t_hc, hc = best_of(lambda: control.hankel_singular_values(G), 5)
+        t_h, h = best_of(lambda G=G: hsvd(G), 5)
+        t_hc, hc = best_of(lambda G=G: control.hankel_singular_values(G), 5)
         rel = float(np.nanmax(np.abs(np.sort(hc)[::-1] - h) / h[0]))
-        t_b, _ = best_of(lambda: balred(G, n // 2), 5)
-        t_bc, _ = best_of(lambda: control.balred(G, n // 2), 5)
+        t_b, _ = best_of(lambda G=G, n=n: balred(G, n // 2), 5)
+        t_bc, _ = best_of(lambda G=G, n=n: control.balred(G, n // 2), 5)
         print(f"{n:>4} {t_h:>10.5f} {t_hc:>10.5f} {t_hc / t_h:>7.2f} {rel:>13.2e} "
               f"{t_b:>10.5f} {t_bc:>12.5f} {t_bc / t_b:>7.2f}")
     print("\nall gamma values agree within 1e-3" if ok else "\nGAMMA MISMATCH")

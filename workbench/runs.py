@@ -27,9 +27,9 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 
@@ -85,7 +85,7 @@ class SavedRun:
             return self.arrays[key]
         except KeyError:
             raise SpecError("RUN_DIR", f"{self.path / ARRAYS} has no array {key!r}; the run "
-                                       f"that wrote it is incomplete or of another version")
+                                       f"that wrote it is incomplete or of another version") from None
 
 
 def load_run(path: str | os.PathLike) -> SavedRun:
@@ -104,7 +104,7 @@ def load_run(path: str | os.PathLike) -> SavedRun:
         results = decode(json.loads((p / RESULTS).read_text(encoding="utf-8")))
     except (OSError, ValueError) as exc:
         raise SpecError("RUN_DIR", f"{p / RESULTS}: cannot read ({exc}); expected a run folder "
-                                   f"written by `workbench run`")
+                                   f"written by `workbench run`") from exc
     if not isinstance(results, dict) or results.get("schema") != RESULTS_SCHEMA:
         got = results.get("schema") if isinstance(results, dict) else None
         raise SpecError("RUN_DIR", f"{p / RESULTS}: results layout {got!r}; expected "
@@ -115,7 +115,7 @@ def load_run(path: str | os.PathLike) -> SavedRun:
             with np.load(p / ARRAYS, allow_pickle=False) as z:
                 arrays = {k: z[k] for k in z.files}
         except (OSError, ValueError) as exc:
-            raise SpecError("RUN_DIR", f"{p / ARRAYS}: cannot read ({exc})")
+            raise SpecError("RUN_DIR", f"{p / ARRAYS}: cannot read ({exc})") from exc
     design = (p / DESIGN).read_text(encoding="utf-8") if (p / DESIGN).exists() else ""
     return SavedRun(path=p, results=results, arrays=arrays, design_toml=design)
 

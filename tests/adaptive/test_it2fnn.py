@@ -8,7 +8,6 @@ from scipy.integrate import solve_ivp
 
 from workbench.adaptive import (
     IT2Antecedents,
-    IT2FNN,
     IT2FNNLaw,
     firing_interval,
     it2_gaussian_mf,
@@ -17,7 +16,11 @@ from workbench.adaptive import (
     paper_networks,
     project_ball,
 )
-from workbench.certify.trajectory import lyapunov_decrease, projection_invariance, tracking_convergence
+from workbench.certify.trajectory import (
+    lyapunov_decrease,
+    projection_invariance,
+    tracking_convergence,
+)
 from workbench.errors import ModelError
 
 

@@ -5,7 +5,14 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from workbench.adaptive import NLMIMONNDOB, NNDOB, RBFLayer, nndob_lyapunov, nndob_lyapunov_rate, right_inverse
+from workbench.adaptive import (
+    NLMIMONNDOB,
+    NNDOB,
+    RBFLayer,
+    nndob_lyapunov,
+    nndob_lyapunov_rate,
+    right_inverse,
+)
 from workbench.certify.trajectory import lyapunov_decrease, tracking_convergence
 from workbench.errors import ModelError, NumericalError
 
@@ -124,7 +131,7 @@ def test_discrete_step_tracks_continuous_law():
     dob.reset(1)
     x, h = 0.0, 1e-3
     e_d = []
-    for k in range(5001):
+    for _ in range(5001):
         e = XC - x
         e_d.append(e)
         u = dob.step(h, np.array([[e]]))[0, 0]

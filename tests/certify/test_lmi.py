@@ -14,12 +14,12 @@ from hypothesis import given, settings, strategies as st
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "synthesis"))
 from syn_systems import stable_ss  # noqa: E402
 
-from workbench.errors import CertificateFailed, ModelError  # noqa: E402
 from workbench.certify.lmi import (  # noqa: E402
     bounded_real_certificate,
     hamiltonian_norm_below,
     lyapunov_certificate,
 )
+from workbench.errors import CertificateFailed, ModelError  # noqa: E402
 
 
 def test_lyapunov_certificate_matrices_check():

@@ -10,6 +10,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from scipy.linalg import solve_continuous_lyapunov  # noqa: E402
 
+from workbench.certify.lmi import lyapunov_certificate  # noqa: E402
 from workbench.certify.trajectory import (  # noqa: E402
     lmi_decay_certificate,
     lyapunov_decrease,
@@ -18,7 +19,6 @@ from workbench.certify.trajectory import (  # noqa: E402
     projection_invariance,
     tracking_convergence,
 )
-from workbench.certify.lmi import lyapunov_certificate  # noqa: E402
 from workbench.errors import CertificateFailed, ModelError  # noqa: E402
 
 

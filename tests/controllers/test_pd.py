@@ -1,6 +1,5 @@
 """Cascaded PD (SEED_NOTES 001-(b), eqs. 6–9) on the Crazyflie 2.1."""
 
-import math
 
 import numpy as np
 import pytest

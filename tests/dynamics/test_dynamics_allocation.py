@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from workbench.dynamics import Model
-from workbench.dynamics.allocation import Mixer, effectiveness
+from workbench.dynamics.allocation import Mixer
 from workbench.errors import ModelError
 from workbench.vehicles import load
 

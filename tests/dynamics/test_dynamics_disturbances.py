@@ -74,7 +74,7 @@ def test_dryden_psd_integrates_to_sigma_squared():
     from scipy.integrate import quad
 
     for comp in "uvw":
-        val, _ = quad(lambda w: dryden_psd(w, 1.3, 30.0, 12.0, comp), 0, np.inf, limit=200)
+        val, _ = quad(lambda w, comp=comp: dryden_psd(w, 1.3, 30.0, 12.0, comp), 0, np.inf, limit=200)
         assert math.isclose(val, 1.3**2, rel_tol=1e-8)
 
 

@@ -91,7 +91,7 @@ def test_rk4_matches_dop853(name, geometry, instant, dt):
     for u in _manoeuvre(m):
         x_rk = m.step(x_rk, u, dt, env, nsteps=seg_steps)
         x_ref = m.actuator_state(x_ref, u, env)  # ideal motors jump to the command
-        sol = solve_ivp(lambda t, x: m.rhs(t, x, u, env), (0.0, dt * seg_steps), x_ref,
+        sol = solve_ivp(lambda t, x, u=u: m.rhs(t, x, u, env), (0.0, dt * seg_steps), x_ref,
                         method="DOP853", rtol=1e-10, atol=1e-12)
         assert sol.success
         x_ref = sol.y[:, -1]

@@ -97,7 +97,9 @@ def roll_time(v, d):
     tau = 4 * L * kf * W_HOVER * d
     kr, Ixx = v.k_r[0], v.inertia[0, 0]
     a = kr / Ixx
-    phi = lambda t: tau / kr * (t - (1 - math.exp(-a * t)) / a)
+    def phi(t):
+        return tau / kr * (t - (1 - math.exp(-a * t)) / a)
+
     return brentq(lambda t: phi(t) - math.pi / 2, 1e-3, 10.0)
 
 
@@ -246,7 +248,9 @@ def test_raise_if_stopped_names_the_vehicle(cf_model):
 def test_callable_reference_is_handed_over_and_logged(cf, cf_model):
     from workbench.controllers.pd import CascadedPD
 
-    ref = lambda t: np.array([0.1 * t, 0.0, 0.0])
+    def ref(t):
+        return np.array([0.1 * t, 0.0, 0.0])
+
     r = simulate(cf, CascadedPD(cf), cf_model.hover_state(1), 3.0, fidelity="realistic", ref=ref, decimate=50)
     np.testing.assert_allclose(r.ref[0, :, 0], 0.1 * r.t, atol=1e-12)
     # a ramp through a type-1 loop (PD on position): constant lag K_d v / K_p = 3 * 0.1 / 4 m

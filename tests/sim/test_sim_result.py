@@ -1,5 +1,6 @@
 """SimResult metric helpers against closed forms, and serialisation."""
 
+import dataclasses
 import json
 import math
 
@@ -39,7 +40,9 @@ def test_overshoot_and_settling_time_of_a_second_order_step():
     mp = math.exp(-math.pi * ZETA / math.sqrt(1 - ZETA**2))  # 16.30 %
     assert r.overshoot(0, 1.0)[0] == pytest.approx(mp, rel=1e-6)
     # 2 % settling: the last time |y − 1| = 0.02, found by root finding on the closed form
-    f = lambda s: abs(step2(np.array([s]))[0] - 1) - 0.02
+    def f(s):
+        return abs(step2(np.array([s]))[0] - 1) - 0.02
+
     grid = np.arange(0.5, 10, 1e-3)
     last = grid[np.nonzero(np.abs(step2(grid) - 1) > 0.02)[0][-1]]
     ts = brentq(f, last, last + 1e-3)
@@ -92,14 +95,12 @@ def test_frozen_and_serialisable():
     r = make_result(t, np.zeros((2, 10)), ref=np.zeros((2, 10, 3)))
     with pytest.raises(ValueError):
         r.x[0, 0, 0] = 1.0
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         r.t = t
     d = json.loads(json.dumps(r.to_dict()))
     assert d["outcomes"]["ok"] == 2 and len(d["vehicles"]) == 2
     assert "position_rms_error_m" in d["metrics"]
     # the package's one encoding: numpy values and non-finite floats become strict JSON
-    import dataclasses
-
     r2 = dataclasses.replace(r, info={"rate_hz": np.float64(np.inf), "seeds": np.arange(2)})
     d2 = json.loads(json.dumps(r2.to_dict(), allow_nan=False))
     assert d2["info"] == {"rate_hz": "inf", "seeds": [0, 1]}

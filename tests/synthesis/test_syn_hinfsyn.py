@@ -5,8 +5,8 @@ import control
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
-
 from syn_systems import stable_ss
+
 from workbench.errors import ModelError
 from workbench.synthesis import hinfsyn, ncf_plant, ncfsyn
 

@@ -5,8 +5,8 @@ import math
 import control
 import numpy as np
 import pytest
-
 from syn_systems import closed_loop_poles, rotor_plant
+
 from workbench.errors import ModelError
 from workbench.synthesis import loopsyn, margins, ncfmargin, reduce_controller, target_loop
 

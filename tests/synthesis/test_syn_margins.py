@@ -5,8 +5,8 @@ import math
 import control
 import numpy as np
 from hypothesis import given, settings, strategies as st
-
 from syn_systems import stable_ss
+
 from workbench.synthesis import margins, ncfmargin, ncfsyn, nugap
 
 s = control.tf("s")
@@ -17,7 +17,7 @@ def _grid_b(P, K, w):
     P, K = control.ss(P), control.ss(K)
     Pr = np.asarray(control.frequency_response(P, w).complex).reshape(P.noutputs, P.ninputs, -1)
     Kr = np.asarray(control.frequency_response(K, w).complex).reshape(K.noutputs, K.ninputs, -1)
-    ny, nu = P.noutputs, P.ninputs
+    ny = P.noutputs
     peak = 0.0
     for k in range(w.size):
         Pk, Kk = Pr[:, :, k], Kr[:, :, k]

@@ -7,8 +7,8 @@ import control
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
+from syn_systems import closed_loop_poles, stable_ss
 
-from syn_systems import closed_loop_poles, grid_hinf, stable_ss
 from workbench.errors import SynthesisError
 from workbench.synthesis import ncfmargin, ncfsyn
 

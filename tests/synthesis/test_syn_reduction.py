@@ -5,11 +5,20 @@ import numpy as np
 import pytest
 import slycot
 from hypothesis import given, settings, strategies as st
-
 from syn_systems import closed_loop_poles, stable_ss
+
 from workbench.errors import ModelError
-from workbench.synthesis import (balancing_projections, balred, hinfnorm, hsvd, ncfmargin, ncfmr,
-                                 ncfsyn, nugap, reduce_controller)
+from workbench.synthesis import (
+    balancing_projections,
+    balred,
+    hinfnorm,
+    hsvd,
+    ncfmargin,
+    ncfmr,
+    ncfsyn,
+    nugap,
+    reduce_controller,
+)
 from workbench.synthesis._lti import d2c_bilinear, ss_data
 
 AB09_A = np.array([[-0.04165, 0, 4.92, -4.92, 0, 0, 0], [-5.21, -12.5, 0, 0, 0, 0, 0],

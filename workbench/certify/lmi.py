@@ -140,8 +140,9 @@ class BoundedRealCertificate(Certificate):
 
 def _solve(prob):
     """Clarabel with tight tolerances, falling back to looser ones."""
-    import cvxpy as cp
     import warnings
+
+    import cvxpy as cp
 
     last = None
     for tol in (1e-10, 1e-8, None):
@@ -245,7 +246,9 @@ def lyapunov_certificate(A, *, eps: float = 1e-6, dt: float | None = None) -> Ly
     Di = np.diag(1.0 / sc)
     Pv = Di @ ((P.value + P.value.T) / 2) @ Di
     Pv = (Pv + Pv.T) / 2
-    lyap = lambda Q: (A.T @ Q @ A - Q) if dt else (A.T @ Q + Q @ A)
+    def lyap(Q):
+        return (A.T @ Q @ A - Q) if dt else (A.T @ Q + Q @ A)
+
     ml0 = float(np.linalg.eigvalsh(lyap(Pv)).max())
     if ml0 < 0:
         # both inequalities are homogeneous in P: scale P so the margin is ε exactly

@@ -107,7 +107,7 @@ class AdaptivePD:
         """Whether γ lies in the exact linear stability region on both axes."""
         return all(a.contains(a.gamma) for a in self.analysis)
 
-    def at_rate(self, hz: float) -> "AdaptivePD":
+    def at_rate(self, hz: float) -> AdaptivePD:
         c = copy.copy(self)
         c.pd = self.pd.at_rate(hz)
         c.terms = copy.deepcopy(self.terms)

@@ -181,7 +181,7 @@ class CascadedPD:
         self._out = np.zeros((0, self.n_rotors))
         self._zref = np.zeros((0, 0))
 
-    def at_rate(self, hz: float) -> "CascadedPD":
+    def at_rate(self, hz: float) -> CascadedPD:
         """A copy running at ``hz`` (the law is static, nothing else changes)."""
         c = copy.copy(self)
         c.rate_hz = float(hz)

@@ -53,7 +53,7 @@ class CascadedPID:
         self.vehicle = vehicle
         self.reset(0)
 
-    def at_rate(self, hz: float) -> "CascadedPID":
+    def at_rate(self, hz: float) -> CascadedPID:
         c = copy.copy(self)
         c.pd = self.pd.at_rate(hz)
         c.rate_hz = float(hz)

@@ -224,7 +224,7 @@ class RotorFailureController:
             self._Cd, self._Dd = np.asarray(Kd.C, float), np.asarray(Kd.D, float)
         self.K = K if K.dt not in (0, None) else ct.ss(self._Ad, self._Bd, self._Cd, self._Dd, dt)
 
-    def at_rate(self, hz: float) -> "RotorFailureController":
+    def at_rate(self, hz: float) -> RotorFailureController:
         """A copy running at ``hz``, with K rediscretised (state reset).
 
         The continuous K is kept when one was given. A controller built from a discrete K

@@ -134,7 +134,7 @@ class Env:
         return ((K.INSTANT if self.instant_motors else 0) | (K.SATURATE if self.saturate else 0)
                 | (K.GYRO if self.rotor_gyro else 0) | (K.REVERSIBLE if self.reversible else 0))
 
-    def copy(self) -> "Env":
+    def copy(self) -> Env:
         """An independent copy."""
         e = Env(self.n, self.n_rotors, instant_motors=self.instant_motors,
                 saturate=self.saturate, rotor_gyro=self.rotor_gyro, reversible=self.reversible)

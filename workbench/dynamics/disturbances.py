@@ -380,7 +380,7 @@ class DrydenTurbulence:
         B[0, 0] = self.sigma[0] * math.sqrt(2.0 / Tu)
         C[0, 0] = 1.0
         # v, w: y = k (1 + sqrt3 T s)/(1 + T s)^2 w, controllable canonical form
-        for j, (comp, i0) in enumerate((("v", 1), ("w", 3)), start=1):
+        for j, (_comp, i0) in enumerate((("v", 1), ("w", 3)), start=1):
             T = self.length[j] / V
             A[i0, i0 + 1] = 1.0
             A[i0 + 1, i0] = -1.0 / T**2

@@ -108,7 +108,7 @@ def hover_model(
     if actuators and inputs != "rotors":
         raise ModelError(f"actuators=True needs inputs='rotors', got inputs={inputs!r}")
     t = make_trim(veh, ignore_limits=True)
-    m, g = veh.mass, veh.g
+    m = veh.mass
     I = np.array(veh.inertia, dtype=float)  # (3, 3), checked by Vehicle
     Iinv = np.linalg.inv(I)
     k_r = np.array(veh.k_r, dtype=float)  # (3,), checked by Vehicle

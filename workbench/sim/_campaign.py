@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import concurrent.futures as cf
-import math
 from dataclasses import dataclass, field
 
 import numpy as np

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -88,13 +88,13 @@ class Fidelity(Result):
                 )
 
     @classmethod
-    def ideal(cls, **overrides) -> "Fidelity":
+    def ideal(cls, **overrides) -> Fidelity:
         """Controller every physics step, instantaneous motors, no saturation,
         perfect sensors."""
         return replace(cls(name="ideal"), **overrides)
 
     @classmethod
-    def realistic(cls, **overrides) -> "Fidelity":
+    def realistic(cls, **overrides) -> Fidelity:
         """Own controller rates with ZOH, motor lag and rate limits, speed
         saturation (``clipping="naive"``), sampled noisy sensors, asymmetric rotor
         geometry where the vehicle has it. The one-sample computation delay is
@@ -113,7 +113,7 @@ class Fidelity(Result):
         return replace(base, **overrides)
 
     @classmethod
-    def resolve(cls, fidelity) -> "Fidelity":
+    def resolve(cls, fidelity) -> Fidelity:
         """A :class:`Fidelity` from a preset name or an instance."""
         if isinstance(fidelity, Fidelity):
             return fidelity

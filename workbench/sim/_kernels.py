@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 
 import numba
-import numpy as np
 
 __all__ = ["check_bounds", "measure", "clip_naive", "clip_compensate", "REASONS"]
 

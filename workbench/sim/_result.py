@@ -136,7 +136,7 @@ class SimResult(Result):
             for o, r, te in zip(self.outcome, self.reason, self.t_end)
         ]
 
-    def raise_if_stopped(self) -> "SimResult":
+    def raise_if_stopped(self) -> SimResult:
         """Raise :class:`~workbench.errors.SimulationDiverged` naming the first
         vehicles that did not run to the end; return ``self`` otherwise."""
         bad = [i for i, o in enumerate(self.outcome) if o is not Outcome.OK]
@@ -151,7 +151,7 @@ class SimResult(Result):
         """(N, T, 3) ZYX Euler angles ``[φ, θ, ψ]`` of the logged attitude, rad."""
         return quat_to_euler(self.x[..., 6:10])
 
-    def vehicle(self, i: int) -> "SimResult":
+    def vehicle(self, i: int) -> SimResult:
         """The result of vehicle i alone (N = 1)."""
         sl = slice(i, i + 1)
         return SimResult(

@@ -164,7 +164,9 @@ class LoopsynResult(Result):
 def _crossover(gd, dt):
     """Gain-crossover frequency of the SISO target, rad/s."""
     A, B, C, D, _ = _lti.ss_data(gd)
-    f = lambda lw: abs(_lti.freqresp(A, B, C, D, [math.exp(lw)], dt)[0, 0, 0]) - 1.0
+    def f(lw):
+        return abs(_lti.freqresp(A, B, C, D, [math.exp(lw)], dt)[0, 0, 0]) - 1.0
+
     lo, hi = math.log(1e-8), math.log(math.pi / dt if dt else 1e8)
     if f(lo) <= 0:
         raise ModelError("Gd: the target loop has no gain crossover (|Gd| < 1 at low frequency)")
