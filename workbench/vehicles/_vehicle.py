@@ -256,7 +256,7 @@ class Vehicle:
         """m g, N."""
         return self.mass * self.g
 
-    def replace(self, **changes) -> "Vehicle":
+    def replace(self, **changes) -> Vehicle:
         """A copy with some fields replaced (validated again)."""
         return dataclasses.replace(self, **changes)
 
