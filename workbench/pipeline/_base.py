@@ -15,7 +15,7 @@ from pydantic import BaseModel, ConfigDict, Field, Strict
 
 __all__ = ["Spec", "field", "Num", "Int", "Str", "Bool", "NAME_PATTERN", "Name"]
 
-Num = Annotated[float, Strict(False), Field(allow_inf_nan=False)]
+Num = Annotated[float, Strict(), Field(allow_inf_nan=False)]
 """A finite number; an integer is taken as a float, a boolean is refused."""
 Int = Annotated[int, Strict()]
 Str = Annotated[str, Strict()]

@@ -62,7 +62,7 @@ METRICS = {
 }
 
 CHANGES_FROM_V1 = (
-    "schema_version 2 (this file says 1): the design is now variants and scenarios. "
+    "got 1; expected 2. Version 2 makes a design variants and scenarios: "
     "[synthesis], [reduction], [certificates] and [controller] move into a controller variant "
     "[controllers.<name>] with kind = \"hinf_loopsyn\" (as its [..synthesis], [..reduction], "
     "[..certificates] and [..inner_loop]; verification.controller_hz becomes its rate_hz); "
@@ -437,7 +437,10 @@ def _hint(word: str, choices) -> str:
 
 def _dotted(loc) -> str:
     out = ""
-    for part in loc:
+    tags = _all_tags()
+    for i, part in enumerate(loc):
+        if isinstance(part, str) and part in tags and i > 0:
+            continue  # pydantic names the member of a discriminated union; the file does not
         if isinstance(part, int):
             out += f"[{part}]"
         else:
@@ -461,6 +464,14 @@ def _model_at(loc):
                 continue
             cls = _inner_model(f.annotation)
     return cls if isinstance(cls, type) else None
+
+
+def _all_tags() -> set:
+    tags = set(all_kinds())
+    for union in (ReferenceSpec, DisturbanceSpec, FaultSpec):
+        for m in _union_models(union):
+            tags.update(_tags(m))
+    return tags
 
 
 def _by_tag(tag):
@@ -497,6 +508,8 @@ def _inner_model(ann):
 
 
 def _fmt_input(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"  # as TOML spells it
     s = repr(v)
     return s if len(s) <= 60 else s[:57] + "..."
 
@@ -530,6 +543,11 @@ def _errors_from(exc: ValidationError, file: str | None) -> list[SpecError]:
                 out.append(SpecError(f"{path}.{key}" if path else key, rest, file=file))
             else:
                 out.append(SpecError(path, msg, file=file))
+        elif typ == "string_pattern_mismatch":
+            out.append(SpecError(path, f"got {_fmt_input(e.get('input'))}; expected letters, "
+                                       f"digits, _ and - only (at most 64, starting with a "
+                                       f"letter or digit): it names folders and keys",
+                                 file=file))
         elif typ in ("union_tag_invalid", "union_tag_not_found"):
             tags = e.get("ctx", {}).get("expected_tags", "")
             got = e.get("ctx", {}).get("tag")
@@ -589,7 +607,17 @@ def parse_design(raw: dict, *, file: str | None = None, name: str | None = None,
     try:
         design = Design.model_validate(raw)
     except ValidationError as exc:
-        raise DesignErrors(_errors_from(exc, file), file) from None
+        errors = _errors_from(exc, file)
+        preset = raw.get("vehicle", {}).get("preset") if isinstance(raw.get("vehicle"), dict) \
+            else None
+        if check_vehicle and isinstance(preset, str):  # a bad preset is worth saying too
+            from ..vehicles import list_presets
+
+            presets = list(list_presets())
+            if preset not in presets:
+                errors.append(SpecError("vehicle.preset", f"got {preset!r}; expected one of "
+                                        + ", ".join(presets) + _hint(preset, presets), file=file))
+        raise DesignErrors(errors, file) from None
     except RecursionError:
         raise DesignErrors([SpecError("<toml>", "nested too deeply", file=file)], file) from None
     if check_vehicle:
