@@ -1,4 +1,5 @@
-"""Cascaded PD (SEED_NOTES 001-(b), eqs. 6–9) on the Crazyflie 2.1."""
+"""Cascaded PD (Crazyflie study, eqs. 6–9; docs/studies/crazyflie_wind_and_rotor_failure.md) on the
+Crazyflie 2.1."""
 
 
 import numpy as np

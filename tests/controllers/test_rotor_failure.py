@@ -156,7 +156,8 @@ def test_priority_clipping_keeps_thrust_and_free_moment(rf):
 
 
 def test_crazyflie_holds_only_without_force_limits():
-    # SEED_NOTES 001-(c): the 30 g Crazyflie needs 2529 rad/s on two rotors (limit 2500).
+    # the 30 g Crazyflie needs 2529 rad/s on two rotors, limit 2500
+    # (docs/studies/crazyflie_wind_and_rotor_failure.md, spinning hover and feasibility).
     # As in the paper (no force limit) the loop holds the spinning hover; with the real
     # F_max = k_f 2500² the pair cannot carry the weight and the vehicle sinks.
     cf = load("crazyflie21")

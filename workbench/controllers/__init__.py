@@ -8,9 +8,9 @@ arrays, y (N, nx) the state layout, u (N, nu) rotor-speed (and flap) commands; p
 
 from ..protocols import Controller  # the controller protocol every class here implements
 
-from .pd import CascadedPD, allocation_matrix  # cascaded PD position/attitude (seed 001 eqs 6-9)
-from .adaptive_pd import AdaptivePD, axis_loops  # PD + Razinkova adaptive terms (seed 001)
-from .rotor_failure import (  # H∞ inner loop after a rotor failure (seed 001, Lanzon et al.)
+from .pd import CascadedPD, allocation_matrix  # cascaded PD position/attitude (Crazyflie study eqs 6-9)
+from .adaptive_pd import AdaptivePD, axis_loops  # PD + Razinkova adaptive terms (Crazyflie study)
+from .rotor_failure import (  # H∞ inner loop after a rotor failure (Lanzon et al.)
     AltitudeGains,
     RotorFailureController,
     tustin_to_continuous,

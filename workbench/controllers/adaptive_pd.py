@@ -1,10 +1,11 @@
-"""Cascaded PD with Razinkova's adaptive terms for wind (SEED_NOTES 001-(b), eqs. 6–14).
+"""Cascaded PD with Razinkova's adaptive terms for wind (Crazyflie study, eqs. 6–14; see
+docs/studies/crazyflie_wind_and_rotor_failure.md, Razinkova adaptive terms and the choice of γ).
 
 Wraps :class:`workbench.controllers.pd.CascadedPD`.  Each sample it advances
 Ȧ_{x,y} = γ (r_T − r)_{x,y} and injects A either
 
 * as an acceleration: r̈₁ᵈᵉˢ += A_x, r̈₂ᵈᵉˢ += A_y (``injection="acceleration"``), or
-* as a torque: τ_θ += A_x, τ_φ −= A_y (``injection="torque"``, seed-literal).
+* as a torque: τ_θ += A_x, τ_φ −= A_y (``injection="torque"``, the paper's form).
 
 Both are passed to the PD law through its acceleration feed-forward r̈_T: with the
 PD law's small-angle attitude map, a torque δτ on the attitude channel equals a shift

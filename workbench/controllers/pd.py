@@ -1,4 +1,5 @@
-"""Cascaded PD position/attitude controller for quadrotors (SEED_NOTES 001-(b), eqs. 6–9).
+"""Cascaded PD position/attitude controller for quadrotors (Crazyflie study, eqs. 6–9; see
+docs/studies/crazyflie_wind_and_rotor_failure.md, cascaded PD).
 
 Outer loop (6): ``r̈_des = r̈_T − K_d (ṙ − ṙ_T) − K_p (r − r_T)``.
 Desired attitude (Mellinger–Kumar): ``φ_des = (r̈₁ sψ_T − r̈₂ cψ_T)/g``,
@@ -11,7 +12,7 @@ Allocation: the rotor speeds solve ``[u₁, τ] = B Ω²`` with
 rotors); negative squares are set to zero (a rotor cannot push down).
 
 The Euler angles are ZYX, computed from the measured quaternion; to first
-order about hover they equal the seed's Z-X-Y angles, which is all (6)–(9)
+order about hover they equal the paper's Z-X-Y angles, which is all (6)–(9)
 use.
 """
 
@@ -121,7 +122,7 @@ def _gains(value, name):
 
 
 class CascadedPD:
-    """Cascaded PD position/attitude controller (SEED_NOTES 001-(b), eqs. 6–9).
+    """Cascaded PD position/attitude controller (Crazyflie study, eqs. 6–9).
 
     Implements the controller protocol :class:`workbench.protocols.Controller`.
 

@@ -1,6 +1,7 @@
 """Inner-loop controller of a quadrotor that has lost one rotor (Lanzon, Freddi and Longhi).
 
-In series, every sample (SEED_NOTES 001-(c), 001-(d)):
+In series, every sample (docs/studies/crazyflie_wind_and_rotor_failure.md, rotor-failure model
+and H∞ loop shaping):
 
 1. measurement y = [φ, θ, r − r̄] from the simulator state (quaternion → ZYX Euler, body rates);
 2. an LTI controller K (python-control ``StateSpace``, discrete with dt = 1/rate, or
