@@ -16,7 +16,7 @@ def test_readme_snippet_runs_and_its_claims_hold():
     exec(compile(blocks[0], "README.md", "exec"), ns)
     # the numbers its comments quote
     assert abs(ns["rf"].r_bar + 54.55) < 0.01
-    assert "feasible" in ns["rf"].trim.feasibility.message
+    assert "feasible" in ns["rf"].trim.feasibility.explanation
     # the Crazyflie line: Python unbinds `err` after its except block, so raise it once more
     import workbench as wb
 
