@@ -1,9 +1,9 @@
 """Interim demo: a short closed-loop Crazyflie simulation with a readable summary.
 
 ``python -m workbench.demo`` (the ``make demo`` target until the design pipeline exists):
-the cascaded PD controller (SEED_NOTES 001-(b)) flies a Crazyflie 2.1 from hover at the
-origin to a point 0.5 m forward, 0.3 m left, 1 m up with a 30° yaw, in a steady wind force
-and Dryden turbulence, at both fidelity levels, then 100 vehicles from scattered starts at realistic fidelity in
+the cascaded PD controller (docs/studies/crazyflie_wind_and_rotor_failure.md) flies a
+Crazyflie 2.1 from hover at the origin to a point 0.5 m forward, 0.3 m left, 1 m up with a
+30° yaw, in a steady wind force and Dryden turbulence, at both fidelity levels, then 100 vehicles from scattered starts at realistic fidelity in
 one batched call.
 """
 
@@ -46,7 +46,7 @@ def main(argv=None) -> int:
     cf = load("crazyflie21")
     model = Model(cf)
     duration = 6.0
-    print("workbench demo: Crazyflie 2.1, cascaded PD (SEED_NOTES 001-(b), eqs. 6-9)")
+    print("workbench demo: Crazyflie 2.1, cascaded PD (Crazyflie study, eqs. 6-9)")
     print(f"  hover at the origin -> x, y, z = {TARGET[:3].tolist()} m, yaw 30 deg, "
           f"{duration:g} s, steady wind + Dryden turbulence")
     print(f"  physics RK4 at 1 kHz; PD at 500 Hz (realistic) or every step (ideal)\n")

@@ -1,4 +1,4 @@
-"""Each fidelity switch does what it says (ARCHITECTURE.md "Fidelity levels")."""
+"""Each fidelity switch does what it says (docs/interfaces.md, "Fidelity levels")."""
 
 import math
 
@@ -63,7 +63,7 @@ def test_compensate_clipping_keeps_the_torques(cf, cf_model):
     comp = simulate(cf_model, ctrl, cf_model.hover_state(1), 0.01,
                     fidelity=Fidelity.ideal(saturation=True, clipping="compensate"))
     np.testing.assert_array_equal(naive.u[0, 0], [2500.0, 2400.0, 2450.0, 2300.0])
-    # Algorithm 1 (SEED_NOTES 003-(f)): Ω² shifted by 2500² − 2600², torques exactly kept
+    # Algorithm 1 (docs/studies/bebop2_sil.md, clipping compensation): Ω² shifted by 2500² − 2600², torques exactly kept
     np.testing.assert_allclose(comp.u[0, 0], np.sqrt(cmd**2 + 2500.0**2 - 2600.0**2), rtol=1e-12)
     w_cmd, w_comp = mix.wrench(cmd[None]), mix.wrench(comp.u[0, :1])
     np.testing.assert_allclose(w_comp[0, 1:], w_cmd[0, 1:], rtol=1e-9, atol=1e-15)

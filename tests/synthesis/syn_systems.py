@@ -1,4 +1,4 @@
-"""Random LTI systems frozen by seed, and the seed-001 rotor-failure plant."""
+"""Random LTI systems frozen by seed, and the Crazyflie rotor-failure plant."""
 
 import control
 import numpy as np
@@ -37,7 +37,8 @@ def stable_ss(seed, n=4, m=1, p=1, dt=0.0, with_d=False, unstable=0):
 
 
 def rotor_plant(sigma=1):
-    """Seed 001 rotor-failure plant (SEED_NOTES 001-(c)), inputs scaled by mg, mgL, mgd."""
+    """Crazyflie rotor-failure plant (docs/studies/crazyflie_wind_and_rotor_failure.md, rotor-failure
+    model; k_r = 1.0973e-5, r̄ = 90.956 rad/s), inputs scaled by mg, mgL, mgd."""
     m, g, Ixx, Iyy, Izz, L, d, kr = 0.030, 9.81, 1.43e-5, 1.43e-5, 2.89e-5, 0.046, 3.3913e-3, 1.0973e-5
     rb = m * g * d / kr
     A = np.array([[0, rb, 1, 0, 0], [-rb, 0, 0, 1, 0],

@@ -1,4 +1,4 @@
-"""target_loop and loopsyn: closed-form target, fit to target, seed 001's rotor-failure plant."""
+"""target_loop and loopsyn: closed-form target, fit to target, the Crazyflie rotor-failure plant."""
 
 import math
 

@@ -166,7 +166,7 @@ def simulate(
     Examples
     --------
     The cascaded PD holds the Crazyflie at its hover speed, 1788.6 rad/s
-    (SEED_NOTES 001-(a)):
+    (docs/studies/crazyflie_wind_and_rotor_failure.md, vehicle data):
 
     >>> from workbench.controllers.pd import CascadedPD
     >>> from workbench.dynamics import Model

@@ -15,8 +15,9 @@ __all__ = ["Fidelity", "Sensors", "Bounds", "CLIPPING_STRATEGIES"]
 #: Rotor-speed clipping strategies the engine applies to the commanded speeds
 #: at ``saturation=True`` (the names of ``workbench.dynamics.STRATEGIES``):
 #:
-#: * ``"naive"`` — clip each Ω_i to [ω_min, ω_max] (seed 003's baseline);
-#: * ``"compensate"`` — seed 003 Algorithm 1 on the squared commands: shift
+#: * ``"naive"`` — clip each Ω_i to [ω_min, ω_max] (the Bebop 2 SIL study's baseline);
+#: * ``"compensate"`` — Algorithm 1 of docs/studies/bebop2_sil.md on the squared
+#:   commands: shift
 #:   them along the mixer's thrust-only direction (all ones when the torque
 #:   rows sum to zero) until the lowest meets ω_min² (or else the highest meets
 #:   ω_max²), then clip; the torques are kept and only the thrust changes.
@@ -25,7 +26,7 @@ CLIPPING_STRATEGIES = ("naive", "compensate")
 
 @dataclass(frozen=True)
 class Fidelity(Result):
-    """What the simulator models (ARCHITECTURE.md "Fidelity levels").
+    """What the simulator models (docs/interfaces.md, "Fidelity levels").
 
     Every switch is independent; the two presets are :meth:`ideal`
     (model-in-the-loop) and :meth:`realistic` (software-in-the-loop-like).
@@ -211,7 +212,7 @@ class Bounds(Result):
         Largest angle between body z and world z, rad (default 90°).
     max_rate : float
         Largest body-rate norm ‖ω‖, rad/s (default 200 rad/s, above the
-        ≈ 91 rad/s spinning hover of seed 001-(c)).
+        ≈ 91 rad/s spinning hover of the Crazyflie after a rotor loss).
     box_lo, box_hi : (3,) tuple of float
         Position box in W, m (default ±100 m on each axis).
     """

@@ -106,7 +106,7 @@ def clip_naive(u, out, lo, hi, nr, v):
 
 @numba.njit(cache=True)
 def clip_compensate(u, out, lo, hi, nr, v):
-    """Seed 003 Algorithm 1 on the squared rotor commands w_j = Ω_j², as
+    """The Bebop 2 SIL study's Algorithm 1 on the squared rotor commands w_j = Ω_j², as
     ``workbench.dynamics.Mixer`` "compensate": if some w_j < ω_min,j², shift
     w ← w + f v with the smallest f that lifts all of them to their limit;
     else if some w_j > ω_max,j², shift down with the smallest |f| that brings

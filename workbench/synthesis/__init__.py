@@ -1,7 +1,7 @@
 """Robust synthesis: H∞ loop shaping, robustness margins and controller reduction.
 
 Everything returned is for NEGATIVE feedback, ``u = K (r − y)``, loop ``L = G K``
-(ARCHITECTURE.md, contract 2); results say which convention internal
+(docs/interfaces.md, sign convention); results say which convention internal
 controllers hold.
 
 H∞ loop shaping (Glover–McFarlane)

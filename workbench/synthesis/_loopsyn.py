@@ -45,7 +45,7 @@ def target_loop(dc_gain_db: float = 60.0, crossover: float = 100.0, slope: float
 
     Examples
     --------
-    Seed 001's target (60 dB, 100 rad/s, −20 dB/dec) is ``1000/(10 s + 1)``:
+    The Crazyflie study's target (60 dB, 100 rad/s, −20 dB/dec) is ``1000/(10 s + 1)``:
 
     >>> gd = target_loop(60, 100, -20)
     >>> num, den = gd.num[0][0], gd.den[0][0]
