@@ -1,4 +1,4 @@
-"""Allocation: round trips, closed-form mixers of the seeds, Algorithm 1, the thrust cap, flaps."""
+"""Allocation: round trips, closed-form mixers of the papers, Algorithm 1, the thrust cap, flaps."""
 
 import math
 

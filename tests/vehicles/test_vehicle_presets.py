@@ -53,15 +53,15 @@ def test_crazyflie_constants_seed_001a():
                                [[0.046, 0, 0], [0, 0.046, 0], [-0.046, 0, 0], [0, -0.046, 0]])
     assert [ri.spin for ri in r] == [1, -1, 1, -1]
     assert all(ri.k_f == 2.3e-8 and ri.k_m == 7.8e-11 and ri.omega_max == 2500 for ri in r)
-    # derived numbers of 001-(a): hover 1788.6 rad/s, T/W = 1.954, F_max = 0.14375 N
+    # derived numbers (docs/studies/crazyflie_wind_and_rotor_failure.md): hover 1788.6 rad/s, T/W = 1.954, F_max = 0.14375 N
     assert round(math.sqrt(v.weight / (4 * r[0].k_f)), 1) == 1788.6
     assert round(4 * r[0].k_f * 2500**2 / v.weight, 3) == 1.954
     assert math.isclose(r[0].k_f * 2500**2, 0.14375, rel_tol=1e-12)
-    # 001-(c): r_bar = m g d / k_r = 90.96 rad/s
+    # spinning hover after a rotor loss: r_bar = m g d / k_r = 90.96 rad/s
     d = r[0].k_m / r[0].k_f
     assert round(v.weight * d / v.k_r[2], 2) == 90.96
     assert round(r[0].inertia, 10) == 3.5e-8
-    # horizontal drag estimate: rotor H-force k_d * sum(w_i) at hover (k_d as in 001-(c))
+    # horizontal drag estimate: rotor H-force k_d * sum(w_i) at hover (k_d as for k_r)
     w_h = math.sqrt(v.weight / (4 * r[0].k_f))
     assert math.isclose(v.drag[0], 1.025e-6 * 4 * w_h, rel_tol=1e-3) and v.drag[2] == 0.0
     assert v.sources["drag"]["guess"]
@@ -79,15 +79,15 @@ def test_bebop_constants_seed_003():
     signs = [(1, -1), (-1, -1), (-1, 1), (1, 1)]
     for ri, (sx, sy) in zip(r, signs):
         np.testing.assert_allclose(ri.position[:2], [sx * l / math.sqrt(2), sy * l / math.sqrt(2)], rtol=1e-6)
-    # 003-(e): hover 378.7 rad/s, 4 b_f Omega_max^2 = 74.4 N, 18.6 N <=> Omega_max / 2
+    # docs/studies/bebop2_sil.md: hover 378.7 rad/s, 4 b_f Omega_max^2 = 74.4 N, 18.6 N <=> Omega_max / 2
     assert round(math.sqrt(v.weight / (4 * r[0].k_f)), 1) == 378.7
     assert round(4 * r[0].k_f * 1475**2, 1) == 74.4
     assert round(4 * r[0].k_f * 737.5**2, 1) == 18.6
-    # asymmetric SIL geometry of 003-(b)
+    # asymmetric SIL geometry (RotorS)
     sil = v.sil_rotors
     np.testing.assert_array_equal(sil[0].position, [0.08441, -0.09784, 0.03])
     np.testing.assert_array_equal(sil[2].position, [-0.06854, 0.09784, 0.03])
-    # k_r estimate as in 001-(c): k_d l^2 (w1 + w3) at the spinning hover
+    # k_r estimate as for the Crazyflie: k_d l^2 (w1 + w3) at the spinning hover
     w = math.sqrt(v.weight / (2 * r[0].k_f))
     assert math.isclose(v.k_r[0], 8.06428e-5 * l**2 * 2 * w, rel_tol=1e-4)
     w_h = math.sqrt(v.weight / (4 * r[0].k_f))
