@@ -20,6 +20,7 @@ __all__ = [
     "history_plot",
     "envelope_plot",
     "rotor_speed_plot",
+    "overlay_plot",
     "new_axes",
     "to_svg",
 ]
@@ -36,16 +37,23 @@ def _mpl():
     return matplotlib, plt
 
 
-def new_axes(ncols: int = 1, *, width: float = 6.4, height: float = 3.0, sharey: bool = False):
-    """A figure with ``ncols`` axes side by side (Figure, list of Axes), not using pyplot state."""
+def new_axes(ncols: int = 1, *, nrows: int = 1, width: float = 6.4, height: float = 3.0,
+             sharey: bool | str = False, sharex: bool = False):
+    """A figure with ``nrows`` × ``ncols`` axes (Figure, list of Axes row by row), no pyplot state.
+
+    ``sharey`` may be ``"row"`` to share the y axis along each row only.
+    """
     matplotlib, _ = _mpl()
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(width, height))
-    axes = fig.subplots(1, ncols, sharey=sharey, squeeze=False)[0]
+    axes = fig.subplots(nrows, ncols, sharey=sharey, sharex=sharex, squeeze=False).ravel()
     # a fixed layout: constrained layout would double the drawing time of a report
+    gap = 0.55  # inches between rows, room for the x label and the next title
+    ax_h = max((height - 0.8 - gap * (nrows - 1)) / nrows, 0.3)
     fig.subplots_adjust(left=0.75 / width, right=1 - 0.15 / width, bottom=0.5 / height,
-                        top=1 - 0.3 / height, wspace=0.12 if sharey else 0.3)
+                        top=1 - 0.3 / height, wspace=0.12 if sharey else 0.3,
+                        hspace=gap / ax_h)
     return fig, list(axes)
 
 
@@ -191,6 +199,39 @@ def history_plot(t, signals: dict, ax=None, *, title: str = "", ylabel: str = ""
         lines += ax.plot(tt, yy, color=_COLORS[i % len(_COLORS)], lw=1.0, label=label)
     lines += _limit_lines(ax, limits)
     _time_axes(ax, ylabel, title)
+    return lines
+
+
+def overlay_plot(groups: dict, ax=None, *, title: str = "", ylabel: str = "",
+                 limits: tuple | None = None, colors: dict | None = None):
+    """Curves of several groups (e.g. controller variants), one colour per group.
+
+    Parameters
+    ----------
+    groups : dict of group label -> dict of curve label -> (t, y)
+        The first curve of a group is drawn solid, the others dashed, all in the
+        group's colour; the legend reads ``"<group>: <curve>"``.
+    colors : dict of group label -> colour, optional
+        Fixed colours (so a group keeps its colour across figures); by default the
+        groups take the palette in order.
+    limits : tuple of float, optional
+        Horizontal limit lines (dotted).
+
+    Returns
+    -------
+    list of Line2D
+        The curves (then the limit lines), in the order drawn.
+    """
+    ax = _ax(ax)
+    lines = []
+    for i, (group, curves) in enumerate(groups.items()):
+        c = (colors or {}).get(group, _COLORS[i % len(_COLORS)])
+        for j, (label, (t, y)) in enumerate(curves.items()):
+            tt, yy = _thin(t, np.asarray(y, float))
+            lines += ax.plot(tt, yy, "-" if j == 0 else "--", color=c,
+                             lw=1.1 if j == 0 else 0.9, label=f"{group}: {label}")
+    lines += _limit_lines(ax, limits)
+    _time_axes(ax, ylabel, title, legend_size=6, ncol=2 if len(lines) > 4 else 1)
     return lines
 
 

@@ -1,164 +1,163 @@
-"""HTML reports from a saved run folder (Jinja2, inline SVG, no external resources)."""
+"""HTML and PDF reports from a saved run folder (Jinja2, inline SVG, no external resources)."""
 
 from __future__ import annotations
 
-import math
+from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
+from markupsafe import Markup, escape
 
 from ..errors import MissingDependency, SpecError
-from ..pipeline._runfolder import SavedRun, load_run
+from ..runs import ARRAYS, SavedRun, load_run
 from . import _figures as F
+from ._blocks import Cell, Figure, Note, Section, StageState, fmt, stage_error
+from ._sections import SECTIONS, build_sections
 
-__all__ = ["SECTIONS", "render_html", "build_figures", "write_reports", "check_formats",
-           "write_pdf"]
-
-#: (id, heading) of every report section, in order.
-SECTIONS = (
-    ("summary", "Summary"),
-    ("vehicle", "Vehicle parameters"),
-    ("trim", "Trim and feasibility"),
-    ("plant", "Plant poles and zeros"),
-    ("loopshape", "Loop shapes"),
-    ("synthesis", "Synthesis: γ and margins"),
-    ("reduction", "Order reduction"),
-    ("controller", "Full and reduced controller"),
-    ("certificates", "Certificates"),
-    ("simulation", "Simulation histories"),
-    ("montecarlo", "Monte-Carlo envelopes"),
-    ("provenance", "Provenance"),
-)
-
-#: figure id -> section id, every figure a complete run shows.
-FIGURES = {
-    "pzmap": "plant",
-    "sigma": "loopshape",
-    "hsv": "reduction",
-    "controller_sigma": "controller",
-    "controller_step": "controller",
-    "history_attitude": "simulation",
-    "history_yaw_rate": "simulation",
-    "history_rotors": "simulation",
-    "envelope_attitude": "montecarlo",
-    "envelope_yaw_rate": "montecarlo",
-}
+__all__ = ["SECTIONS", "report_sections", "report_figures", "render_html", "build_figures",
+           "write_reports", "check_formats", "write_pdf", "missing_array_text"]
 
 
-def _fmt(v, digits: int = 4) -> str:
-    """Numbers for people: 4 significant digits, strings as they are."""
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, str) and v in ("inf", "-inf", "nan"):
-        return {"inf": "∞", "-inf": "−∞", "nan": "—"}[v]
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "—"
-        if math.isinf(v):
-            return "∞" if v > 0 else "−∞"
-        if v == 0:
-            return "0"
-        if 1e-3 <= abs(v) < 1e5:
-            return f"{v:.{digits}g}"
-        return f"{v:.{digits - 1}e}"
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_fmt(x, digits) for x in v) + "]"
-    return str(v)
+def _as_run(run) -> SavedRun:
+    return run if isinstance(run, SavedRun) else load_run(run)
 
 
-def _complex_list(a) -> list[str]:
+def report_sections(run: SavedRun | str | Path) -> list[tuple[str, str]]:
+    """(id, heading) of every section the report of ``run`` has, in order."""
+    return [(s.id, s.heading) for s in build_sections(_as_run(run))]
+
+
+def _figure_blocks(sections: list[Section]):
+    for sec in sections:
+        for b in sec.blocks:
+            if isinstance(b, Figure):
+                yield sec, b
+
+
+def report_figures(run: SavedRun | str | Path) -> dict[str, Figure]:
+    """Every figure the report of ``run`` asks for: id -> :class:`Figure` (``draw()`` makes it).
+
+    Includes figures whose arrays are missing (the report shows a note for those).
+    """
+    return {b.id: b for _, b in _figure_blocks(build_sections(_as_run(run)))}
+
+
+def _drawable(run: SavedRun, fig: Figure) -> bool:
+    if fig.stage and stage_error(run, fig.stage):
+        return False
+    return all(k in run.arrays for k in fig.needs)
+
+
+def _draw_all(run: SavedRun, sections: list[Section]) -> tuple[dict, dict]:
+    svgs, problems = {}, {}
+    for _, b in _figure_blocks(sections):
+        if not _drawable(run, b):
+            continue
+        try:
+            svgs[b.id] = F.to_svg(b.draw())
+        except SpecError as exc:  # an array the figure reads but did not declare
+            problems[b.id] = _relative(run, exc.msg)
+        except Exception as exc:  # a malformed array: say so in the report, keep the rest
+            problems[b.id] = f"{type(exc).__name__}: {exc}"
+    return svgs, problems
+
+
+def build_figures(run: SavedRun | str | Path) -> dict[str, str]:
+    """SVG text of every figure the run's data allows, keyed by figure id."""
+    run = _as_run(run)
+    return _draw_all(run, build_sections(run))[0]
+
+
+def _relative(run: SavedRun, text: str) -> str:
+    """An error text without the run folder's absolute path (a report does not depend on it)."""
+    return text.replace(str(run.path / ARRAYS), ARRAYS).replace(str(run.path), ".")
+
+
+def missing_array_text(run: SavedRun, key: str) -> str:
+    """:meth:`SavedRun.array`'s error for ``key``, with the folder's path made relative."""
+    try:
+        run.array(key)
+    except SpecError as exc:
+        return _relative(run, exc.msg)
+    return ""
+
+
+@dataclass(frozen=True)
+class _FigureView:
+    id: str
+    caption: str
+    svg: str | None
+    note: str = ""
+
+
+def _resolve(run: SavedRun, sections: list[Section], figs: dict, problems: dict) -> list:
+    """Sections ready for the template: stage states become errors, figures their SVG or note."""
     out = []
-    for z in np.asarray(a, complex).ravel():
-        if abs(z.imag) < 1e-12 * max(1.0, abs(z)):
-            out.append(_fmt(float(z.real)))
-        else:
-            sign = "+" if z.imag >= 0 else "−"
-            out.append(f"{_fmt(float(z.real))} {sign} {_fmt(abs(float(z.imag)))}j")
+    for sec in sections:
+        shown = {b.stage for b in sec.blocks if isinstance(b, StageState)
+                 and stage_error(run, b.stage)}
+        blocks, said = [], set()
+        for b in sec.blocks:
+            if isinstance(b, StageState):
+                msg = stage_error(run, b.stage)
+                if msg and b.stage not in said:  # once per section
+                    blocks.append(Note(msg, "error"))
+                    said.add(b.stage)
+            elif isinstance(b, Figure):
+                view = _figure_view(run, b, figs, problems, shown)
+                if view is not None:
+                    blocks.append(view)
+            else:
+                blocks.append(b)
+        out.append(Section(sec.id, sec.heading, blocks))
     return out
 
 
-def _fidelities(run: SavedRun) -> list[str]:
-    v = run.stage("verification") or {}
-    return list(v.get("fidelities", {}))
+def _figure_view(run, b: Figure, figs, problems, shown) -> _FigureView | None:
+    if b.id in figs:
+        return _FigureView(b.id, b.caption, figs[b.id])
+    err = stage_error(run, b.stage) if b.stage else None
+    if err:
+        if b.stage in shown:
+            return None  # the section already shows the stage's error in its place
+        return _FigureView(b.id, b.caption, None, f"Figure {b.id} not drawn. {err}")
+    missing = [k for k in b.needs if k not in run.arrays]
+    if missing:
+        more = f" (and {len(missing) - 1} more missing arrays: " + ", ".join(
+            repr(k) for k in missing[1:4]) + (", …" if len(missing) > 4 else "") + ")" \
+            if len(missing) > 1 else ""
+        return _FigureView(b.id, b.caption, None, f"Figure {b.id} not drawn: "
+                           f"{missing_array_text(run, missing[0])}{more}.")
+    if b.id in problems:
+        return _FigureView(b.id, b.caption, None,
+                           f"Figure {b.id} could not be drawn: {problems[b.id]}")
+    return _FigureView(b.id, b.caption, None, f"Figure {b.id} was not among the figures given "
+                                              f"to the report.")
 
 
-def build_figures(run: SavedRun) -> dict[str, str]:
-    """SVG text of every figure the run's data allows, keyed by figure id."""
-    figs: dict[str, str] = {}
+def _cell(value, numeric: bool = False) -> Markup:
+    """One ``<td>`` (or ``<th>``) of a table block."""
+    cls, span, tag = [], 1, "td"
+    if isinstance(value, Cell):
+        cls += value.cls.split()
+        span, tag = value.colspan, "th" if value.header else "td"
+        value = value.value
+        numeric = numeric and not cls
+    if isinstance(value, Markup):
+        body = value
+    else:
+        body = escape(value if isinstance(value, str) else fmt(value))
+        if numeric and not isinstance(value, str):
+            cls.append("num")
+    attrs = ""
+    if cls:
+        attrs += Markup(' class="{}"').format(" ".join(dict.fromkeys(cls)))
+    if span > 1:
+        attrs += Markup(' colspan="{}"').format(span)
+    return Markup("<{}{}>{}</{}>").format(Markup(tag), attrs, body, Markup(tag))
 
-    def done(key, fig):
-        figs[key] = F.to_svg(fig)
 
-    m = run.stage_arrays("model")
-    if "poles" in m:
-        fig, (ax,) = F.new_axes(width=5.0, height=3.2)
-        F.pzmap_plot(m["poles"], m.get("zeros", np.zeros(0)), ax=ax,
-                     title="design-plant poles and zeros")
-        done("pzmap", fig)
-    s = run.stage_arrays("synthesis")
-    if "omega" in s:
-        curves = {}
-        for key, label in (("sv_plant", "plant G"), ("sv_shaped", "shaped plant G W1"),
-                           ("sv_target", "target G_d"), ("sv_loop", "achieved loop G K")):
-            if key in s:
-                curves[label] = s[key]
-        fig, (ax,) = F.new_axes(width=6.4, height=3.4)
-        F.sigma_plot(s["omega"], curves, ax=ax, title="scaled design plant, singular values")
-        done("sigma", fig)
-    r = run.stage_arrays("reduction")
-    red = run.stage("reduction") or {}
-    if "hsv" in r:
-        fig, (ax,) = F.new_axes(width=5.0, height=3.0)
-        F.hsv_plot(r["hsv"], red.get("order"), ax=ax)
-        done("hsv", fig)
-    if "omega" in r and "sv_full" in r:
-        fig, (ax,) = F.new_axes(width=6.4, height=3.2)
-        F.sigma_plot(r["omega"], {f"full K ({red.get('full_order', '?')} states)": r["sv_full"],
-                                  f"reduced K ({red.get('order', '?')} states)": r["sv_reduced"]},
-                     ax=ax, title="controller singular values")
-        done("controller_sigma", fig)
-    if "t_step" in r and "step_full" in r:
-        fig, (ax,) = F.new_axes(width=6.4, height=3.2)
-        F.step_plot(r["t_step"], {"full": r["step_full"], "reduced": r["step_reduced"]}, ax=ax,
-                    title="closed-loop step responses (design plant), diagonal channels",
-                    ylabel="output (scaled)")
-        done("controller_step", fig)
-
-    fids = _fidelities(run)
-    v = run.stage_arrays("verification")
-    if fids and all(f"{f}/t" in v for f in fids):
-        n = len(fids)
-        fig, axes = F.new_axes(n, width=3.4 * n, height=2.8, sharey=True)
-        for ax, f in zip(axes, fids):
-            F.history_plot(v[f"{f}/t"], {"roll φ": np.rad2deg(v[f"{f}/worst_roll"]),
-                                         "pitch θ": np.rad2deg(v[f"{f}/worst_pitch"])}, ax=ax,
-                           title=f"{f}: worst run", ylabel="angle (deg)")
-        done("history_attitude", fig)
-        fig, axes = F.new_axes(n, width=3.4 * n, height=2.8, sharey=True)
-        for ax, f in zip(axes, fids):
-            F.history_plot(v[f"{f}/t"], {"yaw rate r": v[f"{f}/worst_r"]}, ax=ax,
-                           limits=(float(v[f"{f}/r_trim"]),) if f"{f}/r_trim" in v else None,
-                           title=f"{f}: worst run (dotted: r̄)", ylabel="yaw rate (rad/s)")
-        done("history_yaw_rate", fig)
-        fig, axes = F.new_axes(n, width=3.4 * n, height=2.8, sharey=True)
-        for ax, f in zip(axes, fids):
-            F.rotor_speed_plot(v[f"{f}/t"], v[f"{f}/worst_rotors"], v.get(f"{f}/omega_max"),
-                               ax=ax, saturated=v.get(f"{f}/worst_saturated"),
-                               title=f"{f}: rotor speeds, worst run")
-        done("history_rotors", fig)
-        fig, axes = F.new_axes(n, width=3.4 * n, height=2.8, sharey=True)
-        for ax, f in zip(axes, fids):
-            F.envelope_plot(v[f"{f}/t"], np.rad2deg(v[f"{f}/env_tilt"]), ax=ax,
-                            title=f"{f}: max(|φ|, |θ|) over runs", ylabel="angle (deg)")
-        done("envelope_attitude", fig)
-        fig, axes = F.new_axes(n, width=3.4 * n, height=2.8, sharey=True)
-        for ax, f in zip(axes, fids):
-            F.envelope_plot(v[f"{f}/t"], v[f"{f}/env_r_error"], ax=ax,
-                            title=f"{f}: r − r̄ over runs", ylabel="rad/s", color="#2ca02c")
-        done("envelope_yaw_rate", fig)
-    return figs
+def _btype(block) -> str:
+    return type(block).__name__.lstrip("_")
 
 
 def _env():
@@ -170,52 +169,20 @@ def _env():
                              autoescape=jinja2.select_autoescape(["html", "j2"]),
                              undefined=jinja2.StrictUndefined, trim_blocks=True,
                              lstrip_blocks=True, keep_trailing_newline=True)
-    env.filters["fmt"] = _fmt
+    env.filters["fmt"] = fmt
+    env.filters["cell"] = _cell
+    env.filters["btype"] = _btype
     return env
 
 
-def _context(run: SavedRun, figs: dict[str, str]) -> dict:
+def _render(run: SavedRun, sections: list[Section], figs: dict, problems: dict) -> str:
     res = run.results
-    design = res.get("design", {})
-    stages = res.get("stages", {})
-    order = res.get("stage_order", list(stages))
-
-    def stage_status(name):
-        rec = stages.get(name)
-        if rec is None:
-            return "not run", "this stage is not part of the run"
-        if rec.get("status") == "ok":
-            return "ok", ""
-        return rec.get("status", "?"), (rec.get("error") or {}).get("message", "")
-
-    status = {n: stage_status(n) for n in ("vehicle", "model", "synthesis", "reduction",
-                                           "certificates", "verification")}
-    title = (design.get("report", {}).get("title") or design.get("description")
-             or design.get("name", "workbench run"))
-    return {
-        "title": title,
-        "design": design,
-        "design_toml": run.design_toml,
-        "results": res,
-        "exit_code": res.get("exit_code"),
-        "summary": res.get("summary", ""),
-        "checks": res.get("checks", []),
-        "stage_rows": [(n, stages[n].get("title", n), stages[n].get("status"),
-                        stages[n].get("seconds", 0.0),
-                        (stages[n].get("error") or {}).get("message", "")) for n in order],
-        "status": status,
-        "vehicle": run.stage("vehicle"),
-        "model": run.stage("model"),
-        "synthesis": run.stage("synthesis"),
-        "reduction": run.stage("reduction"),
-        "certificates": run.stage("certificates"),
-        "verification": run.stage("verification"),
-        "poles": _complex_list(run.arrays["model/poles"]) if "model/poles" in run.arrays else [],
-        "zeros": _complex_list(run.arrays["model/zeros"]) if "model/zeros" in run.arrays else [],
-        "figs": figs,
-        "prov": res.get("provenance", {}),
-        "sections": SECTIONS,
-    }
+    design = res.get("design", {}) or {}
+    prov = res.get("provenance", {}) or {}
+    title = ((design.get("report") or {}).get("title") or design.get("description")
+             or design.get("name") or "workbench run")
+    return _env().get_template("report.html.j2").render(
+        title=title, design=design, prov=prov, sections=_resolve(run, sections, figs, problems))
 
 
 def render_html(run: SavedRun | str | Path, figures: dict[str, str] | None = None) -> str:
@@ -224,7 +191,7 @@ def render_html(run: SavedRun | str | Path, figures: dict[str, str] | None = Non
     Parameters
     ----------
     run : SavedRun or path
-        The run folder (or it read back with :func:`workbench.pipeline.load_run`).
+        The run folder (or it read back with :func:`workbench.runs.load_run`).
     figures : dict, optional
         Figure SVGs from :func:`build_figures` (built when omitted).
 
@@ -233,10 +200,13 @@ def render_html(run: SavedRun | str | Path, figures: dict[str, str] | None = Non
     str
         The HTML; depends only on the folder's contents.
     """
-    if not isinstance(run, SavedRun):
-        run = load_run(run)
-    figs = build_figures(run) if figures is None else figures
-    return _env().get_template("report.html.j2").render(**_context(run, figs))
+    run = _as_run(run)
+    sections = build_sections(run)
+    if figures is None:
+        figs, problems = _draw_all(run, sections)
+    else:
+        figs, problems = figures, {}
+    return _render(run, sections, figs, problems)
 
 
 def check_formats(formats) -> None:
@@ -283,6 +253,8 @@ def write_pdf(html: str, path: str | Path, base: str | Path | None = None) -> Pa
 def write_reports(run_dir: str | Path, formats=("html",)) -> list[Path]:
     """Write ``figures/*.svg``, ``report.html`` and (if asked) ``report.pdf`` into a run folder.
 
+    Figures of an earlier rendering that this one does not draw are removed.
+
     Returns
     -------
     list of Path
@@ -291,12 +263,16 @@ def write_reports(run_dir: str | Path, formats=("html",)) -> list[Path]:
     check_formats(formats)
     run_dir = Path(run_dir)
     run = load_run(run_dir)
-    figs = build_figures(run)
+    sections = build_sections(run)
+    figs, problems = _draw_all(run, sections)
     fdir = run_dir / "figures"
     fdir.mkdir(exist_ok=True)
+    for old in fdir.glob("*.svg"):
+        if old.stem not in figs:
+            old.unlink()
     for name, svg in figs.items():
         (fdir / f"{name}.svg").write_text(svg, encoding="utf-8")
-    html = render_html(run, figs)
+    html = _render(run, sections, figs, problems)
     out = []
     if "html" in formats or "pdf" in formats:
         p = run_dir / "report.html"
@@ -305,4 +281,3 @@ def write_reports(run_dir: str | Path, formats=("html",)) -> list[Path]:
     if "pdf" in formats:
         out.append(write_pdf(html, run_dir / "report.pdf", base=run_dir))
     return out
-
