@@ -17,8 +17,15 @@ import sys
 import time
 from pathlib import Path
 
-from .errors import (EXIT_BAD_INPUT, EXIT_MISSING_DEPENDENCY, EXIT_NUMERICAL, EXIT_OK,
-                     MissingDependency, SpecError, WorkbenchError)
+from .errors import (
+    EXIT_BAD_INPUT,
+    EXIT_MISSING_DEPENDENCY,
+    EXIT_NUMERICAL,
+    EXIT_OK,
+    MissingDependency,
+    SpecError,
+    WorkbenchError,
+)
 
 __all__ = ["main", "build_parser"]
 

@@ -33,9 +33,10 @@ import platform
 import sys
 import time
 import traceback
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -327,7 +328,7 @@ def run(design: Design, *, out: str | Path = "reports", stages: Sequence[Stage] 
     -------
     RunResult
     """
-    created = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
+    created = _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
     t0, c0 = time.perf_counter(), time.process_time()
     records, checks, code = run_stages(design, stages, progress=progress)
     stage_seconds = time.perf_counter() - t0

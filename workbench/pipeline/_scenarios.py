@@ -142,8 +142,7 @@ def reference_function(scenario, trim_position):
 
 def disturbances(scenario):
     """Disturbance objects of :mod:`workbench.dynamics.disturbances` for the scenario."""
-    from ..dynamics.disturbances import (ConstantWind, DiscreteGust, DrydenTurbulence,
-                                         SinusoidalWind)
+    from ..dynamics.disturbances import ConstantWind, DiscreteGust, DrydenTurbulence, SinusoidalWind
 
     w = scenario.wind
     out = []

@@ -17,8 +17,10 @@ did-you-mean for a misspelt key, all at once (:class:`DesignErrors`, exit code 2
 from __future__ import annotations
 
 import difflib
+import functools
 import hashlib
 import json
+import operator
 import os
 import tomllib
 from pathlib import Path
@@ -255,8 +257,7 @@ def _check_legs(points, durations):
         raise ValueError(f"durations: got {list(durations)}; expected every leg > 0 s")
 
 
-ReferenceSpec = Annotated[Union[HoldReference, StepReference, ScheduleReference,
-                                WaypointsReference, MinJerkReference],
+ReferenceSpec = Annotated[HoldReference | StepReference | ScheduleReference | WaypointsReference | MinJerkReference,
                           Field(discriminator="kind")]
 
 
@@ -280,7 +281,7 @@ class GustDisturbance(Spec):
     times: tuple[Num, ...] = field(unit="s", min_length=1, doc="start time of each burst")
 
 
-DisturbanceSpec = Annotated[Union[ProfileDisturbance, GustDisturbance],
+DisturbanceSpec = Annotated[ProfileDisturbance | GustDisturbance,
                             Field(discriminator="kind")]
 
 
@@ -309,7 +310,7 @@ class InertiaFault(Spec):
     at: Num = field(0.0, ge=0, unit="s", doc="onset time")
 
 
-FaultSpec = Annotated[Union[RotorLossFault, PartialFault, InertiaFault],
+FaultSpec = Annotated[RotorLossFault | PartialFault | InertiaFault,
                       Field(discriminator="kind")]
 
 
@@ -351,7 +352,8 @@ def _variant_union():
     configs = [k.config for k in all_kinds().values()]
     if len(configs) == 1:
         return configs[0]
-    return Annotated[Union[tuple(configs)], Field(discriminator="kind")]
+    union = functools.reduce(operator.or_, configs)
+    return Annotated[union, Field(discriminator="kind")]
 
 
 VariantSpec = _variant_union()
@@ -684,11 +686,11 @@ def load_design(path: str | os.PathLike, *, seed: int | None = None) -> Design:
     try:
         text = p.read_bytes()
     except OSError as exc:
-        raise DesignErrors([SpecError("<file>", f"cannot read: {exc.strerror}", file=file)], file)
+        raise DesignErrors([SpecError("<file>", f"cannot read: {exc.strerror}", file=file)], file) from None
     try:
         raw = tomllib.loads(text.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise DesignErrors([SpecError("<toml>", f"not valid TOML: {exc}", file=file)], file)
+        raise DesignErrors([SpecError("<toml>", f"not valid TOML: {exc}", file=file)], file) from None
     except RecursionError:
         raise DesignErrors([SpecError("<toml>", "nested too deeply", file=file)], file) from None
     design = parse_design(raw, file=file, name=p.stem)

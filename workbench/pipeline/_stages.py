@@ -255,18 +255,14 @@ def verify(design: Design, vehicle: VehicleResult, model: ModelResult,
     at the variant's rate with motor lag, saturation, sampled noisy sensors, the
     vehicle's as-built rotor geometry and (``simulation.delay``) a one-sample delay.
     """
-    from ..dynamics import quat_to_euler
-    from ..sim import Sensors, simulate
+    from ..sim import Sensors
 
     sim = design.simulation
-    sim_vehicle = vehicle.sim_vehicle
-    dt = 1.0 / sim.physics_hz
-    decimate = max(1, int(round(sim.physics_hz / sim.log_hz)))
     sensors = Sensors(attitude_std=sim.noise.attitude, rate_std=sim.noise.rates)
     if sim.noise.position or sim.noise.velocity:
         sensors = Sensors(attitude_std=sim.noise.attitude, rate_std=sim.noise.rates,
                           position_std=sim.noise.position, velocity_std=sim.noise.velocity)
-    nr = sim_vehicle.n_rotors
+    nr = vehicle.sim_vehicle.n_rotors
     needed = {r.metric for r in design.requirements}
     metric_names = [m for m in METRICS if m in needed] or ["max_abs_roll_pitch"]
     flights, data, results, checks, controllers = [], {}, {}, [], {}
@@ -291,96 +287,14 @@ def verify(design: Design, vehicle: VehicleResult, model: ModelResult,
                         "reference": scen.reference.kind,
                         "setup": _setup(design, model, scen)}
         for vname, (ctx, vres) in variants.items():
-            controller = controllers[vname]
-            ref, ref_f = _reference(design, model, scen)
-            reqs = _requirements_for(design, vname, sname)
             for fid in sim.fidelity:
-                fidelity = _fidelity(design, fid)
-                t0 = time.perf_counter()
-                res = simulate(sim_vehicle, controller, x0, scen.duration, dt=dt,
-                               fidelity=fidelity, ref=ref,
-                               disturbances=sc.disturbances(scen),
-                               faults=sc.faults(scen, model.failed_rotor), sensors=sensors,
-                               seed=sim.seed, decimate=decimate)
-                seconds = time.perf_counter() - t0
+                flight, fdata, fchecks, res = _fly(design, model, ctx, vres, controllers[vname],
+                                                   sname, scen, fid, x0, working, metric_names,
+                                                   sensors)
                 results[(vname, sname, fid)] = res
-                p_ref = np.array([ref_f(float(t))[:3] for t in res.t])
-                ok = res.ok
-                common = dict(t=res.t, x=res.x, u_cmd=res.u_cmd, valid=res.valid, ok=ok,
-                              u_max=res.u_max, r_trim=model.r_bar, working=working, p_ref=p_ref)
-                per_run = {}
-
-                def metric(m, after):
-                    key = (m, float(after))
-                    if key not in per_run:
-                        per_run[key] = per_run_metric(m, after=after, **common)
-                    return per_run[key]
-
-                pre = f"{vname}/{sname}/{fid}"
-                summary_metrics = {}
-                for m in metric_names:
-                    after = next((r.after for r in reqs if r.metric == m), 0.0)
-                    vals = metric(m, after)
-                    summary_metrics[m] = (float(vals.mean()) if m == "diverged_fraction"
-                                          else float(vals.max()))
-                    data[f"{pre}/metric/{m}"] = vals
-                n_bad = int((~ok).sum())
-                for req in reqs:
-                    if fid not in req.fidelity:
-                        continue
-                    vals = metric(req.metric, req.after)
-                    value = (float(vals.mean()) if req.metric == "diverged_fraction"
-                             else float(vals.max()))
-                    worst_i = int(np.argmax(vals))
-                    expl = (f"{n_bad} of {res.n} runs did not reach the end" if n_bad
-                            else f"worst of {res.n} runs: run {worst_i}")
-                    checks.append(Check(_label(req), "requirement", bool(value <= req.max),
-                                        value, req.max, METRICS[req.metric][0], "<=", fid,
-                                        vname, sname, expl))
-                kind = get_kind(ctx.spec.kind)
-                if kind.analyse is not None:
-                    checks.extend(kind.analyse(ctx, vres, sname, scen, fid, res, p_ref))
-                eul = quat_to_euler(res.x[..., 6:10])
-                tilt = np.abs(eul[..., :2]).max(axis=-1)
-                rp = next((r for r in reqs if r.metric == "max_abs_roll_pitch"), None)
-                score = metric("max_abs_roll_pitch", rp.after if rp is not None else 0.0)
-                worst = int(np.argmax(np.where(np.isfinite(score), score, np.inf)))
-                sat = (res.u_cmd[worst, :, :nr] >= res.u_max[:nr] * (1 - 1e-9)) & working
-                perr = np.linalg.norm(res.x[..., :3] - p_ref[None], axis=-1)
-                for which, i in (("worst", worst), ("first", 0)):
-                    data[f"{pre}/{which}/euler"] = eul[i]
-                    data[f"{pre}/{which}/rates"] = res.x[i, :, 10:13]
-                    data[f"{pre}/{which}/position"] = res.x[i, :, 0:3]
-                    data[f"{pre}/{which}/rotors"] = res.x[i, :, 13:13 + nr]
-                data[f"{pre}/worst/saturated"] = sat.any(axis=-1)
-                data.update({
-                    f"{pre}/t": res.t,
-                    f"{pre}/ref_position": p_ref,
-                    f"{pre}/omega_max": res.u_max[:nr],
-                    f"{pre}/r_trim": np.array(model.r_bar),
-                    f"{pre}/env/tilt": envelope(tilt, res.valid),
-                    f"{pre}/env/yaw_rate_error": envelope(res.x[..., 12] - model.r_bar,
-                                                          res.valid),
-                    f"{pre}/env/position_error": envelope(perr, res.valid),
-                    f"{pre}/env/altitude_error": envelope(res.x[..., 2] - p_ref[None, :, 2],
-                                                          res.valid),
-                    f"{pre}/outcome": np.array([o.code for o in res.outcome], np.int8),
-                })
-                counts: dict = {}
-                for o in res.outcome:
-                    counts[str(o)] = counts.get(str(o), 0) + 1
-                notes = []
-                if model.opposite_rotor is not None:
-                    o = model.opposite_rotor - 1
-                    at_zero = (res.u_cmd[..., o] <= 0.0) & res.valid
-                    frac = float(at_zero.sum() / max(res.valid.sum(), 1))
-                    notes.append(f"rotor {model.opposite_rotor} (opposite the lost one) "
-                                 f"commanded to zero {100 * frac:.0f} % of the time")
-                flights.append(FlightResult(
-                    variant=vname, scenario=sname, fidelity=fid, n=res.n, outcomes=counts,
-                    metrics=summary_metrics, worst_run=worst, seconds=round(seconds, 3),
-                    messages=tuple(m for m, o in zip(res.messages(), ok) if not o)[:5],
-                    notes=tuple(notes)))
+                flights.append(flight)
+                data.update(fdata)
+                checks.extend(fchecks)
     notes = []
     if model.opposite_rotor is not None:
         notes.append(f"The rotor opposite the lost one ({model.opposite_rotor}) carries no "
@@ -401,6 +315,99 @@ def verify(design: Design, vehicle: VehicleResult, model: ModelResult,
         metrics={m: {"unit": METRICS[m][0], "meaning": METRICS[m][1]} for m in METRICS},
         metric_names=tuple(metric_names), flights=tuple(flights), notes=tuple(notes),
         data=data, results=results, controllers=controllers, check_list=tuple(checks))
+
+
+def _fly(design, model, ctx, vres, controller, sname, scen, fid, x0, working, metric_names,
+         sensors):
+    """One flight: a variant in a scenario at a fidelity; its summary, arrays and checks."""
+    from ..dynamics import quat_to_euler
+    from ..sim import simulate
+
+    sim = design.simulation
+    vname = ctx.name
+    nr = working.shape[0]
+    ref, ref_f = _reference(design, model, scen)
+    reqs = _requirements_for(design, vname, sname)
+    t0 = time.perf_counter()
+    res = simulate(ctx.vehicle.sim_vehicle, controller, x0, scen.duration,
+                   dt=1.0 / sim.physics_hz, fidelity=_fidelity(design, fid), ref=ref,
+                   disturbances=sc.disturbances(scen), faults=sc.faults(scen, model.failed_rotor),
+                   sensors=sensors, seed=sim.seed,
+                   decimate=max(1, int(round(sim.physics_hz / sim.log_hz))))
+    seconds = time.perf_counter() - t0
+    p_ref = np.array([ref_f(float(t))[:3] for t in res.t])
+    ok = res.ok
+    common = dict(t=res.t, x=res.x, u_cmd=res.u_cmd, valid=res.valid, ok=ok, u_max=res.u_max,
+                  r_trim=model.r_bar, working=working, p_ref=p_ref)
+    per_run: dict = {}
+
+    def metric(m, after):
+        key = (m, float(after))
+        if key not in per_run:
+            per_run[key] = per_run_metric(m, after=after, **common)
+        return per_run[key]
+
+    def worst_value(m, vals):
+        return float(vals.mean()) if m == "diverged_fraction" else float(vals.max())
+
+    pre = f"{vname}/{sname}/{fid}"
+    data, checks, summary_metrics = {}, [], {}
+    for m in metric_names:
+        vals = metric(m, next((r.after for r in reqs if r.metric == m), 0.0))
+        summary_metrics[m] = worst_value(m, vals)
+        data[f"{pre}/metric/{m}"] = vals
+    n_bad = int((~ok).sum())
+    for req in reqs:
+        if fid not in req.fidelity:
+            continue
+        vals = metric(req.metric, req.after)
+        value = worst_value(req.metric, vals)
+        expl = (f"{n_bad} of {res.n} runs did not reach the end" if n_bad
+                else f"worst of {res.n} runs: run {int(np.argmax(vals))}")
+        checks.append(Check(_label(req), "requirement", bool(value <= req.max), value, req.max,
+                            METRICS[req.metric][0], "<=", fid, vname, sname, expl))
+    kind = get_kind(ctx.spec.kind)
+    if kind.analyse is not None:
+        checks.extend(kind.analyse(ctx, vres, sname, scen, fid, res, p_ref))
+    eul = quat_to_euler(res.x[..., 6:10])
+    tilt = np.abs(eul[..., :2]).max(axis=-1)
+    rp = next((r for r in reqs if r.metric == "max_abs_roll_pitch"), None)
+    score = metric("max_abs_roll_pitch", rp.after if rp is not None else 0.0)
+    worst = int(np.argmax(np.where(np.isfinite(score), score, np.inf)))
+    sat = (res.u_cmd[worst, :, :nr] >= res.u_max[:nr] * (1 - 1e-9)) & working
+    perr = np.linalg.norm(res.x[..., :3] - p_ref[None], axis=-1)
+    for which, i in (("worst", worst), ("first", 0)):
+        data[f"{pre}/{which}/euler"] = eul[i]
+        data[f"{pre}/{which}/rates"] = res.x[i, :, 10:13]
+        data[f"{pre}/{which}/position"] = res.x[i, :, 0:3]
+        data[f"{pre}/{which}/rotors"] = res.x[i, :, 13:13 + nr]
+    data[f"{pre}/worst/saturated"] = sat.any(axis=-1)
+    data.update({
+        f"{pre}/t": res.t,
+        f"{pre}/ref_position": p_ref,
+        f"{pre}/omega_max": res.u_max[:nr],
+        f"{pre}/r_trim": np.array(model.r_bar),
+        f"{pre}/env/tilt": envelope(tilt, res.valid),
+        f"{pre}/env/yaw_rate_error": envelope(res.x[..., 12] - model.r_bar, res.valid),
+        f"{pre}/env/position_error": envelope(perr, res.valid),
+        f"{pre}/env/altitude_error": envelope(res.x[..., 2] - p_ref[None, :, 2], res.valid),
+        f"{pre}/outcome": np.array([o.code for o in res.outcome], np.int8),
+    })
+    counts: dict = {}
+    for o in res.outcome:
+        counts[str(o)] = counts.get(str(o), 0) + 1
+    notes = []
+    if model.opposite_rotor is not None:
+        o = model.opposite_rotor - 1
+        at_zero = (res.u_cmd[..., o] <= 0.0) & res.valid
+        frac = float(at_zero.sum() / max(res.valid.sum(), 1))
+        notes.append(f"rotor {model.opposite_rotor} (opposite the lost one) commanded to zero "
+                     f"{100 * frac:.0f} % of the time")
+    flight = FlightResult(
+        variant=vname, scenario=sname, fidelity=fid, n=res.n, outcomes=counts,
+        metrics=summary_metrics, worst_run=worst, seconds=round(seconds, 3),
+        messages=tuple(m for m, o in zip(res.messages(), ok) if not o)[:5], notes=tuple(notes))
+    return flight, data, checks, res
 
 
 def _setup(design: Design, model: ModelResult, scen) -> str:
