@@ -1,0 +1,47 @@
+"""Figure functions: ``ax=None`` works, artists come back, SVG is deterministic."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from workbench.report import (envelope_plot, history_plot, hsv_plot, new_axes, overlay_plot,
+                              pzmap_plot, rotor_speed_plot, sigma_plot, step_plot, to_svg)
+
+t = np.linspace(0, 1, 900)
+
+
+def test_every_plot_draws_on_a_new_axes_and_returns_its_artists():
+    w = np.logspace(-1, 2, 20)
+    assert len(sigma_plot(w, {"G": np.ones((2, 20)), "target": np.ones(20)})) == 3
+    assert len(pzmap_plot([-1 + 1j, -1 - 1j], [-2])) == 2
+    assert len(hsv_plot([3, 2, 1, 0.1], order=2)) == 3
+    assert len(step_plot(t, {"full": np.ones((900, 2, 2))})) == 2
+    assert len(history_plot(t, {"a": t, "b": -t}, limits=(0.5,))) == 3
+    assert len(envelope_plot(t, np.vstack([t] * 5), limits=(1.0,))) == 4
+    arts = rotor_speed_plot(t, np.ones((900, 4)), omega_max=[2.0] * 4,
+                            saturated=t > 0.5)
+    assert [a.get_label() for a in arts][-1] == "saturated"
+
+
+def test_overlay_gives_one_colour_per_group_solid_then_dashed():
+    lines = overlay_plot({"A": {"run 0": (t, t), "worst (run 2)": (t, 2 * t)},
+                          "B": {"run 0": (t, -t)}}, limits=(0.3,),
+                         colors={"B": "#000000"})
+    assert [ln.get_label() for ln in lines[:3]] == ["A: run 0", "A: worst (run 2)", "B: run 0"]
+    assert [ln.get_linestyle() for ln in lines[:3]] == ["-", "--", "-"]
+    assert lines[0].get_color() == lines[1].get_color() != lines[2].get_color()
+    assert lines[2].get_color() == "#000000"
+    assert lines[0].get_xdata().size <= 401  # long series are thinned
+
+
+def test_grid_axes_and_deterministic_svg():
+    def draw():
+        fig, axes = new_axes(2, nrows=3, width=6, height=6, sharey="row")
+        for ax in axes:
+            history_plot(t, {"x": np.sin(6 * t)}, ax=ax)
+        return fig, axes
+
+    fig, axes = draw()
+    assert len(axes) == 6
+    a, b = to_svg(fig), to_svg(draw()[0])
+    assert a == b and a.startswith("<svg") and "<metadata>" not in a
