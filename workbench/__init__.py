@@ -1,6 +1,6 @@
 """workbench — control design for multirotor flight control with robust synthesis.
 
-The table of contents, by pipeline stage (ARCHITECTURE.md). Subpackages are
+The table of contents, by pipeline stage (docs/architecture.md). Subpackages are
 imported on first use, so ``import workbench`` stays cheap and ``workbench
 check`` does not pay for the simulator's JIT or the LMI solvers.
 
@@ -15,10 +15,15 @@ synthesis     ``ncfsyn``, ``loopsyn``, ``target_loop``, ``hinfsyn``, ``margins``
 adaptive      projection operator, IT2 fuzzy-neural network, RBF-NN disturbance observer,
               Razinkova's adaptive terms with the analysed gain
 certify       LMI certificates (cvxpy + Clarabel) and trajectory checks
-controllers   what runs in the simulator: cascaded PD, rotor-failure inner loop, adaptive PD
+controllers   what runs in the simulator: cascaded PD and PID, adaptive PD, the rotor-failure
+              and hover H∞ inner loops (all follow ``protocols.Controller``)
 sim           ``simulate``, ``Fidelity``, ``SimResult`` — the multirate engine
-pipeline      design files, stages and the runner behind ``workbench run``
-report        figures, HTML and PDF reports
+pipeline      design files (variants, scenarios), controller kinds, stages and the runner
+              behind ``workbench run``
+report        figures, HTML and PDF reports from a saved run folder
+errors, results, protocols, runs
+              the neutral modules: exceptions and exit codes, the one result base and
+              encoding, the controller protocol, the run-folder layout
 
 >>> import workbench as wb
 >>> round(float(wb.vehicles.load("crazyflie21").mass), 3)
@@ -30,6 +35,7 @@ from __future__ import annotations
 import importlib
 
 from . import errors  # the exception family and CLI exit codes
+from . import results  # the one result base and JSON encoding
 
 __version__ = "0.1.0"
 
