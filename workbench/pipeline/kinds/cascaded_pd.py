@@ -147,6 +147,8 @@ def gains(ctx) -> GainsResult:
 def analyse(ctx, results, sname, scenario, fidelity, sim, p_ref) -> list:
     """The PD's static offset under a constant wind force against F/(m k_p), per axis.
 
+    x and y act through the tilt of the thrust T = m g − F_z, so there the prediction is
+    F g / (m k_p (g − F_z/m)); it is F/(m k_p) when F_z = 0.
     Only for plain PD variants in scenarios whose one steady force is ``wind.force``
     (turbulence is zero-mean; no mean wind, no other disturbance, no fault).  Measured:
     the mean over runs and over the last quarter of the flight of p − p_ref.  It must be
@@ -162,6 +164,9 @@ def analyse(ctx, results, sname, scenario, fidelity, sim, p_ref) -> list:
         return []
     g = results["gains"]
     pred = np.asarray(w.force, float) * np.asarray(g.static_offset_per_newton, float)
+    # x and y act through the tilt of a thrust that also carries F_z: T = m g − F_z
+    grav = float(ctx.vehicle.vehicle.g)
+    pred[:2] *= grav / (grav - w.force[2] / ctx.vehicle.mass)
     tail = sim.t >= 0.75 * sim.t[-1]
     err = (sim.x[:, :, :3] - p_ref[None])[sim.ok][:, tail].mean(axis=(0, 1))
     out = []
