@@ -22,16 +22,35 @@ def fly(ctl, T=20.0):
     return r.x[0, :, :3] - REF
 
 
-def test_pd_static_error_is_F_over_m_kp_on_every_axis():
-    """At rest the PD balances F: z by the thrust, e_z = F_z/(m k_pz); x and y through the tilt,
-    whose horizontal force is the thrust T = m g − F_z times θ_des = k_p e/g, so
-    e_x = F_x g / (m k_px (g − F_z/m)) — the plain F/(m k_p) only when F_z = 0."""
+def _pd_equilibrium(F, kp, m, g):
+    """Exact rest point of the cascaded PD under a constant force F (ψ = 0).
+
+    The PD asks a = −k_p e, tilts to θ = a_x/g, φ = −a_y/g and thrusts T = m (g + a_z) along
+    body z; at rest R(φ, θ) [0, 0, T] + F − [0, 0, m g] = 0 (ZYX, R e_z = [cφ sθ, −sφ, cφ cθ]).
+    """
+    from scipy.optimize import fsolve
+
+    def res(e):
+        a = -kp * e
+        th, ph, T = a[0] / g, -a[1] / g, m * (g + a[2])
+        return [T * np.cos(ph) * np.sin(th) + F[0], -T * np.sin(ph) + F[1],
+                T * np.cos(ph) * np.cos(th) + F[2] - m * g]
+
+    return fsolve(res, F / (m * kp), xtol=1e-13)
+
+
+def test_pd_static_error_is_F_over_m_kp_to_first_order():
+    """F/(m k_p) per axis is the first-order rest point; with F_z the x, y offsets scale by
+    g/(g − F_z/m) (the thrust that tilts is m g − F_z) and the tilt costs a little lift."""
     e = fly(CascadedPD(CF))
     m, g = CF.mass, CF.g
     kp = np.array([4.0, 4.0, 6.0])
-    expected = F / (m * kp)
-    expected[:2] *= g / (g - F[2] / m)
-    np.testing.assert_allclose(e[-1], expected, rtol=0.01)
+    exact = _pd_equilibrium(F, kp, m, g)
+    np.testing.assert_allclose(e[-1], exact, rtol=2e-3)
+    first = F / (m * kp)
+    np.testing.assert_allclose(exact, first, rtol=0.1)       # the closed form, to first order
+    # the thrust coupling, to second order in the tilt (θ² ≈ 0.4 % here)
+    np.testing.assert_allclose(exact[:2], first[:2] * g / (g - F[2] / m), rtol=5e-3)
 
 
 def test_pid_removes_it():
