@@ -274,7 +274,8 @@ def build_run(path, *, controllers=(HINF, PD), scenarios=SCENARIOS, fidelities=F
               "scenarios": {s: {"label": lab, "duration": DURATION, "count": N}
                             for s, lab, _ in scenarios},
               "simulation": {"fidelities": list(fidelities)},
-              "requirements": [{"metric": "max_abs_roll_pitch", "limit": 0.05, "after": 0.5}],
+              "requirements": [{"metric": "max_abs_roll_pitch", "max": 0.05, "after": 0.5,
+                                "fidelity": list(fidelities), "scenarios": [], "variants": []}],
               "report": {"formats": ["html"], "title": "Synthetic report"}}
     results = {"schema": 2, "design": design, "stages": stages, "stage_order": order,
                "checks": checks, "exit_code": code,

@@ -95,8 +95,8 @@ def test_one_variant_folder_has_every_section(one_run):
     assert not root.find_all("figure", cls="missing")
     trim = section(root, "trim").text()
     assert "has lost its thrust" not in trim and "spinning" not in trim
-    assert [r[0] for r in section(root, "trim").find("table", cls="trim-speeds").rows()] == [
-        "rotor", "rotor 1", "rotor 2", "rotor 3", "rotor 4"]
+    assert section(root, "trim").find("p", cls="trim-speeds").text() == (
+        "Trim rotor speeds: rotor 1 1800, rotor 2 1800, rotor 3 1800, rotor 4 1800 rad/s.")
 
 
 def test_html_is_self_contained(two_run):
@@ -162,8 +162,9 @@ def test_vehicle_and_trim(two_run):
     text = trim.text()
     assert "rotor 4 lost (spinning hover)" in text and "yes" in text
     assert "rotor 4 has lost its thrust" in text and "r̄ = 20 rad/s" in text
-    roles = {r[0]: r[2] for r in trim.find("table", cls="trim-speeds").rows()[1:]}
-    assert roles["rotor 4"] == "failed" and roles["rotor 2"] == "opposite the failed one"
+    assert trim.find("p", cls="trim-speeds").text() == (
+        "Trim rotor speeds: rotor 1 2100, rotor 2 1500 (opposite the failed one), rotor 3 2100, "
+        "rotor 4 0 (failed) rad/s.")
     assert "-2 + 3j" in text and "-4.5" in text
     assert "motor lag τ_m = 0.03 s" in text
 
@@ -257,6 +258,12 @@ def test_overlays_draw_one_run_0_curve_per_variant_plus_its_worst_run(two_run):
                        if ln.get_label().startswith("cascaded PD: run 0")][0]
             np.testing.assert_allclose(pd_line.get_ydata(),
                                        np.rad2deg(np.max(np.abs(e[:, :2]), axis=1)))
+    # the requirement's limit holds from its "after" time on
+    fig = figs["cmp-gust-ideal-tilt"].draw()
+    limit = [ln for ln in fig.axes[0].get_lines() if ln.get_linestyle() == ":"]
+    assert len(limit) == 1
+    np.testing.assert_allclose(limit[0].get_xdata(), [0.5, runfolders.DURATION])
+    np.testing.assert_allclose(limit[0].get_ydata(), np.rad2deg([0.05, 0.05]))
     # the SVG legends name every variant
     root = parse(html_of(two_run))
     fig = figures_in(root)["cmp-gust-ideal-tilt"]

@@ -169,8 +169,17 @@ def _time_axes(ax, ylabel, title, *, legend_size=7, ncol=1):
         ax.set_title(title, fontsize=9)
 
 
-def _limit_lines(ax, limits):
-    return [ax.axhline(lim, color="k", lw=0.8, ls=":") for lim in limits or ()]
+def _limit_lines(ax, limits, t_end=None):
+    """Dotted horizontal limits: a number spans the plot, ``(value, t_from)`` starts at ``t_from``."""
+    out = []
+    for lim in limits or ():
+        if isinstance(lim, tuple) and t_end is not None and lim[1] > 0:
+            v, t0 = float(lim[0]), float(lim[1])
+            out += ax.plot([t0, max(t0, float(t_end))], [v, v], color="k", lw=0.8, ls=":")
+        else:
+            out.append(ax.axhline(float(lim[0] if isinstance(lim, tuple) else lim), color="k",
+                                  lw=0.8, ls=":"))
+    return out
 
 
 def step_plot(t, responses: dict, ax=None, *, title: str = "", ylabel: str = "output"):
@@ -197,7 +206,7 @@ def history_plot(t, signals: dict, ax=None, *, title: str = "", ylabel: str = ""
     for i, (label, y) in enumerate(signals.items()):
         tt, yy = _thin(t, np.asarray(y, float))
         lines += ax.plot(tt, yy, color=_COLORS[i % len(_COLORS)], lw=1.0, label=label)
-    lines += _limit_lines(ax, limits)
+    lines += _limit_lines(ax, limits, np.max(t) if np.size(t) else None)
     _time_axes(ax, ylabel, title)
     return lines
 
@@ -214,8 +223,9 @@ def overlay_plot(groups: dict, ax=None, *, title: str = "", ylabel: str = "",
     colors : dict of group label -> colour, optional
         Fixed colours (so a group keeps its colour across figures); by default the
         groups take the palette in order.
-    limits : tuple of float, optional
-        Horizontal limit lines (dotted).
+    limits : tuple, optional
+        Horizontal limit lines (dotted): a number, or ``(value, t_from)`` for a limit
+        that holds from ``t_from`` on.
 
     Returns
     -------
@@ -223,14 +233,16 @@ def overlay_plot(groups: dict, ax=None, *, title: str = "", ylabel: str = "",
         The curves (then the limit lines), in the order drawn.
     """
     ax = _ax(ax)
-    lines = []
+    lines, t_end = [], None
     for i, (group, curves) in enumerate(groups.items()):
         c = (colors or {}).get(group, _COLORS[i % len(_COLORS)])
         for j, (label, (t, y)) in enumerate(curves.items()):
             tt, yy = _thin(t, np.asarray(y, float))
             lines += ax.plot(tt, yy, "-" if j == 0 else "--", color=c,
                              lw=1.1 if j == 0 else 0.9, label=f"{group}: {label}")
-    lines += _limit_lines(ax, limits)
+            if np.size(t):
+                t_end = max(float(np.max(t)), t_end if t_end is not None else -np.inf)
+    lines += _limit_lines(ax, limits, t_end)
     _time_axes(ax, ylabel, title, legend_size=6, ncol=2 if len(lines) > 4 else 1)
     return lines
 
@@ -249,7 +261,7 @@ def envelope_plot(t, quantiles, ax=None, *, title: str = "", ylabel: str = "",
             ax.fill_between(t, q[1], q[3], color=c, alpha=0.35, lw=0,
                             label=f"{label} 5–95 %".strip())]
     arts += ax.plot(t, q[2], color=c, lw=1.0, label=f"{label} median".strip())
-    arts += _limit_lines(ax, limits)
+    arts += _limit_lines(ax, limits, np.max(t) if np.size(t) else None)
     _time_axes(ax, ylabel, title)
     return arts
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from markupsafe import Markup, escape
 
 from ..errors import MissingDependency, SpecError
@@ -146,7 +147,9 @@ def _cell(value, numeric: bool = False) -> Markup:
         body = value
     else:
         body = escape(value if isinstance(value, str) else fmt(value))
-        if numeric and not isinstance(value, str):
+        if isinstance(value, (list, tuple, dict, np.ndarray)):
+            cls.append("vec")  # may wrap
+        elif numeric and not isinstance(value, str):
             cls.append("num")
     attrs = ""
     if cls:

@@ -195,7 +195,12 @@ def _design(run: SavedRun) -> list:
                       cls="fidelities")]
     reqs = design.get("requirements") or []
     if reqs and all(isinstance(r, dict) for r in reqs):
-        out += [Heading("Requirements"), dict_table(reqs, cls="requirements")]
+        shown = [{k: ("all" if isinstance(x, list) and not x else x) for k, x in r.items()}
+                 for r in reqs]
+        out += [Heading("Requirements"),
+                Para("Each requirement holds from its time \"after\" (s) on, for the "
+                     "fidelities, scenarios and variants listed (\"all\": every one)."),
+                dict_table(shown, cls="requirements")]
     return out
 
 
@@ -252,17 +257,15 @@ def _trim(run: SavedRun) -> list:
                          cls="trim", numeric=(False, True, False)))
     key = "model/trim_speeds"
     if key in run.arrays:
-        speeds = np.asarray(run.arrays[key], float).ravel()
-        rows = []
-        for i, w in enumerate(speeds):
+        parts = []
+        for i, w in enumerate(np.asarray(run.arrays[key], float).ravel()):
             role = ""
-            if rotor_failure:
-                role = ("failed" if failed == i + 1 else "opposite the failed one"
-                        if opposite == i + 1 else "")
-            rows.append((f"rotor {i + 1}", float(w), role))
-        cols = ("rotor", "trim speed (rad/s)") + (("role",) if rotor_failure else ())
-        out.append(Table(cols, tuple(r[:len(cols)] for r in rows), cls="trim-speeds",
-                         numeric=(False, True, False)))
+            if rotor_failure and failed == i + 1:
+                role = " (failed)"
+            elif rotor_failure and opposite == i + 1:
+                role = " (opposite the failed one)"
+            parts.append(f"rotor {i + 1} {fmt(float(w))}{role}")
+        out.append(Para("Trim rotor speeds: " + ", ".join(parts) + " rad/s.", cls="trim-speeds"))
     out.append(Heading("Plant"))
     out.append(Para(f"States {', '.join(model.get('states', []))}; inputs "
                     f"{', '.join(model.get('inputs', []))}; outputs "
@@ -305,20 +308,50 @@ def _metric_units(run: SavedRun) -> dict:
     return {k: (m or {}).get("unit", "") for k, m in meta.items()}
 
 
-def _limits(run: SavedRun, metric: str, scenario: str, fidelity: str) -> list[float]:
-    """Requirement limits on ``metric`` for this scenario and fidelity (any variant)."""
+def _listed(x) -> list:
+    if x is None or x == "":
+        return []
+    return [x] if isinstance(x, str) else list(x)
+
+
+def _limits(run: SavedRun, metric: str, scenario: str, fidelity: str,
+            variants_: list | None = None) -> list[tuple]:
+    """Requirement limits on ``metric`` here, as ``(limit, from time)``.
+
+    From the design's requirements (``metric``, ``max``, ``after``, and the
+    ``fidelity``, ``scenarios``, ``variants`` they apply to, empty meaning all);
+    from the requirement checks (their name starts with the metric) when the
+    design lists none for the metric.
+    """
     out = set()
-    for c in run.results.get("checks", []):
-        if c.get("kind") != "requirement":
+    for r in (run.results.get("design") or {}).get("requirements") or []:
+        if not isinstance(r, dict) or r.get("metric") != metric:
             continue
-        if c.get("scenario", "") not in ("", scenario) or c.get("fidelity", "") not in ("",
-                                                                                       fidelity):
+        lim = r.get("max", r.get("limit"))
+        fid, sc, va = (_listed(r.get(k)) for k in ("fidelity", "scenarios", "variants"))
+        if ((fid and fidelity not in fid) or (sc and scenario not in sc)
+                or (va and variants_ is not None and not set(va) & set(variants_))):
+            continue
+        if isinstance(lim, (int, float)) and np.isfinite(lim):
+            out.add((float(lim), float(r.get("after") or 0.0)))
+    if out:
+        return sorted(out)
+    for c in run.results.get("checks", []):
+        if c.get("kind") != "requirement" or c.get("scenario", "") not in ("", scenario) \
+                or c.get("fidelity", "") not in ("", fidelity):
             continue
         name = c.get("metric") or str(c.get("name", "")).split(" ")[0]
         lim = c.get("limit")
         if name == metric and isinstance(lim, (int, float)) and np.isfinite(lim):
-            out.add(float(lim))
+            out.add((float(lim), 0.0))
     return sorted(out)
+
+
+def _scaled(limits, k: float = 1.0, both: bool = False, offset: float = 0.0) -> list[tuple]:
+    out = [(offset + k * v, t0) for v, t0 in limits]
+    if both:
+        out += [(offset - k * v, t0) for v, t0 in limits]
+    return out
 
 
 def _uses(run: SavedRun, scenario: str, metrics) -> bool:
@@ -409,7 +442,8 @@ def _overlay(run, s, f, quantity):
         "altitude": (_alt_error, ("position",), "z − z_ref (m)", "altitude error",
                      "Altitude relative to the reference", "max_altitude_error"),
         "yaw_rate": (_yaw_rate, ("rates",), "yaw rate r (rad/s)", "yaw rate",
-                     "Yaw rate (dotted: the spinning equilibrium r̄)", None),
+                     "Yaw rate about the spinning equilibrium r̄ (dotted, with r̄ ± the "
+                     "requirement's limit)", None),
     }[quantity]
     fn, arrays, ylabel, short, caption, metric = spec
     needs = []
@@ -426,14 +460,16 @@ def _overlay(run, s, f, quantity):
     def draw():
         groups = {variant_info(run, v)["label"]: _ref_curves(run, v, s, f, rec, fn)
                   for v, rec in flown}
+        names = [v for v, _ in flown]
         limits = []
         if metric:
-            lims = _limits(run, metric, s, f)
-            limits = [np.rad2deg(x) for x in lims] if quantity == "tilt" else lims
-            if quantity == "altitude":
-                limits = limits + [-x for x in limits]
+            lims = _limits(run, metric, s, f, names)
+            limits = _scaled(lims, np.rad2deg(1.0) if quantity == "tilt" else 1.0,
+                             both=quantity == "altitude")
         if quantity == "yaw_rate":
-            limits = [float(run.array(flight_key(flown[0][0], s, f, "r_trim")))]
+            r_bar = float(run.array(flight_key(flown[0][0], s, f, "r_trim")))
+            limits = [r_bar] + _scaled(_limits(run, "max_yaw_rate_error", s, f, names),
+                                       both=True, offset=r_bar)
         fig, (ax,) = F.new_axes(width=6.4, height=2.9)
         F.overlay_plot(groups, ax=ax, ylabel=ylabel, limits=tuple(limits), colors=colors,
                        title=f"{s} at {f}: {short}, every variant")
@@ -458,8 +494,8 @@ def _rotor_figure(run, s, f):
         n = max(len(flown), 1)
         ncols = min(n, 2)
         nrows = -(-n // ncols)
-        fig, axes = F.new_axes(ncols, nrows=nrows, width=3.4 * ncols, height=2.8 * nrows,
-                               sharey=True)
+        fig, axes = F.new_axes(ncols, nrows=nrows, width=6.4 if n == 1 else 3.4 * ncols,
+                               height=2.8 * nrows, sharey=True)
         for ax, v in zip(axes, flown):
             k = lambda name: flight_key(v, s, f, name)  # noqa: E731
             w = int(fl[(v, s, f)].get("worst_run", 0) or 0)
@@ -539,11 +575,11 @@ def _envelope_figure(run, v, s) -> Figure:
             for j, f in enumerate(fs):
                 ax = axes[i * nc + j]
                 quant = np.asarray(run.array(flight_key(v, s, f, f"env/{q}")), float)
-                lims = _limits(run, metric, s, f)
+                lims = _limits(run, metric, s, f, [v])
                 if q == "tilt":
-                    quant, lims = np.rad2deg(quant), [np.rad2deg(x) for x in lims]
-                elif np.nanmin(quant) < 0:  # a signed error: the limit both ways
-                    lims = lims + [-x for x in lims]
+                    quant, lims = np.rad2deg(quant), _scaled(lims, np.rad2deg(1.0))
+                else:  # a signed error has the limit both ways
+                    lims = _scaled(lims, both=bool(np.nanmin(quant) < 0))
                 F.envelope_plot(run.array(flight_key(v, s, f, "t")), quant, ax=ax, color=color,
                                 limits=tuple(lims), ylabel=ylabel if j == 0 else "",
                                 title=f"{label}, {s} at {f}" if i == 0 else "")
