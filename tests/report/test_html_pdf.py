@@ -68,8 +68,8 @@ def test_every_section_and_figure_is_present(two_run):
                    "comparison", "montecarlo", "provenance"]
     headings = [s.find("h2").text() for s in root.find_all("section")]
     assert headings == [h for _, h in report_sections(two_run)]
-    assert headings[4] == "Controller H∞ loop shaping (hinf): hinf_loopsyn"
-    assert headings[5] == "Controller cascaded PD (pd): cascaded_pd"
+    assert headings[4] == "Controller hinf (hinf_loopsyn): H∞ loop shaping"
+    assert headings[5] == "Controller pd (cascaded_pd): cascaded PD"
     for sid, heading in SECTIONS:
         assert heading in headings
     expected = expected_figures((HINF, PD), SCENARIOS, FIDELITIES)
@@ -95,8 +95,7 @@ def test_one_variant_folder_has_every_section(one_run):
     assert not root.find_all("figure", cls="missing")
     trim = section(root, "trim").text()
     assert "has lost its thrust" not in trim and "spinning" not in trim
-    assert section(root, "trim").find("p", cls="trim-speeds").text() == (
-        "Trim rotor speeds: rotor 1 1800, rotor 2 1800, rotor 3 1800, rotor 4 1800 rad/s.")
+    assert not section(root, "trim").find_all("p", cls="trim-speeds")
 
 
 def test_html_is_self_contained(two_run):
@@ -119,11 +118,11 @@ def test_summary_has_one_checks_table_grouped_by_variant_and_scenario(two_run):
     groups = [r[0] for r in rows[1:] if len(r) == 1]
     assert groups == [
         "Vehicle and model",
-        "variant hinf (H∞ loop shaping) — design and certificates",
-        "variant hinf (H∞ loop shaping) — scenario gust (Hover in a gust)",
-        "variant hinf (H∞ loop shaping) — scenario step (Position step)",
-        "variant pd (cascaded PD) — scenario gust (Hover in a gust)",
-        "variant pd (cascaded PD) — scenario step (Position step)",
+        "variant hinf: H∞ loop shaping — design and certificates",
+        "variant hinf: H∞ loop shaping — scenario gust: Hover in a gust",
+        "variant hinf: H∞ loop shaping — scenario step: Position step",
+        "variant pd: cascaded PD — scenario gust: Hover in a gust",
+        "variant pd: cascaded PD — scenario step: Position step",
     ]
     reqs = [r for r in rows if r[1:2] == ["requirement"]]
     assert len(reqs) == 2 * 2 * 2
@@ -217,7 +216,7 @@ def test_comparison_table_has_one_row_per_scenario_fidelity_variant(two_run):
     assert header[:5] == ["scenario", "fidelity", "variant", "runs", "outcomes"]
     assert [h.replace("(", " (") for h in header[5:-1]] == [
         f"{m} ({u})" for m, (u, _) in runfolders.METRICS.items()]
-    labels = {"hinf": "H∞ loop shaping (hinf)", "pd": "cascaded PD (pd)"}
+    labels = {"hinf": "H∞ loop shapinghinf", "pd": "cascaded PDpd"}  # label<br><small>name
     want = [(s, f, v) for s, _, _ in SCENARIOS for f in FIDELITIES for v in ("hinf", "pd")]
     assert [tuple(r[:3]) for r in rows] == [(s, f, labels[v]) for s, f, v in want]
     for r, (s, f, v) in zip(rows, want):
@@ -473,13 +472,13 @@ def test_pdf_has_pages_and_the_comparison_table(pdf_text):
     flat = re.sub(r"\s+", " ", text)
     for _, heading in SECTIONS:
         assert heading.split(":")[0] in flat, heading
-    assert "Controller H∞ loop shaping (hinf)" in flat
+    assert "Controller hinf (hinf_loopsyn): H∞ loop shaping" in flat
     # the comparison table's numbers and labels
     for iv in range(2):
         for js in range(2):
             for kf in range(2):
                 assert fmt4(metric_value("max_position_error", iv, js, kf)) in flat
-    assert "cascaded PD (pd)" in flat and "completed: 3" in flat
+    assert "cascaded PD pd" in flat and "completed: 3" in flat
     # the checks and the figures' text (inline SVG rendered as vector graphics)
     assert "max_abs_roll_pitch after 0.5 s" in flat
     assert "time (s)" in flat and "singular values (dB)" in flat
@@ -491,3 +490,12 @@ def test_write_reports_writes_the_pdf_beside_the_html(tmp_path):
     paths = write_reports(run_dir, ("pdf",))
     assert [p.name for p in paths] == ["report.html", "report.pdf"]
     assert len(reader_cls(paths[1]).pages) >= 3
+
+
+def test_variants_with_the_same_label_keep_their_own_curves(tmp_path):
+    run_dir = runfolders.build_run(tmp_path / "run", controllers=(("a", "cascaded_pd", "PD"),
+                                                                  ("b", "cascaded_pd", "PD")),
+                                   scenarios=SCENARIOS[:1], fidelities=("ideal",))
+    fig = report_figures(run_dir)["cmp-gust-ideal-tilt"].draw()
+    solid = [ln.get_label() for ln in fig.axes[0].get_lines() if ln.get_linestyle() == "-"]
+    assert [x.rsplit(": ", 1)[0] for x in solid] == ["a: PD", "b: PD"]

@@ -38,7 +38,7 @@ def test_an_unknown_kind_gets_its_stages_scalar_results(tmp_path):
     run_dir = quick(tmp_path / "run", (("lqr1", "lqr", "LQR"), PD))
     html = render_html(run_dir)
     sec = section(html, "variant-lqr1")
-    assert sec.find("h2").text() == "Controller LQR (lqr1): lqr"
+    assert sec.find("h2").text() == "Controller lqr1 (lqr): LQR"
     assert "No report section knows controller kind 'lqr'" in sec.text()
     rows = sec.find("table").rows()
     assert ["order", "3"] in rows and ["note", "a new kind"] in rows

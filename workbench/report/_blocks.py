@@ -280,6 +280,8 @@ def scenario_info(run: SavedRun, scenario: str) -> dict:
     ver = (_verification(run).get("scenarios") or {}).get(scenario) or {}
     info = {"label": table.get("label") or scenario, "description": table.get("description", ""),
             "setup": "", "duration": table.get("duration"), "count": table.get("count")}
+    if info["count"] is None:
+        info["count"] = (table.get("initial_states") or {}).get("count")
     for k in info:
         if ver.get(k) not in (None, ""):
             info[k] = ver[k]

@@ -68,16 +68,27 @@ def _verdict(code) -> Markup:
     return Markup('<span class="fail">the run failed</span>')
 
 
+def _named(what: str, name: str, label: str) -> str:
+    return f"{what} {name}" + (f": {label}" if label and label != name else "")
+
+
+def display(run: SavedRun, variant: str) -> str:
+    """The variant's label in figures; its name too when another variant has the same label."""
+    label = variant_info(run, variant)["label"]
+    same = [v for v in variants(run) if variant_info(run, v)["label"] == label]
+    return label if len(same) <= 1 else f"{variant}: {label}"
+
+
 def _group_label(run: SavedRun, variant: str, scenario: str) -> str:
     if not variant and not scenario:
         return "Vehicle and model"
     parts = []
     if variant:
-        parts.append(f"variant {variant} ({variant_info(run, variant)['label']})")
+        parts.append(_named("variant", variant, variant_info(run, variant)["label"]))
     else:
         parts.append("every variant")
     if scenario:
-        parts.append(f"scenario {scenario} ({scenario_info(run, scenario)['label']})")
+        parts.append(_named("scenario", scenario, scenario_info(run, scenario)["label"]))
     elif variant:
         parts.append("design and certificates")
     return " — ".join(parts)
@@ -256,13 +267,13 @@ def _trim(run: SavedRun) -> list:
                          tuple((q.get("name"), q.get("value"), q.get("unit", "")) for q in trim),
                          cls="trim", numeric=(False, True, False)))
     key = "model/trim_speeds"
-    if key in run.arrays:
+    if rotor_failure and key in run.arrays:
         parts = []
         for i, w in enumerate(np.asarray(run.arrays[key], float).ravel()):
             role = ""
-            if rotor_failure and failed == i + 1:
+            if failed == i + 1:
                 role = " (failed)"
-            elif rotor_failure and opposite == i + 1:
+            elif opposite == i + 1:
                 role = " (opposite the failed one)"
             parts.append(f"rotor {i + 1} {fmt(float(w))}{role}")
         out.append(Para("Trim rotor speeds: " + ", ".join(parts) + " rad/s.", cls="trim-speeds"))
@@ -299,7 +310,7 @@ def _trim(run: SavedRun) -> list:
 # ------------------------------------------------------------------ comparison
 
 def _colors(run: SavedRun) -> dict:
-    return {variant_info(run, v)["label"]: F._COLORS[i % len(F._COLORS)]
+    return {display(run, v): F._COLORS[i % len(F._COLORS)]
             for i, v in enumerate(variants(run))}
 
 
@@ -386,7 +397,7 @@ def _comparison_table(run: SavedRun, names: list) -> Table:
                     best[m] = min(vals)
             for v, r in group:
                 label = variant_info(run, v)["label"]
-                vcell = label if label == v else f"{label} ({v})"
+                vcell = v if label == v else Markup("{}<br><small>{}</small>").format(label, v)
                 if r is None:
                     rows.append((s, f, vcell, Cell("not flown", "fail", colspan=len(cols) - 3)))
                     continue
@@ -458,7 +469,7 @@ def _overlay(run, s, f, quantity):
     colors = _colors(run)
 
     def draw():
-        groups = {variant_info(run, v)["label"]: _ref_curves(run, v, s, f, rec, fn)
+        groups = {display(run, v): _ref_curves(run, v, s, f, rec, fn)
                   for v, rec in flown}
         names = [v for v, _ in flown]
         limits = []
@@ -502,7 +513,7 @@ def _rotor_figure(run, s, f):
             F.rotor_speed_plot(run.array(k("t")), run.array(k("worst/rotors")),
                                run.array(k("omega_max")), ax=ax,
                                saturated=run.array(k("worst/saturated")),
-                               title=f"{variant_info(run, v)['label']}: worst run ({w})")
+                               title=f"{display(run, v)}: worst run ({w})")
         for ax in axes[len(flown):]:
             ax.set_visible(False)
         return fig
@@ -536,8 +547,7 @@ def _comparison(run: SavedRun) -> list:
         out.append(Note(note))
     for s in scenarios(run):
         info = scenario_info(run, s)
-        out.append(Heading(f"Scenario {s}: {info['label']}" if info["label"] != s
-                           else f"Scenario {s}"))
+        out.append(Heading(_named("Scenario", s, info["label"])))
         if info["setup"] or info["description"]:
             out.append(Para(info["setup"] or info["description"]))
         position = _uses(run, s, POSITION_METRICS)
@@ -565,7 +575,7 @@ def _envelope_figure(run, v, s) -> Figure:
         rows.append(("yaw_rate_error", "r − r̄ (rad/s)", "max_yaw_rate_error", "#2ca02c"))
     needs = tuple(flight_key(v, s, f, n) for f in fs
                   for n in ["t"] + [f"env/{q}" for q, *_ in rows])
-    label = variant_info(run, v)["label"]
+    label = display(run, v)
 
     def draw():
         nc = max(len(fs), 1)
@@ -582,7 +592,7 @@ def _envelope_figure(run, v, s) -> Figure:
                     lims = _scaled(lims, both=bool(np.nanmin(quant) < 0))
                 F.envelope_plot(run.array(flight_key(v, s, f, "t")), quant, ax=ax, color=color,
                                 limits=tuple(lims), ylabel=ylabel if j == 0 else "",
-                                title=f"{label}, {s} at {f}" if i == 0 else "")
+                                title=f"{s} at {f}" if i == 0 else "")
                 if i < len(rows) - 1:
                     ax.set_xlabel("")
                 if j > 0 and ax.get_legend() is not None:
@@ -600,8 +610,7 @@ def _montecarlo(run: SavedRun) -> list:
     if not run.stage("verification"):
         return out
     for v in variants(run):
-        label = variant_info(run, v)["label"]
-        out.append(Heading(f"{label} ({v})" if label != v else v))
+        out.append(Heading(_named("Variant", v, variant_info(run, v)["label"])))
         flown = [s for s in scenarios(run) if any((v, s, f) in flights(run)
                                                   for f in fidelities(run))]
         if not flown:
@@ -638,8 +647,8 @@ def _provenance(run: SavedRun) -> list:
 
 def _variant_heading(run: SavedRun, v: str) -> str:
     info = variant_info(run, v)
-    name = f"{info['label']} ({v})" if info["label"] != v else v
-    return f"Controller {name}: {info['kind']}"
+    return f"Controller {v} ({info['kind']})" + (f": {info['label']}" if info["label"] != v
+                                                  else "")
 
 
 def build_sections(run: SavedRun) -> list[Section]:
