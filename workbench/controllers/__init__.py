@@ -15,6 +15,7 @@ from .rotor_failure import (  # H∞ inner loop after a rotor failure (Lanzon et
     RotorFailureController,
     tustin_to_continuous,
 )
+from .hover_loop import HoverLoopController as HoverLoopController  # H∞ loop-shaping altitude/attitude loop at hover
 
 __all__ = [
     "Controller",
