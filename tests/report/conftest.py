@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import pytest
-
 import runfolders
+
 from workbench.report import write_reports
 
 

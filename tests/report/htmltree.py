@@ -8,7 +8,7 @@ VOID = {"br", "wbr", "meta", "img", "hr", "input", "link"}
 
 
 class Node:
-    def __init__(self, tag: str, attrs: dict, parent: "Node | None" = None):
+    def __init__(self, tag: str, attrs: dict, parent: Node | None = None):
         self.tag, self.attrs, self.parent, self.children = tag, attrs, parent, []
 
     @property
@@ -32,7 +32,7 @@ class Node:
                 and (cls is None or cls in n.classes)
                 and all(n.attrs.get(k) == v for k, v in attrs.items())]
 
-    def find(self, tag=None, cls=None, **attrs) -> "Node":
+    def find(self, tag=None, cls=None, **attrs) -> Node:
         found = self.find_all(tag, cls, **attrs)
         if not found:
             raise LookupError(f"no <{tag}> with class {cls!r} and {attrs}")

@@ -215,7 +215,7 @@ def build_run(path, *, controllers=(HINF, PD), scenarios=SCENARIOS, fidelities=F
                                "fidelity": "", "variant": name, "scenario": "",
                                "explanation": it["explanation"]})
     flights = []
-    for iv, (v, kind, label) in enumerate(controllers):
+    for iv, (v, _kind, _label) in enumerate(controllers):
         for js, (s, _, _) in enumerate(scenarios):
             for kf, f in enumerate(fidelities):
                 _flight_arrays(arrays, v, s, f, iv, js, kf)

@@ -4,8 +4,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from workbench.report import (envelope_plot, history_plot, hsv_plot, new_axes, overlay_plot,
-                              pzmap_plot, rotor_speed_plot, sigma_plot, step_plot, to_svg)
+from workbench.report import (
+    envelope_plot,
+    history_plot,
+    hsv_plot,
+    new_axes,
+    overlay_plot,
+    pzmap_plot,
+    rotor_speed_plot,
+    sigma_plot,
+    step_plot,
+    to_svg,
+)
 
 t = np.linspace(0, 1, 900)
 

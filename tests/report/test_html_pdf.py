@@ -7,13 +7,20 @@ import shutil
 
 import numpy as np
 import pytest
-
 import runfolders
 from htmltree import external_references, parse
 from runfolders import FIDELITIES, HINF, PD, SCENARIOS, fmt4, metric_value
+
 from workbench.errors import SpecError
-from workbench.report import (SECTIONS, build_figures, check_formats, render_html, report_figures,
-                              report_sections, write_reports)
+from workbench.report import (
+    SECTIONS,
+    build_figures,
+    check_formats,
+    render_html,
+    report_figures,
+    report_sections,
+    write_reports,
+)
 from workbench.results import write_json
 from workbench.runs import load_run
 
@@ -70,7 +77,7 @@ def test_every_section_and_figure_is_present(two_run):
     assert headings == [h for _, h in report_sections(two_run)]
     assert headings[4] == "Controller hinf (hinf_loopsyn): H∞ loop shaping"
     assert headings[5] == "Controller pd (cascaded_pd): cascaded PD"
-    for sid, heading in SECTIONS:
+    for _, heading in SECTIONS:
         assert heading in headings
     expected = expected_figures((HINF, PD), SCENARIOS, FIDELITIES)
     for sid in set(expected.values()):

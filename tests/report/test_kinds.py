@@ -6,10 +6,10 @@ import pkgutil
 from pathlib import Path
 
 import pytest
-
 import runfolders
 from htmltree import parse
 from runfolders import PD, SCENARIOS
+
 from workbench.report import kinds, render_html
 from workbench.report._blocks import Para, Table
 

@@ -11,9 +11,30 @@ import numpy as np
 
 from ..runs import SavedRun
 from . import _figures as F
-from ._blocks import (Cell, Figure, Heading, Markup, Note, Para, Pre, Section, StageState, Table,
-                      complex_list, dict_table, fidelities, flight_key, flights, fmt, scenario_info,
-                      scenarios, slug, variant_info, variants, verdict_cell)
+from ._blocks import (
+    Cell,
+    Figure,
+    Heading,
+    Markup,
+    Note,
+    Para,
+    Pre,
+    Section,
+    StageState,
+    Table,
+    complex_list,
+    dict_table,
+    fidelities,
+    flight_key,
+    flights,
+    fmt,
+    scenario_info,
+    scenarios,
+    slug,
+    variant_info,
+    variants,
+    verdict_cell,
+)
 from .kinds import variant_blocks
 
 __all__ = ["SECTIONS", "build_sections", "variant_section_id"]
@@ -508,11 +529,11 @@ def _rotor_figure(run, s, f):
         fig, axes = F.new_axes(ncols, nrows=nrows, width=6.4 if n == 1 else 3.4 * ncols,
                                height=2.8 * nrows, sharey=True)
         for ax, v in zip(axes, flown):
-            k = lambda name: flight_key(v, s, f, name)  # noqa: E731
             w = int(fl[(v, s, f)].get("worst_run", 0) or 0)
-            F.rotor_speed_plot(run.array(k("t")), run.array(k("worst/rotors")),
-                               run.array(k("omega_max")), ax=ax,
-                               saturated=run.array(k("worst/saturated")),
+            key = [flight_key(v, s, f, n) for n in ("t", "worst/rotors", "omega_max",
+                                                    "worst/saturated")]
+            F.rotor_speed_plot(run.array(key[0]), run.array(key[1]), run.array(key[2]), ax=ax,
+                               saturated=run.array(key[3]),
                                title=f"{display(run, v)}: worst run ({w})")
         for ax in axes[len(flown):]:
             ax.set_visible(False)

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
-from typing import Callable
+from collections.abc import Callable
 
 from .._blocks import Note, Para, StageState, Table, fmt, stage_record
 from ...runs import SavedRun

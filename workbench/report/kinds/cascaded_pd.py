@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import math
 
-from . import register
 from .._blocks import Cell, Heading, Markup, Para, StageState, Table, fmt
+from . import register
 
 
 def _headroom(gamma, gamma_max):
@@ -58,7 +58,7 @@ def section(run, variant: str) -> list:
     out = [Heading("Gains"), StageState(st)]
     if not res:
         return out
-    out.append(Para(Markup("Kind <code>{}</code>, running at {} Hz. {}").format(
+    out.append(Para(Markup("Kind <code>{}</code> at {} Hz: {}").format(
         res.get("kind", ""), fmt(res.get("rate_hz")), res.get("description", ""))))
     gains = res.get("gains") or []
     if gains:

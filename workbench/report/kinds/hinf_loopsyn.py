@@ -8,10 +8,22 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import register
 from .. import _figures as F
-from .._blocks import (Cell, Figure, Heading, Markup, Para, StageState, Table, complex_list,
-                       dict_table, fmt, slug, verdict_cell)
+from .._blocks import (
+    Cell,
+    Figure,
+    Heading,
+    Markup,
+    Para,
+    StageState,
+    Table,
+    complex_list,
+    dict_table,
+    fmt,
+    slug,
+    verdict_cell,
+)
+from . import register
 
 
 def _loop_shapes(run, v, syn):
