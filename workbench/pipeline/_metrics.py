@@ -19,7 +19,8 @@ QUANTILES = (0.0, 0.05, 0.5, 0.95, 1.0)
 def per_run_metric(metric: str, *, t: np.ndarray, x: np.ndarray, u_cmd: np.ndarray,
                    valid: np.ndarray, ok: np.ndarray, u_max: np.ndarray, r_trim: float,
                    working: np.ndarray, after: float = 0.0,
-                   p_ref: np.ndarray | None = None) -> np.ndarray:
+                   p_ref: np.ndarray | None = None,
+                   yaw_ref: np.ndarray | None = None) -> np.ndarray:
     """One requirement metric per run.
 
     Parameters
@@ -43,6 +44,8 @@ def per_run_metric(metric: str, *, t: np.ndarray, x: np.ndarray, u_cmd: np.ndarr
     after : float, s
     p_ref : (T, 3) array, m, optional
         The reference position at the log times (default: each run's start position).
+    yaw_ref : (T,) array, rad, optional
+        The reference yaw at the log times (default 0).
 
     Returns
     -------
@@ -78,6 +81,12 @@ def per_run_metric(metric: str, *, t: np.ndarray, x: np.ndarray, u_cmd: np.ndarr
         sig = np.abs(e[..., :2]).max(axis=-1)
     elif metric == "max_yaw_rate_error":
         sig = np.abs(x[..., 12] - r_trim)
+    elif metric == "max_yaw_error":
+        from ..dynamics import quat_to_euler
+
+        psi = quat_to_euler(x[..., 6:10])[..., 2]
+        ref = 0.0 if yaw_ref is None else np.asarray(yaw_ref, float)[None, :]
+        sig = np.abs(np.angle(np.exp(1j * (psi - ref))))
     elif metric == "max_altitude_error":
         sig = np.abs(x[..., 2] - p_ref[..., 2])
     elif metric in ("max_position_error", "final_position_error", "rms_position_error"):

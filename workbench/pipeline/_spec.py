@@ -53,6 +53,7 @@ METRICS = {
     "max_abs_roll_pitch": ("rad", "largest |φ| or |θ| (ZYX Euler angles)"),
     "max_yaw_rate_error": ("rad/s", "largest |r − r̄| (body yaw rate minus its trim value; "
                                     "r̄ = 0 at hover)"),
+    "max_yaw_error": ("rad", "largest |ψ − ψ_ref| (wrapped to [0, π])"),
     "max_altitude_error": ("m", "largest |z − z_ref| (z_ref: the reference altitude, or z(0) "
                                 "when the reference holds the start)"),
     "max_position_error": ("m", "largest ‖p − p_ref‖ (position minus the reference)"),

@@ -335,10 +335,11 @@ def _fly(design, model, ctx, vres, controller, sname, scen, fid, x0, working, me
                    sensors=sensors, seed=sim.seed,
                    decimate=max(1, int(round(sim.physics_hz / sim.log_hz))))
     seconds = time.perf_counter() - t0
-    p_ref = np.array([ref_f(float(t))[:3] for t in res.t])
+    r_log = np.array([ref_f(float(t)) for t in res.t])
+    p_ref = r_log[:, :3]
     ok = res.ok
     common = dict(t=res.t, x=res.x, u_cmd=res.u_cmd, valid=res.valid, ok=ok, u_max=res.u_max,
-                  r_trim=model.r_bar, working=working, p_ref=p_ref)
+                  r_trim=model.r_bar, working=working, p_ref=p_ref, yaw_ref=r_log[:, 9])
     per_run: dict = {}
 
     def metric(m, after):
@@ -385,6 +386,7 @@ def _fly(design, model, ctx, vres, controller, sname, scen, fid, x0, working, me
     data.update({
         f"{pre}/t": res.t,
         f"{pre}/ref_position": p_ref,
+        f"{pre}/ref_yaw": r_log[:, 9],
         f"{pre}/omega_max": res.u_max[:nr],
         f"{pre}/r_trim": np.array(model.r_bar),
         f"{pre}/env/tilt": envelope(tilt, res.valid),

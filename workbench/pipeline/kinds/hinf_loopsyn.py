@@ -33,16 +33,24 @@ __all__ = ["HinfLoopsynSpec", "SynthesisResult", "ReductionResult", "Certificate
 class TargetSpec(Spec):
     """Target loop shape G_d(s), the same on every channel."""
 
-    kind: Literal["integrator", "lag"] = field(
-        "integrator", doc="`integrator`: G_d = ω_c/s; `lag`: G_d = gain/(tau s + 1)")
-    crossover: Num | None = field(None, gt=0, unit="rad/s", doc="ω_c of the integrator target "
-                                                                "(integrator only; default 10)")
+    kind: Literal["integrator", "lag", "pid"] = field(
+        "integrator", doc="`integrator`: G_d = ω_c/s; `lag`: G_d = gain/(tau s + 1); `pid` "
+                          "(hover models): the double-integrator shape k/(s + a) · Π(s + ω_j)/s · "
+                          "1/(s/ω_r + 1)², −20 dB/decade at the crossover, integral action below "
+                          "the corners, each channel with its own rotational damping a")
+    crossover: Num | None = field(None, gt=0, unit="rad/s", doc="ω_c of the integrator or pid "
+                                                                "target (default 10)")
+    corners: tuple[Num, ...] | None = field(None, unit="rad/s",
+                                            doc="pid: corner frequencies ω_j, each below the "
+                                                "crossover (default ω_c/3, ω_c/5)")
+    rolloff: Num | None = field(None, gt=0, unit="rad/s", doc="pid: roll-off corner ω_r above "
+                                                              "the crossover (default 8 ω_c)")
     gain: Num | None = field(None, gt=0, unit="-", doc="DC gain of the lag target (lag only)")
     tau: Num | None = field(None, gt=0, unit="s", doc="time constant of the lag target (lag "
                                                       "only)")
 
     def resolved(self) -> tuple:
-        if self.kind == "integrator":
+        if self.kind in ("integrator", "pid"):
             return (self.crossover if self.crossover is not None else 10.0,)
         return (self.gain if self.gain is not None else 1000.0,
                 self.tau if self.tau is not None else 10.0)
@@ -129,6 +137,10 @@ class InnerLoopSpec(Spec):
     altitude_kp: Num = field(4.0, ge=0, unit="1/s²", doc="altitude loop P gain (rotor_failure)")
     altitude_kd: Num = field(3.0, ge=0, unit="1/s", doc="altitude loop D gain (rotor_failure)")
     altitude_ki: Num = field(0.0, ge=0, unit="1/s³", doc="altitude loop I gain (rotor_failure)")
+    ref_filter: tuple[Num, ...] = field((), unit="rad/s",
+                                        doc="hover: reference prefilter poles Π ω/(s + ω), so a "
+                                            "set-point step does not saturate the rotors (the "
+                                            "loop itself is unchanged); empty: none")
 
 
 class HinfLoopsynSpec(Spec):
@@ -256,6 +268,13 @@ def synthesise(ctx) -> SynthesisResult:
         if tg.kind == "integrator":
             (wc0,) = tg.resolved()
             Gd, tdesc = ct.tf([wc0], [1.0, 0.0]), f"G_d = {wc0:g}/s per loop"
+        elif tg.kind == "pid":
+            (wc0,) = tg.resolved()
+            Gd = ctx.model.linear.target_loop(wc0, tg.corners, tg.rolloff)
+            corners = tg.corners if tg.corners is not None else (wc0 / 3, wc0 / 5)
+            tdesc = (f"G_d = k/(s + a) · " + "".join(f"(s + {w:g})" for w in corners)
+                     + f"/s^{len(corners)} · 1/(s/{tg.rolloff or 8 * wc0:g} + 1)² per loop, "
+                     f"|G_d(j{wc0:g})| = 1, a = the channel's rotational damping")
         else:
             gain, tau = tg.resolved()
             Gd, tdesc = ct.tf([gain], [tau, 1.0]), f"G_d = {gain:g}/({tau:g} s + 1) per loop"
@@ -487,7 +506,8 @@ def controller(ctx, results):
 
     return HoverLoopController(ctx.vehicle.vehicle, m.linear, red.K_reduced,
                                rate_hz=ctx.spec.rate_hz,
-                               clipping="naive" if il.clipping == "priority" else il.clipping)
+                               clipping="naive" if il.clipping == "priority" else il.clipping,
+                               ref_filter=il.ref_filter)
 
 
 def describe(ctx, results) -> str:
@@ -500,8 +520,10 @@ def describe(ctx, results) -> str:
                    else "with no force clipping below (F ≤ F_max only) and signed speed commands")
                 + (f" and a force-rate limit of {il.force_rate_max:g} N/s"
                    if il.force_rate_max else "; no force-rate limit"))
-    return (f"reduced K (Tustin at {ctx.spec.rate_hz:g} Hz) on the scaled hover outputs, its "
-            f"thrust and torques allocated to the rotors with zero-thrust and speed clipping")
+    return (f"reduced K (Tustin at {ctx.spec.rate_hz:g} Hz) on the scaled hover outputs z, φ, θ, "
+            f"ψ, its thrust and torques allocated to the rotors with zero-thrust and speed clipping"
+            + (f"; references through the prefilter poles {list(il.ref_filter)} rad/s"
+               if il.ref_filter else ""))
 
 
 def _check(design, name, spec) -> list:
@@ -516,6 +538,11 @@ def _check(design, name, spec) -> list:
     if tg.kind == "lag" and tg.crossover is not None:
         errs.append(("synthesis.target.crossover", "unused for kind = 'lag' (its crossover is "
                                                    "set by gain and tau); remove it"))
+    if tg.kind == "pid" and design.model.kind != "hover":
+        errs.append(("synthesis.target.kind", "'pid' is the hover models' double-integrator "
+                                              "target; use 'integrator' or 'lag' here"))
+    if tg.kind != "pid" and (tg.corners is not None or tg.rolloff is not None):
+        errs.append(("synthesis.target", "corners and rolloff belong to kind = 'pid'"))
     if design.model.kind == "hover" and spec.synthesis.scaling != ScalingSpec():
         errs.append(("synthesis.scaling", "hover models use their own scaling; remove it"))
     return errs
