@@ -506,3 +506,29 @@ def test_variants_with_the_same_label_keep_their_own_curves(tmp_path):
     fig = report_figures(run_dir)["cmp-gust-ideal-tilt"].draw()
     solid = [ln.get_label() for ln in fig.axes[0].get_lines() if ln.get_linestyle() == "-"]
     assert [x.rsplit(": ", 1)[0] for x in solid] == ["a: PD", "b: PD"]
+
+
+def test_diverged_and_unmeasured_metrics_and_flight_messages(tmp_path):
+    from workbench.results import read_json
+
+    run_dir = runfolders.build_run(tmp_path / "run", controllers=(HINF, PD),
+                                   scenarios=SCENARIOS[:1], fidelities=("ideal",))
+    res = read_json(run_dir / "results.json")
+    fl = res["stages"]["verification"]["result"]["flights"]
+    fl[0]["metrics"]["max_abs_roll_pitch"] = float("inf")
+    fl[1]["metrics"]["max_abs_roll_pitch"] = float("nan")
+    fl[0]["messages"] = ["2 of 3 runs left the validity bounds"]
+    write_json(run_dir / "results.json", res)
+    root = parse(render_html(run_dir))
+    _, rows = _comparison_rows(root)
+    assert [r[5] for r in rows] == ["∞", "—"]
+    notes = [p.text() for p in section(root, "comparison").find_all("p", cls="note")]
+    assert "hinf / gust / ideal: 2 of 3 runs left the validity bounds" in notes
+    # a variant that did not fly has a row saying so, and no curve
+    del fl[1]
+    write_json(run_dir / "results.json", res)
+    _, rows = _comparison_rows(parse(render_html(run_dir)))
+    assert rows[1][2:4] == ["cascaded PDpd", "not flown"]
+    fig = report_figures(run_dir)["cmp-gust-ideal-tilt"].draw()
+    assert [ln.get_label().split(":")[0] for ln in fig.axes[0].get_lines()
+            if ln.get_linestyle() == "-"] == ["H∞ loop shaping"]

@@ -7,6 +7,8 @@ built by its kind's module (:mod:`workbench.report.kinds`).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..runs import SavedRun
@@ -413,7 +415,8 @@ def _comparison_table(run: SavedRun, names: list) -> Table:
             best = {}
             for m in names:
                 vals = [float(r["metrics"][m]) for _, r in group
-                        if r and isinstance((r.get("metrics") or {}).get(m), (int, float))]
+                        if r and isinstance((r.get("metrics") or {}).get(m), (int, float))
+                        and not math.isnan(r["metrics"][m])]
                 if m in LOWER_IS_BETTER and len(vals) > 1 and not all(x == vals[0] for x in vals):
                     best[m] = min(vals)
             for v, r in group:
