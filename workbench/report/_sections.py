@@ -53,10 +53,14 @@ SECTIONS = (
     ("provenance", "Provenance"),
 )
 
-#: Metrics for which less is better (the comparison marks the best variant).
-LOWER_IS_BETTER = frozenset({"max_abs_roll_pitch", "max_yaw_rate_error", "max_altitude_error",
-                             "max_saturation_time", "diverged_fraction", "max_position_error",
-                             "final_position_error", "rms_position_error"})
+#: Metrics for which less is better (the comparison marks the best variant), besides every
+#: metric named ``max_…``, ``rms_…`` or ``final_…`` (worst errors and times).
+LOWER_IS_BETTER = frozenset({"diverged_fraction"})
+_LOWER_PREFIXES = ("max_", "rms_", "final_")
+
+
+def lower_is_better(metric: str) -> bool:
+    return metric in LOWER_IS_BETTER or metric.startswith(_LOWER_PREFIXES)
 POSITION_METRICS = ("max_position_error", "final_position_error", "rms_position_error")
 _KIND_RANK = {"feasibility": 0, "certificate": 1, "requirement": 2}
 
@@ -417,7 +421,7 @@ def _comparison_table(run: SavedRun, names: list) -> Table:
                 vals = [float(r["metrics"][m]) for _, r in group
                         if r and isinstance((r.get("metrics") or {}).get(m), (int, float))
                         and not math.isnan(r["metrics"][m])]
-                if m in LOWER_IS_BETTER and len(vals) > 1 and not all(x == vals[0] for x in vals):
+                if lower_is_better(m) and len(vals) > 1 and not all(x == vals[0] for x in vals):
                     best[m] = min(vals)
             for v, r in group:
                 label = variant_info(run, v)["label"]
