@@ -51,7 +51,7 @@ def new_axes(ncols: int = 1, *, nrows: int = 1, width: float = 6.4, height: floa
     # a fixed layout: constrained layout would double the drawing time of a report
     gap = 0.55  # inches between rows, room for the x label and the next title
     ax_h = max((height - 0.8 - gap * (nrows - 1)) / nrows, 0.3)
-    fig.subplots_adjust(left=0.75 / width, right=1 - 0.15 / width, bottom=0.5 / height,
+    fig.subplots_adjust(left=0.85 / width, right=1 - 0.15 / width, bottom=0.5 / height,
                         top=1 - 0.3 / height, wspace=0.12 if sharey else 0.3,
                         hspace=gap / ax_h)
     return fig, list(axes)
