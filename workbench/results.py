@@ -224,6 +224,10 @@ class Check(Result):
         The scenario it is about, or ``""``.
     explanation : str
         A human sentence (e.g. which rotors need how much speed).
+    metric : str
+        For a requirement, the metric it measures (``""`` otherwise).
+    after : float
+        For a requirement, the time from which it is evaluated, s.
     """
 
     name: str
@@ -237,6 +241,8 @@ class Check(Result):
     variant: str = ""
     scenario: str = ""
     explanation: str = ""
+    metric: str = ""
+    after: float = 0.0
 
     def __post_init__(self):
         if self.relation not in RELATIONS:

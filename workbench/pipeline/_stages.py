@@ -366,7 +366,8 @@ def _fly(design, model, ctx, vres, controller, sname, scen, fid, x0, working, me
         expl = (f"{n_bad} of {res.n} runs did not reach the end" if n_bad
                 else f"worst of {res.n} runs: run {int(np.argmax(vals))}")
         checks.append(Check(_label(req), "requirement", bool(value <= req.max), value, req.max,
-                            METRICS[req.metric][0], "<=", fid, vname, sname, expl))
+                            METRICS[req.metric][0], "<=", fid, vname, sname, expl,
+                            metric=req.metric, after=float(req.after)))
     kind = get_kind(ctx.spec.kind)
     if kind.analyse is not None:
         checks.extend(kind.analyse(ctx, vres, sname, scen, fid, res, p_ref))
