@@ -1,4 +1,4 @@
-"""The ``workbench`` command: every exit code, check, report, list."""
+"""The ``workbench`` command: every exit code, check, run, report, list, help."""
 
 from __future__ import annotations
 
@@ -12,112 +12,132 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "pipeline"))
-import standins  # noqa: E402
+from pipeline_toys import DESIGN_FILES, TOY_TILT_FAIL, shortened, toy_file  # noqa: E402
 
-import workbench.pipeline._stages as stages_module  # noqa: E402
+import workbench.pipeline._runner as runner_module  # noqa: E402
 from workbench.cli import main  # noqa: E402
-from workbench.pipeline import design_to_toml  # noqa: E402
+from workbench.pipeline import Stage, design_to_toml  # noqa: E402
 
 WORKBENCH = [sys.executable, "-m", "workbench.cli"]
+ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
 
 
-def _standin_file(tmp_path, **changes) -> Path:
-    p = tmp_path / "standin.toml"
-    p.write_text(design_to_toml(standins.design(**changes)))
-    return p
+# ------------------------------------------------------------------ check
 
-
-@pytest.fixture
-def standin_stages(monkeypatch):
-    """Run the CLI on the stand-in stages (configured by calling the fixture)."""
-
-    def use(**kw):
-        monkeypatch.setattr(stages_module, "STAGES", tuple(standins.stages(**kw)))
-
-    return use
-
-
-def test_check_good_designs_exit_0(capsys):
-    designs = sorted(str(p) for p in (ROOT / "designs").glob("*.toml"))
+def test_check_every_design_exits_0(capsys):
+    designs = [str(p) for p in DESIGN_FILES]
+    assert len(designs) >= 4
     assert main(["check", *designs]) == 0
     out = capsys.readouterr().out
     assert all(f"{d}: ok" in out for d in designs)
 
 
+BASE = """schema_version = 2
+[vehicle]
+preset = 'bebop2'
+[model]
+kind = 'rotor_failure'
+failed_rotor = {rotor}
+[controllers.hinf]
+kind = 'hinf_loopsyn'
+[controllers.hinf.synthesis]
+method = 'loopsyn'
+[controllers.hinf.synthesis.target]
+crossover = {crossover}
+"""
+SCENARIO = "[scenarios.recovery]\n{key} = 5.0\n"
+
 BAD = {
-    "misspelt.toml": ("[vehicle]\npreset = 'bebop2'\n[model]\nkind = 'rotor_failure'\n"
-                      "failed_rotor = 4\n[synthesis]\nmethod = 'loopsyn'\n[verification]\n"
-                      "duraton = 5.0\n", ["verification.duraton: unknown key; did you mean "
-                                          "'duration'?", "verification.duration: missing"]),
-    "wrong_type.toml": ("[vehicle]\npreset = 'bebop2'\n[model]\nkind = 'rotor_failure'\n"
-                        "failed_rotor = 'four'\n[synthesis]\nmethod = 'loopsyn'\n"
-                        "[verification]\nduration = 5.0\n",
-                        ["model.failed_rotor: got 'four' (string); expected an integer >= 1"]),
-    "out_of_range.toml": ("[vehicle]\npreset = 'bebop2'\n[model]\nkind = 'rotor_failure'\n"
-                          "failed_rotor = 4\n[synthesis]\nmethod = 'loopsyn'\n"
-                          "[synthesis.target]\ncrossover = -15.0\n[verification]\n"
-                          "duration = 5.0\n",
-                          ["synthesis.target.crossover: got -15.0 (float); expected a number "
-                           "> 0 (rad/s)"]),
-    "missing_section.toml": ("[vehicle]\npreset = 'bebop2'\n[model]\nkind = 'rotor_failure'\n"
-                             "failed_rotor = 4\n[verification]\nduration = 5.0\n",
-                             ["synthesis: missing required section"]),
+    "misspelt.toml": (BASE.format(rotor=4, crossover=10.0) + SCENARIO.format(key="durraton"),
+                      ["scenarios.recovery.durraton: unknown key; did you mean 'duration'?",
+                       "scenarios.recovery.duration: missing"]),
+    "wrong_type.toml": (BASE.format(rotor="'four'", crossover=10.0)
+                        + SCENARIO.format(key="duration"),
+                        ["model.failed_rotor: got 'four'"]),
+    "out_of_range.toml": (BASE.format(rotor=4, crossover=-15.0) + SCENARIO.format(key="duration"),
+                          ["controllers.hinf.synthesis.target.crossover: got -15.0"]),
+    "missing_section.toml": (BASE.format(rotor=4, crossover=10.0),
+                             ["scenarios: missing"]),
+    "version_1.toml": ("schema_version = 1\n[synthesis]\nmethod = 'loopsyn'\n",
+                       ["schema_version: got 1; expected 2"]),
 }
 
 
+def _write_bad(folder: Path, name: str) -> Path:
+    p = folder / name
+    p.write_text(BAD[name][0])
+    return p
+
+
 @pytest.mark.parametrize("name", sorted(BAD))
-def test_check_bad_design_exit_2_one_line_per_error_no_traceback(tmp_path, name):
-    text, expected = BAD[name]
-    p = tmp_path / name
-    p.write_text("schema_version = 1\n" + text)
+def test_check_bad_design_exit_2_one_line_per_error(tmp_path, name, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    _write_bad(tmp_path, name)
     before = sorted(os.listdir(tmp_path))
-    proc = subprocess.run([*WORKBENCH, "check", name], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=120)
-    assert proc.returncode == 2
-    assert "Traceback" not in proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == len(expected)
-    for line, exp in zip(lines, expected):
+    assert main(["check", name]) == 2
+    out, err = capsys.readouterr()
+    expected = BAD[name][1]
+    lines = err.strip().splitlines()
+    assert len(lines) == len(expected), lines
+    for exp in expected:
+        (line,) = [x for x in lines if exp in x] or [None]
+        assert line is not None, (exp, lines)
         assert line.startswith(f"{name}: "), line
-        assert exp in line, (exp, line)
+    assert out == ""
     assert sorted(os.listdir(tmp_path)) == before  # nothing written
 
 
-def test_run_exit_0_prints_where_the_report_is(tmp_path, standin_stages, capsys):
-    standin_stages()
-    code = main(["run", str(_standin_file(tmp_path)), "--out", str(tmp_path / "out")])
-    out = capsys.readouterr().out
-    assert code == 0
-    assert f"report: {tmp_path / 'out' / 'standin-seed0' / 'report.html'}" in out
-    assert (tmp_path / "out" / "standin-seed0" / "report.html").exists()
+def test_check_bad_designs_in_a_real_process_no_traceback(tmp_path):
+    names = sorted(BAD)
+    for n in names:
+        _write_bad(tmp_path, n)
+    good = tmp_path / "good.toml"
+    good.write_text(BASE.format(rotor=4, crossover=10.0) + SCENARIO.format(key="duration"))
+    before = sorted(os.listdir(tmp_path))
+    proc = subprocess.run([*WORKBENCH, "check", *names, "good.toml"], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120, env=ENV)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == sum(len(BAD[n][1]) for n in names)
+    assert all(any(line.startswith(f"{n}: ") for n in names) for line in lines)
+    assert "good.toml: ok" in proc.stdout          # the good one is still checked
+    assert sorted(os.listdir(tmp_path)) == before
 
+
+# ------------------------------------------------------------------ run
 
 def test_real_flagship_exits_0_at_both_fidelities(tmp_path, capsys):
-    p = tmp_path / "flagship_small.toml"
-    p.write_text(design_to_toml(standins.small("flagship", duration=2.5, count=4)))
+    p = tmp_path / "flagship.toml"
+    p.write_text(design_to_toml(shortened("flagship", count=4, duration=2.5)))
     assert main(["run", str(p), "--out", str(tmp_path / "out")]) == 0
     out = capsys.readouterr().out
-    assert "[ideal]" in out and "[realistic]" in out and "FAIL" not in out
-    assert "every check passed" in out
-    assert (tmp_path / "out" / "flagship-seed1" / "report.html").exists()
+    assert "[hinf/recovery/ideal]" in out and "[hinf/recovery/realistic]" in out
+    assert "pass certificate: " in out and "pass feasibility: " in out
+    assert "FAIL" not in out and "every check passed" in out
+    run_dir = tmp_path / "out" / "flagship-seed1"
+    assert f"run folder: {run_dir}" in out
+    assert f"report: {run_dir / 'report.html'}" in out
+    assert (run_dir / "report.html").exists()
 
 
 def test_real_crazyflie_reports_the_infeasible_trim_and_exits_1(tmp_path, capsys):
-    p = tmp_path / "cf_small.toml"
-    p.write_text(design_to_toml(standins.small("crazyflie_rotor_failure", duration=1.5,
-                                               count=3)))
+    p = tmp_path / "cf.toml"
+    p.write_text(design_to_toml(shortened("crazyflie_rotor_failure", count=3, duration=1.5)))
     assert main(["run", str(p), "--out", str(tmp_path)]) == 1
     out = capsys.readouterr().out
     line = next(x for x in out.splitlines() if x.startswith("FAIL feasibility"))
     assert "rotors 1 and 3 need 2529 rad/s" in line and "limit 2500 rad/s" in line
     html = (tmp_path / "crazyflie_rotor_failure-seed1" / "report.html").read_text()
-    assert "Infeasible trim." in html and "need 2529 rad/s" in html
+    assert "2529 rad/s" in html and "2500 rad/s" in html
 
 
-def test_run_exit_1_when_a_requirement_fails(tmp_path, standin_stages, capsys):
-    standin_stages(worst=0.3)
-    assert main(["run", str(_standin_file(tmp_path)), "--out", str(tmp_path)]) == 1
-    assert "FAIL requirement: max_abs_roll_pitch after 0.5 s [ideal]" in capsys.readouterr().out
+def test_run_exit_1_when_a_requirement_fails(tmp_path, capsys):
+    assert main(["run", str(toy_file(tmp_path, TOY_TILT_FAIL)), "--out", str(tmp_path)]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL requirement: max_abs_roll_pitch [pd/hold/ideal]" in out
+    assert "FAIL requirement: max_abs_roll_pitch [pid/hold/realistic]" in out
+    assert "(exit code 1)" in out
 
 
 def test_run_exit_2_on_a_bad_design_writes_nothing(tmp_path, capsys):
@@ -125,60 +145,115 @@ def test_run_exit_2_on_a_bad_design_writes_nothing(tmp_path, capsys):
     p.write_text("schema_version = 2\n")
     assert main(["run", str(p), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
-    assert f"{p}: schema_version: got 2" in err
+    lines = err.strip().splitlines()
+    assert lines and all(line.startswith(f"{p}: ") for line in lines)
+    assert any(f"{p}: vehicle: missing" in line for line in lines)
     assert not (tmp_path / "out").exists()
-    assert main(["run", str(tmp_path / "missing.toml")]) == 2
+    assert main(["run", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "out")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
 
 
-def test_run_exit_3_on_a_numerical_failure(tmp_path, standin_stages, capsys):
-    standin_stages(fail="reduction")
-    assert main(["run", str(_standin_file(tmp_path)), "--out", str(tmp_path)]) == 3
+def test_run_exit_3_on_a_numerical_failure(tmp_path, capsys, monkeypatch):
+    real_stages = runner_module.design_stages
+
+    def broken(**kw):
+        raise ZeroDivisionError("gains: division by zero")
+
+    def stages(design):
+        return [Stage(s.name, broken, s.needs, s.title, s.args) if s.name == "pd/gains" else s
+                for s in real_stages(design)]
+
+    monkeypatch.setattr(runner_module, "design_stages", stages)
+    assert main(["run", str(toy_file(tmp_path)), "--out", str(tmp_path)]) == 3
     out = capsys.readouterr().out
-    assert "FAILED stage reduction (reduction): reduction: stand-in failure" in out
+    assert ("FAILED stage pd/gains (pd: gains and linear predictions): gains: division by zero"
+            in out)
+    assert "(exit code 3)" in out
+    # the run folder and its report are written all the same, the failure in them
+    results = json.loads((tmp_path / "toy-seed3" / "results.json").read_text())
+    assert results["exit_code"] == 3 and results["stages"]["pd/gains"]["status"] == "failed"
+    assert results["stages"]["verification"]["status"] == "ok"   # the PID still flew
+    assert (tmp_path / "toy-seed3" / "report.html").exists()
 
 
-def test_run_exit_4_when_pdf_is_asked_without_weasyprint(tmp_path, standin_stages, monkeypatch,
-                                                         capsys):
-    standin_stages()
-    monkeypatch.setitem(sys.modules, "weasyprint", None)  # import fails
-    code = main(["run", str(_standin_file(tmp_path)), "--out", str(tmp_path / "out"),
+def test_run_exit_4_when_pdf_is_asked_without_weasyprint(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "weasyprint", None)  # its import fails
+    code = main(["run", str(toy_file(tmp_path)), "--out", str(tmp_path / "out"),
                  "--format", "pdf"])
     assert code == 4
-    assert "weasyprint" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "weasyprint" in err and "pip install" in err
     assert not (tmp_path / "out").exists()  # checked before any stage runs
 
 
-def test_run_json_and_seed(tmp_path, standin_stages, capsys):
-    standin_stages()
-    code = main(["run", str(_standin_file(tmp_path)), "--out", str(tmp_path), "--json",
+def test_run_json_and_seed(tmp_path, capsys):
+    code = main(["run", str(toy_file(tmp_path)), "--out", str(tmp_path), "--json",
                  "--seed", "5"])
-    data = json.loads(capsys.readouterr().out)
-    assert code == 0 and data["exit_code"] == 0
-    assert data["run_dir"] == str(tmp_path / "standin-seed5")
-    assert len(data["checks"]) == 4 and all(c["passed"] for c in data["checks"])
+    out, err = capsys.readouterr()
+    data = json.loads(out)                   # stdout is the JSON summary alone
+    assert code == 0 and data["exit_code"] == 0 and data["design"] == "toy"
+    assert data["run_dir"] == str(tmp_path / "toy-seed5")
+    assert data["reports"] == [str(tmp_path / "toy-seed5" / "report.html")]
+    assert data["failed_stages"] == []
+    # the feasibility check and two requirements per variant and fidelity
+    assert len(data["checks"]) == 1 + 2 * 2 * 2 and all(c["verdict"] for c in data["checks"])
+    assert {c["variant"] for c in data["checks"]} == {"", "pd", "pid"}
+    saved = json.loads((tmp_path / "toy-seed5" / "results.json").read_text())
+    assert saved["provenance"]["seed"] == 5 and saved["design"]["simulation"]["seed"] == 5
+    assert "\r" not in err                   # no progress bars
 
 
-def test_report_re_renders_and_returns_the_saved_exit_code(tmp_path, standin_stages, capsys):
-    standin_stages(worst=0.3)
-    main(["run", str(_standin_file(tmp_path)), "--out", str(tmp_path)])
-    run_dir = tmp_path / "standin-seed0"
+def test_report_re_renders_and_returns_the_saved_exit_code(tmp_path, capsys):
+    assert main(["run", str(toy_file(tmp_path, TOY_TILT_FAIL)), "--out", str(tmp_path)]) == 1
+    run_dir = tmp_path / "toy-seed3"
     html = (run_dir / "report.html").read_text()
     (run_dir / "report.html").unlink()
+    capsys.readouterr()
     assert main(["report", str(run_dir)]) == 1
+    assert f"report: {run_dir / 'report.html'}" in capsys.readouterr().out
     assert (run_dir / "report.html").read_text() == html
     assert main(["report", str(tmp_path / "nowhere")]) == 2
+    assert "RUN_DIR" in capsys.readouterr().err
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "results.json").write_text(json.dumps({"schema": 1}))
+    assert main(["report", str(old)]) == 2
+    assert "expected 2" in capsys.readouterr().err
 
 
-def test_list_shows_designs_and_vehicles(capsys, monkeypatch):
+# ------------------------------------------------------------------ list and help
+
+def test_list_shows_designs_kinds_and_vehicles(capsys, monkeypatch):
     monkeypatch.chdir(ROOT)
     assert main(["list"]) == 0
     out = capsys.readouterr().out
-    assert "designs/flagship.toml" in out and "bebop2" in out and "crazyflie21" in out
+    for p in DESIGN_FILES:
+        assert f"designs/{p.name}" in out
+    lines = out.splitlines()
+    kinds = lines[lines.index("controller kinds:") + 1:lines.index("vehicles:")]
+    text = "\n".join(kinds)
+    for kind in ("hinf_loopsyn", "cascaded_pd", "pid"):
+        assert any(line.split()[:1] == [kind] for line in kinds), kind
+    assert "stages per variant: synthesis, reduction, certificates" in text
+    assert "stages per variant: gains" in text
+    assert text.count("needs: ") == 3 and "plant models: rotor_failure, hover" in text
+    vehicles = [x.strip() for x in lines[lines.index("vehicles:") + 1:]]
+    assert {"bebop2", "crazyflie21"} <= set(vehicles)
 
 
-def test_help_documents_exit_codes():
-    proc = subprocess.run([*WORKBENCH, "run", "--help"], capture_output=True, text=True,
-                          timeout=60)
+@pytest.mark.parametrize("args", [["--help"], ["run", "--help"]])
+def test_help_documents_the_exit_codes(args):
+    proc = subprocess.run([*WORKBENCH, *args], capture_output=True, text=True, timeout=60,
+                          env=ENV)
     assert proc.returncode == 0
     for code in range(5):
         assert f"  {code}  " in proc.stdout
+
+
+def test_run_help_names_the_design_keys_it_overrides():
+    proc = subprocess.run([*WORKBENCH, "run", "--help"], capture_output=True, text=True,
+                          timeout=60, env=ENV)
+    text = " ".join(proc.stdout.split())
+    assert "simulation.seed" in text            # --seed overrides simulation.seed
+    assert "verification.seed" not in text      # a key of schema 1

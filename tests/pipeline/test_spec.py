@@ -185,6 +185,22 @@ def test_schema_json_is_generated_and_current():
     assert text == schema_text(), "designs/schema.json is stale: run make schema"
 
 
+def test_make_schema_regenerates_both_files(tmp_path):
+    """``make schema``, which the README and the stale-file messages name, exists and writes them."""
+    from pipeline_toys import ROOT
+
+    from workbench.pipeline import _export
+
+    makefile = (ROOT / "Makefile").read_text(encoding="utf-8")
+    rule = re.search(r"^schema:.*\n((?:\t.*\n?)+)", makefile, re.M)
+    assert rule is not None, "Makefile has no schema target"
+    assert "workbench.pipeline._export" in rule.group(1)
+    written = _export.write(tmp_path)
+    assert [p.name for p in written] == ["README.md", "schema.json"]
+    assert (tmp_path / "README.md").read_text(encoding="utf-8") == readme_text()
+    assert (tmp_path / "schema.json").read_text(encoding="utf-8") == schema_text()
+
+
 def _walk(t, pre=""):
     """Every key a design file writes, in the README's notation."""
     for k, v in t.items():
@@ -343,6 +359,24 @@ def test_a_misspelt_key_is_named_by_the_key_of_the_file(case):
     errs = _by_key(raw)
     assert misspelt in errs, errs
     assert f"did you mean {meant!r}" in errs[misspelt]
+
+
+@pytest.mark.parametrize("scenario", ["hold", "step", "partial"])
+def test_a_scenario_named_like_a_kind_keeps_its_name_in_error_keys(scenario):
+    """The wind design's scenarios are called ``step`` and ``hold``, as reference kinds are."""
+    raw = copy.deepcopy(HOVER)
+    raw["scenarios"] = {scenario: {"durraton": 5.0}}
+    errs = _by_key(raw)
+    assert set(errs) == {f"scenarios.{scenario}.durraton", f"scenarios.{scenario}.duration"}
+    assert "did you mean 'duration'" in errs[f"scenarios.{scenario}.durraton"]
+
+
+def test_a_variant_named_like_a_kind_keeps_its_name_in_error_keys():
+    raw = copy.deepcopy(HOVER)
+    raw["controllers"] = {"pid": {"kind": "pid", "kp_pso": [1.0, 1.0, 1.0]}}
+    errs = _by_key(raw)
+    assert set(errs) == {"controllers.pid.kp_pso"}, errs
+    assert "did you mean 'kp_pos'" in errs["controllers.pid.kp_pso"]
 
 
 @pytest.mark.parametrize("section,value,key", [
