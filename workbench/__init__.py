@@ -34,8 +34,8 @@ from __future__ import annotations
 
 import importlib
 
-from . import errors  # the exception family and CLI exit codes
-from . import results  # the one result base and JSON encoding
+from . import errors as errors  # the exception family and CLI exit codes
+from . import results as results  # the one result base and JSON encoding
 
 __version__ = "0.1.0"
 

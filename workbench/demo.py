@@ -49,7 +49,7 @@ def main(argv=None) -> int:
     print("workbench demo: Crazyflie 2.1, cascaded PD (Crazyflie study, eqs. 6-9)")
     print(f"  hover at the origin -> x, y, z = {TARGET[:3].tolist()} m, yaw 30 deg, "
           f"{duration:g} s, steady wind + Dryden turbulence")
-    print(f"  physics RK4 at 1 kHz; PD at 500 Hz (realistic) or every step (ideal)\n")
+    print("  physics RK4 at 1 kHz; PD at 500 Hz (realistic) or every step (ideal)\n")
     print(f"  {'fidelity':10s} {'outcome':9s} {'final mm':>9s} {'rms mm':>9s} {'t_s(z) s':>9s} "
           f"{'OS(z) %':>9s} {'tilt deg':>9s} {'sat %':>7s} {'speed':>9s}")
     simulate(model, CascadedPD(cf), model.hover_state(1), 0.01, fidelity="realistic")  # JIT warm-up

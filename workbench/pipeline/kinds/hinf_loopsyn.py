@@ -272,7 +272,7 @@ def synthesise(ctx) -> SynthesisResult:
             (wc0,) = tg.resolved()
             Gd = ctx.model.linear.target_loop(wc0, tg.corners, tg.rolloff)
             corners = tg.corners if tg.corners is not None else (wc0 / 3, wc0 / 5)
-            tdesc = (f"G_d = k/(s + a) · " + "".join(f"(s + {w:g})" for w in corners)
+            tdesc = ("G_d = k/(s + a) · " + "".join(f"(s + {w:g})" for w in corners)
                      + f"/s^{len(corners)} · 1/(s/{tg.rolloff or 8 * wc0:g} + 1)² per loop, "
                      f"|G_d(j{wc0:g})| = 1, a = the channel's rotational damping")
         else:
