@@ -87,7 +87,7 @@ _NAMES = {
     "run": ("pipeline", "run"),
 }
 
-__all__ = ["errors", "__version__", *_SUBPACKAGES, *_NAMES]
+__all__ = ["errors", "results", "__version__", *_SUBPACKAGES, *_NAMES]
 
 
 def __getattr__(name: str):
