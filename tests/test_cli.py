@@ -202,6 +202,10 @@ def test_run_json_and_seed(tmp_path, capsys):
     saved = json.loads((tmp_path / "toy-seed5" / "results.json").read_text())
     assert saved["provenance"]["seed"] == 5 and saved["design"]["simulation"]["seed"] == 5
     assert "\r" not in err                   # no progress bars
+    assert main(["run", str(toy_file(tmp_path)), "--out", str(tmp_path / "neg"), "--seed",
+                 "-1"]) == 2
+    assert "simulation.seed" in capsys.readouterr().err
+    assert not (tmp_path / "neg").exists()
 
 
 def test_report_re_renders_and_returns_the_saved_exit_code(tmp_path, capsys):

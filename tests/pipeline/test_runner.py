@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -141,8 +142,9 @@ def test_all_checks_pass_gives_exit_0_and_a_complete_folder(tmp_path):
                                        "result": {"stage": "pd/gains", "value": 3.0}}
     assert len(r["checks"]) == 4
     for c in r["checks"]:
-        assert set(c) == {"name", "kind", "verdict", "value", "limit", "unit", "relation",
+        assert set(c) >= {"name", "kind", "verdict", "value", "limit", "unit", "relation",
                           "fidelity", "variant", "scenario", "explanation"}
+        assert not {"passed", "detail"} & set(c)        # the schema-1 names are gone
     assert {(c["kind"], c["variant"], c["scenario"]) for c in r["checks"]} == {
         ("feasibility", "", ""), ("certificate", "pd", ""), ("requirement", "pd", "hold")}
     # the resolved design written is the design run
@@ -197,6 +199,7 @@ def test_a_real_run_folder_has_every_flight_under_verification(tmp_path):
         (c,) = [c for c in r["checks"] if (c["variant"], c["scenario"], c["fidelity"]) == (v, s, f)
                 and c["name"] == "max_abs_roll_pitch"]
         assert c["value"] == pytest.approx(saved.arrays[f"{pre}/metric/max_abs_roll_pitch"].max())
+        assert c["metric"] == "max_abs_roll_pitch" and c["after"] == 0.0
     ver = r["stages"]["verification"]["result"]
     assert len(ver["flights"]) == 4 and set(ver["variants"]) == {"pd", "pid"}
     assert r["stages"]["pd/gains"]["result"]["kind"] == "cascaded_pd"
@@ -378,9 +381,15 @@ def _strip_timings(results: dict) -> dict:
 
 
 def test_the_same_design_and_seed_give_the_same_results(tmp_path):
+    """In-process and in another process (another hash seed): the same results.json."""
     d = toy()
     a = run(d, out=tmp_path / "a")
-    b = run(d, out=tmp_path / "b")
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "PYTHONHASHSEED": "12345"}
+    proc = subprocess.run([sys.executable, "-m", "workbench.cli", "run", str(toy_file(tmp_path)),
+                           "--out", str(tmp_path / "b"), "--json"], capture_output=True,
+                          text=True, timeout=300, cwd=ROOT, env=env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    b = SimpleNamespace(run_dir=tmp_path / "b" / FOLDER)
     ra, rb = (json.loads((x.run_dir / "results.json").read_text()) for x in (a, b))
     assert ra["provenance"]["created"] and ra["exit_code"] == 0
     assert _strip_timings(ra) == _strip_timings(rb)

@@ -173,6 +173,19 @@ def test_with_changes_replaces_by_dotted_key_and_checks_like_a_file():
         with_changes(d, {"name.sub": 1})          # not a table
 
 
+@pytest.mark.parametrize("change,key", [
+    ({"vehicle.preset": "bebop"}, "vehicle.preset"),
+    ({"vehicle.overrides": {"omega_mx": 1000.0}}, "vehicle.overrides.omega_mx"),
+    ({"model.failed_rotor": 7}, "model.failed_rotor"),
+], ids=["preset", "override", "rotor"])
+def test_with_changes_checks_the_vehicle_like_a_file(change, key):
+    """``with_changes`` is "checked like a file": the vehicle rules too."""
+    d = parse_design(good())
+    with pytest.raises(DesignErrors) as info:
+        with_changes(d, change)
+    assert key in [e.path for e in info.value.errors]
+
+
 # ------------------------------------------------------------------ generated files
 
 def test_readme_is_generated_and_current():

@@ -396,7 +396,8 @@ def test_verification_metrics_cross_checked_against_the_sim_results(flagship, fl
             value = e.mean() if name == "diverged_fraction" else e.max()
             assert c.value == pytest.approx(value, rel=1e-12, abs=1e-15)
             assert c.verdict == (value <= c.limit) and c.limit == reqs[name].max
-            assert c.kind == "requirement"
+            assert c.kind == "requirement" and c.metric == name
+            assert c.after == reqs[name].after
         np.testing.assert_allclose(ver.data[f"{pre}/ref_position"],
                                    np.tile(m.trim_state[:3], (res.t.size, 1)))
         # the envelope brackets every run
