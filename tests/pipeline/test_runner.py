@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -286,6 +287,29 @@ def test_an_interrupt_in_a_stage_leaves_no_folder_and_the_old_one_intact(tmp_pat
     with pytest.raises(exc):
         run(toy(), out=tmp_path / "b", stages=stages)
     _assert_untouched(tmp_path / "b", old, before)
+
+
+def test_an_interrupt_while_moving_into_place_keeps_the_old_folder(tmp_path, monkeypatch):
+    """The old folder is set aside before the new one moves in; an interrupt in between
+    must put it back (the run folder is either the old one or the new one, never gone)."""
+    import workbench.runs as runs
+
+    old, before = _old_folder(tmp_path)
+    moves = []
+    real_replace = os.replace
+
+    def replace(src, dst):
+        moves.append((Path(src).name, Path(dst).name))
+        if len(moves) == 2:          # the new folder into place
+            raise KeyboardInterrupt
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(runs.os, "replace", replace)
+    with pytest.raises(KeyboardInterrupt):
+        run(toy(), out=tmp_path, stages=standin_stages(requirement=False))
+    monkeypatch.undo()
+    assert moves[0][0] == FOLDER                   # the old folder was set aside first
+    _assert_untouched(tmp_path, old, before)
 
 
 def test_a_rerun_replaces_the_folder(tmp_path):
