@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+import threading
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -365,6 +366,8 @@ def test_sigint_to_a_real_workbench_run_leaves_no_partial_folder(tmp_path, scrip
     code = textwrap.dedent(script.format(design=str(design), out=str(out)))
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
+    watchdog = threading.Timer(180, proc.kill)   # a run that never starts must not hang the tests
+    watchdog.start()
     try:
         line = proc.stdout.readline().strip()
         if line != started:   # say why, not just that
@@ -375,6 +378,7 @@ def test_sigint_to_a_real_workbench_run_leaves_no_partial_folder(tmp_path, scrip
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=60)
     finally:
+        watchdog.cancel()
         if proc.poll() is None:
             proc.kill()
             proc.wait()
