@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo lint test install bench clean
+.PHONY: demo lint test install bench clean schema
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -25,6 +25,10 @@ lint: $(STAMP)
 
 test: $(STAMP) lint
 	$(PY) -m pytest -q -n 2 --durations=15
+
+# designs/schema.json and designs/README.md from the pydantic models (the tests fail when stale)
+schema: $(STAMP)
+	$(PY) -m workbench.pipeline._export designs
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[bench]"

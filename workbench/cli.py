@@ -61,7 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--json", action="store_true",
                    help="print a JSON summary on stdout; no progress bars")
     r.add_argument("--seed", type=int, default=None, metavar="S",
-                   help="override verification.seed")
+                   help="override simulation.seed")
 
     c = sub.add_parser("check", help="validate design files; write nothing")
     c.add_argument("designs", nargs="+", metavar="DESIGN")

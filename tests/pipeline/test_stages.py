@@ -591,9 +591,13 @@ def test_a_flight_does_not_depend_on_what_was_flown_before():
 # ------------------------------------------------------------------ the sensors of a design
 
 def test_zero_position_and_velocity_noise_means_none():
-    """``simulation.noise.position = 0`` (the default) flies without position noise."""
-    d = with_changes(toy(), {"simulation.fidelity": ["realistic"],
-                             "requirements": []})
+    """``simulation.noise.position = velocity = 0`` flies without position or velocity noise.
+
+    (Their defaults are the simulator's motion-capture-like 1 mm and 1 cm/s, stated in the
+    resolved design; zero must mean zero.)"""
+    d = with_changes(toy(), {"simulation.fidelity": ["realistic"], "requirements": [],
+                             "simulation.noise.position": 0.0,
+                             "simulation.noise.velocity": 0.0})
     v = build_vehicle(d)
     m = build_model(d, v)
 

@@ -9,6 +9,7 @@ Schema (``"unit"``) so the generated reference and editors can show it.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, Strict
@@ -38,7 +39,7 @@ class Spec(BaseModel):
 
 
 def _plain(v: Any) -> Any:
-    if isinstance(v, dict):
+    if isinstance(v, Mapping):
         return {k: _plain(w) for k, w in v.items() if w is not None}
     if isinstance(v, (list, tuple)):
         return [_plain(w) for w in v]

@@ -361,6 +361,6 @@ def run(design: Design, *, out: str | Path = "reports", stages: Sequence[Stage] 
         write_json(tmp / RESULTS, results)
         np.savez_compressed(tmp / ARRAYS, **arrays)
         written = list(finalize(tmp)) if finalize is not None else []
-    reports = tuple(final / Path(p).name for p in written)
+    reports = tuple(final / Path(p).relative_to(tmp) for p in written)
     return RunResult(design, tuple(records), tuple(checks), code, run_dir=final,
                      reports=reports, provenance=prov)

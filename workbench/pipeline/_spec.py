@@ -24,10 +24,11 @@ import operator
 import os
 import tomllib
 from pathlib import Path
+from types import MappingProxyType, UnionType
 from typing import Annotated, Any, Literal, Union
 
 import tomli_w
-from pydantic import Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, field_serializer, model_validator
 
 from ..errors import SpecError
 from ._base import Bool, Int, Name, Num, Spec, Str, field
@@ -100,13 +101,22 @@ class VehicleSpec(Spec):
     """The vehicle: a preset of :mod:`workbench.vehicles` plus overrides."""
 
     preset: Str = field(doc="preset name (see `workbench list`)")
-    overrides: dict[Str, Num | Bool | Str | list[Num] | None] = field(
+    overrides: dict[Str, Num | Str | list[Num] | None] = field(
         {}, doc="Vehicle fields to change, e.g. `mass = 0.028` (SI units); checked by the "
                 "vehicles room")
     reversible_rotors: Bool = field(
         False, doc="true: at ideal fidelity the simulated rotors can pull (thrust k_f Ω|Ω|, "
                    "negative speeds allowed) — physically impossible for fixed-pitch rotors; "
                    "realistic fidelity keeps the zero-thrust floor")
+
+    @model_validator(mode="after")
+    def _freeze(self):
+        object.__setattr__(self, "overrides", MappingProxyType(dict(self.overrides)))
+        return self
+
+    @field_serializer("overrides", mode="wrap")
+    def _table(self, v, handler):
+        return handler(dict(v))
 
 
 class ModelSpec(Spec):
@@ -140,8 +150,8 @@ class NoiseSpec(Spec):
 
     attitude: Num = field(0.0, ge=0, unit="rad", doc="on the attitude")
     rates: Num = field(0.0, ge=0, unit="rad/s", doc="on the body rates")
-    position: Num = field(0.0, ge=0, unit="m", doc="on the position")
-    velocity: Num = field(0.0, ge=0, unit="m/s", doc="on the velocity")
+    position: Num = field(1e-3, ge=0, unit="m", doc="on the position (default: motion capture)")
+    velocity: Num = field(1e-2, ge=0, unit="m/s", doc="on the velocity estimate")
 
 
 class SimulationSpec(Spec):
@@ -376,45 +386,17 @@ class Design(Spec):
     requirements: tuple[RequirementSpec, ...] = field((), doc="pass/fail requirements")
     report: ReportSpec = field(ReportSpec, doc="the report")
 
+    @field_serializer("controllers", "scenarios", mode="wrap")
+    def _tables(self, v, handler):  # frozen mappings serialise as the dicts they hold
+        return handler(dict(v))
+
     @model_validator(mode="after")
     def _cross(self):
-        errs = []
-        for i, req in enumerate(self.requirements):
-            for key, names, known in (("variants", req.variants, self.controllers),
-                                      ("scenarios", req.scenarios, self.scenarios)):
-                for n in names:
-                    if n not in known:
-                        errs.append(f"requirements[{i}].{key}: got {n!r}; expected one of "
-                                    f"{', '.join(map(repr, known))}" + _hint(n, known))
-            missing = [f for f in req.fidelity if f not in self.simulation.fidelity]
-            if missing:
-                errs.append(f"requirements[{i}].fidelity: got {list(req.fidelity)}; "
-                            f"{', '.join(missing)} is not in simulation.fidelity = "
-                            f"{list(self.simulation.fidelity)}, so it would never be checked")
-            for s in (req.scenarios or tuple(self.scenarios)):
-                sc = self.scenarios.get(s)
-                if sc is not None and req.after >= sc.duration:
-                    errs.append(f"requirements[{i}].after: got {req.after:g} s; expected less "
-                                f"than scenarios.{s}.duration = {sc.duration:g} s")
-        ph = self.simulation.physics_hz
-        for name, v in self.controllers.items():
-            kind = all_kinds()[v.kind]
-            if self.model.kind not in kind.plants:
-                errs.append(f"controllers.{name}.kind: {v.kind!r} cannot be designed on "
-                            f"model.kind = {self.model.kind!r}; it takes "
-                            f"{', '.join(map(repr, kind.plants))}")
-            rate = v.rate_hz
-            if rate > ph:
-                errs.append(f"controllers.{name}.rate_hz: got {rate:g}; expected at most "
-                            f"simulation.physics_hz = {ph:g} Hz")
-            elif abs(ph / rate - round(ph / rate)) > 1e-9:
-                errs.append(f"controllers.{name}.rate_hz: got {rate:g}; expected a divisor of "
-                            f"simulation.physics_hz = {ph:g} Hz")
-            if kind.check is not None:
-                errs.extend(f"controllers.{name}.{key}: {msg}"
-                            for key, msg in kind.check(self, name, v))
+        errs = cross_errors(self)
         if errs:
             raise ValueError("\n".join(errs))
+        for name in ("controllers", "scenarios"):  # frozen all the way down
+            object.__setattr__(self, name, MappingProxyType(dict(getattr(self, name))))
         return self
 
     def to_dict(self) -> dict:
@@ -431,6 +413,86 @@ class Design(Spec):
         return self.simulation.seed
 
 
+def cross_errors(d) -> list[str]:
+    """Cross-field problems of a design as ``"dotted.key: message"`` lines.
+
+    ``d`` is a :class:`Design` or any object with the attributes ``model``,
+    ``simulation``, ``controllers``, ``scenarios`` and ``requirements``; a part that is
+    None (it failed its own validation) skips the checks that need it, so a file's
+    section errors and cross-field errors are reported together.
+    """
+    errs = []
+    sim, model = d.simulation, d.model
+    for i, req in enumerate(d.requirements):
+        for key, names, known in (("variants", req.variants, d.controllers),
+                                  ("scenarios", req.scenarios, d.scenarios)):
+            for n in names:
+                if known is not None and n not in known:
+                    errs.append(f"requirements[{i}].{key}: got {n!r}; expected one of "
+                                f"{', '.join(map(repr, known))}" + _hint(n, known))
+        if sim is not None:
+            missing = [f for f in req.fidelity if f not in sim.fidelity]
+            if missing:
+                errs.append(f"requirements[{i}].fidelity: got {list(req.fidelity)}; "
+                            f"{', '.join(missing)} is not in simulation.fidelity = "
+                            f"{list(sim.fidelity)}, so it would never be checked")
+        for s_ in (req.scenarios or tuple(d.scenarios)):
+            sc = d.scenarios.get(s_)
+            if sc is not None and req.after >= sc.duration:
+                errs.append(f"requirements[{i}].after: got {req.after:g} s; expected less "
+                            f"than scenarios.{s_}.duration = {sc.duration:g} s")
+    for name, v in d.controllers.items():
+        kind = all_kinds()[v.kind]
+        if model is not None and model.kind not in kind.plants:
+            errs.append(f"controllers.{name}.kind: {v.kind!r} cannot be designed on "
+                        f"model.kind = {model.kind!r}; it takes "
+                        f"{', '.join(map(repr, kind.plants))}")
+        if sim is not None:
+            ph, rate = sim.physics_hz, v.rate_hz
+            if rate > ph:
+                errs.append(f"controllers.{name}.rate_hz: got {rate:g}; expected at most "
+                            f"simulation.physics_hz = {ph:g} Hz")
+            elif abs(ph / rate - round(ph / rate)) > 1e-9:
+                errs.append(f"controllers.{name}.rate_hz: got {rate:g}; expected a divisor of "
+                            f"simulation.physics_hz = {ph:g} Hz")
+        if kind.check is not None:
+            errs.extend(f"controllers.{name}.{key}: {msg}" for key, msg in kind.check(d, name, v))
+    return errs
+
+
+def _partial_cross_errors(raw: dict, file: str | None) -> list[SpecError]:
+    """The cross-field errors among the sections of ``raw`` that validate on their own."""
+    from types import SimpleNamespace
+
+    from pydantic import TypeAdapter
+
+    def one(typ, value):
+        try:
+            return TypeAdapter(typ).validate_python(value)
+        except (ValidationError, TypeError, ValueError):
+            return None
+
+    def table(key):
+        v = raw.get(key)
+        return v if isinstance(v, dict) else {}
+
+    ns = SimpleNamespace(
+        model=one(ModelSpec, raw["model"]) if isinstance(raw.get("model"), dict) else None,
+        simulation=one(SimulationSpec, table("simulation")),
+        controllers={k: c for k, v in table("controllers").items()
+                     if (c := one(VariantSpec, v)) is not None},
+        scenarios={k: c for k, v in table("scenarios").items()
+                   if (c := one(ScenarioSpec, v)) is not None},
+        requirements=tuple(r for v in (raw.get("requirements") or [])
+                           if isinstance(raw.get("requirements"), list)
+                           and (r := one(RequirementSpec, v)) is not None))
+    out = []
+    for line in cross_errors(ns):
+        key, _, msg = line.partition(": ")
+        out.append(SpecError(key, msg, file=file))
+    return out
+
+
 def _hint(word: str, choices) -> str:
     m = difflib.get_close_matches(str(word), [str(c) for c in choices], n=1)
     return f"; did you mean {m[0]!r}?" if m else ""
@@ -438,12 +500,51 @@ def _hint(word: str, choices) -> str:
 
 # ------------------------------------------------------------------ errors
 
+def _walk(loc):
+    """(dotted key as the file spells it, model owning the last key) of a pydantic loc.
+
+    Walks the annotations from :class:`Design`: dict keys and array indices are kept,
+    the member tag pydantic inserts for a discriminated union is dropped.
+    """
+    from typing import get_args, get_origin
+
+    out, ann, owner = [], Design, None
+    for part in loc:
+        while get_origin(ann) is Annotated:
+            ann = get_args(ann)[0]
+        origin = get_origin(ann)
+        models = _union_models(ann)
+        if origin is dict:
+            out.append(part)
+            ann = get_args(ann)[1]
+            continue
+        if origin is tuple and isinstance(part, int):
+            out.append(part)
+            args = get_args(ann)
+            ann = args[0] if args else None
+            continue
+        if len(models) > 1 and isinstance(part, str):
+            m = next((m for m in models if part in _tags(m)), None)
+            if m is not None:  # pydantic's union-member segment: not in the file
+                ann = m
+                continue
+        if not models and get_origin(ann) in (Union, UnionType) and isinstance(part, str):
+            continue  # pydantic names the member of a plain union it tried ("float", "str")
+        if len(models) >= 1 and isinstance(part, str):
+            model = models[0]
+            owner = model
+            out.append(part)
+            f = model.model_fields.get(part)
+            ann = f.annotation if f is not None else None
+            continue
+        out.append(part)
+        ann = None
+    return out, owner
+
+
 def _dotted(loc) -> str:
     out = ""
-    tags = _all_tags()
-    for i, part in enumerate(loc):
-        if isinstance(part, str) and part in tags and i > 0:
-            continue  # pydantic names the member of a discriminated union; the file does not
+    for part in _walk(loc)[0]:
         if isinstance(part, int):
             out += f"[{part}]"
         else:
@@ -453,40 +554,27 @@ def _dotted(loc) -> str:
 
 def _model_at(loc):
     """The pydantic model class that owns the last key of ``loc`` (for did-you-mean)."""
-    from pydantic import BaseModel
-
-    cls: Any = Design
-    for part in loc[:-1]:
-        if isinstance(part, int) or cls is None:
-            continue
-        if isinstance(cls, type) and issubclass(cls, BaseModel):
-            f = cls.model_fields.get(part)
-            if f is None:
-                # a discriminated-union tag (e.g. "hinf_loopsyn") or a dict key
-                cls = _by_tag(part) or cls
-                continue
-            cls = _inner_model(f.annotation)
-    return cls if isinstance(cls, type) else None
+    return _walk(loc)[1]
 
 
-def _all_tags() -> set:
-    tags = set(all_kinds())
-    for union in (ReferenceSpec, DisturbanceSpec, FaultSpec):
-        for m in _union_models(union):
-            tags.update(_tags(m))
-    return tags
+def _union_at(loc) -> list:
+    """The members of the discriminated union at ``loc`` (for a missing or bad tag)."""
+    from typing import get_args, get_origin
 
-
-def _by_tag(tag):
-    """The model a discriminated-union tag in an error location stands for."""
-    for k in all_kinds().values():
-        if k.name == tag:
-            return k.config
-    for union in (ReferenceSpec, DisturbanceSpec, FaultSpec):
-        for m in _union_models(union):
-            if tag in _tags(m):
-                return m
-    return None
+    ann = Design
+    for part in loc:
+        while get_origin(ann) is Annotated:
+            ann = get_args(ann)[0]
+        if get_origin(ann) is dict:
+            ann = get_args(ann)[1]
+        elif get_origin(ann) is tuple and isinstance(part, int):
+            ann = get_args(ann)[0]
+        else:
+            models = _union_models(ann)
+            m = next((m for m in models if isinstance(part, str) and part in m.model_fields), None)
+            ann = m.model_fields[part].annotation if m is not None else None
+    out = _union_models(ann)
+    return out if len(out) > 1 else []
 
 
 def _tags(m) -> tuple:
@@ -552,16 +640,46 @@ def _errors_from(exc: ValidationError, file: str | None) -> list[SpecError]:
                                        f"letter or digit): it names folders and keys",
                                  file=file))
         elif typ in ("union_tag_invalid", "union_tag_not_found"):
-            tags = e.get("ctx", {}).get("expected_tags", "")
+            tags = [t for m in _union_at(loc) for t in _tags(m)]
             got = e.get("ctx", {}).get("tag")
+            expected = ", ".join(map(repr, tags)) or e.get("ctx", {}).get("expected_tags", "")
             out.append(SpecError(path + ".kind", (f"got {got!r}; " if got else "missing; ")
-                                 + f"expected one of {tags}"
-                                 + (_hint(got, [t.strip(" '") for t in str(tags).split(",")])
-                                    if got else ""), file=file))
+                                 + f"expected one of {expected}"
+                                 + (_hint(got, tags) if got else ""), file=file))
+        elif typ == "literal_error":
+            import ast
+
+            exp = e.get("ctx", {}).get("expected", "")
+            choices = []
+            for tok in str(exp).replace(" or ", ", ").split(", "):
+                try:
+                    choices.append(ast.literal_eval(tok.strip()))
+                except (ValueError, SyntaxError):
+                    pass
+            got = e.get("input")
+            out.append(SpecError(path, f"got {_fmt_input(got)}; expected {exp}"
+                                 + (_hint(got, [str(c) for c in choices])
+                                    if isinstance(got, str) else ""), file=file))
         else:
             out.append(SpecError(path, f"got {_fmt_input(e.get('input'))}; {_lower(e['msg'])}",
                                  file=file))
     return out
+
+
+def _merge(errors: list[SpecError]) -> list[SpecError]:
+    """One error per key: a value refused by every member of a union says all it could be."""
+    out: dict = {}
+    for e in errors:
+        key = (e.path, getattr(e, "file", None))
+        if key in out and e.msg != out[key].msg:
+            a, b = out[key].msg, e.msg
+            got, _, exp_a = a.partition("; expected ")
+            got_b, _, exp_b = b.partition("; expected ")
+            if got == got_b and exp_a and exp_b:
+                out[key] = SpecError(e.path, f"{got}; expected {exp_a} or {exp_b}", file=e.file)
+                continue
+        out.setdefault(key, e)
+    return list(out.values())
 
 
 def _lower(msg: str) -> str:
@@ -610,7 +728,9 @@ def parse_design(raw: dict, *, file: str | None = None, name: str | None = None,
     try:
         design = Design.model_validate(raw)
     except ValidationError as exc:
-        errors = _errors_from(exc, file)
+        errors = _merge(_errors_from(exc, file))
+        seen = {(x.path, x.msg) for x in errors}
+        errors += [x for x in _partial_cross_errors(raw, file) if (x.path, x.msg) not in seen]
         preset = raw.get("vehicle", {}).get("preset") if isinstance(raw.get("vehicle"), dict) \
             else None
         if check_vehicle and isinstance(preset, str):  # a bad preset is worth saying too
@@ -727,7 +847,7 @@ def with_changes(design: Design, changes: dict) -> Design:
             if not isinstance(node, dict):
                 raise DesignErrors([SpecError(key, "not a table key")])
         node[parts[-1]] = list(value) if isinstance(value, tuple) else value
-    return parse_design(raw, check_vehicle=False)
+    return parse_design(raw)
 
 
 def design_hash(design: Design) -> str:
@@ -808,9 +928,9 @@ def _rows(cls, prefix: str):
             sub_models = _union_models(ann)
             if len(sub_models) > 1:
                 for m in sub_models:
-                    tag = m.model_fields["kind"].default
+                    tag = " or ".join(map(repr, _tags(m)))
                     yield from _rows(m, f"{key}{'[]' if get_origin(ann) is tuple else ''}"
-                                        f" (kind = {tag!r}).")
+                                        f" (kind = {tag}).")
             else:
                 yield from _rows(sub, f"{key}{'[]' if get_origin(ann) is tuple else ''}.")
 

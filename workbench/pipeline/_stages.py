@@ -255,13 +255,8 @@ def verify(design: Design, vehicle: VehicleResult, model: ModelResult,
     at the variant's rate with motor lag, saturation, sampled noisy sensors, the
     vehicle's as-built rotor geometry and (``simulation.delay``) a one-sample delay.
     """
-    from ..sim import Sensors
-
     sim = design.simulation
-    sensors = Sensors(attitude_std=sim.noise.attitude, rate_std=sim.noise.rates)
-    if sim.noise.position or sim.noise.velocity:
-        sensors = Sensors(attitude_std=sim.noise.attitude, rate_std=sim.noise.rates,
-                          position_std=sim.noise.position, velocity_std=sim.noise.velocity)
+    sensors = _sensors(sim)
     nr = vehicle.sim_vehicle.n_rotors
     needed = {r.metric for r in design.requirements}
     metric_names = [m for m in METRICS if m in needed] or ["max_abs_roll_pitch"]
@@ -315,6 +310,23 @@ def verify(design: Design, vehicle: VehicleResult, model: ModelResult,
         metrics={m: {"unit": METRICS[m][0], "meaning": METRICS[m][1]} for m in METRICS},
         metric_names=tuple(metric_names), flights=tuple(flights), notes=tuple(notes),
         data=data, results=results, controllers=controllers, check_list=tuple(checks))
+
+
+def _sensors(sim):
+    """The realistic fidelity's sensors: the design's noise, rates that fit the physics rate.
+
+    Each sensor keeps the simulator's default rate when the physics rate is a multiple of
+    it, and otherwise the nearest slower rate that is (physics_hz / k, k a whole number).
+    """
+    from ..sim import Sensors
+
+    base = Sensors()
+    rates = {}
+    for name in ("position_hz", "velocity_hz", "attitude_hz", "rate_hz"):
+        k = max(1, math.ceil(sim.physics_hz / getattr(base, name) - 1e-9))
+        rates[name] = sim.physics_hz / k
+    return Sensors(position_std=sim.noise.position, velocity_std=sim.noise.velocity,
+                   attitude_std=sim.noise.attitude, rate_std=sim.noise.rates, **rates)
 
 
 def _fly(design, model, ctx, vres, controller, sname, scen, fid, x0, working, metric_names,

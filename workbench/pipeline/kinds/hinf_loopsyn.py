@@ -538,12 +538,13 @@ def _check(design, name, spec) -> list:
     if tg.kind == "lag" and tg.crossover is not None:
         errs.append(("synthesis.target.crossover", "unused for kind = 'lag' (its crossover is "
                                                    "set by gain and tau); remove it"))
-    if tg.kind == "pid" and design.model.kind != "hover":
+    model_kind = design.model.kind if design.model is not None else None
+    if tg.kind == "pid" and model_kind not in ("hover", None):
         errs.append(("synthesis.target.kind", "'pid' is the hover models' double-integrator "
                                               "target; use 'integrator' or 'lag' here"))
     if tg.kind != "pid" and (tg.corners is not None or tg.rolloff is not None):
         errs.append(("synthesis.target", "corners and rolloff belong to kind = 'pid'"))
-    if design.model.kind == "hover" and spec.synthesis.scaling != ScalingSpec():
+    if model_kind == "hover" and spec.synthesis.scaling != ScalingSpec():
         errs.append(("synthesis.scaling", "hover models use their own scaling; remove it"))
     return errs
 
