@@ -17,10 +17,11 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/workbench run designs/flagship.toml --format both
 
-# ruff (pyflakes, pycodestyle, isort, bugbear, pyupgrade) and the import rules of
-# pyproject.toml's [tool.importlinter]; `ruff format --check` joins after the whole-tree reformat
+# ruff (pyflakes, pycodestyle, isort, bugbear, pyupgrade; and the formatter's check) and the
+# import rules of pyproject.toml's [tool.importlinter]
 lint: $(STAMP)
 	$(VENV)/bin/ruff check workbench tests benchmarks
+	$(VENV)/bin/ruff format --check workbench tests benchmarks
 	$(VENV)/bin/lint-imports
 
 test: $(STAMP) lint

@@ -73,10 +73,19 @@ def _workbench_case(n, duration, repeat, turbulence):
     def run(d=duration):
         wind = [ConstantWind([0.005, 0.0, 0.0])]
         if turbulence:
-            wind.append(DrydenTurbulence([0.5, 0.5, 0.2], [20.0, 20.0, 5.0], airspeed=2.0,
-                                         force_gain=0.01))
-        return simulate(model, CascadedPD(cf, rate_hz=500.0), model.hover_state(n), d,
-                        fidelity=Fidelity.realistic(), disturbances=wind, seed=1, decimate=10)
+            wind.append(
+                DrydenTurbulence([0.5, 0.5, 0.2], [20.0, 20.0, 5.0], airspeed=2.0, force_gain=0.01)
+            )
+        return simulate(
+            model,
+            CascadedPD(cf, rate_hz=500.0),
+            model.hover_state(n),
+            d,
+            fidelity=Fidelity.realistic(),
+            disturbances=wind,
+            seed=1,
+            decimate=10,
+        )
 
     run(0.02)  # JIT warm-up (numba caches to disk as well)
     wall, r = best_of(run, repeat)
@@ -101,20 +110,33 @@ def rotorpy_case(duration, repeat):
         return None, f"rotorpy not importable ({exc}); pip install 'workbench[bench]'"
     sim_rate = 100  # rotorpy.environments.Environment default
     mocap_params = {  # Environment's default mocap
-        "pos_noise_density": 0.0005 * np.ones(3), "vel_noise_density": 0.0010 * np.ones(3),
-        "att_noise_density": 0.0005 * np.ones(3), "rate_noise_density": 0.0005 * np.ones(3),
-        "vel_artifact_max": 5, "vel_artifact_prob": 0.001, "rate_artifact_max": 1,
+        "pos_noise_density": 0.0005 * np.ones(3),
+        "vel_noise_density": 0.0010 * np.ones(3),
+        "att_noise_density": 0.0005 * np.ones(3),
+        "rate_noise_density": 0.0005 * np.ones(3),
+        "vel_artifact_max": 5,
+        "vel_artifact_prob": 0.001,
+        "rate_artifact_max": 1,
         "rate_artifact_prob": 0.0002,
     }
 
     def run():
         veh = Multirotor(quad_params)
         out = rp_simulate(
-            World.empty((-3, 3, -3, 3, -3, 3)), veh.initial_state, veh, SE3Control(quad_params),
-            HoverTraj(), RPWind(1.0, 0.0, 0.0),
+            World.empty((-3, 3, -3, 3, -3, 3)),
+            veh.initial_state,
+            veh,
+            SE3Control(quad_params),
+            HoverTraj(),
+            RPWind(1.0, 0.0, 0.0),
             Imu(p_BS=np.zeros(3), R_BS=np.eye(3), sampling_rate=sim_rate),
             MotionCapture(sampling_rate=sim_rate, mocap_params=mocap_params, with_artifacts=False),
-            NullEstimator(), duration, 1.0 / sim_rate, 0.25, False, terminate=False,
+            NullEstimator(),
+            duration,
+            1.0 / sim_rate,
+            0.25,
+            False,
+            terminate=False,
         )
         return out
 
@@ -143,14 +165,25 @@ class NumpyQuad:
         c = np.clip(u, 0.0, self.wmax)
         f = self.kf * w * w
         T = f.sum(1)
-        tau = np.stack([f @ self.pos[:, 1], -(f @ self.pos[:, 0]), (self.km * w * w) @ self.spin], 1)
+        tau = np.stack(
+            [f @ self.pos[:, 1], -(f @ self.pos[:, 0]), (self.km * w * w) @ self.spin], 1
+        )
         qw, qx, qy, qz = x[:, 6], x[:, 7], x[:, 8], x[:, 9]
-        zb = np.stack([2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)], 1)
+        zb = np.stack(
+            [2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)], 1
+        )
         acc = zb * (T / self.m)[:, None] + wf / self.m
         acc[:, 2] -= self.g
         p, q, r = x[:, 10], x[:, 11], x[:, 12]
-        qd = 0.5 * np.stack([-qx * p - qy * q - qz * r, qw * p + qy * r - qz * q,
-                             qw * q + qz * p - qx * r, qw * r + qx * q - qy * p], 1)
+        qd = 0.5 * np.stack(
+            [
+                -qx * p - qy * q - qz * r,
+                qw * p + qy * r - qz * q,
+                qw * q + qz * p - qx * r,
+                qw * r + qx * q - qy * p,
+            ],
+            1,
+        )
         om = x[:, 10:13]
         wd = (tau - np.cross(om, self.J * om) - self.kr * om) / self.J
         return np.concatenate([x[:, 3:6], acc, qd, wd, (c - w) / self.tau], 1)
@@ -171,9 +204,14 @@ def numpy_pd(v, pd, x, Minv):
     phi = np.arctan2(2 * (qw * qx + qy * qz), 1 - 2 * (qx * qx + qy * qy))
     the = np.arcsin(np.clip(2 * (qw * qy - qz * qx), -1, 1))
     psi = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-    al = np.stack([-pd.kp_att[0] * (phi - phid) - pd.kd_att[0] * x[:, 10],
-                   -pd.kp_att[1] * (the - thed) - pd.kd_att[1] * x[:, 11],
-                   -pd.kp_att[2] * psi - pd.kd_att[2] * x[:, 12]], 1)
+    al = np.stack(
+        [
+            -pd.kp_att[0] * (phi - phid) - pd.kd_att[0] * x[:, 10],
+            -pd.kp_att[1] * (the - thed) - pd.kd_att[1] * x[:, 11],
+            -pd.kp_att[2] * psi - pd.kd_att[2] * x[:, 12],
+        ],
+        1,
+    )
     W = np.column_stack([v.mass * (v.g + a[:, 2]), al * np.diag(v.inertia)])
     return np.sqrt(np.maximum(W @ Minv.T, 0.0))
 
@@ -202,10 +240,18 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds")
-    ap.add_argument("--numpy-duration", type=float, default=2.0,
-                    help="simulated seconds of the numpy floor (scaled)")
-    ap.add_argument("--big-duration", type=float, default=1.0,
-                    help="simulated seconds of the N = 10,000 case (0 skips it)")
+    ap.add_argument(
+        "--numpy-duration",
+        type=float,
+        default=2.0,
+        help="simulated seconds of the numpy floor (scaled)",
+    )
+    ap.add_argument(
+        "--big-duration",
+        type=float,
+        default=1.0,
+        help="simulated seconds of the N = 10,000 case (0 skips it)",
+    )
     args = ap.parse_args(argv)
     T = args.duration
     rows = []
@@ -234,29 +280,41 @@ def main(argv=None):
     td, sd, _ = numpy_case(1000, Td, max(1, args.repeat - 2))
     rows.append(("(d) numpy RK4 floor, N=1000, same", 1000, Td, td, sd))
 
-    print(f"{'case':58s} {'N':>5s} {'sim s':>6s} {'wall s':>8s} {'cpu s':>8s} "
-          f"{'veh-steps/s':>11s} {'(per cpu s)':>11s} {'x real time':>11s}")
+    print(
+        f"{'case':58s} {'N':>5s} {'sim s':>6s} {'wall s':>8s} {'cpu s':>8s} "
+        f"{'veh-steps/s':>11s} {'(per cpu s)':>11s} {'x real time':>11s}"
+    )
     for name, n, sim_t, (wall, cpu), steps in rows:
-        print(f"{name:58s} {n:5d} {sim_t:6.1f} {wall:8.3f} {cpu:8.3f} {steps / wall:11.3e} "
-              f"{steps / cpu:11.3e} {sim_t / wall:11.1f}")
+        print(
+            f"{name:58s} {n:5d} {sim_t:6.1f} {wall:8.3f} {cpu:8.3f} {steps / wall:11.3e} "
+            f"{steps / cpu:11.3e} {sim_t / wall:11.1f}"
+        )
     print()
     wa, wb, wb2 = ta[0], tb[0], tb2[0]
     va, vb, vb2 = sa / wa, sb / wb, sb2 / wb2
     print("targets (wall time):")
-    print(f"  one vehicle >= 100x real time: (a) {T / wa:.0f}x  [{'met' if T / wa >= 100 else 'NOT met'}]"
-          f"   (per CPU s: {T / ta[1]:.0f}x)")
-    print(f"  batch >= 5e6 vehicle-steps/s closed loop: (b) {vb:.2e} [{'met' if vb >= 5e6 else 'NOT met'}],"
-          f" (b2) threads {vb2:.2e} [{'met' if vb2 >= 5e6 else 'NOT met'}]"
-          f"   (per CPU s: {sb / tb[1]:.2e}, {sb2 / tb2[1]:.2e})")
+    print(
+        f"  one vehicle >= 100x real time: (a) {T / wa:.0f}x  [{'met' if T / wa >= 100 else 'NOT met'}]"
+        f"   (per CPU s: {T / ta[1]:.0f}x)"
+    )
+    print(
+        f"  batch >= 5e6 vehicle-steps/s closed loop: (b) {vb:.2e} [{'met' if vb >= 5e6 else 'NOT met'}],"
+        f" (b2) threads {vb2:.2e} [{'met' if vb2 >= 5e6 else 'NOT met'}]"
+        f"   (per CPU s: {sb / tb[1]:.2e}, {sb2 / tb2[1]:.2e})"
+    )
     if rp is not None:
         vc = sc / tc[0]
-        print(f"  >= 100x rotorpy per vehicle-step: N=1 {va / vc:.0f}x, N=1000 {vb / vc:.0f}x  "
-              f"[{'met' if va / vc >= 100 else 'NOT met'}]  (rotorpy exit: {status}; rotorpy steps at "
-              f"{rate} Hz, workbench at 1 kHz: per simulated second N=1 is {tc[0] / wa:.0f}x)")
+        print(
+            f"  >= 100x rotorpy per vehicle-step: N=1 {va / vc:.0f}x, N=1000 {vb / vc:.0f}x  "
+            f"[{'met' if va / vc >= 100 else 'NOT met'}]  (rotorpy exit: {status}; rotorpy steps at "
+            f"{rate} Hz, workbench at 1 kHz: per simulated second N=1 is {tc[0] / wa:.0f}x)"
+        )
     else:
         print(f"  rotorpy: {status}")
-    print(f"ratios to the numpy floor (wall): N=1 {va / (sd1 / td1[0]):.1f}x, "
-          f"N=1000 {vb / (sd / td[0]):.1f}x")
+    print(
+        f"ratios to the numpy floor (wall): N=1 {va / (sd1 / td1[0]):.1f}x, "
+        f"N=1000 {vb / (sd / td[0]):.1f}x"
+    )
 
 
 if __name__ == "__main__":

@@ -54,8 +54,10 @@ def main(argv=None) -> int:
     warnings.simplefilter("ignore")
     ok = True
     print("NCF four-block H-infinity problem (3x3 plant, 2 unstable modes)")
-    print(f"{'n':>4} {'ncfsyn s':>10} {'hinfsyn(wb) s':>14} {'ct.hinfsyn s':>13} "
-          f"{'ratio ct/ncfsyn':>16} {'ratio ct/wb':>12} {'gamma_min':>10} {'ct gamma':>10} {'wb gamma':>10}")
+    print(
+        f"{'n':>4} {'ncfsyn s':>10} {'hinfsyn(wb) s':>14} {'ct.hinfsyn s':>13} "
+        f"{'ratio ct/ncfsyn':>16} {'ratio ct/wb':>12} {'gamma_min':>10} {'ct gamma':>10} {'wb gamma':>10}"
+    )
     for n in args.sizes:
         G = random_plant(n, n, unstable=2)
         P = ncf_plant(G)
@@ -64,14 +66,21 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         _, _, gam, _ = control.hinfsyn(P, 3, 3)
         t_ct = time.perf_counter() - t0
-        agree = abs(gam - d.gamma_min) <= 1e-3 * d.gamma_min and abs(r.gamma - d.gamma_min) <= 1e-3 * d.gamma_min
+        agree = (
+            abs(gam - d.gamma_min) <= 1e-3 * d.gamma_min
+            and abs(r.gamma - d.gamma_min) <= 1e-3 * d.gamma_min
+        )
         ok &= agree
-        print(f"{n:>4} {t_ncf:>10.4f} {t_wb:>14.4f} {t_ct:>13.4f} {t_ct / t_ncf:>16.1f} {t_ct / t_wb:>12.1f} "
-              f"{d.gamma_min:>10.5f} {gam:>10.5f} {r.gamma:>10.5f}{'' if agree else '  <-- gamma mismatch'}")
+        print(
+            f"{n:>4} {t_ncf:>10.4f} {t_wb:>14.4f} {t_ct:>13.4f} {t_ct / t_ncf:>16.1f} {t_ct / t_wb:>12.1f} "
+            f"{d.gamma_min:>10.5f} {gam:>10.5f} {r.gamma:>10.5f}{'' if agree else '  <-- gamma mismatch'}"
+        )
 
     print("\nHankel singular values and balanced truncation (stable, 3x3, order n/2)")
-    print(f"{'n':>4} {'hsvd s':>10} {'ct.hsv s':>10} {'ratio':>7} {'max rel diff':>13} "
-          f"{'balred s':>10} {'ct.balred s':>12} {'ratio':>7}")
+    print(
+        f"{'n':>4} {'hsvd s':>10} {'ct.hsv s':>10} {'ratio':>7} {'max rel diff':>13} "
+        f"{'balred s':>10} {'ct.balred s':>12} {'ratio':>7}"
+    )
     for n in args.sizes:
         G = random_plant(100 + n, n)
         t_h, h = best_of(lambda G=G: hsvd(G), 5)
@@ -79,8 +88,10 @@ def main(argv=None) -> int:
         rel = float(np.nanmax(np.abs(np.sort(hc)[::-1] - h) / h[0]))
         t_b, _ = best_of(lambda G=G, n=n: balred(G, n // 2), 5)
         t_bc, _ = best_of(lambda G=G, n=n: control.balred(G, n // 2), 5)
-        print(f"{n:>4} {t_h:>10.5f} {t_hc:>10.5f} {t_hc / t_h:>7.2f} {rel:>13.2e} "
-              f"{t_b:>10.5f} {t_bc:>12.5f} {t_bc / t_b:>7.2f}")
+        print(
+            f"{n:>4} {t_h:>10.5f} {t_hc:>10.5f} {t_hc / t_h:>7.2f} {rel:>13.2e} "
+            f"{t_b:>10.5f} {t_bc:>12.5f} {t_bc / t_b:>7.2f}"
+        )
     print("\nall gamma values agree within 1e-3" if ok else "\nGAMMA MISMATCH")
     return 0 if ok else 1
 

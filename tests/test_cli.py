@@ -24,6 +24,7 @@ ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
 
 # ------------------------------------------------------------------ check
 
+
 def test_check_every_design_exits_0(capsys):
     designs = [str(p) for p in DESIGN_FILES]
     assert len(designs) >= 4
@@ -48,18 +49,26 @@ crossover = {crossover}
 SCENARIO = "[scenarios.recovery]\n{key} = 5.0\n"
 
 BAD = {
-    "misspelt.toml": (BASE.format(rotor=4, crossover=10.0) + SCENARIO.format(key="durraton"),
-                      ["scenarios.recovery.durraton: unknown key; did you mean 'duration'?",
-                       "scenarios.recovery.duration: missing"]),
-    "wrong_type.toml": (BASE.format(rotor="'four'", crossover=10.0)
-                        + SCENARIO.format(key="duration"),
-                        ["model.failed_rotor: got 'four'"]),
-    "out_of_range.toml": (BASE.format(rotor=4, crossover=-15.0) + SCENARIO.format(key="duration"),
-                          ["controllers.hinf.synthesis.target.crossover: got -15.0"]),
-    "missing_section.toml": (BASE.format(rotor=4, crossover=10.0),
-                             ["scenarios: missing"]),
-    "version_1.toml": ("schema_version = 1\n[synthesis]\nmethod = 'loopsyn'\n",
-                       ["schema_version: got 1; expected 2"]),
+    "misspelt.toml": (
+        BASE.format(rotor=4, crossover=10.0) + SCENARIO.format(key="durraton"),
+        [
+            "scenarios.recovery.durraton: unknown key; did you mean 'duration'?",
+            "scenarios.recovery.duration: missing",
+        ],
+    ),
+    "wrong_type.toml": (
+        BASE.format(rotor="'four'", crossover=10.0) + SCENARIO.format(key="duration"),
+        ["model.failed_rotor: got 'four'"],
+    ),
+    "out_of_range.toml": (
+        BASE.format(rotor=4, crossover=-15.0) + SCENARIO.format(key="duration"),
+        ["controllers.hinf.synthesis.target.crossover: got -15.0"],
+    ),
+    "missing_section.toml": (BASE.format(rotor=4, crossover=10.0), ["scenarios: missing"]),
+    "version_1.toml": (
+        "schema_version = 1\n[synthesis]\nmethod = 'loopsyn'\n",
+        ["schema_version: got 1; expected 2"],
+    ),
 }
 
 
@@ -94,18 +103,25 @@ def test_check_bad_designs_in_a_real_process_no_traceback(tmp_path):
     good = tmp_path / "good.toml"
     good.write_text(BASE.format(rotor=4, crossover=10.0) + SCENARIO.format(key="duration"))
     before = sorted(os.listdir(tmp_path))
-    proc = subprocess.run([*WORKBENCH, "check", *names, "good.toml"], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=120, env=ENV)
+    proc = subprocess.run(
+        [*WORKBENCH, "check", *names, "good.toml"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=ENV,
+    )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == sum(len(BAD[n][1]) for n in names)
     assert all(any(line.startswith(f"{n}: ") for n in names) for line in lines)
-    assert "good.toml: ok" in proc.stdout          # the good one is still checked
+    assert "good.toml: ok" in proc.stdout  # the good one is still checked
     assert sorted(os.listdir(tmp_path)) == before
 
 
 # ------------------------------------------------------------------ run
+
 
 def test_real_flagship_exits_0_at_both_fidelities(tmp_path, capsys):
     p = tmp_path / "flagship.toml"
@@ -161,26 +177,28 @@ def test_run_exit_3_on_a_numerical_failure(tmp_path, capsys, monkeypatch):
         raise ZeroDivisionError("gains: division by zero")
 
     def stages(design):
-        return [Stage(s.name, broken, s.needs, s.title, s.args) if s.name == "pd/gains" else s
-                for s in real_stages(design)]
+        return [
+            Stage(s.name, broken, s.needs, s.title, s.args) if s.name == "pd/gains" else s
+            for s in real_stages(design)
+        ]
 
     monkeypatch.setattr(runner_module, "design_stages", stages)
     assert main(["run", str(toy_file(tmp_path)), "--out", str(tmp_path)]) == 3
     out = capsys.readouterr().out
-    assert ("FAILED stage pd/gains (pd: gains and linear predictions): gains: division by zero"
-            in out)
+    assert (
+        "FAILED stage pd/gains (pd: gains and linear predictions): gains: division by zero" in out
+    )
     assert "(exit code 3)" in out
     # the run folder and its report are written all the same, the failure in them
     results = json.loads((tmp_path / "toy-seed3" / "results.json").read_text())
     assert results["exit_code"] == 3 and results["stages"]["pd/gains"]["status"] == "failed"
-    assert results["stages"]["verification"]["status"] == "ok"   # the PID still flew
+    assert results["stages"]["verification"]["status"] == "ok"  # the PID still flew
     assert (tmp_path / "toy-seed3" / "report.html").exists()
 
 
 def test_run_exit_4_when_pdf_is_asked_without_weasyprint(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "weasyprint", None)  # its import fails
-    code = main(["run", str(toy_file(tmp_path)), "--out", str(tmp_path / "out"),
-                 "--format", "pdf"])
+    code = main(["run", str(toy_file(tmp_path)), "--out", str(tmp_path / "out"), "--format", "pdf"])
     assert code == 4
     err = capsys.readouterr().err
     assert "weasyprint" in err and "pip install" in err
@@ -188,10 +206,9 @@ def test_run_exit_4_when_pdf_is_asked_without_weasyprint(tmp_path, monkeypatch, 
 
 
 def test_run_json_and_seed(tmp_path, capsys):
-    code = main(["run", str(toy_file(tmp_path)), "--out", str(tmp_path), "--json",
-                 "--seed", "5"])
+    code = main(["run", str(toy_file(tmp_path)), "--out", str(tmp_path), "--json", "--seed", "5"])
     out, err = capsys.readouterr()
-    data = json.loads(out)                   # stdout is the JSON summary alone
+    data = json.loads(out)  # stdout is the JSON summary alone
     assert code == 0 and data["exit_code"] == 0 and data["design"] == "toy"
     assert data["run_dir"] == str(tmp_path / "toy-seed5")
     assert data["reports"] == [str(tmp_path / "toy-seed5" / "report.html")]
@@ -201,9 +218,10 @@ def test_run_json_and_seed(tmp_path, capsys):
     assert {c["variant"] for c in data["checks"]} == {"", "pd", "pid"}
     saved = json.loads((tmp_path / "toy-seed5" / "results.json").read_text())
     assert saved["provenance"]["seed"] == 5 and saved["design"]["simulation"]["seed"] == 5
-    assert "\r" not in err                   # no progress bars
-    assert main(["run", str(toy_file(tmp_path)), "--out", str(tmp_path / "neg"), "--seed",
-                 "-1"]) == 2
+    assert "\r" not in err  # no progress bars
+    assert (
+        main(["run", str(toy_file(tmp_path)), "--out", str(tmp_path / "neg"), "--seed", "-1"]) == 2
+    )
     assert "simulation.seed" in capsys.readouterr().err
     assert not (tmp_path / "neg").exists()
 
@@ -228,6 +246,7 @@ def test_report_re_renders_and_returns_the_saved_exit_code(tmp_path, capsys):
 
 # ------------------------------------------------------------------ list and help
 
+
 def test_list_shows_designs_kinds_and_vehicles(capsys, monkeypatch):
     monkeypatch.chdir(ROOT)
     assert main(["list"]) == 0
@@ -235,29 +254,29 @@ def test_list_shows_designs_kinds_and_vehicles(capsys, monkeypatch):
     for p in DESIGN_FILES:
         assert f"designs/{p.name}" in out
     lines = out.splitlines()
-    kinds = lines[lines.index("controller kinds:") + 1:lines.index("vehicles:")]
+    kinds = lines[lines.index("controller kinds:") + 1 : lines.index("vehicles:")]
     text = "\n".join(kinds)
     for kind in ("hinf_loopsyn", "cascaded_pd", "pid"):
         assert any(line.split()[:1] == [kind] for line in kinds), kind
     assert "stages per variant: synthesis, reduction, certificates" in text
     assert "stages per variant: gains" in text
     assert text.count("needs: ") == 3 and "plant models: rotor_failure, hover" in text
-    vehicles = [x.strip() for x in lines[lines.index("vehicles:") + 1:]]
+    vehicles = [x.strip() for x in lines[lines.index("vehicles:") + 1 :]]
     assert {"bebop2", "crazyflie21"} <= set(vehicles)
 
 
 @pytest.mark.parametrize("args", [["--help"], ["run", "--help"]])
 def test_help_documents_the_exit_codes(args):
-    proc = subprocess.run([*WORKBENCH, *args], capture_output=True, text=True, timeout=60,
-                          env=ENV)
+    proc = subprocess.run([*WORKBENCH, *args], capture_output=True, text=True, timeout=60, env=ENV)
     assert proc.returncode == 0
     for code in range(5):
         assert f"  {code}  " in proc.stdout
 
 
 def test_run_help_names_the_design_keys_it_overrides():
-    proc = subprocess.run([*WORKBENCH, "run", "--help"], capture_output=True, text=True,
-                          timeout=60, env=ENV)
+    proc = subprocess.run(
+        [*WORKBENCH, "run", "--help"], capture_output=True, text=True, timeout=60, env=ENV
+    )
     text = " ".join(proc.stdout.split())
-    assert "simulation.seed" in text            # --seed overrides simulation.seed
-    assert "verification.seed" not in text      # a key of schema 1
+    assert "simulation.seed" in text  # --seed overrides simulation.seed
+    assert "verification.seed" not in text  # a key of schema 1

@@ -40,16 +40,16 @@ from . import results as results  # the one result base and JSON encoding
 __version__ = "0.1.0"
 
 _SUBPACKAGES = (
-    "vehicles",     # vehicle data
-    "dynamics",     # nonlinear model
-    "linearize",    # trim + linearise
-    "synthesis",    # H∞ loop shaping, margins, reduction
-    "adaptive",     # adaptive laws
-    "certify",      # certificates
+    "vehicles",  # vehicle data
+    "dynamics",  # nonlinear model
+    "linearize",  # trim + linearise
+    "synthesis",  # H∞ loop shaping, margins, reduction
+    "adaptive",  # adaptive laws
+    "certify",  # certificates
     "controllers",  # controllers for the simulator
-    "sim",          # simulation engine
-    "pipeline",     # design pipeline
-    "report",       # reports
+    "sim",  # simulation engine
+    "pipeline",  # design pipeline
+    "report",  # reports
 )
 
 # Public names re-exported at the top level, grouped by stage: name -> subpackage.

@@ -47,29 +47,48 @@ def _formats(value: str | None):
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for the docs and the tests)."""
     p = argparse.ArgumentParser(
-        prog="workbench", description="Design, verify and report multirotor flight controllers.",
-        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+        prog="workbench",
+        description="Design, verify and report multirotor flight controllers.",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    r = sub.add_parser("run", help="run a design file end to end and write its report",
-                       epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    r = sub.add_parser(
+        "run",
+        help="run a design file end to end and write its report",
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     r.add_argument("design", metavar="DESIGN", help="design file (.toml)")
-    r.add_argument("--out", default="reports", metavar="DIR",
-                   help="parent folder of the run folder (default: reports)")
-    r.add_argument("--format", choices=("html", "pdf", "both"), default=None,
-                   help="report format (default: the design's report.formats)")
-    r.add_argument("--json", action="store_true",
-                   help="print a JSON summary on stdout; no progress bars")
-    r.add_argument("--seed", type=int, default=None, metavar="S",
-                   help="override simulation.seed")
+    r.add_argument(
+        "--out",
+        default="reports",
+        metavar="DIR",
+        help="parent folder of the run folder (default: reports)",
+    )
+    r.add_argument(
+        "--format",
+        choices=("html", "pdf", "both"),
+        default=None,
+        help="report format (default: the design's report.formats)",
+    )
+    r.add_argument(
+        "--json", action="store_true", help="print a JSON summary on stdout; no progress bars"
+    )
+    r.add_argument("--seed", type=int, default=None, metavar="S", help="override simulation.seed")
 
     c = sub.add_parser("check", help="validate design files; write nothing")
     c.add_argument("designs", nargs="+", metavar="DESIGN")
 
     rep = sub.add_parser("report", help="re-render the report of a saved run folder")
     rep.add_argument("run_dir", metavar="RUN_DIR")
-    rep.add_argument("--format", choices=("html", "pdf", "both"), default=None,
-                     help="default: the formats the run was made with")
+    rep.add_argument(
+        "--format",
+        choices=("html", "pdf", "both"),
+        default=None,
+        help="default: the formats the run was made with",
+    )
 
     sub.add_parser("list", help="list design files, controller kinds and vehicle presets")
     return p
@@ -108,17 +127,28 @@ def _cmd_run(args) -> int:
     formats = _formats(args.format) or tuple(design.report.formats)
     check_formats(formats)  # before any stage runs: a missing WeasyPrint is exit 4 at once
     progress = (not args.json) and sys.stderr.isatty()
-    res = run(design, out=args.out, progress=progress,
-              finalize=lambda tmp: write_reports(tmp, formats))
+    res = run(
+        design, out=args.out, progress=progress, finalize=lambda tmp: write_reports(tmp, formats)
+    )
     total = time.perf_counter() - t0
     if args.json:
-        print(json.dumps({
-            "design": design.name, "exit_code": res.exit_code, "summary": res.summary,
-            "run_dir": str(res.run_dir), "reports": [str(p) for p in res.reports],
-            "checks": [c.to_dict() for c in res.checks],
-            "failed_stages": [r.error for r in res.records if r.status == "failed"],
-            "seconds": round(total, 2), "pipeline_seconds": res.provenance["pipeline_seconds"],
-        }, indent=1, default=str))
+        print(
+            json.dumps(
+                {
+                    "design": design.name,
+                    "exit_code": res.exit_code,
+                    "summary": res.summary,
+                    "run_dir": str(res.run_dir),
+                    "reports": [str(p) for p in res.reports],
+                    "checks": [c.to_dict() for c in res.checks],
+                    "failed_stages": [r.error for r in res.records if r.status == "failed"],
+                    "seconds": round(total, 2),
+                    "pipeline_seconds": res.provenance["pipeline_seconds"],
+                },
+                indent=1,
+                default=str,
+            )
+        )
         return res.exit_code
     for r in res.records:
         if r.status == "failed":
@@ -130,10 +160,14 @@ def _cmd_run(args) -> int:
         where = "/".join(x for x in (c.variant, c.scenario, c.fidelity) if x)
         where = f" [{where}]" if where else ""
         expl = " — " + c.explanation if c.explanation and not c.verdict else ""
-        print(f"{mark} {c.kind}: {c.name}{where}: {c.value:.4g} {c.unit} "
-              f"({c.relation} {c.limit:.4g}){expl}")
-    print(f"{design.name}: {res.summary} (exit code {res.exit_code}); "
-          f"pipeline {res.provenance['pipeline_seconds']:.1f} s, total {total:.1f} s")
+        print(
+            f"{mark} {c.kind}: {c.name}{where}: {c.value:.4g} {c.unit} "
+            f"({c.relation} {c.limit:.4g}){expl}"
+        )
+    print(
+        f"{design.name}: {res.summary} (exit code {res.exit_code}); "
+        f"pipeline {res.provenance['pipeline_seconds']:.1f} s, total {total:.1f} s"
+    )
     print(f"run folder: {res.run_dir}")
     for p in res.reports:
         print(f"report: {p}")
@@ -166,8 +200,10 @@ def _cmd_list(args) -> int:
             d = load_design(p)
             print(f"  {p}  {d.description}")
         except SpecError as exc:
-            print(f"  {p}  (invalid: {len(getattr(exc, 'errors', [exc]))} errors; "
-                  f"run `workbench check {p}`)")
+            print(
+                f"  {p}  (invalid: {len(getattr(exc, 'errors', [exc]))} errors; "
+                f"run `workbench check {p}`)"
+            )
     if not found:
         print("  (no designs/ folder here)")
     from .pipeline import all_kinds
@@ -193,8 +229,9 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``workbench`` console script; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    handler = {"run": _cmd_run, "check": _cmd_check, "report": _cmd_report,
-               "list": _cmd_list}[args.command]
+    handler = {"run": _cmd_run, "check": _cmd_check, "report": _cmd_report, "list": _cmd_list}[
+        args.command
+    ]
     try:
         return handler(args)
     except SpecError as exc:
@@ -211,8 +248,11 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except OSError as exc:
         _err(f"{exc}")
-        return EXIT_BAD_INPUT if isinstance(exc, (FileNotFoundError, PermissionError)) \
+        return (
+            EXIT_BAD_INPUT
+            if isinstance(exc, (FileNotFoundError, PermissionError))
             else EXIT_NUMERICAL
+        )
 
 
 if __name__ == "__main__":  # pragma: no cover

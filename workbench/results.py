@@ -36,8 +36,17 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Result", "Check", "live", "jsonable", "decode", "dumps", "write_json", "read_json",
-           "RELATIONS"]
+__all__ = [
+    "Result",
+    "Check",
+    "live",
+    "jsonable",
+    "decode",
+    "dumps",
+    "write_json",
+    "read_json",
+    "RELATIONS",
+]
 
 #: How a check's value must compare with its limit.
 RELATIONS = ("<=", ">=", "<", ">", "==")
@@ -48,7 +57,9 @@ def _is_lti(v: Any) -> bool:
     mod = type(v).__module__ or ""
     if not mod.startswith("control"):
         return False
-    return all(hasattr(v, k) for k in ("A", "B", "C", "D")) or type(v).__name__ == "TransferFunction"
+    return (
+        all(hasattr(v, k) for k in ("A", "B", "C", "D")) or type(v).__name__ == "TransferFunction"
+    )
 
 
 def _ss(v: Any):
@@ -100,7 +111,8 @@ def jsonable(v: Any) -> Any:
 
             sys = control.ss(v)
         return {k: jsonable(np.asarray(getattr(sys, k), float)) for k in "ABCD"} | {
-            "dt": None if dt is None else (float(dt) if dt is not True else True)}
+            "dt": None if dt is None else (float(dt) if dt is not True else True)
+        }
     if dataclasses.is_dataclass(v) and not isinstance(v, type):
         if hasattr(v, "to_dict"):
             return jsonable(v.to_dict())
@@ -147,8 +159,7 @@ def read_json(path: str | Path) -> Any:
 
 def live(default: Any = None):
     """A dataclass field for a live object: kept on the result, never serialised."""
-    return dataclasses.field(default=default, repr=False, compare=False,
-                             metadata={"role": "live"})
+    return dataclasses.field(default=default, repr=False, compare=False, metadata={"role": "live"})
 
 
 class Result:
@@ -192,8 +203,7 @@ class Result:
 
 
 def _array_dict(v: Any) -> bool:
-    return (isinstance(v, dict) and bool(v)
-            and all(isinstance(a, np.ndarray) for a in v.values()))
+    return isinstance(v, dict) and bool(v) and all(isinstance(a, np.ndarray) for a in v.values())
 
 
 @dataclass(frozen=True)

@@ -36,8 +36,7 @@ import numpy as np
 from .errors import SpecError
 from .results import decode
 
-__all__ = ["SavedRun", "load_run", "atomic_folder", "RESULTS", "ARRAYS", "DESIGN",
-           "RESULTS_SCHEMA"]
+__all__ = ["SavedRun", "load_run", "atomic_folder", "RESULTS", "ARRAYS", "DESIGN", "RESULTS_SCHEMA"]
 
 RESULTS = "results.json"
 ARRAYS = "arrays.npz"
@@ -77,15 +76,18 @@ class SavedRun:
     def stage_arrays(self, name: str) -> dict:
         """The arrays of stage ``name`` without the ``"<stage>/"`` prefix."""
         pre = name + "/"
-        return {k[len(pre):]: v for k, v in self.arrays.items() if k.startswith(pre)}
+        return {k[len(pre) :]: v for k, v in self.arrays.items() if k.startswith(pre)}
 
     def array(self, key: str) -> np.ndarray:
         """The array ``key``; a clear error when the run folder lacks it."""
         try:
             return self.arrays[key]
         except KeyError:
-            raise SpecError("RUN_DIR", f"{self.path / ARRAYS} has no array {key!r}; the run "
-                                       f"that wrote it is incomplete or of another version") from None
+            raise SpecError(
+                "RUN_DIR",
+                f"{self.path / ARRAYS} has no array {key!r}; the run "
+                f"that wrote it is incomplete or of another version",
+            ) from None
 
 
 def load_run(path: str | os.PathLike) -> SavedRun:
@@ -103,12 +105,17 @@ def load_run(path: str | os.PathLike) -> SavedRun:
     try:
         results = decode(json.loads((p / RESULTS).read_text(encoding="utf-8")))
     except (OSError, ValueError) as exc:
-        raise SpecError("RUN_DIR", f"{p / RESULTS}: cannot read ({exc}); expected a run folder "
-                                   f"written by `workbench run`") from exc
+        raise SpecError(
+            "RUN_DIR",
+            f"{p / RESULTS}: cannot read ({exc}); expected a run folder written by `workbench run`",
+        ) from exc
     if not isinstance(results, dict) or results.get("schema") != RESULTS_SCHEMA:
         got = results.get("schema") if isinstance(results, dict) else None
-        raise SpecError("RUN_DIR", f"{p / RESULTS}: results layout {got!r}; expected "
-                                   f"{RESULTS_SCHEMA} (re-run the design with this version)")
+        raise SpecError(
+            "RUN_DIR",
+            f"{p / RESULTS}: results layout {got!r}; expected "
+            f"{RESULTS_SCHEMA} (re-run the design with this version)",
+        )
     arrays = {}
     if (p / ARRAYS).exists():
         try:

@@ -63,7 +63,9 @@ def test_torque_injection_equals_a_body_torque_offset():
     A = ctl.terms.A.copy()
     y = Model(CF).hover_state(n, position=REF)
     y[:, :3] += rng.normal(scale=0.01, size=(n, 3))
-    ref = np.concatenate([np.broadcast_to(REF, (n, 3)), rng.uniform(-0.5, 0.5, (n, 1))], axis=1)  # with ψ_T
+    ref = np.concatenate(
+        [np.broadcast_to(REF, (n, 3)), rng.uniform(-0.5, 0.5, (n, 1))], axis=1
+    )  # with ψ_T
     B = allocation_matrix(CF)
     w_ad = ctl.update(0.0, y, ref).copy()
     w_pd = pd.update(0.0, y, ref).copy()

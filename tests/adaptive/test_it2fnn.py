@@ -68,7 +68,9 @@ def test_regressor_reproduces_output_exactly():
     rng = np.random.default_rng(13)
     x = rng.normal(scale=0.1, size=(500, 2))
     for net in nets.values():
-        w = net.w0 + rng.normal(scale=0.3, size=(500, 6))  # random weights, still w_L, w_R arbitrary
+        w = net.w0 + rng.normal(
+            scale=0.3, size=(500, 6)
+        )  # random weights, still w_L, w_R arbitrary
         tr = net.reduce(x, w)
         np.testing.assert_allclose(np.einsum("bi,bi->b", w, tr.regressor), tr.y, rtol=0, atol=1e-14)
         # switch points: φ_L, φ_R are normalised firing weights
@@ -83,7 +85,9 @@ def test_membership_functions():
     np.testing.assert_array_equal(up[(x >= -0.5) & (x <= 0.3)], 1.0)
     # at the mid-point both branches of the lower MF agree (continuity)
     mid = -0.1
-    assert np.exp(-0.5 * ((mid - 0.3) / 1.2) ** 2) == pytest.approx(np.exp(-0.5 * ((mid + 0.5) / 1.2) ** 2))
+    assert np.exp(-0.5 * ((mid - 0.3) / 1.2) ** 2) == pytest.approx(
+        np.exp(-0.5 * ((mid + 0.5) / 1.2) ** 2)
+    )
 
 
 def test_paper_initial_values_load():
@@ -123,13 +127,17 @@ def _matched_setup():
     W0 = np.stack([n.w0 for n in nets])
     M = np.linalg.norm(W0, axis=1)
     rng = np.random.default_rng(21)
-    W_star = 0.9 * W0 + 0.05 * M[:, None] * rng.uniform(-1, 1, size=W0.shape) / np.sqrt(6)  # inside Γ
+    W_star = 0.9 * W0 + 0.05 * M[:, None] * rng.uniform(-1, 1, size=W0.shape) / np.sqrt(
+        6
+    )  # inside Γ
     assert np.all(np.linalg.norm(W_star, axis=1) < M)
     return nets, W0, M, W_star
 
 
 def _phis(nets, e, edot, W):
-    return np.stack([nets[i].reduce(np.array([[e[i], edot[i]]]), W[i]).regressor[0] for i in range(3)])
+    return np.stack(
+        [nets[i].reduce(np.array([[e[i], edot[i]]]), W[i]).regressor[0] for i in range(3)]
+    )
 
 
 def _rhs_factory(nets, M, W_star, project=True):
@@ -144,6 +152,7 @@ def _rhs_factory(nets, M, W_star, project=True):
         y = KGAIN * Phi * ebar[:, None]
         Wd = project_ball(W, y, M[:, None].squeeze(-1)) if project else y
         return np.concatenate([etad, etadd, Wd.ravel()])
+
     return rhs
 
 
@@ -154,7 +163,9 @@ def _V_and_Vdot(nets, M, W_star, s, rhs):
     V = it2fnn_lyapunov(ebar[None], I_ETA, W[None], W_star, KGAIN)[0]
     Phi = _phis(nets, e, edot, W)
     Wd = rhs(0.0, s)[6:].reshape(3, 6)
-    Vdot = ebar @ (np.sum((W_star - W) * Phi, axis=1) - KD @ ebar) - np.sum((W_star - W) * Wd) / KGAIN
+    Vdot = (
+        ebar @ (np.sum((W_star - W) * Phi, axis=1) - KD @ ebar) - np.sum((W_star - W) * Wd) / KGAIN
+    )
     return V, Vdot
 
 
@@ -189,6 +200,7 @@ def test_lyapunov_check_flags_an_unmatched_disturbance():
         out = good(t, s)
         out[3:6] += np.linalg.solve(I_ETA, bias)
         return out
+
     s0 = np.concatenate([np.radians([-10.0, -30.0, -25.0]), np.zeros(3), W0.ravel()])
     sol = solve_ivp(unmatched, (0, 1), s0, rtol=1e-8, atol=1e-10, dense_output=True, max_step=0.05)
     assert sol.success
@@ -202,8 +214,14 @@ def test_lyapunov_check_flags_an_unmatched_disturbance():
 
 def _law(residual="ebar"):
     nets = tuple(paper_networks()[c] for c in ("phi", "theta", "psi"))
-    return IT2FNNLaw(nets, k=KGAIN, Kd=KD, Lam=LAM, M_eta=I_ETA if residual == "paper" else None,
-                     residual=residual)
+    return IT2FNNLaw(
+        nets,
+        k=KGAIN,
+        Kd=KD,
+        Lam=LAM,
+        M_eta=I_ETA if residual == "paper" else None,
+        residual=residual,
+    )
 
 
 def test_law_batch_of_1000_equals_single():

@@ -34,7 +34,9 @@ def closed_loop(alpha, eta, D, T=20.0, k=1.0, n_t=4001, W_star=None):
         dW, dd = dob.derivatives(e)
         return np.concatenate([[k * u + D(t, e[0, 0])], dW[0, 0], dd[0]])
 
-    sol = solve_ivp(rhs, (0, T), np.zeros(n + 2), rtol=1e-10, atol=1e-12, dense_output=True, max_step=0.05)
+    sol = solve_ivp(
+        rhs, (0, T), np.zeros(n + 2), rtol=1e-10, atol=1e-12, dense_output=True, max_step=0.05
+    )
     assert sol.success
     t = np.linspace(0, T, n_t)
     S = sol.sol(t).T
@@ -76,7 +78,9 @@ def test_state_dependent_matched_disturbance_V2_non_increasing():
 def test_constant_plus_sinusoid_converges_to_the_linear_prediction():
     c, a, w = 3.0, 1.0, 0.2
     alpha, eta = 5.0, 2.0
-    t, e, W, dh, Dhat, Dv, dob = closed_loop(alpha, eta, lambda t, e: c + a * np.sin(w * t), T=60.0, n_t=6001)
+    t, e, W, dh, Dhat, Dv, dob = closed_loop(
+        alpha, eta, lambda t, e: c + a * np.sin(w * t), T=60.0, n_t=6001
+    )
     tail = t > 40
     # linearisation about e = 0: e = −s/(s² + αs + η_eff) D, η_eff = η₂ + η₁‖Φ(0)‖²
     eta_eff = eta + eta * float(np.sum(dob.layer(0.0) ** 2))
@@ -88,10 +92,21 @@ def test_constant_plus_sinusoid_converges_to_the_linear_prediction():
     assert np.max(np.abs(Dhat[tail] - Dv[tail])) <= 0.25 * a  # the estimate follows D
     # with a time-varying δ = D(t), V₂ is not a Lyapunov function; its analytic rate
     # −αe² + (δ − δ̂) δ̇/η₂ still matches the numerical derivative
-    V = nndob_lyapunov(e[:, None], W[:, None, :], dh[:, None], np.zeros((1, 9)), Dv[:, None], eta, eta)
-    Vd = nndob_lyapunov_rate(e[:, None], dh[:, None], Dv[:, None], (a * w * np.cos(w * t))[:, None],
-                             alpha, eta, W=W[:, None, :], W_star=np.zeros((1, 9)),
-                             W_star_dot=np.zeros((1, 9)), eta1=eta)
+    V = nndob_lyapunov(
+        e[:, None], W[:, None, :], dh[:, None], np.zeros((1, 9)), Dv[:, None], eta, eta
+    )
+    Vd = nndob_lyapunov_rate(
+        e[:, None],
+        dh[:, None],
+        Dv[:, None],
+        (a * w * np.cos(w * t))[:, None],
+        alpha,
+        eta,
+        W=W[:, None, :],
+        W_star=np.zeros((1, 9)),
+        W_star_dot=np.zeros((1, 9)),
+        eta1=eta,
+    )
     res = lyapunov_decrease(t, V, Vd, derivative_rtol=1e-2)
     assert res.derivative_error < 1e-2
     assert not res.verdict  # V₂ increases at times: the check says so
@@ -158,8 +173,11 @@ def test_nl_mimo_right_inverse_and_convergence():
         u = law.step(h, xc - x, f(x), g)
         x = x + h * (f(x) + u @ g.T + D)
     np.testing.assert_allclose(x, np.broadcast_to(xc, x.shape), atol=1e-4)
-    np.testing.assert_allclose(law.delta + np.einsum("nip,nip->ni", law.W, law.dob.layer(xc - x)),
-                               np.broadcast_to(D, (3, 2)), atol=1e-3)
+    np.testing.assert_allclose(
+        law.delta + np.einsum("nip,nip->ni", law.W, law.dob.layer(xc - x)),
+        np.broadcast_to(D, (3, 2)),
+        atol=1e-3,
+    )
 
 
 def test_validation():

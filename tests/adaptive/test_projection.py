@@ -72,7 +72,9 @@ def test_batched_mixed_cases_match_rowwise():
         np.testing.assert_array_equal(batch[i], project_ball(w[i], y[i], M[i]))
     stepped = projection_step(w, y, M, 0.01)
     for i in (0, 17, 500, 999):
-        np.testing.assert_array_equal(stepped[i], projection_step(w[i : i + 1], y[i : i + 1], M[i : i + 1], 0.01)[0])
+        np.testing.assert_array_equal(
+            stepped[i], projection_step(w[i : i + 1], y[i : i + 1], M[i : i + 1], 0.01)[0]
+        )
 
 
 @pytest.mark.parametrize("M", [0.0, -1.0, np.nan, [1.0, 0.0]])
@@ -83,8 +85,15 @@ def test_bound_must_be_positive(M):
 
 def test_continuous_trajectory_stays_in_ball(w0):
     M = np.linalg.norm(w0)
-    sol = solve_ivp(lambda t, w: project_ball(w, y_of(t), M), (0, 20), w0, rtol=1e-10, atol=1e-12,
-                    dense_output=True, max_step=0.01)
+    sol = solve_ivp(
+        lambda t, w: project_ball(w, y_of(t), M),
+        (0, 20),
+        w0,
+        rtol=1e-10,
+        atol=1e-12,
+        dense_output=True,
+        max_step=0.01,
+    )
     assert sol.success
     t = np.linspace(0, 20, 4001)
     res = projection_invariance(t, sol.sol(t).T, M, tol=1e-6)

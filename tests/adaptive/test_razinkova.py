@@ -26,14 +26,14 @@ def max_re(A):
 
 @pytest.mark.parametrize("kp,kd", [(4.0, 3.0), (1.0, 0.5), (25.0, 10.0)])
 def test_third_order_region_is_routh_hurwitz(kp, kd):
-    (lo, hi), = gamma_stability_region(AxisLoop(kp=kp, kd=kd))
+    ((lo, hi),) = gamma_stability_region(AxisLoop(kp=kp, kd=kd))
     assert lo == 0.0
     assert hi == pytest.approx(kp * kd, rel=1e-9)  # s³ + k_d s² + k_p s + γ: γ < k_p k_d
 
 
 @pytest.mark.parametrize("injection", ["acceleration", "torque"])
 def test_fifth_order_region_edges_are_imaginary_axis_crossings(injection):
-    (lo, hi), = gamma_stability_region(CF, injection)
+    ((lo, hi),) = gamma_stability_region(CF, injection)
     assert lo == 0.0 and np.isfinite(hi)
     assert max_re(razinkova_axis_matrix(CF, hi, injection)) == pytest.approx(0.0, abs=1e-6)
     assert max_re(razinkova_axis_matrix(CF, hi * (1 - 1e-4), injection)) < 0
@@ -47,7 +47,7 @@ def test_fast_inner_loop_recovers_the_reduced_region():
     for kpa in (1e4, 1e6):
         loop = AxisLoop(kp=4.0, kd=3.0, kp_att=kpa, kd_att=2 * np.sqrt(kpa), inertia=1.43e-5)
         ga = analyse_gamma(loop, "torque")
-        (lo, hi), = ga.region
+        ((lo, hi),) = ga.region
         assert ga.reduced_region[1] == pytest.approx(12.0 * 1.43e-5 * kpa / 9.81)
         rel = abs(hi / ga.reduced_region[1] - 1)
         assert rel < (0.05 if kpa == 1e4 else 0.005)
@@ -56,7 +56,7 @@ def test_fast_inner_loop_recovers_the_reduced_region():
 @pytest.mark.parametrize("injection", ["acceleration", "torque"])
 def test_chosen_gamma_maximises_the_decay_rate(injection):
     ga = analyse_gamma(CF, injection)
-    (lo, hi), = ga.region
+    ((lo, hi),) = ga.region
     grid = np.linspace(lo, hi, 3001)[1:-1]
     best = max(-max_re(razinkova_axis_matrix(CF, g, injection)) for g in grid)
     assert ga.decay_rate >= best - 1e-6
@@ -85,11 +85,17 @@ def test_reduced_loop_lmi_matches_routh():
 
 def test_paper_gammas_against_the_region():
     """Torque injection (the paper's form), CF gains above: Table I γ inside, Table II γ outside."""
-    (lo, hi), = gamma_stability_region(CF, "torque")
+    ((lo, hi),) = gamma_stability_region(CF, "torque")
     assert 0.005 < hi < 0.0157
     inside = {k: analyse_gamma(CF, "torque", gamma=g).contains(g) for k, g in PAPER_GAMMAS.items()}
-    assert inside == {"table1_case2": True, "table1_case3": True, "table1_case4": True,
-                      "table2_case2": False, "table2_case3": False, "table2_case4": False}
+    assert inside == {
+        "table1_case2": True,
+        "table1_case3": True,
+        "table1_case4": True,
+        "table2_case2": False,
+        "table2_case3": False,
+        "table2_case4": False,
+    }
     assert analyse_gamma(CF, "torque", gamma=0.0157).decay_rate < 0
 
 
@@ -110,7 +116,7 @@ def test_terms_signs_batch_and_validation():
         one.step(0.01, err[999:])
     np.testing.assert_array_equal(big.A[999:], one.A)
     tq = big.torque_terms()
-    np.testing.assert_array_equal(tq[:, 1], big.A[:, 0])   # τ_θ += A_x
+    np.testing.assert_array_equal(tq[:, 1], big.A[:, 0])  # τ_θ += A_x
     np.testing.assert_array_equal(tq[:, 0], -big.A[:, 1])  # τ_φ −= A_y
     np.testing.assert_array_equal(big.accel_terms()[:, :2], big.A)
     with pytest.raises(ModelError, match="gamma"):
@@ -126,6 +132,12 @@ def test_min_gain_margin_is_met():
     assert ga.decay_rate <= free.decay_rate + 1e-12
     d = json.loads(json.dumps(ga.to_dict(), allow_nan=False))
     assert d["gamma"] == ga.gamma and d["injection"] == "torque" and "A" not in d
-    assert {"region", "decay_rate", "gain_margin", "gain_reduction_margin", "reduced_region",
-            "disturbance_gain"} <= set(d)
+    assert {
+        "region",
+        "decay_rate",
+        "gain_margin",
+        "gain_reduction_margin",
+        "reduced_region",
+        "disturbance_gain",
+    } <= set(d)
     assert set(ga.arrays()) == {"A"}

@@ -76,8 +76,13 @@ def test_bounded_real_first_order():
 
 
 @settings(max_examples=10, deadline=None, derandomize=True)
-@given(seed=st.integers(0, 10_000), n=st.integers(1, 20), m=st.integers(1, 3), p=st.integers(1, 3),
-       with_d=st.booleans())
+@given(
+    seed=st.integers(0, 10_000),
+    n=st.integers(1, 20),
+    m=st.integers(1, 3),
+    p=st.integers(1, 3),
+    with_d=st.booleans(),
+)
 def test_property_lmi_and_riccati_agree_on_gamma(seed, n, m, p, with_d):
     G = stable_ss(seed, n, m, p, with_d=with_d)
     c = bounded_real_certificate(G)

@@ -31,7 +31,9 @@ from workbench.vehicles import load
 
 RATE = 500.0
 CROSSOVER, CORNERS, ROLLOFF = 12.0, (4.0, 3.0), 60.0
-REALISTIC = Fidelity.realistic(controller_delay=True)  # noise, 500 Hz, delay, lag, saturation, sil geometry
+REALISTIC = Fidelity.realistic(
+    controller_delay=True
+)  # noise, 500 Hz, delay, lag, saturation, sil geometry
 
 
 @pytest.fixture(scope="module")
@@ -68,6 +70,7 @@ def perturbed_states(v, n, seed):
 
 # ---------------------------------------------------------------- model and design
 
+
 def test_model_minimal_and_scaled_channels_alike(design):
     v, model = design.v, design.model
     # the full 12-state model with these outputs is not minimal: x, y, vx, vy are unobservable
@@ -93,8 +96,9 @@ def test_design_certificates(design):
     # closed loop on the design plant: continuous, and sampled (G by ZOH, K by Tustin at 500 Hz)
     cl = ct.feedback(G * Kr, np.eye(4))
     assert np.max(np.linalg.eigvals(cl.A).real) < 0
-    disc = ct.feedback(ct.sample_system(G, 1 / RATE, method="zoh"),
-                       ct.sample_system(Kr, 1 / RATE, method="tustin"))
+    disc = ct.feedback(
+        ct.sample_system(G, 1 / RATE, method="zoh"), ct.sample_system(Kr, 1 / RATE, method="tustin")
+    )
     assert np.max(np.abs(np.linalg.eigvals(disc.A))) < 1
     # input margins of the reduced loop, loop at a time and all loops at once
     assert m_in.stable
@@ -115,18 +119,26 @@ def test_target_loop_shape():
 
     # each factor's log-magnitude slope at ωc: 1/(s + a), (s + ω_j)/s, 1/(s/ωr + 1)²
     q = (wc / ROLLOFF) ** 2
-    expect = -wc**2 / (wc**2 + a**2) - sum(w**2 / (wc**2 + w**2) for w in CORNERS) - 2 * q / (1 + q)
+    expect = (
+        -(wc**2) / (wc**2 + a**2) - sum(w**2 / (wc**2 + w**2) for w in CORNERS) - 2 * q / (1 + q)
+    )
     assert abs(slope(wc) - expect) < 1e-6 and -1.3 < expect < -1.2  # about −25 dB/decade
     # below the corners the two controller integrators and the plant's: −60 dB/dec above a
     # (−40 below it); above ωr the roll-off: −60 dB/decade
     assert abs(slope(1.0) + 3.0) < 0.4 and abs(slope(1e-3) + 2.0) < 0.01
     assert abs(slope(1e4) + 3.0) < 0.01
-    for bad in (dict(corners=(13.0,)), dict(rolloff_corner=10.0), dict(damping=-1.0), dict(n_rolloff=7)):
+    for bad in (
+        dict(corners=(13.0,)),
+        dict(rolloff_corner=10.0),
+        dict(damping=-1.0),
+        dict(n_rolloff=7),
+    ):
         with pytest.raises(ModelError):
             hover_target_loop(CROSSOVER, **{"corners": CORNERS, "rolloff_corner": ROLLOFF, **bad})
 
 
 # ---------------------------------------------------------------- the controller's signals
+
 
 def test_update_is_the_tustin_discretisation_of_K(design):
     v, model, Kr = design.v, design.model, design.Kr
@@ -134,7 +146,9 @@ def test_update_is_the_tustin_discretisation_of_K(design):
     n, steps = 3, 60
     rng = np.random.default_rng(4)
     sig = rng.normal(size=(steps, n, 4)) * [2e-3, 1e-3, 1e-3, 1e-3]  # z (m), φ, θ, ψ (rad)
-    ref = np.tile([0.0, 0.0, 0.003, 0.0, 0.0, 0.002], (n, 1))  # z_ref, ψ_ref through the 6-column form
+    ref = np.tile(
+        [0.0, 0.0, 0.003, 0.0, 0.0, 0.002], (n, 1)
+    )  # z_ref, ψ_ref through the 6-column form
     ref[:, 3:5] = [[1e-3, -1e-3]] * n  # φ_ref, θ_ref
     c.reset(n)
     M = effectiveness(v.rotors)
@@ -179,23 +193,29 @@ def test_allocation_round_trip(preset):
     d = max(r.k_m / r.k_f for r in v.rotors)  # yaw moment per newton of rotor thrust, m
     low = np.array([[0.3 * wbar[0], 0.0, 0.0, 2 * d * 0.3 * wbar[0]]])
     assert np.any(low @ np.linalg.pinv(M).T < 0)
-    uc = HoverLoopController(v, hover_loop_model(v), zero_K(), rate_hz=RATE,
-                             clipping="compensate").allocate(low)
+    uc = HoverLoopController(
+        v, hover_loop_model(v), zero_K(), rate_hz=RATE, clipping="compensate"
+    ).allocate(low)
     np.testing.assert_allclose(((uc**2) @ M.T)[0, 1:], low[0, 1:], rtol=1e-9, atol=1e-15)
-    un = HoverLoopController(v, hover_loop_model(v), zero_K(), rate_hz=RATE,
-                             clipping="none").allocate(low)
+    un = HoverLoopController(
+        v, hover_loop_model(v), zero_K(), rate_hz=RATE, clipping="none"
+    ).allocate(low)
     assert np.any(un < 0)
     np.testing.assert_allclose((np.sign(un) * un**2) @ M.T, low, rtol=1e-10, atol=1e-15)
 
 
 def test_yaw_error_wraps_and_reference_forms(design):
     v, model = design.v, design.model
-    c = HoverLoopController(v, model, unit_K(), rate_hz=RATE)  # u_s = e_s: the error shows in the wrench
+    c = HoverLoopController(
+        v, model, unit_K(), rate_hz=RATE
+    )  # u_s = e_s: the error shows in the wrench
     c.reset(1)
     y = Model(v).hover_state(1)
     y[:, 6:10] = euler_to_quat([[0.0, 0.0, np.pi - 0.01]])
     c.update(0.0, y, np.array([0.0, 0.0, 0.0, -np.pi + 0.01]))
-    assert np.isclose(c.last_wrench[0, 3], model.scaling.u[3] * 0.02 / model.scaling.y[3], rtol=1e-6)
+    assert np.isclose(
+        c.last_wrench[0, 3], model.scaling.u[3] * 0.02 / model.scaling.y[3], rtol=1e-6
+    )
     # ref forms: None, (3,), (4,), (6,), (11,), (N, k)
     R = c.reference
     np.testing.assert_array_equal(R(None, 2), np.zeros((2, 4)))
@@ -218,8 +238,11 @@ def test_prefilter_starts_at_the_first_reference(design):
     np.testing.assert_allclose(c.last_wrench, [model.wrench_bar], atol=1e-12)
     c.update(0.002, y, np.array([0.0, 0.0, 2.0]))  # a step passes through ∏ ω/(s + ω)
     a = [1 - np.exp(-w / RATE) for w in CORNERS]
-    assert np.isclose(c.last_wrench[0, 0] - model.wrench_bar[0],
-                      model.scaling.u[0] * a[0] * a[1] * 1.0, rtol=1e-12)
+    assert np.isclose(
+        c.last_wrench[0, 0] - model.wrench_bar[0],
+        model.scaling.u[0] * a[0] * a[1] * 1.0,
+        rtol=1e-12,
+    )
 
 
 def test_at_rate_rediscretises(design):
@@ -266,6 +289,7 @@ def test_bad_inputs(design):
 
 # ---------------------------------------------------------------- closed loop, nonlinear simulator
 
+
 def _linear_initial_response(Gd, Kd, x0, steps, delay):
     """Discrete loop u = Kd(−y) from plant state x0 (``delay``: the command waits one sample)."""
     A, B, C = (np.asarray(M) for M in (Gd.A, Gd.B, Gd.C))
@@ -301,8 +325,14 @@ def test_nonlinear_loop_matches_the_linear_design_loop_ideal(design):
     v, model, Kr = design.v, design.model, design.Kr
     x_nl, x_lin = _small_offset_state(v)
     steps = 1500
-    res = simulate(v, HoverLoopController(v, model, Kr, rate_hz=RATE), x_nl, steps * 1e-3,
-                   dt=1e-3, fidelity="ideal")
+    res = simulate(
+        v,
+        HoverLoopController(v, model, Kr, rate_hz=RATE),
+        x_nl,
+        steps * 1e-3,
+        dt=1e-3,
+        fidelity="ideal",
+    )
     Gd = ct.sample_system(model.scaled(), 1e-3, method="zoh")
     Kd = ct.sample_system(Kr, 1e-3, method="tustin")
     # the scaled model keeps the physical states; its outputs are divided by the output scales
@@ -323,8 +353,15 @@ def test_nonlinear_loop_matches_the_sampled_data_loop(design):
     # to first order in δΩ/Ω̄ (1 % of the response at the offset of the ideal test)
     x_nl, x_lin = _small_offset_state(v, 0.1)
     steps = 750
-    res = simulate(v, HoverLoopController(v, model, Kr, rate_hz=RATE), x_nl, steps / RATE,
-                   dt=1e-3, fidelity=fid, decimate=2)
+    res = simulate(
+        v,
+        HoverLoopController(v, model, Kr, rate_hz=RATE),
+        x_nl,
+        steps / RATE,
+        dt=1e-3,
+        fidelity=fid,
+        decimate=2,
+    )
     Gl = model.design_plant(RATE, delay_samples=0)  # scaled model in series with the motor lag
     Gd = ct.sample_system(Gl, 1 / RATE, method="zoh")
     Kd = ct.sample_system(Kr, 1 / RATE, method="tustin")
@@ -341,8 +378,16 @@ def test_converges_from_perturbed_attitudes(design, fidelity):
     v, model, Kr = design.v, design.model, design.Kr
     fid = "ideal" if fidelity == "ideal" else REALISTIC
     x0 = perturbed_states(v, 20, seed=5)
-    res = simulate(v, HoverLoopController(v, model, Kr, rate_hz=RATE), x0, 3.0, dt=1e-3,
-                   fidelity=fid, seed=1, decimate=5)
+    res = simulate(
+        v,
+        HoverLoopController(v, model, Kr, rate_hz=RATE),
+        x0,
+        3.0,
+        dt=1e-3,
+        fidelity=fid,
+        seed=1,
+        decimate=5,
+    )
     assert all(o.value == "ok" for o in res.outcome)
     eul = quat_to_euler(res.x[..., 6:10])
     late = res.t >= 2.0
@@ -429,7 +474,8 @@ def test_batch_row_equals_single_vehicle(design):
     x0 = perturbed_states(v, 50, seed=9)
     seed, i = 11, 17
     batch = simulate(v, c, x0, 1.0, dt=1e-3, fidelity=REALISTIC, seed=seed, decimate=10)
-    one = simulate(v, c, x0[i], 1.0, dt=1e-3, fidelity=REALISTIC, seed=[vehicle_seed(seed, i)],
-                   decimate=10)
+    one = simulate(
+        v, c, x0[i], 1.0, dt=1e-3, fidelity=REALISTIC, seed=[vehicle_seed(seed, i)], decimate=10
+    )
     np.testing.assert_allclose(one.x[0], batch.x[i], rtol=0, atol=1e-9)
     np.testing.assert_allclose(one.u_cmd[0], batch.u_cmd[i], rtol=0, atol=1e-7)

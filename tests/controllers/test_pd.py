@@ -1,7 +1,6 @@
 """Cascaded PD (Crazyflie study, eqs. 6–9; docs/studies/crazyflie_wind_and_rotor_failure.md) on the
 Crazyflie 2.1."""
 
-
 import numpy as np
 import pytest
 from scipy.linalg import expm
@@ -37,17 +36,27 @@ def test_hover_is_an_equilibrium(cf, model):
 
 
 def test_holds_hover_at_realistic_fidelity(cf, model):
-    r = simulate(cf, CascadedPD(cf), model.hover_state(4), 3.0, fidelity=Fidelity.realistic(controller_delay=True),
-                 ref=np.zeros(3), seed=5, decimate=10)
+    r = simulate(
+        cf,
+        CascadedPD(cf),
+        model.hover_state(4),
+        3.0,
+        fidelity=Fidelity.realistic(controller_delay=True),
+        ref=np.zeros(3),
+        seed=5,
+        decimate=10,
+    )
     assert all(o.value == "ok" for o in r.outcome)
-    assert r.max_error(t0=1.0).max() < 0.01          # metres, with 1 mm / 1 cm/s sensor noise
+    assert r.max_error(t0=1.0).max() < 0.01  # metres, with 1 mm / 1 cm/s sensor noise
     assert np.abs(r.euler()[..., :2]).max() < np.deg2rad(2.0)
 
 
 def test_tracks_a_position_and_yaw_step(cf, model):
     target = np.array([0.5, -0.3, 0.4, 0.3])
     for fid in ("ideal", "realistic"):
-        r = simulate(cf, CascadedPD(cf), model.hover_state(1), 6.0, fidelity=fid, ref=target, decimate=10)
+        r = simulate(
+            cf, CascadedPD(cf), model.hover_state(1), 6.0, fidelity=fid, ref=target, decimate=10
+        )
         assert r.outcome[0].value == "ok"
         tol = 1e-3 if fid == "ideal" else 0.01
         np.testing.assert_allclose(r.x[0, -1, :3], target[:3], atol=tol)
@@ -91,20 +100,36 @@ def linear_x_response(cf, pd, step, dt, n_steps):
 def test_small_step_matches_the_linearised_closed_loop(cf, model):
     pd = CascadedPD(cf)
     step = 0.01
-    r = simulate(cf, pd, model.hover_state(1), 4.0, fidelity="ideal", ref=np.array([step, 0.0, 0.0]),
-                 decimate=10)
+    r = simulate(
+        cf,
+        pd,
+        model.hover_state(1),
+        4.0,
+        fidelity="ideal",
+        ref=np.array([step, 0.0, 0.0]),
+        decimate=10,
+    )
     zs = linear_x_response(cf, pd, step, 1e-3, 4000)[::10]
     # nonlinear terms are O(θ²) ~ 1e-5 of the response
     np.testing.assert_allclose(r.x[0, :, 0], zs[:, 0], rtol=0, atol=1e-4 * step)
     np.testing.assert_allclose(r.x[0, :, 3], zs[:, 1], rtol=0, atol=1e-4 * np.abs(zs[:, 1]).max())
-    np.testing.assert_allclose(r.euler()[0, :, 1], zs[:, 2], rtol=0, atol=1e-4 * np.abs(zs[:, 2]).max())
+    np.testing.assert_allclose(
+        r.euler()[0, :, 1], zs[:, 2], rtol=0, atol=1e-4 * np.abs(zs[:, 2]).max()
+    )
     assert abs(r.x[0, -1, 0] - step) < 0.01 * step  # and it did arrive
 
 
 def test_vertical_loop_is_exactly_second_order(cf, model):
     pd = CascadedPD(cf)
-    r = simulate(cf, pd, model.hover_state(1), 3.0, fidelity="ideal", ref=np.array([0.0, 0.0, 0.2]),
-                 decimate=10)
+    r = simulate(
+        cf,
+        pd,
+        model.hover_state(1),
+        3.0,
+        fidelity="ideal",
+        ref=np.array([0.0, 0.0, 0.2]),
+        decimate=10,
+    )
     # z'' = a_k − (c_z/m) ż with a_k = −K_d ż_k − K_p (z_k − z_T) held over each step
     # (eqs. 6, 8; level flight, so the body-axis drag is −c_z ż)
     A = np.array([[0, 1.0], [0, -cf.drag[2] / cf.mass]])
@@ -121,7 +146,9 @@ def test_vertical_loop_is_exactly_second_order(cf, model):
 def test_recovers_from_a_tilted_start(cf, model):
     x0 = model.hover_state(1)
     x0[0, 6:10] = euler_to_quat([0.4, -0.3, 1.0])
-    r = simulate(cf, CascadedPD(cf), x0, 4.0, fidelity="realistic", ref=np.array([0, 0, 0, 1.0]), decimate=10)
+    r = simulate(
+        cf, CascadedPD(cf), x0, 4.0, fidelity="realistic", ref=np.array([0, 0, 0, 1.0]), decimate=10
+    )
     assert r.outcome[0].value == "ok"
     np.testing.assert_allclose(r.euler()[0, -1], [0, 0, 1.0], atol=0.02)
 

@@ -33,8 +33,11 @@ def _pd_equilibrium(F, kp, m, g):
     def res(e):
         a = -kp * e
         th, ph, T = a[0] / g, -a[1] / g, m * (g + a[2])
-        return [T * np.cos(ph) * np.sin(th) + F[0], -T * np.sin(ph) + F[1],
-                T * np.cos(ph) * np.cos(th) + F[2] - m * g]
+        return [
+            T * np.cos(ph) * np.sin(th) + F[0],
+            -T * np.sin(ph) + F[1],
+            T * np.cos(ph) * np.cos(th) + F[2] - m * g,
+        ]
 
     return fsolve(res, F / (m * kp), xtol=1e-13)
 
@@ -48,7 +51,7 @@ def test_pd_static_error_is_F_over_m_kp_to_first_order():
     exact = _pd_equilibrium(F, kp, m, g)
     np.testing.assert_allclose(e[-1], exact, rtol=2e-3)
     first = F / (m * kp)
-    np.testing.assert_allclose(exact, first, rtol=0.1)       # the closed form, to first order
+    np.testing.assert_allclose(exact, first, rtol=0.1)  # the closed form, to first order
     # the thrust coupling, to second order in the tilt (θ² ≈ 0.4 % here)
     np.testing.assert_allclose(exact[:2], first[:2] * g / (g - F[2] / m), rtol=5e-3)
 
@@ -80,8 +83,9 @@ def test_anti_windup_clamps_the_integral_acceleration():
     assert np.abs(pid.ki_pos * pid.integral).max() <= 0.5 + 1e-12
 
 
-@pytest.mark.parametrize("bad", [dict(ki_pos=(1.0, -1.0, 0.0)), dict(ki_pos=(1.0, 1.0)),
-                                 dict(a_max=0.0)])
+@pytest.mark.parametrize(
+    "bad", [dict(ki_pos=(1.0, -1.0, 0.0)), dict(ki_pos=(1.0, 1.0)), dict(a_max=0.0)]
+)
 def test_bad_gains_are_refused(bad):
     with pytest.raises(SpecError):
         CascadedPID(CF, **bad)

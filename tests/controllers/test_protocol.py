@@ -20,8 +20,11 @@ def _controller_classes():
     for info in pkgutil.iter_modules(workbench.controllers.__path__):
         mod = importlib.import_module(f"workbench.controllers.{info.name}")
         for _, cls in inspect.getmembers(mod, inspect.isclass):
-            if cls.__module__ == mod.__name__ and callable(getattr(cls, "update", None)) \
-                    and callable(getattr(cls, "reset", None)):
+            if (
+                cls.__module__ == mod.__name__
+                and callable(getattr(cls, "update", None))
+                and callable(getattr(cls, "reset", None))
+            ):
                 found.append(cls)
     return sorted(found, key=lambda c: c.__qualname__)
 

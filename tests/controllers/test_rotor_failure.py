@@ -48,8 +48,15 @@ def initial_states(rf):
 
 def run(rf, controller, fidelity, T=10.0):
     x0 = initial_states(rf)
-    res = simulate(load("bebop2"), controller, x0, T, dt=1e-3, fidelity=fidelity,
-                   faults=[RotorLoss(0.0, rotor=1)])
+    res = simulate(
+        load("bebop2"),
+        controller,
+        x0,
+        T,
+        dt=1e-3,
+        fidelity=fidelity,
+        faults=[RotorLoss(0.0, rotor=1)],
+    )
     return res, x0
 
 
@@ -73,15 +80,23 @@ def check_converged(rf, controller, res, x0, T=10.0):
 
 
 def test_ideal_fidelity_with_rates_only_law(rf):
-    c = RotorFailureController(rf, lqg(rf), rate_hz=500.0, z_ref=Z_REF,
-                               altitude=AltitudeGains(kp=4.0, kd=4.0, ki=1.0))
+    c = RotorFailureController(
+        rf, lqg(rf), rate_hz=500.0, z_ref=Z_REF, altitude=AltitudeGains(kp=4.0, kd=4.0, ki=1.0)
+    )
     res, x0 = run(rf, c, "ideal")  # the simulator rediscretises K through at_rate(1000)
     check_converged(rf, c, res, x0)
 
 
 def test_own_rate_with_exact_law_and_force_rate_limit(rf):
-    c = RotorFailureController(rf, lqg(rf), rate_hz=500.0, z_ref=Z_REF, law="exact",
-                               altitude=AltitudeGains(kp=4.0, kd=4.0, ki=1.0), force_rate_max=200.0)
+    c = RotorFailureController(
+        rf,
+        lqg(rf),
+        rate_hz=500.0,
+        z_ref=Z_REF,
+        law="exact",
+        altitude=AltitudeGains(kp=4.0, kd=4.0, ki=1.0),
+        force_rate_max=200.0,
+    )
     res, x0 = run(rf, c, Fidelity(controller_rates=True))
     check_converged(rf, c, res, x0)
     # the force-rate limit holds between samples (2 ms, 200 N/s -> 0.4 N per sample)
@@ -144,7 +159,9 @@ def test_priority_clipping_keeps_thrust_and_free_moment(rf):
     # pair keeps u_f and τ_c exactly
     gain = np.zeros((3, 3))
     gain[2, 2] = -1e3  # v3 = -1000 * e_r: a large τ_r for a spin deficit
-    c = RotorFailureController(rf, ct.ss([], [], [], gain), rate_hz=100.0, scaled=False, altitude=None)
+    c = RotorFailureController(
+        rf, ct.ss([], [], [], gain), rate_hz=100.0, scaled=False, altitude=None
+    )
     c.reset(1)
     x = rf.trim.state.copy()
     x[12] = rf.r_bar + 1.0  # e_r = −1 -> v3 = +1000 N m, far beyond what the rotors give
@@ -169,8 +186,14 @@ def test_crazyflie_holds_only_without_force_limits():
         x0[i, 10:13] = [p, q, rf.r_bar + dr]
     z_end = {}
     for label, fmax in (("paper", np.inf), ("limited", None)):
-        c = RotorFailureController(rf, lqg(rf), rate_hz=500.0, z_ref=Z_REF, force_max=fmax,
-                                   altitude=AltitudeGains(kp=4.0, kd=4.0, ki=1.0))
+        c = RotorFailureController(
+            rf,
+            lqg(rf),
+            rate_hz=500.0,
+            z_ref=Z_REF,
+            force_max=fmax,
+            altitude=AltitudeGains(kp=4.0, kd=4.0, ki=1.0),
+        )
         res = simulate(cf, c, x0, 6.0, dt=1e-3, fidelity="ideal", faults=[RotorLoss(0.0, rotor=4)])
         z_end[label] = res.x[:, -1, 2]
         if label == "paper":
@@ -191,8 +214,15 @@ def test_none_clipping_sends_a_signed_speed_without_a_force_floor(rf):
     k_f = np.array([r.k_f for r in rf.vehicle.rotors])
     u = {}
     for mode in ("none", "naive"):
-        c = RotorFailureController(rf, ct.ss([], [], [], gain), rate_hz=100.0, scaled=False,
-                                   altitude=None, clipping=mode, force_max=np.inf)
+        c = RotorFailureController(
+            rf,
+            ct.ss([], [], [], gain),
+            rate_hz=100.0,
+            scaled=False,
+            altitude=None,
+            clipping=mode,
+            force_max=np.inf,
+        )
         c.reset(1)
         u[mode] = c.update(0.0, x[None], None)[0, :4]
     o = rf.opposite_rotor - 1

@@ -10,8 +10,13 @@ from workbench.dynamics.allocation import Mixer
 from workbench.errors import ModelError
 from workbench.vehicles import load
 
-LAYOUTS = [("crazyflie21", {}, "nominal"), ("bebop2", {}, "nominal"), ("bebop2", {}, "sil"),
-           ("octorotor", {}, "nominal"), ("octorotor", {"mixer": "paper_pairs"}, "nominal")]
+LAYOUTS = [
+    ("crazyflie21", {}, "nominal"),
+    ("bebop2", {}, "nominal"),
+    ("bebop2", {}, "sil"),
+    ("octorotor", {}, "nominal"),
+    ("octorotor", {"mixer": "paper_pairs"}, "nominal"),
+]
 
 
 def _admissible_wrenches(mix, n, rng):
@@ -59,7 +64,9 @@ def test_bebop_closed_form_mixer_seed_003b():
     mix = Mixer(v)
     b_f, b_m, l = 8.54858e-6, 0.016, 0.12905
     rng = np.random.default_rng(2)
-    W = np.column_stack([rng.uniform(3, 8, 20), rng.uniform(-0.1, 0.1, (20, 2)), rng.uniform(-0.01, 0.01, 20)])
+    W = np.column_stack(
+        [rng.uniform(3, 8, 20), rng.uniform(-0.1, 0.1, (20, 2)), rng.uniform(-0.01, 0.01, 20)]
+    )
     a = W[:, 0] / (4 * b_f)
     c = math.sqrt(2) * W[:, 1] / (4 * b_f * l)
     e = math.sqrt(2) * W[:, 2] / (4 * b_f * l)
@@ -90,12 +97,22 @@ def test_octorotor_closed_form_mixer_seed_000d(mixer):
     c2 = np.array([1, 1, 0, 0, -1, -1, 0, 0])
     c3 = np.array([0, 0, -1, -1, 0, 0, 1, 1])
     # rows orthogonal, M M^T = diag(8b^2, 4b^2l^2, 4b^2l^2, 8d^2)
-    np.testing.assert_allclose(mix.M @ mix.M.T, np.diag([8 * b**2, 4 * b**2 * l**2, 4 * b**2 * l**2, 8 * d**2]),
-                               rtol=1e-12, atol=1e-14 * 8 * b**2)
+    np.testing.assert_allclose(
+        mix.M @ mix.M.T,
+        np.diag([8 * b**2, 4 * b**2 * l**2, 4 * b**2 * l**2, 8 * d**2]),
+        rtol=1e-12,
+        atol=1e-14 * 8 * b**2,
+    )
     rng = np.random.default_rng(4)
-    W = np.column_stack([rng.uniform(10, 25, 30), rng.uniform(-1, 1, (30, 2)), rng.uniform(-0.05, 0.05, 30)])
-    closed = (W[:, :1] / (8 * b) + c2 * W[:, 1:2] / (4 * b * l) + c3 * W[:, 2:3] / (4 * b * l)
-              + s * W[:, 3:4] / (8 * d))
+    W = np.column_stack(
+        [rng.uniform(10, 25, 30), rng.uniform(-1, 1, (30, 2)), rng.uniform(-0.05, 0.05, 30)]
+    )
+    closed = (
+        W[:, :1] / (8 * b)
+        + c2 * W[:, 1:2] / (4 * b * l)
+        + c3 * W[:, 2:3] / (4 * b * l)
+        + s * W[:, 3:4] / (8 * d)
+    )
     np.testing.assert_allclose(mix.squared_speeds(W), closed, rtol=1e-10)
     # U4 of the paper-literal mixer: d[(W3 + W4 + W7 + W8) - (W1 + W2 + W5 + W6)]
     if mixer == "paper_pairs":
@@ -117,8 +134,15 @@ def _algorithm1(w, wmin2, wmax2):
     return np.sqrt(w)
 
 
-@pytest.mark.parametrize("name,kw", [("bebop2", {}), ("crazyflie21", {}), ("octorotor", {}),
-                                     ("octorotor", {"mixer": "paper_pairs"})])
+@pytest.mark.parametrize(
+    "name,kw",
+    [
+        ("bebop2", {}),
+        ("crazyflie21", {}),
+        ("octorotor", {}),
+        ("octorotor", {"mixer": "paper_pairs"}),
+    ],
+)
 def test_algorithm1_keeps_torques_changes_only_thrust(name, kw):
     v = load(name, **kw)
     mix = Mixer(v)
@@ -146,8 +170,9 @@ def test_algorithm1_keeps_torques_changes_only_thrust(name, kw):
     np.testing.assert_allclose(Wc[sel, 1:], W[sel, 1:], rtol=0, atol=1e-9 * scale)
     assert np.all(np.abs(Wc[sel, 0] - W[sel, 0]) > 1e-6)
     fix = (om_c[sel] ** 2 - mn[sel]).mean(axis=1)
-    np.testing.assert_allclose(om_c[sel] ** 2 - mn[sel], np.repeat(fix[:, None], mix.n_rotors, 1),
-                               rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(
+        om_c[sel] ** 2 - mn[sel], np.repeat(fix[:, None], mix.n_rotors, 1), rtol=1e-9, atol=1e-6
+    )
     np.testing.assert_allclose(Wc[sel, 0] - W[sel, 0], mix.M[0].sum() * fix, rtol=1e-8)
     # naive clipping does change the torques on the same requests
     assert np.abs(Wn[sel, 1:] - W[sel, 1:]).max() > 1e-3 * scale
@@ -173,7 +198,9 @@ def test_bebop_thrust_cap():
     mix = Mixer(load("bebop2"))
     om = mix.allocate([[30.0, 0.0, 0.0, 0.0]])
     assert math.isclose(mix.wrench(om)[0, 0], 18.6, rel_tol=1e-12)
-    np.testing.assert_allclose(om, 737.5, rtol=1e-3)  # 18.6 N <=> Omega_max / 2 (docs/studies/bebop2_sil.md)
+    np.testing.assert_allclose(
+        om, 737.5, rtol=1e-3
+    )  # 18.6 N <=> Omega_max / 2 (docs/studies/bebop2_sil.md)
 
 
 def test_naive_clipping_of_seed_003f():
@@ -199,11 +226,16 @@ def test_flap_allocation_jacobian_determinant_seed_002e():
     mix = Mixer(v)
     rng = np.random.default_rng(1)
     n = 50
-    uR = np.column_stack([rng.uniform(0.6818, 7.6542, n), rng.uniform(-0.03, 0.03, n),
-                          rng.uniform(-np.pi / 4, np.pi / 4, (n, 2))])
+    uR = np.column_stack(
+        [
+            rng.uniform(0.6818, 7.6542, n),
+            rng.uniform(-0.03, 0.03, n),
+            rng.uniform(-np.pi / 4, np.pi / 4, (n, 2)),
+        ]
+    )
     J = mix.jacobian(uR)
     F, a1, a2, d = uR[:, 0], uR[:, 2], uR[:, 3], v.flaps.d_V
-    det = -F**2 * d**2 * np.cos(a1) * np.cos(a2) / (1 - np.sin(a1) ** 2 * np.sin(a2) ** 2) ** 1.5
+    det = -(F**2) * d**2 * np.cos(a1) * np.cos(a2) / (1 - np.sin(a1) ** 2 * np.sin(a2) ** 2) ** 1.5
     np.testing.assert_allclose(np.abs(np.linalg.det(J)), np.abs(det), rtol=1e-9)
     # the complex-step Jacobian agrees with central differences
     h = 1e-6

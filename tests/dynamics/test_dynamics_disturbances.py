@@ -47,7 +47,9 @@ def test_dryden_sigma_holds_at_any_step(dt, scale):
     np.testing.assert_allclose(d.stationary_std(), SIGMA, rtol=1e-12)
     Phi, Lq = d.discretisation(dt)
     P = d._P
-    np.testing.assert_allclose(Phi @ P @ Phi.T + Lq @ Lq.T, P, rtol=1e-9, atol=1e-12 * np.abs(P).max())
+    np.testing.assert_allclose(
+        Phi @ P @ Phi.T + Lq @ Lq.T, P, rtol=1e-9, atol=1e-12 * np.abs(P).max()
+    )
 
 
 def test_dryden_psd_follows_the_forming_filters():
@@ -67,14 +69,18 @@ def test_dryden_psd_follows_the_forming_filters():
     # the v/w spectra are not first order: at high frequency they fall as 1/omega^2 with 3/2
     # times the u level for equal sigma and L (3 L/(pi V) / (L omega/V)^2 vs 2 L/(pi V) / ...)
     w = 2 * np.pi * 50.0
-    assert math.isclose(dryden_psd(w, 1, 20, V, "v") / dryden_psd(w, 1, 20, V, "u"), 1.5, rel_tol=1e-3)
+    assert math.isclose(
+        dryden_psd(w, 1, 20, V, "v") / dryden_psd(w, 1, 20, V, "u"), 1.5, rel_tol=1e-3
+    )
 
 
 def test_dryden_psd_integrates_to_sigma_squared():
     from scipy.integrate import quad
 
     for comp in "uvw":
-        val, _ = quad(lambda w, comp=comp: dryden_psd(w, 1.3, 30.0, 12.0, comp), 0, np.inf, limit=200)
+        val, _ = quad(
+            lambda w, comp=comp: dryden_psd(w, 1.3, 30.0, 12.0, comp), 0, np.inf, limit=200
+        )
         assert math.isclose(val, 1.3**2, rel_tol=1e-8)
 
 
@@ -184,8 +190,12 @@ def test_sensor_noise_band_limited():
 def test_apply_to_env_sums_targets():
     env = Env(2, 4)
     env.wind_force = 9.0  # stale values are cleared
-    ds = [ConstantWind([1.0, 0, 0]), ConstantWind([0.5, 0, 0]),
-          ConstantWind([0, 0, 0.01], target="ext_torque"), SensorNoise(3, sigma=1.0)]
+    ds = [
+        ConstantWind([1.0, 0, 0]),
+        ConstantWind([0.5, 0, 0]),
+        ConstantWind([0, 0, 0.01], target="ext_torque"),
+        SensorNoise(3, sigma=1.0),
+    ]
     for d in ds:
         d.reset(2, np.random.default_rng(0))
     apply_to_env(env, ds, 0.0, 1e-3)
@@ -197,8 +207,13 @@ def test_apply_to_env_sums_targets():
 # ------------------------------------------------------------------ faults
 def test_fault_schedule_subset_and_order():
     env = Env(4, 4)
-    sched = FaultSchedule([InertiaChange(12.0, 0.3), RotorEffectiveness(2.0, 3, 0.6, vehicles=[0, 2]),
-                           RotorLoss(5.0, 1, vehicles=np.array([False, True, False, False]))])
+    sched = FaultSchedule(
+        [
+            InertiaChange(12.0, 0.3),
+            RotorEffectiveness(2.0, 3, 0.6, vehicles=[0, 2]),
+            RotorLoss(5.0, 1, vehicles=np.array([False, True, False, False])),
+        ]
+    )
     assert sched.update(1.0, env) == []
     assert [type(e).__name__ for e in sched.update(6.0, env)] == ["RotorEffectiveness", "RotorLoss"]
     np.testing.assert_array_equal(env.rotor_effectiveness[:, 2], [0.6, 1.0, 0.6, 1.0])

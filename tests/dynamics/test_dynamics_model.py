@@ -57,12 +57,18 @@ def _manoeuvre(m, dt=1e-3):
     """Four held input segments of 0.5 s around hover, different per rotor."""
     h = m.hover_input(1)[0]
     segs = []
-    for k, f in enumerate([(1.05, 0.97, 1.02, 0.99), (0.98, 1.03, 0.99, 1.04),
-                           (1.0, 1.0, 1.06, 0.96), (1.02, 0.99, 0.98, 1.01)]):
+    for k, f in enumerate(
+        [
+            (1.05, 0.97, 1.02, 0.99),
+            (0.98, 1.03, 0.99, 1.04),
+            (1.0, 1.0, 1.06, 0.96),
+            (1.02, 0.99, 0.98, 1.01),
+        ]
+    ):
         u = h.copy()
         u[: m.n_rotors] = h[: m.n_rotors] * np.resize(np.array(f), m.n_rotors)
         if m.n_flaps:
-            u[m.n_rotors:] = [0.2 * (-1) ** k, -0.15]
+            u[m.n_rotors :] = [0.2 * (-1) ** k, -0.15]
         segs.append(u)
     return segs
 
@@ -70,10 +76,16 @@ def _manoeuvre(m, dt=1e-3):
 # The Crazyflie's 5 ms motor lag is stiff for a 1 ms step: with lag, RK4 at 1 ms is 1.1e-7 m
 # off DOP853 after 2 s (a fourth-order error: 6.4e-9 m at 0.5 ms), so it is checked with ideal
 # motors at 1 ms and with the lag at 0.5 ms.
-@pytest.mark.parametrize("name,geometry,instant,dt", [
-    ("crazyflie21", "nominal", True, 1e-3), ("crazyflie21", "nominal", False, 5e-4),
-    ("bebop2", "sil", False, 1e-3), ("spherical_uav", "nominal", False, 1e-3),
-    ("octorotor", "nominal", False, 1e-3)])
+@pytest.mark.parametrize(
+    "name,geometry,instant,dt",
+    [
+        ("crazyflie21", "nominal", True, 1e-3),
+        ("crazyflie21", "nominal", False, 5e-4),
+        ("bebop2", "sil", False, 1e-3),
+        ("spherical_uav", "nominal", False, 1e-3),
+        ("octorotor", "nominal", False, 1e-3),
+    ],
+)
 def test_rk4_matches_dop853(name, geometry, instant, dt):
     v = load(name, drag=0.05, k_r=1e-4) if name != "crazyflie21" else load(name, drag=0.01)
     m = Model(v, geometry)
@@ -91,8 +103,14 @@ def test_rk4_matches_dop853(name, geometry, instant, dt):
     for u in _manoeuvre(m):
         x_rk = m.step(x_rk, u, dt, env, nsteps=seg_steps)
         x_ref = m.actuator_state(x_ref, u, env)  # ideal motors jump to the command
-        sol = solve_ivp(lambda t, x, u=u: m.rhs(t, x, u, env), (0.0, dt * seg_steps), x_ref,
-                        method="DOP853", rtol=1e-10, atol=1e-12)
+        sol = solve_ivp(
+            lambda t, x, u=u: m.rhs(t, x, u, env),
+            (0.0, dt * seg_steps),
+            x_ref,
+            method="DOP853",
+            rtol=1e-10,
+            atol=1e-12,
+        )
         assert sol.success
         x_ref = sol.y[:, -1]
     moved = np.linalg.norm(x_ref[:3] - x0[:3])
@@ -238,7 +256,9 @@ def test_inertia_scale_speeds_up_rotation():
     env.inertia_scale = 0.3
     w2 = m.rhs(0.0, x, u, env)[0, 10:13]
     np.testing.assert_allclose(w2, w1 / 0.3, rtol=1e-12)
-    np.testing.assert_allclose(w1, np.linalg.solve(load("spherical_uav").inertia, [0.005, 0, 0]), rtol=1e-10)
+    np.testing.assert_allclose(
+        w1, np.linalg.solve(load("spherical_uav").inertia, [0.005, 0, 0]), rtol=1e-10
+    )
 
 
 # ------------------------------------------------------------------ terms of the rhs
@@ -278,8 +298,17 @@ def test_flap_vectoring_seed_002_eqs_3_4():
     F = v.weight
     # Matassini et al. eq. (3) in NED body axes, converted to ours (y, z flip)
     n = math.sqrt(math.cos(a1) ** 2 * math.sin(a2) ** 2 + math.cos(a2) ** 2)
-    f_ned = F / n * np.array([-math.cos(a1) * math.sin(a2), math.sin(a1) * math.cos(a2),
-                              -math.cos(a1) * math.cos(a2)])
+    f_ned = (
+        F
+        / n
+        * np.array(
+            [
+                -math.cos(a1) * math.sin(a2),
+                math.sin(a1) * math.cos(a2),
+                -math.cos(a1) * math.cos(a2),
+            ]
+        )
+    )
     f_flu = f_ned * [1, -1, -1]
     np.testing.assert_allclose(xd[3:6] * v.mass + [0, 0, v.weight], f_flu, rtol=1e-12)
     # eq. (4): [L, M, N] = [-d_V F_y, d_V F_x, tau] in NED, converted to ours
@@ -329,21 +358,36 @@ def test_rotation_matrix_is_zyx_of_seed_000_eq4():
     phi, th, psi = 0.3, -0.5, 1.2
     R = rotation_matrix(euler_to_quat([phi, th, psi]))
     c, s = np.cos, np.sin
-    R4 = np.array([
-        [c(psi) * c(th), -s(psi) * c(phi) + c(psi) * s(th) * s(phi), s(psi) * s(phi) + c(psi) * s(th) * c(phi)],
-        [s(psi) * c(th), c(psi) * c(phi) + s(psi) * s(th) * s(phi), -c(psi) * s(phi) + s(psi) * s(th) * c(phi)],
-        [-s(th), c(th) * s(phi), c(th) * c(phi)],
-    ])
+    R4 = np.array(
+        [
+            [
+                c(psi) * c(th),
+                -s(psi) * c(phi) + c(psi) * s(th) * s(phi),
+                s(psi) * s(phi) + c(psi) * s(th) * c(phi),
+            ],
+            [
+                s(psi) * c(th),
+                c(psi) * c(phi) + s(psi) * s(th) * s(phi),
+                -c(psi) * s(phi) + s(psi) * s(th) * c(phi),
+            ],
+            [-s(th), c(th) * s(phi), c(th) * c(phi)],
+        ]
+    )
     np.testing.assert_allclose(R, R4, atol=1e-15)
 
 
 def test_euler_round_trip_and_quaternion_product():
     rng = np.random.default_rng(3)
-    e = np.column_stack([rng.uniform(-3, 3, 50), rng.uniform(-1.5, 1.5, 50), rng.uniform(-3, 3, 50)])
+    e = np.column_stack(
+        [rng.uniform(-3, 3, 50), rng.uniform(-1.5, 1.5, 50), rng.uniform(-3, 3, 50)]
+    )
     np.testing.assert_allclose(quat_to_euler(euler_to_quat(e)), e, atol=1e-12)
     q1, q2 = euler_to_quat(e[:10]), euler_to_quat(e[10:20])
-    np.testing.assert_allclose(rotation_matrix(quat_multiply(q1, q2)),
-                               rotation_matrix(q1) @ rotation_matrix(q2), atol=1e-14)
+    np.testing.assert_allclose(
+        rotation_matrix(quat_multiply(q1, q2)),
+        rotation_matrix(q1) @ rotation_matrix(q2),
+        atol=1e-14,
+    )
 
 
 def test_quaternion_kinematics_body_rates():
@@ -391,16 +435,24 @@ def test_octorotor_rhs_matches_seed_000_eqs_9_12_13():
     U3 = b * l * ((W[6] + W[7]) - (W[2] + W[3]))
     U4 = d * np.sum(W * np.array([1, -1, 1, -1, 1, -1, 1, -1]))
     c, s = np.cos, np.sin
-    acc = np.array([(s(psi) * s(phi) + c(psi) * s(th) * c(phi)) * U1 / v.mass,
-                    (-c(psi) * s(phi) + s(psi) * s(th) * c(phi)) * U1 / v.mass,
-                    c(th) * c(phi) * U1 / v.mass - v.g])
+    acc = np.array(
+        [
+            (s(psi) * s(phi) + c(psi) * s(th) * c(phi)) * U1 / v.mass,
+            (-c(psi) * s(phi) + s(psi) * s(th) * c(phi)) * U1 / v.mass,
+            c(th) * c(phi) * U1 / v.mass - v.g,
+        ]
+    )
     np.testing.assert_allclose(xd[3:6], acc, rtol=1e-12)
     Ix, Iy, Iz = np.diag(v.inertia)
     p, q, r = pqr
     gyro = J_T * np.array([q, -p, 0.0]) * np.sum(np.array([1, -1, 1, -1, 1, -1, 1, -1]) * Om)
-    wdot = np.array([(U2 - (Iz - Iy) * q * r + gyro[0]) / Ix,
-                     (U3 - (Ix - Iz) * r * p + gyro[1]) / Iy,
-                     (U4 - (Iy - Ix) * p * q) / Iz])
+    wdot = np.array(
+        [
+            (U2 - (Iz - Iy) * q * r + gyro[0]) / Ix,
+            (U3 - (Ix - Iz) * r * p + gyro[1]) / Iy,
+            (U4 - (Iy - Ix) * p * q) / Iz,
+        ]
+    )
     np.testing.assert_allclose(xd[10:13], wdot, rtol=1e-10)
 
 
@@ -438,18 +490,22 @@ def test_reversible_switch_off_is_todays_model_and_on_matches_it_for_pushing_rot
     off.wind_velocity = env.wind_velocity
     assert off.flags == env.flags and not off.flags & 8
     np.testing.assert_array_equal(m.rhs(0.0, x, u, off), m.rhs(0.0, x, u, env))
-    np.testing.assert_array_equal(m.step(x, u, 1e-3, off, nsteps=5), m.step(x, u, 1e-3, env, nsteps=5))
+    np.testing.assert_array_equal(
+        m.step(x, u, 1e-3, off, nsteps=5), m.step(x, u, 1e-3, env, nsteps=5)
+    )
     # off, a negative speed still pushes: level, at rest, vertical acceleration from k_f Ω²
     xl = m.hover_state(1)
     xl[0, m.ROTOR] = [-2000.0, 1500.0, -1000.0, 2200.0]
     ez = m.rhs(0.0, xl, m.hover_input(1), m.env(1, saturate=False))[0, 5]
-    assert math.isclose(ez, 2.3e-8 * (2000.0**2 + 1500.0**2 + 1000.0**2 + 2200.0**2) / 0.030
-                        - 9.81, rel_tol=1e-12)
+    assert math.isclose(
+        ez, 2.3e-8 * (2000.0**2 + 1500.0**2 + 1000.0**2 + 2200.0**2) / 0.030 - 9.81, rel_tol=1e-12
+    )
     # on, with every speed >= 0, Ω|Ω| == Ω·Ω exactly: the same rhs bit for bit
     xp, up = _random_states(m, rng, n, signed=False)
     for kw in ({}, {"instant_motors": True}, {"saturate": False}):
-        np.testing.assert_array_equal(m.rhs(0.0, xp, up, m.env(n, reversible=True, **kw)),
-                                      m.rhs(0.0, xp, up, m.env(n, **kw)))
+        np.testing.assert_array_equal(
+            m.rhs(0.0, xp, up, m.env(n, reversible=True, **kw)), m.rhs(0.0, xp, up, m.env(n, **kw))
+        )
 
 
 def test_reversible_rotors_pull_with_signed_thrust_and_torque():
@@ -474,8 +530,9 @@ def test_reversible_rotors_pull_with_signed_thrust_and_torque():
     # a single negative speed gives negative thrust
     x1 = m.hover_state(1)
     x1[0, m.ROTOR] = [-1000.0, 0.0, 0.0, 0.0]
-    assert math.isclose(m.rhs(0.0, x1, m.hover_input(1), env)[0, 5],
-                        -kf * 1000.0**2 / v.mass - v.g, rel_tol=1e-12)
+    assert math.isclose(
+        m.rhs(0.0, x1, m.hover_input(1), env)[0, 5], -kf * 1000.0**2 / v.mass - v.g, rel_tol=1e-12
+    )
     # saturating, the speed limits become [-omega_max, omega_max] (a command of -3000 clips to
     # -2500); without the switch they stay [omega_min, omega_max]
     u = np.full((1, 4), -3000.0)

@@ -22,7 +22,9 @@ def _close(a, b):
 
 
 @pytest.mark.parametrize("name,ov", CASES)
-@pytest.mark.parametrize("inputs,actuators", [("rotors", False), ("wrench", False), ("rotors", True)])
+@pytest.mark.parametrize(
+    "inputs,actuators", [("rotors", False), ("wrench", False), ("rotors", True)]
+)
 def test_analytic_equals_numerical(name, ov, inputs, actuators):
     v = load(name, **ov)
     a = hover_model(v, inputs=inputs, actuators=actuators)
@@ -65,7 +67,9 @@ def test_crazyflie_rotor_inputs():
     # roll from rotor 2 (+y) vs 4 (-y): L * 2 k_f Omega / Ixx
     b = 0.046 * 2 * 2.3e-8 * 1788.5505 / 1.43e-5
     np.testing.assert_allclose(G.B[9], [0, b, 0, -b], rtol=1e-6, atol=1e-9)
-    np.testing.assert_allclose(G.A[9:12, 9:12], -np.diag(1.0972e-5 / np.array([1.43e-5, 1.43e-5, 2.89e-5])), rtol=1e-12)
+    np.testing.assert_allclose(
+        G.A[9:12, 9:12], -np.diag(1.0972e-5 / np.array([1.43e-5, 1.43e-5, 2.89e-5])), rtol=1e-12
+    )
 
 
 def test_spherical_flaps():
@@ -79,7 +83,9 @@ def test_spherical_flaps():
     np.testing.assert_allclose(G.B[9:12, 2], Iinv @ [-8.572e-3 * T, 0, 0], rtol=1e-12)
     # the linearised flap allocation is invertible: det = -F^2 d_V^2
     # (docs/studies/spherical_uav_nndob.md, control allocation)
-    assert np.linalg.det(flap_jacobian(T, 8.572e-3)) == pytest.approx(-(T * 8.572e-3) ** 2, rel=1e-12)
+    assert np.linalg.det(flap_jacobian(T, 8.572e-3)) == pytest.approx(
+        -((T * 8.572e-3) ** 2), rel=1e-12
+    )
     W = hover_model(v, inputs="wrench")
     assert list(W.input_labels) == ["T", "tau_x", "tau_y", "tau_z"]
     # through the flap allocation the torques reach the body as I^-1 tau

@@ -72,7 +72,9 @@ def test_rotor_2_flips_row_3_of_B():
 def test_published_poles():
     # the published poles: ±90.96 j, −0.767 ± 92.87 j, −0.380
     p = np.sort_complex(np.linalg.eigvals(paper_model(4).A))
-    expected = np.sort_complex(np.array([90.959j, -90.959j, -0.76732 + 92.867j, -0.76732 - 92.867j, -0.37968]))
+    expected = np.sort_complex(
+        np.array([90.959j, -90.959j, -0.76732 + 92.867j, -0.76732 - 92.867j, -0.37968])
+    )
     np.testing.assert_allclose(p, expected, atol=1e-3)
 
 
@@ -85,8 +87,12 @@ def test_closed_form_force_maps():
     F = rf.forces_from_input(u)
     Fo = (d * u[:, 0] - u[:, 2]) / (2 * d)
     np.testing.assert_allclose(F[:, 1], Fo, rtol=1e-10, atol=1e-15)
-    np.testing.assert_allclose(F[:, 0], (u[:, 0] - Fo) / 2 - u[:, 1] / (2 * L), rtol=1e-10, atol=1e-15)
-    np.testing.assert_allclose(F[:, 2], (u[:, 0] - Fo) / 2 + u[:, 1] / (2 * L), rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(
+        F[:, 0], (u[:, 0] - Fo) / 2 - u[:, 1] / (2 * L), rtol=1e-10, atol=1e-15
+    )
+    np.testing.assert_allclose(
+        F[:, 2], (u[:, 0] - Fo) / 2 + u[:, 1] / (2 * L), rtol=1e-10, atol=1e-15
+    )
     assert np.all(F[:, 3] == 0)
     np.testing.assert_allclose(rf.input_from_forces(F), u, rtol=1e-12, atol=1e-16)
     # dependent roll torque τ_p = σ[(L/2) u_f − (L/(2d)) τ_r] = L F_2
@@ -168,8 +174,12 @@ def test_scaling():
     np.testing.assert_allclose(rf.scaling.u, [m * g, m * g * L, m * g * d], rtol=1e-14)
     Gs = rf.scaled()
     np.testing.assert_allclose(Gs.B, rf.B @ np.diag(rf.scaling.u), rtol=1e-14)
-    user = rotor_failure_model(load("crazyflie21", k_r=[K_R_NOTES] * 3), 4, ignore_limits=True,
-                               scaling={"u": [1, 2, 3], "y": [0.1, 0.1, 10]})
+    user = rotor_failure_model(
+        load("crazyflie21", k_r=[K_R_NOTES] * 3),
+        4,
+        ignore_limits=True,
+        scaling={"u": [1, 2, 3], "y": [0.1, 0.1, 10]},
+    )
     np.testing.assert_allclose(user.scaled().C, np.diag([10, 10, 0.1]) @ rf.C)
     with pytest.raises(ModelError, match="scaling"):
         rotor_failure_model("bebop2", 1, scaling={"u": [1, -1, 1]})
@@ -233,12 +243,15 @@ def test_exact_law_linearises_exactly(name, failed):
     target = rf.xi(x) @ (T @ rf.A @ np.linalg.inv(T)).T + vv @ (T @ rf.B).T
     assert np.abs(xi_dot - target).max() < 1e-6 * np.abs(target).max()
     # α(0) = 0, β(0) = I, and u = α + β v
-    np.testing.assert_allclose(rf.alpha(np.zeros((1, 5)), "exact"), 0, atol=1e-12 * rf.scaling.u.max())
+    np.testing.assert_allclose(
+        rf.alpha(np.zeros((1, 5)), "exact"), 0, atol=1e-12 * rf.scaling.u.max()
+    )
     np.testing.assert_allclose(rf.beta(np.zeros((1, 5)), "exact")[0], np.eye(3), atol=1e-14)
     np.testing.assert_allclose(
         rf.law(x, vv, "exact"),
         rf.alpha(x, "exact") + np.einsum("nij,nj->ni", rf.beta(x, "exact"), vv),
-        rtol=1e-9, atol=1e-12 * rf.scaling.u.max(),
+        rtol=1e-9,
+        atol=1e-12 * rf.scaling.u.max(),
     )
     # y = C z = C x exactly
     np.testing.assert_allclose(rf.z_from_x(x) @ rf.C.T, x @ rf.C.T, atol=1e-12)
@@ -289,8 +302,9 @@ def test_body_rates_from_quat_rate_of_a_constant_body_rotation():
         dq = np.hstack([np.cos(a * t / 2), np.sin(a * t / 2) * w / a])
         a0, av = q0[:, :1], q0[:, 1:]
         b0, bv = dq[:, :1], dq[:, 1:]
-        return np.hstack([a0 * b0 - np.sum(av * bv, axis=1, keepdims=True),
-                          a0 * bv + b0 * av + np.cross(av, bv)])
+        return np.hstack(
+            [a0 * b0 - np.sum(av * bv, axis=1, keepdims=True), a0 * bv + b0 * av + np.cross(av, bv)]
+        )
 
     h = 1e-6
     qdot = (q_of(h) - q_of(-h)) / (2 * h)

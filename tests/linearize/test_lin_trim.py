@@ -117,9 +117,18 @@ def _hold(vehicle, t, dt=2e-4, T=1.0):
     return m.step(x0, t.input[None], dt, env, nsteps=int(round(T / dt)))[0]
 
 
-@pytest.mark.parametrize("name,failed", [("crazyflie21", None), ("bebop2", None), ("octorotor", None),
-                                         ("spherical_uav", None), ("bebop2", 1), ("bebop2", 4),
-                                         ("crazyflie21", 4)])
+@pytest.mark.parametrize(
+    "name,failed",
+    [
+        ("crazyflie21", None),
+        ("bebop2", None),
+        ("octorotor", None),
+        ("spherical_uav", None),
+        ("bebop2", 1),
+        ("bebop2", 4),
+        ("crazyflie21", 4),
+    ],
+)
 def test_simulation_stays_at_trim(name, failed):
     v = load(name)
     t = trim(v, failed, ignore_limits=True)
@@ -144,7 +153,9 @@ def test_asymmetric_sil_geometry():
     # independent check: forces balance weight and both tilting moments about the centre
     pos = np.array([r.position for r in v.sil_rotors])
     F = t.forces
-    np.testing.assert_allclose([F.sum(), F @ pos[:, 1], -F @ pos[:, 0]], [0.5 * 9.81, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(
+        [F.sum(), F @ pos[:, 1], -F @ pos[:, 0]], [0.5 * 9.81, 0, 0], atol=1e-12
+    )
     for j in (2, 3):
         with pytest.raises(InfeasibleTrim, match="cannot push down") as exc:
             trim(v, j, geometry="sil", ignore_limits=True)

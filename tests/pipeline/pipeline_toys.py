@@ -32,8 +32,14 @@ def real(name: str):
     return load_design(DESIGNS / f"{name}.toml")
 
 
-def shortened(name: str, *, count: int | None = None, duration: float | None = None,
-              fidelity: tuple | None = None, **changes):
+def shortened(
+    name: str,
+    *,
+    count: int | None = None,
+    duration: float | None = None,
+    fidelity: tuple | None = None,
+    **changes,
+):
     """``designs/<name>.toml`` with a smaller campaign, HTML only.
 
     ``count`` replaces every scenario's ``initial_states.count``; ``duration`` every
@@ -129,6 +135,7 @@ def toy(tilt: float = TOY_TILT_OK):
 
 # ------------------------------------------------------------------ stand-in stages
 
+
 @dataclass(frozen=True, eq=False)
 class Toy(Result):
     """A stand-in stage result: a number, an array, its checks."""
@@ -146,8 +153,9 @@ def _check(name, kind, verdict, **kw):
     return Check(name, kind, verdict, 0.5 if verdict else 2.0, 1.0, "", "<=", **kw)
 
 
-def standin_stages(*, feasible=True, certificate=True, requirement=True, fail=None,
-                   error=None, interrupt=None):
+def standin_stages(
+    *, feasible=True, certificate=True, requirement=True, fail=None, error=None, interrupt=None
+):
     """The stand-in pipeline vehicle → model → pd/gains → verification.
 
     fail : stage id that raises ``error`` (default a NumericalError);
@@ -159,40 +167,84 @@ def standin_stages(*, feasible=True, certificate=True, requirement=True, fail=No
 
     def model(vehicle):
         assert vehicle.stage == "vehicle"
-        return Toy("model", 2.0, np.array([-1.0 + 2.0j, -1.0 - 2.0j]),
-                   (_check("trim within the rotor-speed limits", "feasibility", feasible),))
+        return Toy(
+            "model",
+            2.0,
+            np.array([-1.0 + 2.0j, -1.0 - 2.0j]),
+            (_check("trim within the rotor-speed limits", "feasibility", feasible),),
+        )
 
     def gains(vehicle, model):
         assert (vehicle.stage, model.stage) == ("vehicle", "model")
-        return Toy("pd/gains", 3.0, np.eye(2),
-                   (_check("a certificate", "certificate", certificate, variant="pd"),))
+        return Toy(
+            "pd/gains",
+            3.0,
+            np.eye(2),
+            (_check("a certificate", "certificate", certificate, variant="pd"),),
+        )
 
     def verification(vehicle, model, gains):
         assert gains.stage == "pd/gains"
-        return Toy("verification", 4.0, np.linspace(0.0, 1.0, 5),
-                   tuple(_check("max_abs_roll_pitch", "requirement", requirement, fidelity=f,
-                                variant="pd", scenario="hold") for f in ("ideal", "realistic")))
+        return Toy(
+            "verification",
+            4.0,
+            np.linspace(0.0, 1.0, 5),
+            tuple(
+                _check(
+                    "max_abs_roll_pitch",
+                    "requirement",
+                    requirement,
+                    fidelity=f,
+                    variant="pd",
+                    scenario="hold",
+                )
+                for f in ("ideal", "realistic")
+            ),
+        )
 
-    spec = {"vehicle": (vehicle, (), ()),
-            "model": (model, ("vehicle",), ()),
-            "pd/gains": (gains, ("vehicle", "model"), ()),
-            "verification": (verification, ("vehicle", "model", "pd/gains"),
-                             ("vehicle", "model", "gains"))}
+    spec = {
+        "vehicle": (vehicle, (), ()),
+        "model": (model, ("vehicle",), ()),
+        "pd/gains": (gains, ("vehicle", "model"), ()),
+        "verification": (
+            verification,
+            ("vehicle", "model", "pd/gains"),
+            ("vehicle", "model", "gains"),
+        ),
+    }
     out = []
     for sid, (fn, needs, args) in spec.items():
         if sid == fail:
-            exc = error if error is not None else NumericalError(
-                f"{sid}: stand-in failure (residual 1e3)")
+            exc = (
+                error
+                if error is not None
+                else NumericalError(f"{sid}: stand-in failure (residual 1e3)")
+            )
 
             def fn(_exc=exc, **kw):
                 raise _exc
         elif sid == interrupt:
+
             def fn(**kw):
                 raise KeyboardInterrupt
+
         out.append(Stage(sid, fn, needs, f"stand-in {sid}", args))
     return out
 
 
-__all__ = ["ROOT", "DESIGNS", "DESIGN_FILES", "real", "shortened", "toy", "toy_text", "toy_file",
-           "TOY_TILT_OK", "TOY_TILT_FAIL", "Toy", "STANDIN_IDS", "standin_stages",
-           "ModelError"]
+__all__ = [
+    "ROOT",
+    "DESIGNS",
+    "DESIGN_FILES",
+    "real",
+    "shortened",
+    "toy",
+    "toy_text",
+    "toy_file",
+    "TOY_TILT_OK",
+    "TOY_TILT_FAIL",
+    "Toy",
+    "STANDIN_IDS",
+    "standin_stages",
+    "ModelError",
+]

@@ -28,7 +28,7 @@ from workbench.pipeline import (
 )
 from workbench.runs import RESULTS_SCHEMA, load_run
 
-FOLDER = "toy-seed3"   # <name>-seed<seed> of the toy design
+FOLDER = "toy-seed3"  # <name>-seed<seed> of the toy design
 
 
 def _entries(folder):
@@ -37,16 +37,28 @@ def _entries(folder):
 
 # ------------------------------------------------------------------ exit codes
 
-@pytest.mark.parametrize("kw,code", [
-    ({}, 0),
-    ({"feasible": False}, 1),                  # infeasible trim: a failed check
-    ({"certificate": False}, 1),               # a certificate failed
-    ({"requirement": False}, 1),               # a requirement failed
-    ({"fail": "pd/gains"}, 3),                 # a numerical failure
-    ({"fail": "model", "error": ModelError("rotor 7: the vehicle has 4")}, 2),  # bad input
-    ({"fail": "pd/gains", "feasible": False}, 3),   # a failure outranks a failed check
-], ids=["ok", "infeasible", "certificate", "requirement", "numerical", "model error",
-        "failure and failed check"])
+
+@pytest.mark.parametrize(
+    "kw,code",
+    [
+        ({}, 0),
+        ({"feasible": False}, 1),  # infeasible trim: a failed check
+        ({"certificate": False}, 1),  # a certificate failed
+        ({"requirement": False}, 1),  # a requirement failed
+        ({"fail": "pd/gains"}, 3),  # a numerical failure
+        ({"fail": "model", "error": ModelError("rotor 7: the vehicle has 4")}, 2),  # bad input
+        ({"fail": "pd/gains", "feasible": False}, 3),  # a failure outranks a failed check
+    ],
+    ids=[
+        "ok",
+        "infeasible",
+        "certificate",
+        "requirement",
+        "numerical",
+        "model error",
+        "failure and failed check",
+    ],
+)
 def test_exit_codes(kw, code):
     records, checks, exit_code = run_stages(toy(), standin_stages(**kw))
     assert exit_code == code
@@ -60,8 +72,12 @@ def test_exit_codes(kw, code):
 def test_a_failed_stage_skips_what_needs_it_and_names_the_stage():
     records, checks, code = run_stages(toy(), standin_stages(fail="model"))
     status = {r.name: r.status for r in records}
-    assert status == {"vehicle": "ok", "model": "failed", "pd/gains": "skipped",
-                      "verification": "skipped"}
+    assert status == {
+        "vehicle": "ok",
+        "model": "failed",
+        "pd/gains": "skipped",
+        "verification": "skipped",
+    }
     err = records[1].error
     assert err["exit_code"] == 3 and err["type"] == "NumericalError"
     assert err["message"].startswith("stage model (stand-in model): ")
@@ -96,19 +112,28 @@ def test_a_real_design_flies_the_variants_whose_stages_succeeded():
     def broken(**kw):
         raise NumericalError("gains: no gains today")
 
-    stages = [Stage(s.name, broken, s.needs, s.title, s.args) if s.name == "pd/gains" else s
-              for s in stages]
+    stages = [
+        Stage(s.name, broken, s.needs, s.title, s.args) if s.name == "pd/gains" else s
+        for s in stages
+    ]
     records, checks, code = run_stages(d, stages)
     status = {r.name: r.status for r in records}
-    assert status == {"vehicle": "ok", "model": "ok", "pd/gains": "failed", "pid/gains": "ok",
-                      "verification": "ok"}
+    assert status == {
+        "vehicle": "ok",
+        "model": "ok",
+        "pd/gains": "failed",
+        "pid/gains": "ok",
+        "verification": "ok",
+    }
     assert code == 3
     ver = records[-1].result
     assert set(ver.results) == {("pid", "hold", "ideal"), ("pid", "hold", "realistic")}
     assert {c.variant for c in checks if c.kind == "requirement"} == {"pid"}
     # no variant left: verification fails and says so
-    stages = [Stage(s.name, broken, s.needs, s.title, s.args) if s.name.endswith("/gains") else s
-              for s in stages]
+    stages = [
+        Stage(s.name, broken, s.needs, s.title, s.args) if s.name.endswith("/gains") else s
+        for s in stages
+    ]
     records, _, code = run_stages(d, stages)
     assert records[-1].status == "failed" and code == 3
     assert "no controller variant has a result to fly" in records[-1].error["message"]
@@ -116,11 +141,21 @@ def test_a_real_design_flies_the_variants_whose_stages_succeeded():
 
 def test_design_stages_of_the_designs():
     ids = [s.name for s in design_stages(real("flagship"))]
-    assert ids == ["vehicle", "model", "hinf/synthesis", "hinf/reduction", "hinf/certificates",
-                   "verification"]
+    assert ids == [
+        "vehicle",
+        "model",
+        "hinf/synthesis",
+        "hinf/reduction",
+        "hinf/certificates",
+        "verification",
+    ]
     st = {s.name: s for s in design_stages(real("flagship"))}
-    assert set(st["hinf/certificates"].needs) == {"vehicle", "model", "hinf/synthesis",
-                                                 "hinf/reduction"}
+    assert set(st["hinf/certificates"].needs) == {
+        "vehicle",
+        "model",
+        "hinf/synthesis",
+        "hinf/reduction",
+    }
     assert st["hinf/synthesis"].title == "hinf: H∞ loop-shaping synthesis"
     ids = [s.name for s in design_stages(real("crazyflie_wind_pd"))]
     assert ids == ["vehicle", "model", "pd/gains", "adaptive/gains", "verification"]
@@ -128,27 +163,45 @@ def test_design_stages_of_the_designs():
 
 # ------------------------------------------------------------------ the run folder
 
+
 def test_all_checks_pass_gives_exit_0_and_a_complete_folder(tmp_path):
     d = toy()
     res = run(d, out=tmp_path, stages=standin_stages())
     assert res.exit_code == 0 and res.summary == "every check passed (4 checks)"
     assert res.run_dir == tmp_path / FOLDER and res.reports == ()
     assert _entries(res.run_dir) == ["arrays.npz", "design.toml", "results.json"]
-    assert _entries(tmp_path) == [FOLDER]          # no temporary folder is left behind
+    assert _entries(tmp_path) == [FOLDER]  # no temporary folder is left behind
     saved = load_run(res.run_dir)
     r = saved.results
     assert r["schema"] == RESULTS_SCHEMA == 2 and r["exit_code"] == 0
     assert r["stage_order"] == list(STANDIN_IDS) and set(r["stages"]) == set(STANDIN_IDS)
-    assert r["stages"]["pd/gains"] == {"title": "stand-in pd/gains", "status": "ok",
-                                       "seconds": r["stages"]["pd/gains"]["seconds"],
-                                       "result": {"stage": "pd/gains", "value": 3.0}}
+    assert r["stages"]["pd/gains"] == {
+        "title": "stand-in pd/gains",
+        "status": "ok",
+        "seconds": r["stages"]["pd/gains"]["seconds"],
+        "result": {"stage": "pd/gains", "value": 3.0},
+    }
     assert len(r["checks"]) == 4
     for c in r["checks"]:
-        assert set(c) >= {"name", "kind", "verdict", "value", "limit", "unit", "relation",
-                          "fidelity", "variant", "scenario", "explanation"}
-        assert not {"passed", "detail"} & set(c)        # the schema-1 names are gone
+        assert set(c) >= {
+            "name",
+            "kind",
+            "verdict",
+            "value",
+            "limit",
+            "unit",
+            "relation",
+            "fidelity",
+            "variant",
+            "scenario",
+            "explanation",
+        }
+        assert not {"passed", "detail"} & set(c)  # the schema-1 names are gone
     assert {(c["kind"], c["variant"], c["scenario"]) for c in r["checks"]} == {
-        ("feasibility", "", ""), ("certificate", "pd", ""), ("requirement", "pd", "hold")}
+        ("feasibility", "", ""),
+        ("certificate", "pd", ""),
+        ("requirement", "pd", "hold"),
+    }
     # the resolved design written is the design run
     assert load_design(res.run_dir / "design.toml") == d
     assert saved.design_toml == design_to_toml(d)
@@ -194,12 +247,23 @@ def test_a_real_run_folder_has_every_flight_under_verification(tmp_path):
     assert flights == {(v, "hold", f) for v in ("pd", "pid") for f in ("ideal", "realistic")}
     for v, s, f in flights:
         pre = f"verification/{v}/{s}/{f}"
-        for name in ("t", "ref_position", "env/tilt", "metric/max_abs_roll_pitch",
-                     "metric/diverged_fraction", "worst/euler", "outcome"):
+        for name in (
+            "t",
+            "ref_position",
+            "env/tilt",
+            "metric/max_abs_roll_pitch",
+            "metric/diverged_fraction",
+            "worst/euler",
+            "outcome",
+        ):
             assert f"{pre}/{name}" in saved.arrays, f"{pre}/{name}"
         # the saved metric is the saved check's value
-        (c,) = [c for c in r["checks"] if (c["variant"], c["scenario"], c["fidelity"]) == (v, s, f)
-                and c["name"] == "max_abs_roll_pitch"]
+        (c,) = [
+            c
+            for c in r["checks"]
+            if (c["variant"], c["scenario"], c["fidelity"]) == (v, s, f)
+            and c["name"] == "max_abs_roll_pitch"
+        ]
         assert c["value"] == pytest.approx(saved.arrays[f"{pre}/metric/max_abs_roll_pitch"].max())
         assert c["metric"] == "max_abs_roll_pitch" and c["after"] == 0.0
     ver = r["stages"]["verification"]["result"]
@@ -209,6 +273,7 @@ def test_a_real_run_folder_has_every_flight_under_verification(tmp_path):
 
 
 # ------------------------------------------------------------------ finalize
+
 
 def test_finalize_runs_in_the_temporary_folder_before_it_is_moved(tmp_path):
     final = tmp_path / FOLDER
@@ -251,13 +316,14 @@ def _old_folder(out):
 
 
 def _assert_untouched(out, old, before):
-    assert _entries(out) == [FOLDER]                     # no partial or hidden folder
+    assert _entries(out) == [FOLDER]  # no partial or hidden folder
     assert (old / "results.json").read_text() == before
     assert _entries(old) == ["arrays.npz", "design.toml", "results.json"]
 
 
-@pytest.mark.parametrize("exc", [RuntimeError("report broke"), KeyboardInterrupt()],
-                         ids=["exception", "interrupt"])
+@pytest.mark.parametrize(
+    "exc", [RuntimeError("report broke"), KeyboardInterrupt()], ids=["exception", "interrupt"]
+)
 def test_a_failing_finalize_leaves_no_folder_and_the_old_one_intact(tmp_path, exc):
     def finalize(tmp):
         (tmp / "report.html").write_text("half")
@@ -268,8 +334,7 @@ def test_a_failing_finalize_leaves_no_folder_and_the_old_one_intact(tmp_path, ex
     assert _entries(tmp_path / "a") == []
     old, before = _old_folder(tmp_path / "b")
     with pytest.raises(type(exc)):
-        run(toy(), out=tmp_path / "b", stages=standin_stages(requirement=False),
-            finalize=finalize)
+        run(toy(), out=tmp_path / "b", stages=standin_stages(requirement=False), finalize=finalize)
     _assert_untouched(tmp_path / "b", old, before)
 
 
@@ -301,7 +366,7 @@ def test_an_interrupt_while_moving_into_place_keeps_the_old_folder(tmp_path, mon
 
     def replace(src, dst):
         moves.append((Path(src).name, Path(dst).name))
-        if len(moves) == 2:          # the new folder into place
+        if len(moves) == 2:  # the new folder into place
             raise KeyboardInterrupt
         return real_replace(src, dst)
 
@@ -309,7 +374,7 @@ def test_an_interrupt_while_moving_into_place_keeps_the_old_folder(tmp_path, mon
     with pytest.raises(KeyboardInterrupt):
         run(toy(), out=tmp_path, stages=standin_stages(requirement=False))
     monkeypatch.undo()
-    assert moves[0][0] == FOLDER                   # the old folder was set aside first
+    assert moves[0][0] == FOLDER  # the old folder was set aside first
     _assert_untouched(tmp_path, old, before)
 
 
@@ -354,8 +419,11 @@ sys.exit(main(["run", {design!r}, "--out", {out!r}]))
 """
 
 
-@pytest.mark.parametrize("script,started", [(SLOW_REPORT, "rendered"), (SLOW_STAGE, "flying")],
-                         ids=["while rendering", "in a stage"])
+@pytest.mark.parametrize(
+    "script,started",
+    [(SLOW_REPORT, "rendered"), (SLOW_STAGE, "flying")],
+    ids=["while rendering", "in a stage"],
+)
 def test_sigint_to_a_real_workbench_run_leaves_no_partial_folder(tmp_path, script, started):
     design = toy_file(tmp_path)
     out = tmp_path / "out"
@@ -364,13 +432,19 @@ def test_sigint_to_a_real_workbench_run_leaves_no_partial_folder(tmp_path, scrip
     (old / "results.json").write_text("the old run")
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
     code = textwrap.dedent(script.format(design=str(design), out=str(out)))
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
-    watchdog = threading.Timer(180, proc.kill)   # a run that never starts must not hang the tests
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+        env=env,
+    )
+    watchdog = threading.Timer(180, proc.kill)  # a run that never starts must not hang the tests
     watchdog.start()
     try:
         line = proc.stdout.readline().strip()
-        if line != started:   # say why, not just that
+        if line != started:  # say why, not just that
             proc.kill()
             pytest.fail(f"the run did not start: {line!r} {proc.stderr.read()[-2000:]}")
         if started == "rendered":  # the temporary folder exists, complete, beside the old one
@@ -384,11 +458,12 @@ def test_sigint_to_a_real_workbench_run_leaves_no_partial_folder(tmp_path, scrip
             proc.wait()
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
-    assert _entries(out) == [FOLDER]                    # no partial or hidden folder
+    assert _entries(out) == [FOLDER]  # no partial or hidden folder
     assert _entries(old) == ["results.json"] and (old / "results.json").read_text() == "the old run"
 
 
 # ------------------------------------------------------------------ progress, determinism
+
 
 def test_progress_goes_to_stderr_only(capsys):
     _, _, code = run_stages(toy(), standin_stages(), progress=True)
@@ -413,9 +488,23 @@ def test_the_same_design_and_seed_give_the_same_results(tmp_path):
     d = toy()
     a = run(d, out=tmp_path / "a")
     env = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "PYTHONHASHSEED": "12345"}
-    proc = subprocess.run([sys.executable, "-m", "workbench.cli", "run", str(toy_file(tmp_path)),
-                           "--out", str(tmp_path / "b"), "--json"], capture_output=True,
-                          text=True, timeout=300, cwd=ROOT, env=env)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "workbench.cli",
+            "run",
+            str(toy_file(tmp_path)),
+            "--out",
+            str(tmp_path / "b"),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+        env=env,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     b = SimpleNamespace(run_dir=tmp_path / "b" / FOLDER)
     ra, rb = (json.loads((x.run_dir / "results.json").read_text()) for x in (a, b))
@@ -438,6 +527,7 @@ def test_a_failing_requirement_of_a_real_design(tmp_path):
     assert res.exit_code == 1
     failed = [c for c in res.checks if not c.verdict]
     assert {(c.variant, c.fidelity) for c in failed} == {
-        (v, f) for v in ("pd", "pid") for f in ("ideal", "realistic")}
+        (v, f) for v in ("pd", "pid") for f in ("ideal", "realistic")
+    }
     assert all(c.name == "max_abs_roll_pitch" and c.value > TOY_TILT_FAIL for c in failed)
     assert res.summary == f"{len(failed)} of {len(res.checks)} checks failed"

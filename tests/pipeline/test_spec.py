@@ -29,8 +29,12 @@ GOOD = {
     "name": "t",
     "vehicle": {"preset": "bebop2", "overrides": {"mass": 0.45}},
     "model": {"kind": "rotor_failure", "failed_rotor": 4},
-    "controllers": {"hinf": {"kind": "hinf_loopsyn", "synthesis": {
-        "method": "loopsyn", "target": {"kind": "integrator", "crossover": 12.0}}}},
+    "controllers": {
+        "hinf": {
+            "kind": "hinf_loopsyn",
+            "synthesis": {"method": "loopsyn", "target": {"kind": "integrator", "crossover": 12.0}},
+        }
+    },
     "scenarios": {"recovery": {"duration": 2.0}},
     "requirements": [{"metric": "max_abs_roll_pitch", "max": 0.05, "after": 1}],
 }
@@ -65,11 +69,16 @@ def _by_key(raw) -> dict:
 
 def test_the_four_designs_exist():
     names = {p.name for p in DESIGN_FILES}
-    assert {"flagship.toml", "crazyflie_rotor_failure.toml", "crazyflie_rotor_failure_paper.toml",
-            "crazyflie_wind_pd.toml"} <= names
+    assert {
+        "flagship.toml",
+        "crazyflie_rotor_failure.toml",
+        "crazyflie_rotor_failure_paper.toml",
+        "crazyflie_wind_pd.toml",
+    } <= names
 
 
 # ------------------------------------------------------------------ round trip
+
 
 @pytest.mark.parametrize("path", DESIGN_FILES, ids=lambda p: p.name)
 def test_round_trip_of_every_design(path, tmp_path):
@@ -81,7 +90,7 @@ def test_round_trip_of_every_design(path, tmp_path):
     d2 = load_design(out)
     assert d2 == d
     assert design_hash(d2) == design_hash(d) == d.hash and len(d.hash) == 64
-    assert design_to_toml(d2) == text   # the resolved TOML is a fixed point
+    assert design_to_toml(d2) == text  # the resolved TOML is a fixed point
     # the resolved TOML is plain TOML with every default written out
     assert tomllib.loads(text) == d.to_dict()
 
@@ -121,9 +130,11 @@ def test_frozen_all_the_way_down_no_table_changes_in_place():
     """A design is frozen: its tables of named things cannot be changed behind its hash."""
     d = parse_design(good())
     before = d.hash
-    for table, key, value in ((d.vehicle.overrides, "mass", 1.0),
-                              (d.controllers, "other", d.controllers["hinf"]),
-                              (d.scenarios, "other", d.scenarios["recovery"])):
+    for table, key, value in (
+        (d.vehicle.overrides, "mass", 1.0),
+        (d.controllers, "other", d.controllers["hinf"]),
+        (d.scenarios, "other", d.scenarios["recovery"]),
+    ):
         with pytest.raises(TypeError):
             table[key] = value
     assert d.hash == before
@@ -136,7 +147,7 @@ def test_hash_changes_with_any_value_and_the_seed():
     raw["controllers"]["hinf"]["synthesis"]["target"]["crossover"] = 12.5
     assert design_hash(parse_design(raw)) != design_hash(d)
     assert with_seed(d, 7).simulation.seed == 7 == with_seed(d, 7).seed
-    assert d.simulation.seed == 0       # the original is unchanged
+    assert d.simulation.seed == 0  # the original is unchanged
     for bad in (-1, 1.5, True, "3"):
         with pytest.raises(SpecError) as info:
             with_seed(d, bad)
@@ -152,32 +163,42 @@ def test_load_design_seed_overrides_the_file(tmp_path):
 
 def test_with_changes_replaces_by_dotted_key_and_checks_like_a_file():
     d = parse_design(good())
-    e = with_changes(d, {"scenarios.recovery.duration": 4.0,
-                         "controllers.hinf.reduction.method": "none",
-                         "simulation.fidelity": ("ideal",),
-                         "requirements": [{"metric": "diverged_fraction", "max": 0.0,
-                                           "fidelity": ["ideal"]}]})
+    e = with_changes(
+        d,
+        {
+            "scenarios.recovery.duration": 4.0,
+            "controllers.hinf.reduction.method": "none",
+            "simulation.fidelity": ("ideal",),
+            "requirements": [{"metric": "diverged_fraction", "max": 0.0, "fidelity": ["ideal"]}],
+        },
+    )
     assert e.scenarios["recovery"].duration == 4.0
     assert e.controllers["hinf"].reduction.method == "none"
     assert e.simulation.fidelity == ("ideal",)
     assert [r.metric for r in e.requirements] == ["diverged_fraction"]
     assert d.scenarios["recovery"].duration == 2.0 and d.simulation.fidelity == (
-        "ideal", "realistic")
+        "ideal",
+        "realistic",
+    )
     with pytest.raises(DesignErrors) as info:
         with_changes(d, {"scenarios.recovery.duration": -1.0})
     assert [x.path for x in info.value.errors] == ["scenarios.recovery.duration"]
-    with pytest.raises(DesignErrors) as info:   # cross-field rules too
+    with pytest.raises(DesignErrors) as info:  # cross-field rules too
         with_changes(d, {"scenarios.recovery.duration": 0.5})
     assert [x.path for x in info.value.errors] == ["requirements[0].after"]
     with pytest.raises(DesignErrors):
-        with_changes(d, {"name.sub": 1})          # not a table
+        with_changes(d, {"name.sub": 1})  # not a table
 
 
-@pytest.mark.parametrize("change,key", [
-    ({"vehicle.preset": "bebop"}, "vehicle.preset"),
-    ({"vehicle.overrides": {"omega_mx": 1000.0}}, "vehicle.overrides.omega_mx"),
-    ({"model.failed_rotor": 7}, "model.failed_rotor"),
-], ids=["preset", "override", "rotor"])
+@pytest.mark.parametrize(
+    "change,key",
+    [
+        ({"vehicle.preset": "bebop"}, "vehicle.preset"),
+        ({"vehicle.overrides": {"omega_mx": 1000.0}}, "vehicle.overrides.omega_mx"),
+        ({"model.failed_rotor": 7}, "model.failed_rotor"),
+    ],
+    ids=["preset", "override", "rotor"],
+)
 def test_with_changes_checks_the_vehicle_like_a_file(change, key):
     """``with_changes`` is "checked like a file": the vehicle rules too."""
     d = parse_design(good())
@@ -187,6 +208,7 @@ def test_with_changes_checks_the_vehicle_like_a_file(change, key):
 
 
 # ------------------------------------------------------------------ generated files
+
 
 def test_readme_is_generated_and_current():
     text = (DESIGNS / "README.md").read_text(encoding="utf-8")
@@ -267,6 +289,7 @@ def test_readme_lists_every_metric_and_kind():
 
 # ------------------------------------------------------------------ the JSON Schema
 
+
 @pytest.fixture(scope="module")
 def validator():
     schema = json.loads((DESIGNS / "schema.json").read_text(encoding="utf-8"))
@@ -324,22 +347,27 @@ def test_the_loader_refuses_what_the_schema_refuses(what):
 
 # ------------------------------------------------------------------ errors
 
+
 def test_every_error_is_collected_with_file_and_dotted_key():
     raw = good()
-    raw["scenarios"]["recovery"]["initial_states"] = {"cuont": 5}      # misspelt key
-    raw["simulation"] = {"seed": 1.5}                                  # wrong type
-    raw["requirements"][0]["max"] = -0.05                              # out of range
-    del raw["model"]                                                   # missing section
+    raw["scenarios"]["recovery"]["initial_states"] = {"cuont": 5}  # misspelt key
+    raw["simulation"] = {"seed": 1.5}  # wrong type
+    raw["requirements"][0]["max"] = -0.05  # out of range
+    del raw["model"]  # missing section
     errs = _errors(raw)
     by_key = {e.path: e for e in errs}
-    assert set(by_key) == {"scenarios.recovery.initial_states.cuont", "simulation.seed",
-                           "requirements[0].max", "model"}
+    assert set(by_key) == {
+        "scenarios.recovery.initial_states.cuont",
+        "simulation.seed",
+        "requirements[0].max",
+        "model",
+    }
     assert "unknown key" in by_key["scenarios.recovery.initial_states.cuont"].msg
     assert "did you mean 'count'" in by_key["scenarios.recovery.initial_states.cuont"].msg
     assert "1.5" in by_key["simulation.seed"].msg and "integer" in by_key["simulation.seed"].msg
     msg = by_key["requirements[0].max"].msg
     assert "-0.05" in msg and "0" in msg.split("-0.05", 1)[1]
-    assert ("greater than or equal" in msg or ">=" in msg)
+    assert "greater than or equal" in msg or ">=" in msg
     assert "missing" in by_key["model"].msg and "expected" in by_key["model"].msg
     # one line per error, each starting with the file and the key
     lines = str(DesignErrors(errs, "bad.toml")).splitlines()
@@ -392,15 +420,27 @@ def test_a_variant_named_like_a_kind_keeps_its_name_in_error_keys():
     assert "did you mean 'kp_pos'" in errs["controllers.pid.kp_pso"]
 
 
-@pytest.mark.parametrize("section,value,key", [
-    ("controllers.hinf.synthesis.target", {"kind": "integrator", "crossover": -15.0},
-     "controllers.hinf.synthesis.target.crossover"),
-    ("scenarios.recovery.faults", [{"kind": "partial", "rotor": 1, "effectiveness": 1.5}],
-     "scenarios.recovery.faults[0].effectiveness"),
-    ("scenarios.recovery.reference", {"kind": "waypoints", "points": [[0, 0, 0], [1, 0, 0]],
-                                      "durations": [1.0, 2.0]},
-     "scenarios.recovery.reference.durations"),
-], ids=["variant", "fault", "reference"])
+@pytest.mark.parametrize(
+    "section,value,key",
+    [
+        (
+            "controllers.hinf.synthesis.target",
+            {"kind": "integrator", "crossover": -15.0},
+            "controllers.hinf.synthesis.target.crossover",
+        ),
+        (
+            "scenarios.recovery.faults",
+            [{"kind": "partial", "rotor": 1, "effectiveness": 1.5}],
+            "scenarios.recovery.faults[0].effectiveness",
+        ),
+        (
+            "scenarios.recovery.reference",
+            {"kind": "waypoints", "points": [[0, 0, 0], [1, 0, 0]], "durations": [1.0, 2.0]},
+            "scenarios.recovery.reference.durations",
+        ),
+    ],
+    ids=["variant", "fault", "reference"],
+)
 def test_an_out_of_range_value_is_named_by_the_key_of_the_file(section, value, key):
     raw = good()
     _set(raw, section, value)
@@ -423,7 +463,7 @@ def test_a_boolean_for_a_float_is_refused(key):
     _set(raw, key, True)
     errs = _by_key(raw)
     assert key in errs, errs
-    assert "got true" in errs[key]      # the value as TOML spells it
+    assert "got true" in errs[key]  # the value as TOML spells it
 
 
 def test_a_wrong_type_names_the_value_and_what_was_expected():
@@ -434,16 +474,19 @@ def test_a_wrong_type_names_the_value_and_what_was_expected():
     assert "'four'" in errs["model.failed_rotor"] and "integer" in errs["model.failed_rotor"]
 
 
-@pytest.mark.parametrize("key,value,meant", [
-    ("model.kind", "rotor_failur", "rotor_failure"),
-    ("requirements[0].metric", "max_abs_rol_pitch", "max_abs_roll_pitch"),
-    ("controllers.hinf.kind", "hinf_loopsin", "hinf_loopsyn"),
-    ("scenarios.recovery.faults[0].kind", "partal", "partial"),
-], ids=["model kind", "metric", "controller kind", "fault kind"])
+@pytest.mark.parametrize(
+    "key,value,meant",
+    [
+        ("model.kind", "rotor_failur", "rotor_failure"),
+        ("requirements[0].metric", "max_abs_rol_pitch", "max_abs_roll_pitch"),
+        ("controllers.hinf.kind", "hinf_loopsin", "hinf_loopsyn"),
+        ("scenarios.recovery.faults[0].kind", "partal", "partial"),
+    ],
+    ids=["model kind", "metric", "controller kind", "fault kind"],
+)
 def test_a_misspelt_choice_gets_a_did_you_mean(key, value, meant):
     raw = good()
-    raw["scenarios"]["recovery"]["faults"] = [{"kind": "partial", "rotor": 1,
-                                               "effectiveness": 0.5}]
+    raw["scenarios"]["recovery"]["faults"] = [{"kind": "partial", "rotor": 1, "effectiveness": 0.5}]
     if key.startswith("requirements"):
         raw["requirements"][0]["metric"] = value
     elif key.startswith("scenarios"):
@@ -476,14 +519,21 @@ def test_missing_sections_name_what_they_hold():
 
 def test_a_version_1_file_is_told_what_changed(tmp_path):
     p = tmp_path / "old.toml"
-    p.write_text("schema_version = 1\n[synthesis]\nmethod = 'loopsyn'\n[verification]\n"
-                 "duration = 5.0\n")
+    p.write_text(
+        "schema_version = 1\n[synthesis]\nmethod = 'loopsyn'\n[verification]\nduration = 5.0\n"
+    )
     with pytest.raises(DesignErrors) as info:
         load_design(p)
     (e,) = info.value.errors
     assert e.path == "schema_version" and e.file == str(p)
-    for moved in ("[controllers.<name>]", "hinf_loopsyn", "[scenarios.<name>]", "[simulation]",
-                  "[[requirements]]", "rate_hz"):
+    for moved in (
+        "[controllers.<name>]",
+        "hinf_loopsyn",
+        "[scenarios.<name>]",
+        "[simulation]",
+        "[[requirements]]",
+        "rate_hz",
+    ):
         assert moved in e.msg, moved
     errs = _by_key(good(schema_version=3))
     assert list(errs) == ["schema_version"] and "3" in errs["schema_version"]
@@ -520,6 +570,7 @@ def test_the_file_name_is_a_checked_name(tmp_path):
 
 # ------------------------------------------------------------------ cross-field rules
 
+
 def test_requirements_must_name_known_variants_and_scenarios():
     raw = good()
     raw["requirements"][0]["variants"] = ["hnf"]
@@ -540,11 +591,12 @@ def test_a_requirement_at_a_fidelity_not_simulated_is_refused():
 def test_after_must_be_before_the_end_of_every_scenario_it_applies_to():
     raw = good()
     raw["scenarios"]["long"] = {"duration": 10.0}
-    raw["requirements"] = [{"metric": "diverged_fraction", "max": 0.0, "after": 3.0},
-                           {"metric": "diverged_fraction", "max": 0.0, "after": 3.0,
-                            "scenarios": ["long"]}]
+    raw["requirements"] = [
+        {"metric": "diverged_fraction", "max": 0.0, "after": 3.0},
+        {"metric": "diverged_fraction", "max": 0.0, "after": 3.0, "scenarios": ["long"]},
+    ]
     errs = _by_key(raw)
-    assert list(errs) == ["requirements[0].after"]   # [1] applies only to the 10 s scenario
+    assert list(errs) == ["requirements[0].after"]  # [1] applies only to the 10 s scenario
     assert "scenarios.recovery.duration = 2 s" in errs["requirements[0].after"]
     assert "3" in errs["requirements[0].after"]
 
@@ -556,7 +608,7 @@ def test_a_controller_rate_must_divide_the_physics_rate(rate, expect):
     errs = _by_key(raw)
     assert list(errs) == ["controllers.hinf.rate_hz"]
     assert expect in errs["controllers.hinf.rate_hz"] and "2000" in errs["controllers.hinf.rate_hz"]
-    raw["simulation"] = {"physics_hz": 12 * rate}            # a whole multiple is fine
+    raw["simulation"] = {"physics_hz": 12 * rate}  # a whole multiple is fine
     parse_design(raw)
 
 
@@ -567,9 +619,10 @@ def test_a_kind_that_cannot_fly_the_model_is_refused():
     errs = _by_key(raw)
     assert set(errs) == {"controllers.pd.kind", "controllers.pi.kind"}
     assert "'cascaded_pd'" in errs["controllers.pd.kind"]
-    assert "'rotor_failure'" in errs["controllers.pd.kind"] and "hover" in errs[
-        "controllers.pd.kind"]
-    parse_design(HOVER)   # and flies a hover model
+    assert (
+        "'rotor_failure'" in errs["controllers.pd.kind"] and "hover" in errs["controllers.pd.kind"]
+    )
+    parse_design(HOVER)  # and flies a hover model
 
 
 def test_model_rotor_rules():
@@ -594,22 +647,30 @@ def test_every_cross_field_problem_is_named_at_once():
     raw["controllers"]["hinf"]["reduction"] = {"method": "fixed"}
     raw["controllers"]["hinf"]["rate_hz"] = 300.0
     raw["simulation"] = {"fidelity": ["ideal"]}
-    raw["requirements"].append({"metric": "diverged_fraction", "max": 0.0, "after": 2.0,
-                                "fidelity": ["ideal"]})
+    raw["requirements"].append(
+        {"metric": "diverged_fraction", "max": 0.0, "after": 2.0, "fidelity": ["ideal"]}
+    )
     errs = _by_key(raw)
-    assert set(errs) == {"controllers.hinf.reduction.order", "controllers.hinf.rate_hz",
-                         "requirements[0].fidelity", "requirements[1].after"}
+    assert set(errs) == {
+        "controllers.hinf.reduction.order",
+        "controllers.hinf.rate_hz",
+        "requirements[0].fidelity",
+        "requirements[1].after",
+    }
 
 
 def test_field_and_cross_field_problems_are_named_together():
     """All errors at once: a bad section does not hide the cross-field errors of the others."""
     raw = good()
-    del raw["model"]["failed_rotor"]                             # model section
+    del raw["model"]["failed_rotor"]  # model section
     raw["controllers"]["hinf"]["reduction"] = {"method": "fixed"}  # cross-field (variant)
-    raw["controllers"]["hinf"]["rate_hz"] = 300.0                # cross-field (simulation)
+    raw["controllers"]["hinf"]["rate_hz"] = 300.0  # cross-field (simulation)
     errs = _by_key(raw)
-    assert set(errs) == {"model.failed_rotor", "controllers.hinf.reduction.order",
-                         "controllers.hinf.rate_hz"}
+    assert set(errs) == {
+        "model.failed_rotor",
+        "controllers.hinf.reduction.order",
+        "controllers.hinf.rate_hz",
+    }
 
 
 def test_unknown_vehicle_preset_and_override_are_named():

@@ -54,6 +54,7 @@ def euler_by_hand(q):
 
 # ------------------------------------------------------------------ the flagship, once
 
+
 @pytest.fixture(scope="module")
 def flagship():
     d = shortened("flagship", count=4, duration=2.5)
@@ -63,8 +64,17 @@ def flagship():
     s = synthesise(ctx)
     r = reduce_order(ctx, s)
     c = certify(ctx, s, r)
-    return SimpleNamespace(d=d, v=v, m=m, ctx=ctx, s=s, r=r, c=c, spec=d.controllers["hinf"],
-                           results={"synthesis": s, "reduction": r, "certificates": c})
+    return SimpleNamespace(
+        d=d,
+        v=v,
+        m=m,
+        ctx=ctx,
+        s=s,
+        r=r,
+        c=c,
+        spec=d.controllers["hinf"],
+        results={"synthesis": s, "reduction": r, "certificates": c},
+    )
 
 
 @pytest.fixture(scope="module")
@@ -76,11 +86,11 @@ def flagship_flown(flagship):
 def test_spinning_hover_trim_matches_the_closed_form(flagship):
     veh, m = flagship.v.vehicle, flagship.m
     k_f, k_m = veh.rotors[0].k_f, veh.rotors[0].k_m
-    r_bar = veh.mass * veh.g * (k_m / k_f) / veh.k_r[2]          # r̄ = m g d / k_r
+    r_bar = veh.mass * veh.g * (k_m / k_f) / veh.k_r[2]  # r̄ = m g d / k_r
     assert abs(m.r_bar) == pytest.approx(r_bar, rel=1e-9)
     assert abs(r_bar) == pytest.approx(54.55, abs=0.01)
-    pair_speed = math.sqrt(veh.mass * veh.g / 2 / k_f)         # two rotors carry m g
-    assert pair_speed == pytest.approx(535.6, abs=0.1)          # the Bebop 2 study: about 536
+    pair_speed = math.sqrt(veh.mass * veh.g / 2 / k_f)  # two rotors carry m g
+    assert pair_speed == pytest.approx(535.6, abs=0.1)  # the Bebop 2 study: about 536
     speeds = np.sort(m.trim_speeds)
     assert speeds[-1] == pytest.approx(pair_speed, rel=1e-9) and speeds[0] == 0.0
     assert m.failed_rotor == 4 and m.opposite_rotor == 2
@@ -95,7 +105,7 @@ def test_crazyflie_trim_is_infeasible_with_the_study_numbers():
     d = real("crazyflie_rotor_failure")
     m = build_model(d, build_vehicle(d))
     (c,) = m.checks()
-    need = math.sqrt(0.030 * 9.81 / 2 / 2.3e-8)                   # 2529 rad/s
+    need = math.sqrt(0.030 * 9.81 / 2 / 2.3e-8)  # 2529 rad/s
     assert round(need) == 2529
     assert not c.verdict and c.kind == "feasibility"
     assert c.value == pytest.approx(need / 2500.0, rel=1e-6)
@@ -124,22 +134,24 @@ def test_synthesis_loop_is_stable_and_gamma_is_the_asked_factor(flagship):
     G = flagship.m.design_plant(spec.rate_hz)
     for i in (50, 150, 250):
         w = s.omega[i]
-        np.testing.assert_allclose(s.sv_plant[:, i], np.linalg.svd(resp(G, w), compute_uv=False),
-                                   rtol=1e-8)
+        np.testing.assert_allclose(
+            s.sv_plant[:, i], np.linalg.svd(resp(G, w), compute_uv=False), rtol=1e-8
+        )
         L = resp(G, w) @ resp(s.K, w)
-        np.testing.assert_allclose(s.sv_loop[:, i], np.linalg.svd(L, compute_uv=False),
-                                   rtol=1e-7)
+        np.testing.assert_allclose(s.sv_loop[:, i], np.linalg.svd(L, compute_uv=False), rtol=1e-7)
     # the lag target G_d = 5/(0.3 s + 1) of the design file
     np.testing.assert_allclose(s.sv_target[0], 5.0 / np.abs(0.3j * s.omega + 1), rtol=1e-9)
 
 
 def ncfmargin_by_hand(G, K, w):
     """b(G, K) = 1/‖[I; K](I + G K)⁻¹[I, G]‖∞ (negative feedback), sampled on ``w``."""
+
     def f(x):
         g, k = resp(G, x), resp(K, x)
         ny, nu = g.shape
         S = np.linalg.inv(np.eye(ny) + g @ k)
         return np.vstack([np.eye(ny), k]) @ S @ np.hstack([np.eye(ny), g])
+
     return 1.0 / sigma_max(f, w).max()
 
 
@@ -158,8 +170,11 @@ def test_reduction_is_certified_and_keeps_the_margin(flagship):
     # b(G, K), the reduced loop stable and b(G, K_r) >= margin_keep · b(G, K)
     for k, row in table.items():
         assert row["bound"] == pytest.approx(2 * r.hsv[k:].sum(), rel=1e-9, abs=1e-15)
-        rule = (row["bound"] < r.b_full and row["stable"]
-                and row["b_reduced"] >= spec.reduction.margin_keep * r.b_full)
+        rule = (
+            row["bound"] < r.b_full
+            and row["stable"]
+            and row["b_reduced"] >= spec.reduction.margin_keep * r.b_full
+        )
         assert bool(row["verdict"]) == rule, row
     # b(G, K) and b(G, K_r) recomputed on a frequency grid
     G = s.G
@@ -178,8 +193,9 @@ def test_reduction_is_certified_and_keeps_the_margin(flagship):
 def test_fixed_and_no_reduction(flagship):
     f = flagship
     k = f.r.order - 1
-    d = with_changes(f.d, {"controllers.hinf.reduction.method": "fixed",
-                           "controllers.hinf.reduction.order": k})
+    d = with_changes(
+        f.d, {"controllers.hinf.reduction.method": "fixed", "controllers.hinf.reduction.order": k}
+    )
     fixed = reduce_order(variant_context(d, "hinf", f.v, f.m), f.s)
     assert fixed.K_reduced.nstates == fixed.order == k and fixed.method == "fixed"
     row = next(x for x in fixed.table if x["order"] == k)
@@ -193,10 +209,12 @@ def discrete_loop_by_hand(G, K, dt):
     """State matrix of G (ZOH) in negative feedback with K (Tustin), via scipy."""
     from scipy.signal import cont2discrete
 
-    Ag, Bg, Cg, Dg, _ = cont2discrete(tuple(np.asarray(M, float) for M in (G.A, G.B, G.C, G.D)),
-                                      dt, method="zoh")
-    Ak, Bk, Ck, Dk, _ = cont2discrete(tuple(np.asarray(M, float) for M in (K.A, K.B, K.C, K.D)),
-                                      dt, method="bilinear")
+    Ag, Bg, Cg, Dg, _ = cont2discrete(
+        tuple(np.asarray(M, float) for M in (G.A, G.B, G.C, G.D)), dt, method="zoh"
+    )
+    Ak, Bk, Ck, Dk, _ = cont2discrete(
+        tuple(np.asarray(M, float) for M in (K.A, K.B, K.C, K.D)), dt, method="bilinear"
+    )
     assert np.allclose(Dg, 0.0)
     return np.block([[Ag - Bg @ Dk @ Cg, -Bg @ Ck], [Bk @ Cg, Ak]])
 
@@ -210,8 +228,7 @@ def test_certificates_agree_with_independent_computations(flagship):
     assert lyap["verdict"] == bool(rho < 1) and lyap["value"] == pytest.approx(rho, rel=1e-9)
     assert np.abs(f.c.cl_poles_discrete).max() == pytest.approx(rho, rel=1e-9)
     # the certified M_s bound dominates the sampled peak of σ̄((I + G K_r)⁻¹) and is close to it
-    peak = sigma_max(lambda w: np.linalg.inv(np.eye(3) + resp(G, w) @ resp(Kr, w)),
-                     W_DENSE).max()
+    peak = sigma_max(lambda w: np.linalg.inv(np.eye(3) + resp(G, w) @ resp(Kr, w)), W_DENSE).max()
     br = items["bounded-real LMI"]
     assert peak * (1 - 1e-6) <= br["value"] <= peak * 1.02
     assert br["verdict"] == (br["value"] <= f.spec.certificates.hinf_max)
@@ -223,8 +240,9 @@ def test_certificates_agree_with_independent_computations(flagship):
     checks = {c.name: c for c in f.c.checks()}
     assert len(checks) == len(f.c.items) == 6
     assert all(c.kind == "certificate" and c.variant == "hinf" for c in checks.values())
-    assert checks["ncfmargin b(G, K_r) of the reduced loop"].limit == \
-        f.spec.certificates.ncfmargin_min
+    assert (
+        checks["ncfmargin b(G, K_r) of the reduced loop"].limit == f.spec.certificates.ncfmargin_min
+    )
 
 
 def test_actuated_design_plant_is_the_scaled_plant_times_motor_lag_and_pade(flagship):
@@ -232,7 +250,7 @@ def test_actuated_design_plant_is_the_scaled_plant_times_motor_lag_and_pade(flag
     m, spec = f.m, f.spec
     assert f.d.model.actuator
     G0, Ga = m.scaled, m.design_plant(spec.rate_hz)
-    assert Ga.nstates == G0.nstates + 2 * G0.ninputs == 11    # lag + first-order Padé per input
+    assert Ga.nstates == G0.nstates + 2 * G0.ninputs == 11  # lag + first-order Padé per input
     assert (Ga.ninputs, Ga.noutputs) == (G0.ninputs, G0.noutputs) == (3, 3)
     assert f.s.K.ninputs == 3 and f.r.K_reduced.noutputs == 3
     tau_m = f.v.vehicle.rotors[0].tau_m
@@ -241,7 +259,7 @@ def test_actuated_design_plant_is_the_scaled_plant_times_motor_lag_and_pade(flag
     assert m.actuator == {"tau_m": tau_m, "pade_order": 1}
     # dc gain: the actuator has unit gain (the model has no pole at 0: 1e-6 rad/s suffices)
     np.testing.assert_allclose(resp(Ga, 1e-6), resp(G0, 1e-6), rtol=1e-6)
-    for w in (3.0, 40.0, 400.0):   # G(jω) · 1/(τ_m jω + 1) · (1 − jωT/2)/(1 + jωT/2)
+    for w in (3.0, 40.0, 400.0):  # G(jω) · 1/(τ_m jω + 1) · (1 − jωT/2)/(1 + jωT/2)
         a = (1 - 0.5j * w * T) / (1 + 0.5j * w * T) / (1j * w * tau_m + 1)
         np.testing.assert_allclose(resp(Ga, w), resp(G0, w) * a, rtol=1e-8, atol=1e-12)
         np.testing.assert_allclose(resp(f.s.G, w), resp(Ga, w), rtol=1e-10, atol=1e-14)
@@ -267,15 +285,19 @@ def test_certificates_are_computed_on_the_actuated_plant(flagship):
     peak_act, peak_bare = peak(Ga), peak(G0)
     bound = items["bounded-real LMI"]["value"]
     assert peak_act * (1 - 1e-6) <= bound <= peak_act * 1.02
-    assert abs(peak_act - peak_bare) > 0.05 * peak_bare          # the lag and delay matter
+    assert abs(peak_act - peak_bare) > 0.05 * peak_bare  # the lag and delay matter
     # input disk margins: α = 2/‖S_i − T_i‖∞ = 2/‖2 S_i − I‖∞ with S_i = (I + K_r G)⁻¹
-    alpha = 2.0 / sigma_max(lambda x: 2 * np.linalg.inv(np.eye(3) + resp(Kr, x) @ resp(Ga, x))
-                            - np.eye(3), w).max()
+    alpha = (
+        2.0
+        / sigma_max(
+            lambda x: 2 * np.linalg.inv(np.eye(3) + resp(Kr, x) @ resp(Ga, x)) - np.eye(3), w
+        ).max()
+    )
     multi = items["multiloop disk margin at the plant input"]
     assert alpha * 0.98 <= multi["value"] <= alpha * (1 + 1e-6)
     assert multi["limit"] == f.spec.certificates.disk_margin_multiloop_min
     loops = []
-    for i in range(3):   # loop i broken at input i, the others closed
+    for i in range(3):  # loop i broken at input i, the others closed
         E = np.delete(np.eye(3), i, 0)
         Li = ct.feedback(Kr * Ga, E.T @ E)
         li = np.asarray(ct.ss(Li)[i, i](1j * w)).ravel()
@@ -304,6 +326,7 @@ def test_the_small_flagship_meets_every_check(flagship, flagship_flown):
 
 
 # ------------------------------------------------------------------ initial states
+
 
 def test_initial_states_are_seeded_and_within_their_ranges(flagship):
     from workbench.dynamics import quat_to_euler
@@ -335,30 +358,34 @@ def test_position_and_velocity_draws_come_after_the_attitude_draws():
     trim[6] = 1.0
     ic = {"count": 500, "attitude": 0.1, "rates": 0.5, "yaw_rate": 1.0}
     plain = _scenario(initial_states=ic, reference={"kind": "hold", "position": [0, 0, 1.0]})
-    moved = _scenario(initial_states={**ic, "position": 0.05, "velocity": 0.2},
-                      reference={"kind": "hold", "position": [0, 0, 1.0]})
+    moved = _scenario(
+        initial_states={**ic, "position": 0.05, "velocity": 0.2},
+        reference={"kind": "hold", "position": [0, 0, 1.0]},
+    )
     a = scen_mod.initial_states(4, plain, trim, 0.0)
     b = scen_mod.initial_states(4, moved, trim, 0.0)
-    np.testing.assert_array_equal(a[:, 6:], b[:, 6:])     # the same attitude and rates
+    np.testing.assert_array_equal(a[:, 6:], b[:, 6:])  # the same attitude and rates
     np.testing.assert_array_equal(a[:, :3], np.tile([0, 0, 1.0], (500, 1)))  # at the start
     assert np.all(np.abs(b[:, :3] - [0, 0, 1.0]) <= 0.05) and np.all(np.abs(b[:, 3:6]) <= 0.2)
-    assert np.abs(b[:, :3] - [0, 0, 1.0]).max() > 0.04    # the range is used
+    assert np.abs(b[:, :3] - [0, 0, 1.0]).max() > 0.04  # the range is used
     assert np.all(a[:, 3:6] == 0.0)
 
 
 def test_normal_initial_states_have_the_asked_standard_deviation():
     trim = np.zeros(17)
     trim[6] = 1.0
-    sc = _scenario(initial_states={"count": 4000, "distribution": "normal", "rates": 0.5,
-                                   "yaw_rate": 2.0})
+    sc = _scenario(
+        initial_states={"count": 4000, "distribution": "normal", "rates": 0.5, "yaw_rate": 2.0}
+    )
     x0 = scen_mod.initial_states(0, sc, trim, 10.0)
     assert np.std(x0[:, 10:12]) == pytest.approx(0.5, rel=0.05)
     assert np.std(x0[:, 12]) == pytest.approx(2.0, rel=0.05)
     assert np.mean(x0[:, 12]) == pytest.approx(10.0, abs=0.15)
-    assert np.abs(x0[:, 12] - 10.0).max() > 2.0            # not clipped to ±a
+    assert np.abs(x0[:, 12] - 10.0).max() > 2.0  # not clipped to ±a
 
 
 # ------------------------------------------------------------------ verification
+
 
 def test_verification_metrics_cross_checked_against_the_sim_results(flagship, flagship_flown):
     d, m = flagship.d, flagship.m
@@ -376,8 +403,9 @@ def test_verification_metrics_cross_checked_against_the_sim_results(flagship, fl
 
         expect = {
             "max_abs_roll_pitch": worst(tilt, reqs["max_abs_roll_pitch"].after),
-            "max_yaw_rate_error": worst(np.abs(res.x[..., 12] - m.r_bar),
-                                        reqs["max_yaw_rate_error"].after),
+            "max_yaw_rate_error": worst(
+                np.abs(res.x[..., 12] - m.r_bar), reqs["max_yaw_rate_error"].after
+            ),
             # the hold reference of a rotor-failure model: the trim altitude
             "max_altitude_error": worst(np.abs(res.x[..., 2] - m.trim_state[2]), 0.0),
             "diverged_fraction": (~res.ok).astype(float),
@@ -389,17 +417,23 @@ def test_verification_metrics_cross_checked_against_the_sim_results(flagship, fl
         expect["max_saturation_time"] = (sat & res.valid).sum(axis=1) * dt_log
         assert res.ok.all()
         for name, e in expect.items():
-            np.testing.assert_allclose(ver.data[f"{pre}/metric/{name}"], e, rtol=1e-12,
-                                       atol=1e-15, err_msg=name)
-            (c,) = [c for c in ver.checks() if (c.variant, c.scenario, c.fidelity) == (vn, sn, fid)
-                    and c.name.split(" after")[0] == name]
+            np.testing.assert_allclose(
+                ver.data[f"{pre}/metric/{name}"], e, rtol=1e-12, atol=1e-15, err_msg=name
+            )
+            (c,) = [
+                c
+                for c in ver.checks()
+                if (c.variant, c.scenario, c.fidelity) == (vn, sn, fid)
+                and c.name.split(" after")[0] == name
+            ]
             value = e.mean() if name == "diverged_fraction" else e.max()
             assert c.value == pytest.approx(value, rel=1e-12, abs=1e-15)
             assert c.verdict == (value <= c.limit) and c.limit == reqs[name].max
             assert c.kind == "requirement" and c.metric == name
             assert c.after == reqs[name].after
-        np.testing.assert_allclose(ver.data[f"{pre}/ref_position"],
-                                   np.tile(m.trim_state[:3], (res.t.size, 1)))
+        np.testing.assert_allclose(
+            ver.data[f"{pre}/ref_position"], np.tile(m.trim_state[:3], (res.t.size, 1))
+        )
         # the envelope brackets every run
         env = ver.data[f"{pre}/env/tilt"]
         assert env.shape == (5, res.t.size)
@@ -408,7 +442,8 @@ def test_verification_metrics_cross_checked_against_the_sim_results(flagship, fl
         flight = ver.flight(vn, sn, fid)
         assert flight.n == 4 and flight.outcomes == {"ok": 4}
         assert flight.metrics["max_abs_roll_pitch"] == pytest.approx(
-            expect["max_abs_roll_pitch"].max())
+            expect["max_abs_roll_pitch"].max()
+        )
 
 
 def test_verification_is_seeded(flagship, flagship_flown):
@@ -421,16 +456,25 @@ def test_verification_is_seeded(flagship, flagship_flown):
 
 def test_a_partial_fault_of_a_scenario_reaches_the_simulator(flagship):
     f = flagship
-    ideal = {"simulation.fidelity": ["ideal"],
-             "requirements": [{**q.to_plain(), "fidelity": ["ideal"]} for q in f.d.requirements]}
+    ideal = {
+        "simulation.fidelity": ["ideal"],
+        "requirements": [{**q.to_plain(), "fidelity": ["ideal"]} for q in f.d.requirements],
+    }
     clean = with_changes(f.d, ideal)
-    faulty = with_changes(f.d, {**ideal, "scenarios.recovery.faults": [
-        {"kind": "partial", "rotor": 1, "effectiveness": 0.8, "at": 0.5}]})
+    faulty = with_changes(
+        f.d,
+        {
+            **ideal,
+            "scenarios.recovery.faults": [
+                {"kind": "partial", "rotor": 1, "effectiveness": 0.8, "at": 0.5}
+            ],
+        },
+    )
     a = verify(faulty, f.v, f.m, {"hinf": (variant_context(faulty, "hinf", f.v, f.m), f.results)})
     b = verify(clean, f.v, f.m, {"hinf": (variant_context(clean, "hinf", f.v, f.m), f.results)})
     ra, rb = a.results[("hinf", "recovery", "ideal")], b.results[("hinf", "recovery", "ideal")]
     k = int(np.searchsorted(ra.t, 0.5))
-    np.testing.assert_array_equal(ra.x[:, :k], rb.x[:, :k])      # identical before the fault
+    np.testing.assert_array_equal(ra.x[:, :k], rb.x[:, :k])  # identical before the fault
     assert np.abs(ra.x[:, -1, 13] - rb.x[:, -1, 13]).max() > 1.0  # rotor 1 works harder after
     assert "partial at 0.5 s" in a.scenarios["recovery"]["setup"]
 
@@ -456,11 +500,14 @@ def test_paper_design_as_in_the_paper_meets_its_requirements_at_ideal_fidelity()
     assert checks["max_yaw_rate_error after 2 s"].value < 5.0
     # realistic fidelity keeps the zero-thrust floor: the opposite rotor only pushes there
     assert vr.results[("hinf", "recovery", "realistic")].x[..., 13 + o].min() >= 0.0
-    assert any("rotors that can pull (negative thrust)" in n and "physically impossible" in n
-               for n in vr.notes)
+    assert any(
+        "rotors that can pull (negative thrust)" in n and "physically impossible" in n
+        for n in vr.notes
+    )
 
 
 # ------------------------------------------------------------------ the wind design
+
 
 @pytest.fixture(scope="module")
 def wind():
@@ -493,7 +540,7 @@ def test_both_variants_fly_the_same_initial_states(wind):
         for fid in d.simulation.fidelity:
             pd, ad = (wind.ver.results[(vn, sn, fid)].x[:, 0] for vn in ("pd", "adaptive"))
             np.testing.assert_array_equal(pd, ad)
-            np.testing.assert_allclose(pd, x0, rtol=0, atol=1e-15)   # (the quaternion normalised)
+            np.testing.assert_allclose(pd, x0, rtol=0, atol=1e-15)  # (the quaternion normalised)
 
 
 def static_offset_by_hand(res, p_ref):
@@ -510,19 +557,23 @@ def test_the_pd_static_offset_is_f_over_m_kp(wind):
     gains = wind.variants["pd"][1]["gains"]
     np.testing.assert_allclose(gains.static_offset_per_newton, [1 / (mass * k) for k in kp])
     preds = [c for c in ver.checks() if c.kind == "prediction"]
-    assert len(preds) == 2 * 2 * 2     # x and y, two scenarios, two fidelities; PD only
+    assert len(preds) == 2 * 2 * 2  # x and y, two scenarios, two fidelities; PD only
     assert all(c.variant == "pd" for c in preds)
     for sn, scen in d.scenarios.items():
         F = np.asarray(scen.wind.force)
-        expect = F / (mass * np.asarray(kp))           # (0.1667, 0.0833, 0) m
+        expect = F / (mass * np.asarray(kp))  # (0.1667, 0.0833, 0) m
         np.testing.assert_allclose(expect[:2], [0.02 / 0.12, 0.01 / 0.12])
         for fid in d.simulation.fidelity:
             res = ver.results[("pd", sn, fid)]
             p_ref = ver.data[f"pd/{sn}/{fid}/ref_position"]
             err = static_offset_by_hand(res, p_ref)
             for i, axis in enumerate("xy"):
-                (c,) = [c for c in preds if (c.scenario, c.fidelity) == (sn, fid)
-                        and c.name == f"static offset in {axis} = F/(m k_p)"]
+                (c,) = [
+                    c
+                    for c in preds
+                    if (c.scenario, c.fidelity) == (sn, fid)
+                    and c.name == f"static offset in {axis} = F/(m k_p)"
+                ]
                 assert c.verdict, c
                 assert c.limit == pytest.approx(expect[i], rel=1e-9)
                 assert c.value == pytest.approx(err[i], rel=1e-9)
@@ -542,7 +593,7 @@ def test_the_adaptive_terms_remove_the_offset_and_the_pd_keeps_it(wind):
             assert late["adaptive"] < 0.03, (sn, fid, late)
             assert late["pd"] > 0.15, (sn, fid, late)
     reqs = [c for c in ver.checks() if c.name == "max_position_error after 10 s"]
-    assert len(reqs) == 4 and {c.variant for c in reqs} == {"adaptive"}   # variants = [...]
+    assert len(reqs) == 4 and {c.variant for c in reqs} == {"adaptive"}  # variants = [...]
     assert all(c.verdict for c in reqs)
     assert all(c.verdict for c in ver.checks())
 
@@ -572,10 +623,14 @@ def test_the_adaptive_gain_is_the_analysed_choice_inside_the_stability_region(wi
 def test_a_flight_does_not_depend_on_what_was_flown_before():
     """A variant's controller is flown in several scenarios and fidelities: no state leaks."""
     d = shortened("crazyflie_wind_pd", count=2, duration=1.5)
-    only = with_changes(d, {"scenarios": {"hold": d.scenarios["hold"].to_plain()},
-                            "simulation.fidelity": ["realistic"],
-                            "requirements": [{**q.to_plain(), "fidelity": ["realistic"]}
-                                             for q in d.requirements]})
+    only = with_changes(
+        d,
+        {
+            "scenarios": {"hold": d.scenarios["hold"].to_plain()},
+            "simulation.fidelity": ["realistic"],
+            "requirements": [{**q.to_plain(), "fidelity": ["realistic"]} for q in d.requirements],
+        },
+    )
     v = build_vehicle(d)
     m = build_model(d, v)
 
@@ -590,21 +645,29 @@ def test_a_flight_does_not_depend_on_what_was_flown_before():
 
 # ------------------------------------------------------------------ the sensors of a design
 
+
 def test_zero_position_and_velocity_noise_means_none():
     """``simulation.noise.position = velocity = 0`` flies without position or velocity noise.
 
     (Their defaults are the simulator's motion-capture-like 1 mm and 1 cm/s, stated in the
     resolved design; zero must mean zero.)"""
-    d = with_changes(toy(), {"simulation.fidelity": ["realistic"], "requirements": [],
-                             "simulation.noise.position": 0.0,
-                             "simulation.noise.velocity": 0.0})
+    d = with_changes(
+        toy(),
+        {
+            "simulation.fidelity": ["realistic"],
+            "requirements": [],
+            "simulation.noise.position": 0.0,
+            "simulation.noise.velocity": 0.0,
+        },
+    )
     v = build_vehicle(d)
     m = build_model(d, v)
 
     def fly(design):
         ctx = variant_context(design, "pd", v, m)
         return verify(design, v, m, {"pd": (ctx, run_variant(ctx))}).results[
-            ("pd", "hold", "realistic")]
+            ("pd", "hold", "realistic")
+        ]
 
     exact = fly(d)
     assert d.simulation.noise.position == 0.0 and d.simulation.noise.velocity == 0.0
@@ -618,7 +681,7 @@ def test_a_physics_rate_the_check_accepts_is_one_the_simulator_flies():
 
     Either the check refuses it (naming ``simulation.physics_hz``) or the flights run.
     """
-    try:   # the controllers run at 500 Hz, a divisor of the physics rate
+    try:  # the controllers run at 500 Hz, a divisor of the physics rate
         d = with_changes(toy(), {"simulation.physics_hz": 500.0})
     except DesignErrors as exc:
         assert [e.path for e in exc.errors] == ["simulation.physics_hz"]
@@ -629,6 +692,7 @@ def test_a_physics_rate_the_check_accepts_is_one_the_simulator_flies():
 
 
 # ------------------------------------------------------------------ scenario references
+
 
 def _ref(reference, trim=(0.0, 0.0, 0.0)):
     return scen_mod.reference_function(_scenario(reference=reference), trim)
@@ -677,14 +741,15 @@ def test_waypoints_fly_straight_legs_at_constant_speed():
     for t in (1.2, 2.0, 2.9):
         np.testing.assert_allclose(f(t)[:3], [2.0, 1.5 * (t - 1.0), 1.0])
         np.testing.assert_allclose(f(t)[3:6], [0.0, 1.5, 0.0])
-    for t in (3.0, 4.0, 5.0):          # held at the last point
+    for t in (3.0, 4.0, 5.0):  # held at the last point
         np.testing.assert_allclose(f(t)[:3], pts[-1])
         np.testing.assert_allclose(f(t)[3:], 0.0)
 
 
 def test_step_and_schedule_hold_their_values():
-    f = _ref({"kind": "step", "start": [0.0, 0.0, 1.0], "target": [1.0, 0.0, 1.0], "at": 1.0,
-              "yaw": 0.3})
+    f = _ref(
+        {"kind": "step", "start": [0.0, 0.0, 1.0], "target": [1.0, 0.0, 1.0], "at": 1.0, "yaw": 0.3}
+    )
     for t in (0.0, 0.5, 0.999):
         np.testing.assert_array_equal(f(t)[:3], [0.0, 0.0, 1.0])
         assert f(t)[9] == 0.0
@@ -692,19 +757,31 @@ def test_step_and_schedule_hold_their_values():
         np.testing.assert_array_equal(f(t)[:3], [1.0, 0.0, 1.0])
         assert f(t)[9] == 0.3
     assert all(np.all(f(t)[3:9] == 0.0) for t in (0.5, 1.0, 4.0))
-    g = _ref({"kind": "schedule", "times": [0.0, 1.0, 2.5],
-              "positions": [[0, 0, 1], [1, 0, 1], [1, 1, 2]], "yaws": [0.0, 0.5, -0.5]})
-    for t, p, yaw in ((0.0, [0, 0, 1], 0.0), (0.99, [0, 0, 1], 0.0), (1.0, [1, 0, 1], 0.5),
-                      (2.49, [1, 0, 1], 0.5), (2.5, [1, 1, 2], -0.5), (5.0, [1, 1, 2], -0.5)):
+    g = _ref(
+        {
+            "kind": "schedule",
+            "times": [0.0, 1.0, 2.5],
+            "positions": [[0, 0, 1], [1, 0, 1], [1, 1, 2]],
+            "yaws": [0.0, 0.5, -0.5],
+        }
+    )
+    for t, p, yaw in (
+        (0.0, [0, 0, 1], 0.0),
+        (0.99, [0, 0, 1], 0.0),
+        (1.0, [1, 0, 1], 0.5),
+        (2.49, [1, 0, 1], 0.5),
+        (2.5, [1, 1, 2], -0.5),
+        (5.0, [1, 1, 2], -0.5),
+    ):
         np.testing.assert_array_equal(g(t)[:3], p)
         assert g(t)[9] == yaw and np.all(g(t)[3:9] == 0.0)
     h = _ref({"kind": "hold"}, trim=(0.5, 0.25, 2.0))
     np.testing.assert_array_equal(h(3.0)[:3], [0.5, 0.25, 2.0])
-    np.testing.assert_array_equal(_ref({"kind": "hold", "position": [1, 2, 3]})(0.0)[:3],
-                                  [1, 2, 3])
+    np.testing.assert_array_equal(_ref({"kind": "hold", "position": [1, 2, 3]})(0.0)[:3], [1, 2, 3])
 
 
 # ------------------------------------------------------------------ metric definitions
+
 
 def _metric(name, mutate=None, after=0.0):
     """The metric on two runs of 6 samples (0.1 s apart) at the trim, after ``mutate(args)``."""
@@ -713,9 +790,16 @@ def _metric(name, mutate=None, after=0.0):
     x = np.zeros((n, 6, 17))
     x[..., 6] = 1.0  # identity quaternion
     x[..., 12] = 50.0
-    args = dict(t=t, x=x, u_cmd=np.zeros((n, 6, 4)), valid=np.ones((n, 6), bool),
-                ok=np.ones(n, bool), u_max=np.full(4, 100.0), r_trim=50.0,
-                working=np.array([True, True, True, False]))
+    args = dict(
+        t=t,
+        x=x,
+        u_cmd=np.zeros((n, 6, 4)),
+        valid=np.ones((n, 6), bool),
+        ok=np.ones(n, bool),
+        u_max=np.full(4, 100.0),
+        r_trim=50.0,
+        working=np.array([True, True, True, False]),
+    )
     if mutate is not None:
         mutate(args)
     return per_run_metric(name, after=after, **args)
@@ -723,8 +807,9 @@ def _metric(name, mutate=None, after=0.0):
 
 def test_saturation_time_counts_samples_of_working_rotors_at_their_limit():
     def sat(a):
-        a["u_cmd"][0, 1:4, 0] = 100.0   # 3 samples of rotor 1 at the limit
-        a["u_cmd"][1, :, 3] = 150.0     # the lost rotor does not count
+        a["u_cmd"][0, 1:4, 0] = 100.0  # 3 samples of rotor 1 at the limit
+        a["u_cmd"][1, :, 3] = 150.0  # the lost rotor does not count
+
     np.testing.assert_allclose(_metric("max_saturation_time", sat), [0.3, 0.0])
     np.testing.assert_allclose(_metric("max_saturation_time", sat, after=0.25), [0.1, 0.0])
 
@@ -734,14 +819,23 @@ def test_max_metrics_respect_after_and_count_unfinished_runs_as_inf():
         a["x"][0, :, 12] = 50.0 + np.array([9, 0, 1, 2, 0, 0])
         a["x"][1, :, 12] = 50.0 - 3.0
         a["ok"] = np.array([True, False])
+
     out = _metric("max_yaw_rate_error", yaw, after=0.2)
     assert out[0] == pytest.approx(2.0) and math.isinf(out[1])
     np.testing.assert_array_equal(_metric("diverged_fraction", yaw), [0.0, 1.0])
 
 
 P_REF = np.column_stack([np.zeros(6), np.zeros(6), np.r_[0.0, 0.0, 1.0, 1.0, 1.0, 1.0]])
-RUN0 = np.array([[0.0, 0.0, 0.0], [0.3, 0.4, 0.0], [0.0, 0.0, 0.5], [0.0, 0.1, 1.0],
-                 [0.0, 0.0, 1.2], [0.06, 0.08, 1.0]])
+RUN0 = np.array(
+    [
+        [0.0, 0.0, 0.0],
+        [0.3, 0.4, 0.0],
+        [0.0, 0.0, 0.5],
+        [0.0, 0.1, 1.0],
+        [0.0, 0.0, 1.2],
+        [0.06, 0.08, 1.0],
+    ]
+)
 
 
 def _positions(a):
@@ -761,12 +855,14 @@ def test_position_metrics_against_a_hand_computation():
     rms_all = math.sqrt((0.25 + 0.25 + 0.01 + 0.04 + 0.01) / 6)
     rms_late = math.sqrt((0.01 + 0.04 + 0.01) / 3)
     np.testing.assert_allclose(_metric("rms_position_error", _positions), [rms_all, 0.01])
-    np.testing.assert_allclose(_metric("rms_position_error", _positions, after=0.25),
-                               [rms_late, 0.01])
+    np.testing.assert_allclose(
+        _metric("rms_position_error", _positions, after=0.25), [rms_late, 0.01]
+    )
     # the altitude error is |z − z_ref|: 0, 0, 0.5, 0, 0.2, 0
     np.testing.assert_allclose(_metric("max_altitude_error", _positions), [0.5, 0.0], atol=1e-15)
-    np.testing.assert_allclose(_metric("max_altitude_error", _positions, after=0.35), [0.2, 0.0],
-                               atol=1e-15)
+    np.testing.assert_allclose(
+        _metric("max_altitude_error", _positions, after=0.35), [0.2, 0.0], atol=1e-15
+    )
 
 
 def test_position_metrics_count_an_unfinished_run_as_inf_and_default_to_the_start():
@@ -774,6 +870,7 @@ def test_position_metrics_count_an_unfinished_run_as_inf_and_default_to_the_star
         _positions(a)
         a["ok"] = np.array([True, False])
         a["valid"][1, 3:] = False
+
     for name in ("max_position_error", "final_position_error", "rms_position_error"):
         out = _metric(name, stopped)
         assert math.isfinite(out[0]) and math.isinf(out[1]), name
@@ -781,6 +878,7 @@ def test_position_metrics_count_an_unfinished_run_as_inf_and_default_to_the_star
     def no_ref(a):
         _positions(a)
         del a["p_ref"]
+
     # without a reference the start position is the reference: run 1 is 0.01 off P_REF's
     # start and follows P_REF, so its largest distance from its own start is 1.0
     np.testing.assert_allclose(_metric("max_position_error", no_ref), [1.2, 1.0])

@@ -23,9 +23,14 @@ def two_run(tmp_path_factory):
 @pytest.fixture(scope="session")
 def one_run(tmp_path_factory):
     """One hinf_loopsyn variant, one scenario, one fidelity, hover model."""
-    return _reported(tmp_path_factory, "one-seed1", controllers=(runfolders.HINF,),
-                     scenarios=runfolders.SCENARIOS[:1], fidelities=("ideal",),
-                     model_kind="hover")
+    return _reported(
+        tmp_path_factory,
+        "one-seed1",
+        controllers=(runfolders.HINF,),
+        scenarios=runfolders.SCENARIOS[:1],
+        fidelities=("ideal",),
+        model_kind="hover",
+    )
 
 
 @pytest.fixture(scope="session")

@@ -28,9 +28,13 @@ class Node:
                 yield from c.iter()
 
     def find_all(self, tag: str | None = None, cls: str | None = None, **attrs) -> list:
-        return [n for n in self.iter() if (tag is None or n.tag == tag)
-                and (cls is None or cls in n.classes)
-                and all(n.attrs.get(k) == v for k, v in attrs.items())]
+        return [
+            n
+            for n in self.iter()
+            if (tag is None or n.tag == tag)
+            and (cls is None or cls in n.classes)
+            and all(n.attrs.get(k) == v for k, v in attrs.items())
+        ]
 
     def find(self, tag=None, cls=None, **attrs) -> Node:
         found = self.find_all(tag, cls, **attrs)
@@ -40,8 +44,10 @@ class Node:
 
     def rows(self) -> list[list[str]]:
         """A table's rows as lists of cell texts (header cells included)."""
-        return [[c.text().strip() for c in tr.children if isinstance(c, Node)
-                 and c.tag in ("td", "th")] for tr in self.find_all("tr")]
+        return [
+            [c.text().strip() for c in tr.children if isinstance(c, Node) and c.tag in ("td", "th")]
+            for tr in self.find_all("tr")
+        ]
 
 
 class _Builder(HTMLParser):

@@ -28,15 +28,16 @@ def test_every_plot_draws_on_a_new_axes_and_returns_its_artists():
     assert len(step_plot(t, {"full": np.ones((900, 2, 2))})) == 2
     assert len(history_plot(t, {"a": t, "b": -t}, limits=(0.5,))) == 3
     assert len(envelope_plot(t, np.vstack([t] * 5), limits=(1.0,))) == 4
-    arts = rotor_speed_plot(t, np.ones((900, 4)), omega_max=[2.0] * 4,
-                            saturated=t > 0.5)
+    arts = rotor_speed_plot(t, np.ones((900, 4)), omega_max=[2.0] * 4, saturated=t > 0.5)
     assert [a.get_label() for a in arts][-1] == "saturated"
 
 
 def test_overlay_gives_one_colour_per_group_solid_then_dashed():
-    lines = overlay_plot({"A": {"run 0": (t, t), "worst (run 2)": (t, 2 * t)},
-                          "B": {"run 0": (t, -t)}}, limits=(0.3,),
-                         colors={"B": "#000000"})
+    lines = overlay_plot(
+        {"A": {"run 0": (t, t), "worst (run 2)": (t, 2 * t)}, "B": {"run 0": (t, -t)}},
+        limits=(0.3,),
+        colors={"B": "#000000"},
+    )
     assert [ln.get_label() for ln in lines[:3]] == ["A: run 0", "A: worst (run 2)", "B: run 0"]
     assert [ln.get_linestyle() for ln in lines[:3]] == ["-", "--", "-"]
     assert lines[0].get_color() == lines[1].get_color() != lines[2].get_color()

@@ -30,8 +30,9 @@ FIXED = [s for s, _ in SECTIONS]
 
 def small(path, **kw):
     """A quick folder: one cascaded-PD variant, one scenario, one fidelity (6 figures)."""
-    return runfolders.build_run(path, **{"controllers": (PD,), "scenarios": SCENARIOS[:1],
-                                         "fidelities": ("ideal",), **kw})
+    return runfolders.build_run(
+        path, **{"controllers": (PD,), "scenarios": SCENARIOS[:1], "fidelities": ("ideal",), **kw}
+    )
 
 
 def html_of(run_dir) -> str:
@@ -71,8 +72,17 @@ def test_every_section_and_figure_is_present(two_run):
     html = html_of(two_run)
     root = parse(html)
     ids = [s.attrs["id"] for s in root.find_all("section")]
-    assert ids == ["summary", "design", "vehicle", "trim", "variant-hinf", "variant-pd",
-                   "comparison", "montecarlo", "provenance"]
+    assert ids == [
+        "summary",
+        "design",
+        "vehicle",
+        "trim",
+        "variant-hinf",
+        "variant-pd",
+        "comparison",
+        "montecarlo",
+        "provenance",
+    ]
     headings = [s.find("h2").text() for s in root.find_all("section")]
     assert headings == [h for _, h in report_sections(two_run)]
     assert headings[4] == "Controller hinf (hinf_loopsyn): H∞ loop shaping"
@@ -136,14 +146,25 @@ def test_summary_has_one_checks_table_grouped_by_variant_and_scenario(two_run):
     assert [r[2] for r in reqs[:2]] == ["ideal", "realistic"]
     # numbers and verdicts, in the group order
     values = [r[3] for r in reqs]
-    want = [fmt4(metric_value("max_abs_roll_pitch", iv, js, kf))
-            for iv in range(2) for js in range(2) for kf in range(2)]
+    want = [
+        fmt4(metric_value("max_abs_roll_pitch", iv, js, kf))
+        for iv in range(2)
+        for js in range(2)
+        for kf in range(2)
+    ]
     assert values == want
     assert all(r[4] == "<= 0.05" and r[6] == "pass" for r in reqs)
     assert "every check passed" in summary.text() and "11 of 11 checks pass" in summary.text()
     stages = summary.find("table", cls="stages").rows()
-    assert [r[0] for r in stages[1:]] == ["vehicle", "model", "hinf/synthesis", "hinf/reduction",
-                                          "hinf/certificates", "pd/gains", "verification"]
+    assert [r[0] for r in stages[1:]] == [
+        "vehicle",
+        "model",
+        "hinf/synthesis",
+        "hinf/reduction",
+        "hinf/certificates",
+        "pd/gains",
+        "verification",
+    ]
     assert all(r[2] == "ok" for r in stages[1:])
 
 
@@ -151,10 +172,14 @@ def test_design_lists_variants_and_scenarios_with_their_setup(two_run):
     root = parse(html_of(two_run))
     d = section(root, "design")
     v = d.find("table", cls="variants").rows()
-    assert [r[:3] for r in v[1:]] == [["hinf", "hinf_loopsyn", "H∞ loop shaping"],
-                                      ["pd", "cascaded_pd", "cascaded PD"]]
+    assert [r[:3] for r in v[1:]] == [
+        ["hinf", "hinf_loopsyn", "H∞ loop shaping"],
+        ["pd", "cascaded_pd", "cascaded PD"],
+    ]
     assert [a.attrs["href"] for a in d.find("table", cls="variants").find_all("a")] == [
-        "#variant-hinf", "#variant-pd"]
+        "#variant-hinf",
+        "#variant-pd",
+    ]
     s = d.find("table", cls="scenarios").rows()
     assert [(r[0], r[2]) for r in s[1:]] == [(n, setup) for n, _, setup in SCENARIOS]
     assert "every variant" in d.text().lower()
@@ -170,7 +195,8 @@ def test_vehicle_and_trim(two_run):
     assert "rotor 4 has lost its thrust" in text and "r̄ = 20 rad/s" in text
     assert trim.find("p", cls="trim-speeds").text() == (
         "Trim rotor speeds: rotor 1 2100, rotor 2 1500 (opposite the failed one), rotor 3 2100, "
-        "rotor 4 0 (failed) rad/s.")
+        "rotor 4 0 (failed) rad/s."
+    )
     assert "-2 + 3j" in text and "-4.5" in text
     assert "motor lag τ_m = 0.03 s" in text
 
@@ -183,16 +209,22 @@ def test_hinf_section_shows_gamma_order_and_certificates(two_run):
     sec = section(root, "variant-hinf")
     text = sec.text()
     assert [h.text() for h in sec.find_all("h3")] == [
-        "Loop shapes", "Synthesis: γ and margins", "Order reduction",
-        "Full and reduced controller", "Certificates"]
+        "Loop shapes",
+        "Synthesis: γ and margins",
+        "Order reduction",
+        "Full and reduced controller",
+        "Certificates",
+    ]
     assert "γ = 2.58 against the optimum γ_min = 2.346" in text
     assert "Full order 8 → chosen order 4" in text
     table = sec.find("table", cls="order-table")
     marked = [tr for tr in table.find_all("tr") if "marked" in tr.classes]
     assert len(marked) == 1 and marked[0].find("td").text() == "4"
     cert = sec.find("table", cls="certificates").rows()
-    assert [r[0] for r in cert[1:]] == ["ncfmargin b(G, K_r) of the reduced loop",
-                                        "Lyapunov LMI: discrete closed loop stable"]
+    assert [r[0] for r in cert[1:]] == [
+        "ncfmargin b(G, K_r) of the reduced loop",
+        "Lyapunov LMI: discrete closed loop stable",
+    ]
     assert [r[3] for r in cert[1:]] == ["pass", "pass"]
     assert "Spectral radius of the discrete closed loop: 0.9055" in text
 
@@ -201,8 +233,11 @@ def test_pd_section_shows_gains_and_gamma_analysis(two_run):
     root = parse(html_of(two_run))
     sec = section(root, "variant-pd")
     gains = sec.find("table", cls="gains").rows()
-    assert gains[1:] == [["kp_pos", "6.5", "1/s²"], ["kd_pos", "4.25", "1/s"],
-                         ["kp_att", "[120, 120, 30]", "1/s²"]]
+    assert gains[1:] == [
+        ["kp_pos", "6.5", "1/s²"],
+        ["kd_pos", "4.25", "1/s"],
+        ["kp_att", "[120, 120, 30]", "1/s²"],
+    ]
     an = sec.find("table", cls="gamma-analysis").rows()
     assert an[1][:7] == ["x", "0.75", "3.125", "24 %", "1.234", "4.17", "yes"]
     assert "Injection torque" in sec.text()
@@ -222,29 +257,39 @@ def test_comparison_table_has_one_row_per_scenario_fidelity_variant(two_run):
     metrics = list(runfolders.METRICS)
     assert header[:5] == ["scenario", "fidelity", "variant", "runs", "outcomes"]
     assert [h.replace("(", " (") for h in header[5:-1]] == [
-        f"{m} ({u})" for m, (u, _) in runfolders.METRICS.items()]
+        f"{m} ({u})" for m, (u, _) in runfolders.METRICS.items()
+    ]
     labels = {"hinf": "H∞ loop shapinghinf", "pd": "cascaded PDpd"}  # label<br><small>name
     want = [(s, f, v) for s, _, _ in SCENARIOS for f in FIDELITIES for v in ("hinf", "pd")]
     assert [tuple(r[:3]) for r in rows] == [(s, f, labels[v]) for s, f, v in want]
     for r, (s, f, v) in zip(rows, want):
-        iv, js, kf = ("hinf", "pd").index(v), [x for x, _, _ in SCENARIOS].index(s), \
-            FIDELITIES.index(f)
+        iv, js, kf = (
+            ("hinf", "pd").index(v),
+            [x for x, _, _ in SCENARIOS].index(s),
+            FIDELITIES.index(f),
+        )
         assert r[3] == str(runfolders.N) and r[4] == f"completed: {runfolders.N}"
-        assert r[5:5 + len(metrics)] == [fmt4(metric_value(m, iv, js, kf)) for m in metrics]
+        assert r[5 : 5 + len(metrics)] == [fmt4(metric_value(m, iv, js, kf)) for m in metrics]
     # the better variant of each (scenario, fidelity) is marked
     table = section(root, "comparison").find("table", cls="comparison")
-    best = [tr.find_all("td")[5].text() for tr in table.find_all("tr")
-            if tr.find_all("td") and "best" in tr.find_all("td")[5].classes]
-    assert best == [fmt4(metric_value("max_abs_roll_pitch", 0, js, kf))
-                    for js in range(2) for kf in range(2)]
+    best = [
+        tr.find_all("td")[5].text()
+        for tr in table.find_all("tr")
+        if tr.find_all("td") and "best" in tr.find_all("td")[5].classes
+    ]
+    assert best == [
+        fmt4(metric_value("max_abs_roll_pitch", 0, js, kf)) for js in range(2) for kf in range(2)
+    ]
 
 
 def test_overlays_draw_one_run_0_curve_per_variant_plus_its_worst_run(two_run):
     run = load_run(two_run)
     figs = report_figures(run)
     res = run.results
-    flights = {(f["variant"], f["scenario"], f["fidelity"]): f
-               for f in res["stages"]["verification"]["result"]["flights"]}
+    flights = {
+        (f["variant"], f["scenario"], f["fidelity"]): f
+        for f in res["stages"]["verification"]["result"]["flights"]
+    }
     for s, _, _ in SCENARIOS:
         for f in FIDELITIES:
             for q in ("tilt", "position", "yaw_rate"):
@@ -252,18 +297,24 @@ def test_overlays_draw_one_run_0_curve_per_variant_plus_its_worst_run(two_run):
                 lines = [ln for ln in fig.axes[0].get_lines() if not ln.get_label().startswith("_")]
                 solid = [ln for ln in lines if ln.get_linestyle() == "-"]
                 dashed = [ln for ln in lines if ln.get_linestyle() == "--"]
-                assert [ln.get_label().split(":")[0] for ln in solid] == ["H∞ loop shaping",
-                                                                          "cascaded PD"]
+                assert [ln.get_label().split(":")[0] for ln in solid] == [
+                    "H∞ loop shaping",
+                    "cascaded PD",
+                ]
                 n_worst = sum(flights[(v, s, f)]["worst_run"] != 0 for v in ("hinf", "pd"))
                 assert len(dashed) == n_worst
                 assert solid[0].get_color() != solid[1].get_color()
             # the run-0 curve is the first run's tilt, in degrees
             fig = figs[f"cmp-{s}-{f}-tilt"].draw()
             e = run.arrays[f"verification/pd/{s}/{f}/first/euler"]
-            pd_line = [ln for ln in fig.axes[0].get_lines()
-                       if ln.get_label().startswith("cascaded PD: run 0")][0]
-            np.testing.assert_allclose(pd_line.get_ydata(),
-                                       np.rad2deg(np.max(np.abs(e[:, :2]), axis=1)))
+            pd_line = [
+                ln
+                for ln in fig.axes[0].get_lines()
+                if ln.get_label().startswith("cascaded PD: run 0")
+            ][0]
+            np.testing.assert_allclose(
+                pd_line.get_ydata(), np.rad2deg(np.max(np.abs(e[:, :2]), axis=1))
+            )
     # the requirement's limit holds from its "after" time on
     fig = figs["cmp-gust-ideal-tilt"].draw()
     limit = [ln for ln in fig.axes[0].get_lines() if ln.get_linestyle() == ":"]
@@ -289,8 +340,10 @@ def test_rotor_speeds_per_variant_and_envelopes_per_variant(two_run):
     fig = figs["cmp-gust-ideal-rotors"].draw()
     visible = [ax for ax in fig.axes if ax.get_visible()]
     assert [ax.get_title().split(":")[0] for ax in visible] == ["H∞ loop shaping", "cascaded PD"]
-    assert all(len([ln for ln in ax.get_lines() if ln.get_label().startswith("rotor")]) == 4
-               for ax in visible)
+    assert all(
+        len([ln for ln in ax.get_lines() if ln.get_label().startswith("rotor")]) == 4
+        for ax in visible
+    )
     env = figs["env-pd-step"].draw()
     assert len(env.axes) == 3 * 2  # tilt, position error, yaw-rate error × two fidelities
 
@@ -301,8 +354,7 @@ def test_rotor_speeds_per_variant_and_envelopes_per_variant(two_run):
 def test_a_missing_array_gives_a_visible_note_naming_it(tmp_path):
     key = "hinf/reduction/step_full"
     flight = "verification/pd/step/realistic/first/euler"
-    run_dir = runfolders.build_run(tmp_path / "run", drop=(key, flight),
-                                   scenarios=SCENARIOS[1:])
+    run_dir = runfolders.build_run(tmp_path / "run", drop=(key, flight), scenarios=SCENARIOS[1:])
     write_reports(run_dir, ("html",))
     html = html_of(run_dir)
     root = parse(html)
@@ -323,8 +375,10 @@ def test_a_failed_stage_shows_its_message(failed_run):
     root = parse(html)
     sec = section(root, "variant-hinf")
     errors = [p.text() for p in sec.find_all("p", cls="error")]
-    assert ("Stage hinf/synthesis failed: NumericalError: hinf/synthesis: the Riccati solver did "
-            "not converge (residual 3.2e-2)") in errors
+    assert (
+        "Stage hinf/synthesis failed: NumericalError: hinf/synthesis: the Riccati solver did "
+        "not converge (residual 3.2e-2)"
+    ) in errors
     assert "Stage hinf/reduction skipped: Skipped: needs hinf/synthesis, which failed" in errors
     assert "Stage hinf/certificates skipped: Skipped: needs hinf/synthesis, which failed" in errors
     # the failed stages' figures give way to their error, shown once per stage
@@ -356,8 +410,15 @@ def test_a_figure_of_a_failed_stage_elsewhere_shows_the_error_in_its_place(faile
     from workbench.report._html import _render
 
     run = load_run(failed_run)
-    blocks = [Figure("lonely", "A figure of the failed stage.", lambda: None,
-                     ("hinf/synthesis/omega",), "hinf/synthesis")]
+    blocks = [
+        Figure(
+            "lonely",
+            "A figure of the failed stage.",
+            lambda: None,
+            ("hinf/synthesis/omega",),
+            "hinf/synthesis",
+        )
+    ]
     node = figures_in(parse(_render(run, [Section("x", "X", blocks)], {}, {})))["lonely"]
     assert "missing" in node.classes
     assert "Stage hinf/synthesis failed: NumericalError" in node.text()
@@ -418,8 +479,9 @@ def test_infeasible_and_ignored_limits_are_said_plainly(tmp_path):
 
 @pytest.mark.parametrize("reversible", [False, True])
 def test_ignored_limits_say_whether_rotors_can_pull(tmp_path, reversible):
-    run_dir = small(tmp_path / "run", limits_ignored=True,
-                    vehicle_extra={"reversible_rotors": reversible})
+    run_dir = small(
+        tmp_path / "run", limits_ignored=True, vehicle_extra={"reversible_rotors": reversible}
+    )
     html = render_html(run_dir)
     assert ("rotors can also pull (negative thrust)" in html) == reversible
     assert ("A rotor still cannot pull" in html) == (not reversible)
@@ -443,9 +505,11 @@ def test_the_report_does_not_import_the_pipeline_or_the_cli():
     import subprocess
     import sys
 
-    code = ("import sys, workbench.report, workbench.report.kinds; "
-            "bad = sorted(m for m in sys.modules if m.startswith(('workbench.pipeline', "
-            "'workbench.cli'))); print(bad); sys.exit(1 if bad else 0)")
+    code = (
+        "import sys, workbench.report, workbench.report.kinds; "
+        "bad = sorted(m for m in sys.modules if m.startswith(('workbench.pipeline', "
+        "'workbench.cli'))); print(bad); sys.exit(1 if bad else 0)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
 
@@ -500,9 +564,12 @@ def test_write_reports_writes_the_pdf_beside_the_html(tmp_path):
 
 
 def test_variants_with_the_same_label_keep_their_own_curves(tmp_path):
-    run_dir = runfolders.build_run(tmp_path / "run", controllers=(("a", "cascaded_pd", "PD"),
-                                                                  ("b", "cascaded_pd", "PD")),
-                                   scenarios=SCENARIOS[:1], fidelities=("ideal",))
+    run_dir = runfolders.build_run(
+        tmp_path / "run",
+        controllers=(("a", "cascaded_pd", "PD"), ("b", "cascaded_pd", "PD")),
+        scenarios=SCENARIOS[:1],
+        fidelities=("ideal",),
+    )
     fig = report_figures(run_dir)["cmp-gust-ideal-tilt"].draw()
     solid = [ln.get_label() for ln in fig.axes[0].get_lines() if ln.get_linestyle() == "-"]
     assert [x.rsplit(": ", 1)[0] for x in solid] == ["a: PD", "b: PD"]
@@ -511,8 +578,9 @@ def test_variants_with_the_same_label_keep_their_own_curves(tmp_path):
 def test_diverged_and_unmeasured_metrics_and_flight_messages(tmp_path):
     from workbench.results import read_json
 
-    run_dir = runfolders.build_run(tmp_path / "run", controllers=(HINF, PD),
-                                   scenarios=SCENARIOS[:1], fidelities=("ideal",))
+    run_dir = runfolders.build_run(
+        tmp_path / "run", controllers=(HINF, PD), scenarios=SCENARIOS[:1], fidelities=("ideal",)
+    )
     res = read_json(run_dir / "results.json")
     fl = res["stages"]["verification"]["result"]["flights"]
     fl[0]["metrics"]["max_abs_roll_pitch"] = float("inf")
@@ -530,5 +598,6 @@ def test_diverged_and_unmeasured_metrics_and_flight_messages(tmp_path):
     _, rows = _comparison_rows(parse(render_html(run_dir)))
     assert rows[1][2:4] == ["cascaded PDpd", "not flown"]
     fig = report_figures(run_dir)["cmp-gust-ideal-tilt"].draw()
-    assert [ln.get_label().split(":")[0] for ln in fig.axes[0].get_lines()
-            if ln.get_linestyle() == "-"] == ["H∞ loop shaping"]
+    assert [
+        ln.get_label().split(":")[0] for ln in fig.axes[0].get_lines() if ln.get_linestyle() == "-"
+    ] == ["H∞ loop shaping"]

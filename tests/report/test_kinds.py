@@ -15,8 +15,9 @@ from workbench.report._blocks import Para, Table
 
 
 def quick(path, controllers, **kw):
-    return runfolders.build_run(path, controllers=controllers, scenarios=SCENARIOS[:1],
-                                fidelities=("ideal",), **kw)
+    return runfolders.build_run(
+        path, controllers=controllers, scenarios=SCENARIOS[:1], fidelities=("ideal",), **kw
+    )
 
 
 def section(html, sid):
@@ -49,9 +50,14 @@ def test_an_unknown_kind_gets_its_stages_scalar_results(tmp_path):
 
 
 def test_a_registered_kind_renders_its_section(tmp_path, monkeypatch):
-    monkeypatch.setitem(kinds.KINDS, "lqr", lambda run, v: [
-        Para(f"LQR section of {v}"),
-        Table(("order",), ((run.stage(f"{v}/design")["order"],),), cls="lqr")])
+    monkeypatch.setitem(
+        kinds.KINDS,
+        "lqr",
+        lambda run, v: [
+            Para(f"LQR section of {v}"),
+            Table(("order",), ((run.stage(f"{v}/design")["order"],),), cls="lqr"),
+        ],
+    )
     html = render_html(quick(tmp_path / "run", (("lqr1", "lqr", "LQR"),)))
     sec = section(html, "variant-lqr1")
     assert "LQR section of lqr1" in sec.text()

@@ -22,8 +22,17 @@ class StandinQuad:
     """Crazyflie-sized "+" quadrotor: rotor i at arm L along +x, +y, −x, −y,
     spins s = (+1, −1, +1, −1); first-order motors; no drag."""
 
-    def __init__(self, mass=0.030, J=(1.43e-5, 1.43e-5, 2.89e-5), L=0.046, kf=2.3e-8,
-                 km=7.8e-11, g=9.81, tau=0.005, omega_max=2500.0):
+    def __init__(
+        self,
+        mass=0.030,
+        J=(1.43e-5, 1.43e-5, 2.89e-5),
+        L=0.046,
+        kf=2.3e-8,
+        km=7.8e-11,
+        g=9.81,
+        tau=0.005,
+        omega_max=2500.0,
+    ):
         self.mass, self.J, self.L, self.kf, self.km, self.g = mass, np.array(J), L, kf, km, g
         self.tau, self.omega_max = tau, omega_max
         self.nx, self.nu, self.n_rotors, self.n_flaps = 17, 4, 4, 0
@@ -59,22 +68,33 @@ class StandinQuad:
             wdot = (c - w) / self.tau
         f = self.kf * w * w * env.rotor_effectiveness
         T = f.sum(axis=1)
-        tau_b = np.stack([
-            (self.pos[:, 1] * f).sum(1),
-            -(self.pos[:, 0] * f).sum(1),
-            (self.spin * self.km * w * w * env.rotor_effectiveness).sum(1),
-        ], axis=1) + env.ext_torque
+        tau_b = (
+            np.stack(
+                [
+                    (self.pos[:, 1] * f).sum(1),
+                    -(self.pos[:, 0] * f).sum(1),
+                    (self.spin * self.km * w * w * env.rotor_effectiveness).sum(1),
+                ],
+                axis=1,
+            )
+            + env.ext_torque
+        )
         qw, qx, qy, qz = x[:, 6], x[:, 7], x[:, 8], x[:, 9]
-        zb = np.stack([2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)], 1)
+        zb = np.stack(
+            [2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx), 1 - 2 * (qx * qx + qy * qy)], 1
+        )
         acc = zb * (T / self.mass)[:, None] + env.wind_force / self.mass
         acc[:, 2] -= self.g
         p, q, r = x[:, 10], x[:, 11], x[:, 12]
-        qdot = 0.5 * np.stack([
-            -qx * p - qy * q - qz * r,
-            qw * p + qy * r - qz * q,
-            qw * q + qz * p - qx * r,
-            qw * r + qx * q - qy * p,
-        ], 1)
+        qdot = 0.5 * np.stack(
+            [
+                -qx * p - qy * q - qz * r,
+                qw * p + qy * r - qz * q,
+                qw * q + qz * p - qx * r,
+                qw * r + qx * q - qy * p,
+            ],
+            1,
+        )
         om = x[:, 10:13]
         J = self.J * env.inertia_scale[:, None]
         wdot_b = (tau_b - np.cross(om, J * om)) / J

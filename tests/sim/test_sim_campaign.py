@@ -22,8 +22,17 @@ def wind_task(param, seed):
     plant = load("crazyflie21", mass=nominal.mass * param["mass_factor"])
     m = Model(plant)
     turb = DrydenTurbulence([0.5, 0.5, 0.2], [20.0, 20.0, 5.0], airspeed=3.0, force_gain=0.02)
-    r = simulate(m, CascadedPD(nominal), m.hover_state(10), 0.5, fidelity="realistic",
-                 disturbances=[turb], seed=seed, decimate=10, ref=np.zeros(3))
+    r = simulate(
+        m,
+        CascadedPD(nominal),
+        m.hover_state(10),
+        0.5,
+        fidelity="realistic",
+        disturbances=[turb],
+        seed=seed,
+        decimate=10,
+        ref=np.zeros(3),
+    )
     return {"max_error_m": float(r.max_error().max()), "ok": int(r.ok.sum())}
 
 
@@ -54,7 +63,11 @@ def test_dask_executor_gives_the_in_process_summaries():
 
     params = [{"mass_factor": f} for f in (0.9, 1.1)]
     a = run_campaign(wind_task, params, seed=5)
-    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+    with (
+        LocalCluster(
+            n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
         b = run_campaign(wind_task, params, executor=client.get_executor(), seed=5)
     assert a.results == b.results

@@ -18,8 +18,15 @@ def test_constant_wind_force_gives_the_closed_form_pd_offset(cf, cf_model):
     commands a₁ = g θ = −K_p x, and T cos θ = m g with T = m (g + a₃), a₃ = −K_p,z z."""
     F = 0.01
     pd = CascadedPD(cf)
-    r = simulate(cf, pd, cf_model.hover_state(1), 14.0, fidelity="ideal",
-                 disturbances=[ConstantWind([F, 0.0, 0.0])], decimate=100)
+    r = simulate(
+        cf,
+        pd,
+        cf_model.hover_state(1),
+        14.0,
+        fidelity="ideal",
+        disturbances=[ConstantWind([F, 0.0, 0.0])],
+        decimate=100,
+    )
     th = -math.atan(F / (cf.mass * cf.g))
     x_ss = -cf.g * th / pd.kp_pos[0]
     z_ss = -cf.g * (1 / math.cos(th) - 1) / pd.kp_pos[2]
@@ -33,19 +40,42 @@ def test_stochastic_wind_agrees_vehicle_by_vehicle(cf, cf_model):
         return DrydenTurbulence([0.5, 0.5, 0.2], [20.0, 20.0, 5.0], airspeed=3.0, force_gain=0.02)
 
     fid = Fidelity.realistic()
-    big = simulate(cf, CascadedPD(cf), cf_model.hover_state(64), 1.0, fidelity=fid, seed=9,
-                   disturbances=[dryden()], decimate=10)
+    big = simulate(
+        cf,
+        CascadedPD(cf),
+        cf_model.hover_state(64),
+        1.0,
+        fidelity=fid,
+        seed=9,
+        disturbances=[dryden()],
+        decimate=10,
+    )
     for i in (0, 37):
-        one = simulate(cf, CascadedPD(cf), cf_model.hover_state(1), 1.0, fidelity=fid,
-                       seed=[vehicle_seed(9, i)], disturbances=[dryden()], decimate=10)
+        one = simulate(
+            cf,
+            CascadedPD(cf),
+            cf_model.hover_state(1),
+            1.0,
+            fidelity=fid,
+            seed=[vehicle_seed(9, i)],
+            disturbances=[dryden()],
+            decimate=10,
+        )
         np.testing.assert_allclose(one.x[0], big.x[i], rtol=0, atol=1e-12)
     assert np.abs(big.x[0, -1, :3] - big.x[1, -1, :3]).max() > 1e-4  # independent gusts
 
 
 def test_rotor_loss_at_its_time_stops_only_that_vehicle(cf, cf_model):
     faults = FaultSchedule([RotorLoss(0.5, rotor=2, vehicles=[1])])
-    r = simulate(cf, CascadedPD(cf), cf_model.hover_state(2), 3.0, fidelity="realistic", faults=faults,
-                 decimate=1)
+    r = simulate(
+        cf,
+        CascadedPD(cf),
+        cf_model.hover_state(2),
+        3.0,
+        fidelity="realistic",
+        faults=faults,
+        decimate=1,
+    )
     k = 500
     assert r.x[1, k - 1, 14] > 1000 and r.x[1, k + 1, 14] == 0.0  # rotor 2 speed forced to zero
     assert r.x[0, k + 1, 14] > 1000
@@ -55,8 +85,16 @@ def test_rotor_loss_at_its_time_stops_only_that_vehicle(cf, cf_model):
 
 def test_measurement_noise_disturbance_reaches_the_controller(cf_model):
     ctrl = OpenLoop(lambda t, n: cf_model.hover_input(n), rate_hz=500.0)
-    simulate(cf_model, ctrl, cf_model.hover_state(1), 2.0, fidelity="realistic",
-             disturbances=[SensorNoise(3, sigma=0.01)], sensors=None, seed=2)
+    simulate(
+        cf_model,
+        ctrl,
+        cf_model.hover_state(1),
+        2.0,
+        fidelity="realistic",
+        disturbances=[SensorNoise(3, sigma=0.01)],
+        sensors=None,
+        seed=2,
+    )
     y = np.array(ctrl.ys)[:, 0, :3]
     # 0.01 m from the disturbance plus 1 mm of the default position sensor
     assert y.std() == pytest.approx(math.sqrt(0.01**2 + 0.001**2), rel=0.05)
@@ -80,19 +118,37 @@ class Recording:
 
 def test_disturbances_on_their_own_grid_whatever_the_fidelity_and_logging(cf, cf_model):
     def turb():
-        return Recording(DrydenTurbulence([0.5, 0.5, 0.2], [20.0, 20.0, 5.0], airspeed=3.0, force_gain=0.02))
+        return Recording(
+            DrydenTurbulence([0.5, 0.5, 0.2], [20.0, 20.0, 5.0], airspeed=3.0, force_gain=0.02)
+        )
 
     runs = {}
     for fid in ("ideal", "realistic"):
         for dec in (1, 7):
             d = turb()
-            r = simulate(cf, CascadedPD(cf), cf_model.hover_state(1), 0.3, fidelity=fid, seed=4,
-                         disturbances=[d], decimate=dec)
+            r = simulate(
+                cf,
+                CascadedPD(cf),
+                cf_model.hover_state(1),
+                0.3,
+                fidelity=fid,
+                seed=4,
+                disturbances=[d],
+                decimate=dec,
+            )
             runs[fid, dec] = (d.calls, r)
     grid = [(round(k * 2e-3, 9), 2e-3) for k in range(150)]  # the PD's 500 Hz
     assert all(calls == grid for calls, _ in runs.values())
     a, b = runs["realistic", 1][1], runs["realistic", 7][1]
     np.testing.assert_array_equal(a.x[:, ::7], b.x)
-    c = simulate(cf, CascadedPD(cf), cf_model.hover_state(1), 0.3, fidelity="ideal", seed=4,
-                 disturbances=[turb()], disturbance_hz=1000.0)
+    c = simulate(
+        cf,
+        CascadedPD(cf),
+        cf_model.hover_state(1),
+        0.3,
+        fidelity="ideal",
+        seed=4,
+        disturbances=[turb()],
+        disturbance_hz=1000.0,
+    )
     assert c.info["disturbance_hz"] == 1000.0

@@ -27,7 +27,12 @@ class RecordingModel:
     def __init__(self, model):
         self.m = model
         self.vehicle = model.vehicle
-        self.nx, self.nu, self.n_rotors, self.n_flaps = model.nx, model.nu, model.n_rotors, model.n_flaps
+        self.nx, self.nu, self.n_rotors, self.n_flaps = (
+            model.nx,
+            model.nu,
+            model.n_rotors,
+            model.n_flaps,
+        )
         self.rotors = model.rotors
         self.calls = []
 
@@ -97,6 +102,7 @@ def roll_time(v, d):
     tau = 4 * L * kf * W_HOVER * d
     kr, Ixx = v.k_r[0], v.inertia[0, 0]
     a = kr / Ixx
+
     def phi(t):
         return tau / kr * (t - (1 - math.exp(-a * t)) / a)
 
@@ -111,12 +117,17 @@ def test_unstable_command_diverges_with_time_reason_and_no_nan(cf, cf_model):
     assert r.outcome == (Outcome.DIVERGED,)
     assert "attitude exceeded 90°" in r.reason[0]
     assert t_star - 1e-9 <= r.t_end[0] <= t_star + 1e-3 + 1e-9
-    assert f"at t = {t_star:.2f} s" in r.messages()[0] or f"at t = {r.t_end[0]:.2f} s" in r.messages()[0]
+    assert (
+        f"at t = {t_star:.2f} s" in r.messages()[0]
+        or f"at t = {r.t_end[0]:.2f} s" in r.messages()[0]
+    )
     assert np.all(np.isfinite(r.x)) and np.all(np.isfinite(r.u))
     k_end = int(round(r.t_end[0] / 1e-3))
     assert r.valid[0, :k_end].all() and not r.valid[0, k_end:].any()
     # the rest of the history repeats the last valid state
-    assert np.array_equal(r.x[0, k_end:], np.repeat(r.x[0, k_end - 1][None], r.x.shape[1] - k_end, 0))
+    assert np.array_equal(
+        r.x[0, k_end:], np.repeat(r.x[0, k_end - 1][None], r.x.shape[1] - k_end, 0)
+    )
     assert r.euler()[0, k_end - 1, 0] < math.pi / 2 + 1e-9
 
 
@@ -128,7 +139,13 @@ def test_non_finite_command_stops_only_that_vehicle(cf_model):
         return u
 
     ctrl = OpenLoop(fn)
-    r = simulate(cf_model, ctrl, cf_model.hover_state(3), 1.0, fidelity=Fidelity.realistic(sensor_noise=False))
+    r = simulate(
+        cf_model,
+        ctrl,
+        cf_model.hover_state(3),
+        1.0,
+        fidelity=Fidelity.realistic(sensor_noise=False),
+    )
     assert r.outcome == (Outcome.OK, Outcome.DIVERGED, Outcome.OK)
     assert r.reason[1] == "non-finite state"
     assert r.t_end[1] == pytest.approx(0.301, abs=1e-9)  # first event (log step) after the NaN
@@ -153,8 +170,12 @@ def test_leaving_the_box(cf, cf_model):
 
 def test_body_rate_bound(cf, cf_model):
     d = 200.0
-    ctrl = OpenLoop(lambda t, n: np.tile([W_HOVER + d, W_HOVER - d, W_HOVER + d, W_HOVER - d], (n, 1)))
-    r = simulate(cf_model, ctrl, cf_model.hover_state(1), 3.0, fidelity="ideal", bounds=Bounds(max_rate=10.0))
+    ctrl = OpenLoop(
+        lambda t, n: np.tile([W_HOVER + d, W_HOVER - d, W_HOVER + d, W_HOVER - d], (n, 1))
+    )
+    r = simulate(
+        cf_model, ctrl, cf_model.hover_state(1), 3.0, fidelity="ideal", bounds=Bounds(max_rate=10.0)
+    )
     km = cf.rotors[0].k_m
     tau = 2 * km * ((W_HOVER + d) ** 2 - (W_HOVER - d) ** 2)
     kr, Izz = cf.k_r[2], cf.inertia[2, 2]
@@ -175,12 +196,22 @@ def test_batch_of_1000_agrees_vehicle_by_vehicle_with_single_runs(cf, cf_model):
     fid = Fidelity.realistic()  # noisy sensors: one noise stream per vehicle
     big = simulate(cf_model, CascadedPD(cf), x0, 0.5, fidelity=fid, ref=ref, seed=11, decimate=5)
     for i in (0, 1, 517, 999):
-        one = simulate(cf_model, CascadedPD(cf), x0[i], 0.5, fidelity=fid, ref=ref,
-                       seed=[vehicle_seed(11, i)], decimate=5)
+        one = simulate(
+            cf_model,
+            CascadedPD(cf),
+            x0[i],
+            0.5,
+            fidelity=fid,
+            ref=ref,
+            seed=[vehicle_seed(11, i)],
+            decimate=5,
+        )
         np.testing.assert_allclose(one.x[0], big.x[i], rtol=0, atol=1e-12)
         np.testing.assert_allclose(one.u[0], big.u[i], rtol=0, atol=1e-9)
     # and the vehicles do see different noise
-    same = simulate(cf_model, CascadedPD(cf), np.repeat(x0[:1], 2, 0), 0.5, fidelity=fid, ref=ref, seed=11)
+    same = simulate(
+        cf_model, CascadedPD(cf), np.repeat(x0[:1], 2, 0), 0.5, fidelity=fid, ref=ref, seed=11
+    )
     assert not np.allclose(same.x[0], same.x[1])
 
 
@@ -240,7 +271,9 @@ def test_raise_if_stopped_names_the_vehicle(cf_model):
         return u
 
     r = simulate(cf_model, OpenLoop(fn), cf_model.hover_state(2), 1.0, fidelity="ideal")
-    with pytest.raises(SimulationDiverged, match=r"1 of 2 vehicles stopped: vehicle 1: diverged: attitude"):
+    with pytest.raises(
+        SimulationDiverged, match=r"1 of 2 vehicles stopped: vehicle 1: diverged: attitude"
+    ):
         r.raise_if_stopped()
     assert r.vehicle(0).raise_if_stopped().n == 1
 
@@ -251,7 +284,9 @@ def test_callable_reference_is_handed_over_and_logged(cf, cf_model):
     def ref(t):
         return np.array([0.1 * t, 0.0, 0.0])
 
-    r = simulate(cf, CascadedPD(cf), cf_model.hover_state(1), 3.0, fidelity="realistic", ref=ref, decimate=50)
+    r = simulate(
+        cf, CascadedPD(cf), cf_model.hover_state(1), 3.0, fidelity="realistic", ref=ref, decimate=50
+    )
     np.testing.assert_allclose(r.ref[0, :, 0], 0.1 * r.t, atol=1e-12)
     # a ramp through a type-1 loop (PD on position): constant lag K_d v / K_p = 3 * 0.1 / 4 m
     assert r.x[0, -1, 0] == pytest.approx(0.3 - 0.075, abs=0.01)

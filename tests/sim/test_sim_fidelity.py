@@ -15,11 +15,26 @@ from .conftest import OpenLoop
 
 def test_presets():
     i, r = Fidelity.ideal(), Fidelity.realistic()
-    assert (i.controller_rates, i.motor_lag, i.saturation, i.sensor_noise, i.sensor_rates,
-            i.asymmetric_geometry, i.controller_delay) == (False,) * 7
-    assert (r.controller_rates, r.motor_lag, r.saturation, r.sensor_noise, r.sensor_rates,
-            r.asymmetric_geometry) == (True,) * 6
-    assert r.controller_delay is False and Fidelity.realistic(controller_delay=True).controller_delay
+    assert (
+        i.controller_rates,
+        i.motor_lag,
+        i.saturation,
+        i.sensor_noise,
+        i.sensor_rates,
+        i.asymmetric_geometry,
+        i.controller_delay,
+    ) == (False,) * 7
+    assert (
+        r.controller_rates,
+        r.motor_lag,
+        r.saturation,
+        r.sensor_noise,
+        r.sensor_rates,
+        r.asymmetric_geometry,
+    ) == (True,) * 6
+    assert (
+        r.controller_delay is False and Fidelity.realistic(controller_delay=True).controller_delay
+    )
     assert Fidelity.resolve("ideal") == i
     with pytest.raises(SpecError) as e:
         Fidelity(clipping="priority")
@@ -34,7 +49,9 @@ def test_motor_lag_is_first_order_with_the_rotor_time_constant(cf, cf_model):
     w0 = cf_model.hover_speeds()[0]
     tau = cf.rotors[0].tau_m
     ctrl = OpenLoop(step_command(w0, w0 + 100.0, 0.1))
-    r = simulate(cf_model, ctrl, cf_model.hover_state(1), 0.2, fidelity=Fidelity.ideal(motor_lag=True))
+    r = simulate(
+        cf_model, ctrl, cf_model.hover_state(1), 0.2, fidelity=Fidelity.ideal(motor_lag=True)
+    )
     t = r.t[r.t >= 0.1]
     expected = w0 + 100.0 * (1 - np.exp(-(t - 0.1) / tau))
     np.testing.assert_allclose(r.x[0, r.t >= 0.1, 13], expected, rtol=0, atol=1e-3)
@@ -45,7 +62,9 @@ def test_motor_lag_is_first_order_with_the_rotor_time_constant(cf, cf_model):
 
 def test_saturation_clips_speed_commands(cf, cf_model):
     ctrl = OpenLoop(lambda t, n: np.full((n, 4), 3000.0))
-    on = simulate(cf_model, ctrl, cf_model.hover_state(1), 0.1, fidelity=Fidelity.ideal(saturation=True))
+    on = simulate(
+        cf_model, ctrl, cf_model.hover_state(1), 0.1, fidelity=Fidelity.ideal(saturation=True)
+    )
     off = simulate(cf_model, ctrl, cf_model.hover_state(1), 0.1, fidelity=Fidelity.ideal())
     assert np.all(on.u[0, :, :4] == 2500.0) and np.all(on.x[0, 1:, 13:] == 2500.0)
     assert np.all(off.u[0, :, :4] == 3000.0) and np.all(off.x[0, 1:, 13:] == 3000.0)
@@ -59,9 +78,16 @@ def test_compensate_clipping_keeps_the_torques(cf, cf_model):
     cmd = np.array([2600.0, 2400.0, 2450.0, 2300.0])
     ctrl = OpenLoop(lambda t, n: np.tile(cmd, (n, 1)))
     mix = Mixer(cf)
-    naive = simulate(cf_model, ctrl, cf_model.hover_state(1), 0.01, fidelity=Fidelity.ideal(saturation=True))
-    comp = simulate(cf_model, ctrl, cf_model.hover_state(1), 0.01,
-                    fidelity=Fidelity.ideal(saturation=True, clipping="compensate"))
+    naive = simulate(
+        cf_model, ctrl, cf_model.hover_state(1), 0.01, fidelity=Fidelity.ideal(saturation=True)
+    )
+    comp = simulate(
+        cf_model,
+        ctrl,
+        cf_model.hover_state(1),
+        0.01,
+        fidelity=Fidelity.ideal(saturation=True, clipping="compensate"),
+    )
     np.testing.assert_array_equal(naive.u[0, 0], [2500.0, 2400.0, 2450.0, 2300.0])
     # Algorithm 1 (docs/studies/bebop2_sil.md, clipping compensation): Ω² shifted by 2500² − 2600², torques exactly kept
     np.testing.assert_allclose(comp.u[0, 0], np.sqrt(cmd**2 + 2500.0**2 - 2600.0**2), rtol=1e-12)
@@ -77,8 +103,10 @@ def test_sensor_noise_has_the_configured_standard_deviations(cf_model):
     ctrl = OpenLoop(lambda t, n: cf_model.hover_input(n), rate_hz=1000.0)
     x0 = cf_model.hover_state(1)
     x0[0, 3] = 0.3  # moving, so that the state changes between samples
-    r = simulate(cf_model, ctrl, x0, 2.0, fidelity=Fidelity.ideal(sensor_noise=True), sensors=s, decimate=1)
-    y = np.array(ctrl.copy.ys)[:, 0]          # (2000, nx) measurements at t = k dt
+    r = simulate(
+        cf_model, ctrl, x0, 2.0, fidelity=Fidelity.ideal(sensor_noise=True), sensors=s, decimate=1
+    )
+    y = np.array(ctrl.copy.ys)[:, 0]  # (2000, nx) measurements at t = k dt
     x = r.x[0, :-1]
     err = y - x
     for sl, std in ((slice(0, 3), 2e-3), (slice(3, 6), 0.02), (slice(10, 13), 0.05)):
@@ -96,14 +124,20 @@ def test_sensor_noise_has_the_configured_standard_deviations(cf_model):
 def test_sensor_rates_hold_samples_between_updates(cf_model):
     s = Sensors(position_hz=100.0, velocity_hz=250.0, attitude_hz=500.0, rate_hz=1000.0)
     ctrl = OpenLoop(lambda t, n: cf_model.hover_input(n) * 1.05, rate_hz=1000.0)  # climbing
-    r = simulate(cf_model, ctrl, cf_model.hover_state(1), 0.1, fidelity=Fidelity.ideal(sensor_rates=True),
-                 sensors=s)
+    r = simulate(
+        cf_model,
+        ctrl,
+        cf_model.hover_state(1),
+        0.1,
+        fidelity=Fidelity.ideal(sensor_rates=True),
+        sensors=s,
+    )
     y = np.array(ctrl.copy.ys)[:, 0]
     x = r.x[0, :-1]
     k = np.arange(100)
     np.testing.assert_array_equal(y[:, 2], x[(k // 10) * 10, 2])  # 100 Hz positions
-    np.testing.assert_array_equal(y[:, 5], x[(k // 4) * 4, 5])    # 250 Hz velocities
-    np.testing.assert_array_equal(y[:, 10:13], x[:, 10:13])       # 1 kHz gyro
+    np.testing.assert_array_equal(y[:, 5], x[(k // 4) * 4, 5])  # 250 Hz velocities
+    np.testing.assert_array_equal(y[:, 10:13], x[:, 10:13])  # 1 kHz gyro
     assert len(np.unique(y[:, 2])) == 10
 
 
@@ -115,7 +149,9 @@ def test_asymmetric_geometry_uses_the_sil_rotors():
     ctrl = OpenLoop(lambda t, n: np.repeat(u_hover, n, 0), rate_hz=1000.0)
     base = Fidelity.ideal()
     a = simulate(bebop, ctrl, nominal.hover_state(1), 0.5, fidelity=base)
-    b = simulate(bebop, ctrl, nominal.hover_state(1), 0.5, fidelity=Fidelity.ideal(asymmetric_geometry=True))
+    b = simulate(
+        bebop, ctrl, nominal.hover_state(1), 0.5, fidelity=Fidelity.ideal(asymmetric_geometry=True)
+    )
     assert a.info["geometry"] == "nominal" and b.info["geometry"] == "sil"
     np.testing.assert_allclose(a.x[0, -1, :13], nominal.hover_state(1)[0, :13], atol=1e-12)
     # front rotors 0.08441 m ahead, back 0.06854 m behind: the nominal hover speeds give a
@@ -133,18 +169,25 @@ def test_reversible_rotors_pull_only_when_asked(cf, cf_model):
     w = -2000.0
     ctrl = OpenLoop(lambda t, n: np.full((n, 4), w))
     T = 0.1
-    rev = simulate(cf_model, ctrl, cf_model.hover_state(1), T,
-                   fidelity=Fidelity.ideal(reversible_rotors=True))
+    rev = simulate(
+        cf_model, ctrl, cf_model.hover_state(1), T, fidelity=Fidelity.ideal(reversible_rotors=True)
+    )
     off = simulate(cf_model, ctrl, cf_model.hover_state(1), T, fidelity=Fidelity.ideal())
     lift = 4 * cf.rotors[0].k_f * w**2
-    np.testing.assert_allclose(rev.x[0, -1, 2], 0.5 * (-lift - cf.mass * cf.g) / cf.mass * T**2,
-                               rtol=1e-9)
-    np.testing.assert_allclose(off.x[0, -1, 2], 0.5 * (lift - cf.mass * cf.g) / cf.mass * T**2,
-                               rtol=1e-9)
+    np.testing.assert_allclose(
+        rev.x[0, -1, 2], 0.5 * (-lift - cf.mass * cf.g) / cf.mass * T**2, rtol=1e-9
+    )
+    np.testing.assert_allclose(
+        off.x[0, -1, 2], 0.5 * (lift - cf.mass * cf.g) / cf.mass * T**2, rtol=1e-9
+    )
     # saturating, the speed limits become ±omega_max
-    sat = simulate(cf_model, OpenLoop(lambda t, n: np.full((n, 4), -3000.0)),
-                   cf_model.hover_state(1), T,
-                   fidelity=Fidelity.ideal(reversible_rotors=True, saturation=True))
+    sat = simulate(
+        cf_model,
+        OpenLoop(lambda t, n: np.full((n, 4), -3000.0)),
+        cf_model.hover_state(1),
+        T,
+        fidelity=Fidelity.ideal(reversible_rotors=True, saturation=True),
+    )
     assert np.all(sat.u[0, :, :4] == -2500.0) and np.all(sat.x[0, 1:, 13:17] == -2500.0)
     # off is left out of the result's fidelity record (existing results unchanged)
     assert "reversible_rotors" not in Fidelity.ideal().to_dict()

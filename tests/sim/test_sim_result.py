@@ -18,9 +18,19 @@ def make_result(t, pos_x, *, valid=None, u_cmd=None, ref=None):
     x[..., 6] = 1.0
     u = np.full((n, T, 4), 1000.0) if u_cmd is None else u_cmd
     return SimResult(
-        t=t, x=x, u=u, u_cmd=u, valid=np.ones((n, T), bool) if valid is None else valid,
-        outcome=[Outcome.OK] * n, reason=[""] * n, t_end=np.full(n, t[-1]), ref=ref,
-        u_min=np.zeros(4), u_max=np.full(4, 2500.0), dt=t[1] - t[0], decimate=1,
+        t=t,
+        x=x,
+        u=u,
+        u_cmd=u,
+        valid=np.ones((n, T), bool) if valid is None else valid,
+        outcome=[Outcome.OK] * n,
+        reason=[""] * n,
+        t_end=np.full(n, t[-1]),
+        ref=ref,
+        u_min=np.zeros(4),
+        u_max=np.full(4, 2500.0),
+        dt=t[1] - t[0],
+        decimate=1,
     )
 
 
@@ -39,6 +49,7 @@ def test_overshoot_and_settling_time_of_a_second_order_step():
     r = make_result(t, step2(t)[None])
     mp = math.exp(-math.pi * ZETA / math.sqrt(1 - ZETA**2))  # 16.30 %
     assert r.overshoot(0, 1.0)[0] == pytest.approx(mp, rel=1e-6)
+
     # 2 % settling: the last time |y − 1| = 0.02, found by root finding on the closed form
     def f(s):
         return abs(step2(np.array([s]))[0] - 1) - 0.02
@@ -84,8 +95,8 @@ def test_metrics_use_valid_samples_only():
 def test_saturated_fraction():
     t = np.arange(0, 1, 0.1)
     u = np.full((2, 10, 4), 1000.0)
-    u[0, :3, 2] = 2600.0   # 3 of 10 samples above ω_max
-    u[1, 5, 0] = -1.0      # 1 of 10 below ω_min
+    u[0, :3, 2] = 2600.0  # 3 of 10 samples above ω_max
+    u[1, 5, 0] = -1.0  # 1 of 10 below ω_min
     r = make_result(t, np.zeros((2, 10)), u_cmd=u)
     np.testing.assert_allclose(r.saturated_fraction(), [0.3, 0.1])
 
@@ -113,5 +124,6 @@ def test_frozen_and_serialisable():
 
 def test_outcome_messages():
     assert Outcome.LEFT_BOX.message("position left the box", 1.234) == (
-        "left box: position left the box at t = 1.23 s")
+        "left box: position left the box at t = 1.23 s"
+    )
     assert str(Outcome.DIVERGED) == "diverged" and Outcome.DIVERGED.code == 1

@@ -39,14 +39,35 @@ def stable_ss(seed, n=4, m=1, p=1, dt=0.0, with_d=False, unstable=0):
 def rotor_plant(sigma=1):
     """Crazyflie rotor-failure plant (docs/studies/crazyflie_wind_and_rotor_failure.md, rotor-failure
     model; k_r = 1.0973e-5, r̄ = 90.956 rad/s), inputs scaled by mg, mgL, mgd."""
-    m, g, Ixx, Iyy, Izz, L, d, kr = 0.030, 9.81, 1.43e-5, 1.43e-5, 2.89e-5, 0.046, 3.3913e-3, 1.0973e-5
+    m, g, Ixx, Iyy, Izz, L, d, kr = (
+        0.030,
+        9.81,
+        1.43e-5,
+        1.43e-5,
+        2.89e-5,
+        0.046,
+        3.3913e-3,
+        1.0973e-5,
+    )
     rb = m * g * d / kr
-    A = np.array([[0, rb, 1, 0, 0], [-rb, 0, 0, 1, 0],
-                  [0, 0, -kr / Ixx, (Iyy - Izz) * rb / Ixx, 0],
-                  [0, 0, (Izz - Ixx) * rb / Iyy, -kr / Iyy, 0],
-                  [0, 0, 0, 0, -kr / Izz]])
-    B = np.array([[0, 0, 0], [0, 0, 0], [sigma * L / (2 * Ixx), 0, -sigma * L / (2 * d * Ixx)],
-                  [0, 1 / Iyy, 0], [0, 0, 1 / Izz]])
+    A = np.array(
+        [
+            [0, rb, 1, 0, 0],
+            [-rb, 0, 0, 1, 0],
+            [0, 0, -kr / Ixx, (Iyy - Izz) * rb / Ixx, 0],
+            [0, 0, (Izz - Ixx) * rb / Iyy, -kr / Iyy, 0],
+            [0, 0, 0, 0, -kr / Izz],
+        ]
+    )
+    B = np.array(
+        [
+            [0, 0, 0],
+            [0, 0, 0],
+            [sigma * L / (2 * Ixx), 0, -sigma * L / (2 * d * Ixx)],
+            [0, 1 / Iyy, 0],
+            [0, 0, 1 / Izz],
+        ]
+    )
     C = np.array([[1.0, 0, 0, 0, 0], [0, 1, 0, 0, 0], [0, 0, 0, 0, 1]])
     Su = np.diag([m * g, m * g * L, m * g * d])
     return control.ss(A, B @ Su, C, np.zeros((3, 3)))

@@ -71,13 +71,19 @@ def test_loopsyn_user_weight_and_shape_errors():
     r = loopsyn(G, target_loop(40, 10, -20), W=W)
     assert abs(r.gamma_min - 2.34) < 0.005  # S&P Example 9.3 again, through loopsyn
     with pytest.raises(ModelError, match="ny <= nu"):
-        loopsyn(control.ss(np.array([[-1.0]]), [[1.0]], [[1.0], [2.0]], [[0.0], [0.0]]),
-                target_loop(40, 10))
+        loopsyn(
+            control.ss(np.array([[-1.0]]), [[1.0]], [[1.0], [2.0]], [[0.0], [0.0]]),
+            target_loop(40, 10),
+        )
 
 
 def test_loopsyn_non_square_plant():
-    G = control.ss(np.diag([-1.0, -2.0]), np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 1.0]]),
-                   np.eye(2), np.zeros((2, 3)))
+    G = control.ss(
+        np.diag([-1.0, -2.0]),
+        np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 1.0]]),
+        np.eye(2),
+        np.zeros((2, 3)),
+    )
     r = loopsyn(G, target_loop(40, 10))
     assert r.K.ninputs == 2 and r.K.noutputs == 3
     assert np.max(closed_loop_poles(G, r.K).real) < 0

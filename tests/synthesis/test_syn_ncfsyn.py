@@ -14,8 +14,17 @@ from workbench.synthesis import ncfmargin, ncfsyn
 
 s = control.tf("s")
 
-SB10ID_A = np.array([[-1, 0, 4, 5, -3, -2], [-2, 4, -7, -2, 0, 3], [-6, 9, -5, 0, 2, -1],
-                     [-8, 4, 7, -1, -3, 0], [2, 5, 8, -9, 1, -4], [3, -5, 8, 0, 2, -6]], float)
+SB10ID_A = np.array(
+    [
+        [-1, 0, 4, 5, -3, -2],
+        [-2, 4, -7, -2, 0, 3],
+        [-6, 9, -5, 0, 2, -1],
+        [-8, 4, 7, -1, -3, 0],
+        [2, 5, 8, -9, 1, -4],
+        [3, -5, 8, 0, 2, -6],
+    ],
+    float,
+)
 SB10ID_B = np.array([[-3, -4], [2, 0], [-5, -7], [4, -6], [-3, 9], [1, -2]], float)
 SB10ID_C = np.array([[1, -1, 2, -4, 0, -3], [-3, 0, 5, -1, 1, 1], [-7, 5, 0, -8, 2, -2]], float)
 SB10ID_D = np.array([[1, -2], [0, 4], [5, -3]], float)
@@ -132,8 +141,14 @@ def test_to_dict_is_json_serialisable():
 
 
 @settings(max_examples=12, deadline=None, derandomize=True)
-@given(seed=st.integers(0, 10_000), n=st.integers(1, 6), m=st.integers(1, 3), p=st.integers(1, 3),
-       unstable=st.integers(0, 2), with_d=st.booleans())
+@given(
+    seed=st.integers(0, 10_000),
+    n=st.integers(1, 6),
+    m=st.integers(1, 3),
+    p=st.integers(1, 3),
+    unstable=st.integers(0, 2),
+    with_d=st.booleans(),
+)
 def test_property_controller_stabilises_and_meets_margin(seed, n, m, p, unstable, with_d):
     G = stable_ss(seed, n, m, p, with_d=with_d, unstable=min(unstable, n))
     d = ncfsyn(G, factor=1.05)

@@ -21,10 +21,17 @@ from workbench.synthesis import (
 )
 from workbench.synthesis._lti import d2c_bilinear, ss_data
 
-AB09_A = np.array([[-0.04165, 0, 4.92, -4.92, 0, 0, 0], [-5.21, -12.5, 0, 0, 0, 0, 0],
-                   [0, 3.33, -3.33, 0, 0, 0, 0], [0.545, 0, 0, 0, -0.545, 0, 0],
-                   [0, 0, 0, 4.92, -0.04165, 0, 4.92], [0, 0, 0, 0, -5.21, -12.5, 0],
-                   [0, 0, 0, 0, 0, 3.33, -3.33]])
+AB09_A = np.array(
+    [
+        [-0.04165, 0, 4.92, -4.92, 0, 0, 0],
+        [-5.21, -12.5, 0, 0, 0, 0, 0],
+        [0, 3.33, -3.33, 0, 0, 0, 0],
+        [0.545, 0, 0, 0, -0.545, 0, 0],
+        [0, 0, 0, 4.92, -0.04165, 0, 4.92],
+        [0, 0, 0, 0, -5.21, -12.5, 0],
+        [0, 0, 0, 0, 0, 3.33, -3.33],
+    ]
+)
 AB09_B = np.zeros((7, 2))
 AB09_B[1, 0] = AB09_B[5, 1] = 12.5
 AB09_C = np.eye(7)[[0, 3, 4]]
@@ -134,8 +141,12 @@ def test_property_hsv_similarity_invariance(seed, n, m, p):
 
 
 @settings(max_examples=10, deadline=None, derandomize=True)
-@given(seed=st.integers(0, 10_000), n=st.integers(2, 9), r=st.integers(0, 8),
-       method=st.sampled_from(["truncate", "matchdc"]))
+@given(
+    seed=st.integers(0, 10_000),
+    n=st.integers(2, 9),
+    r=st.integers(0, 8),
+    method=st.sampled_from(["truncate", "matchdc"]),
+)
 def test_property_error_bound(seed, n, r, method):
     G = stable_ss(seed, n, 2, 2, with_d=True)
     r = min(r, n - 1)
@@ -169,13 +180,17 @@ def test_reduce_controller_table_and_choice():
     ch = tab.chosen
     assert ch.verdict and ch.stable and ch.b_reduced >= tab.min_fraction * b0
     assert min(ch.bound, ch.nugap) < b0
-    assert ch.explanation.startswith(f"order {ch.order} certified:") and f"{b0:.4g}" in ch.explanation
+    assert (
+        ch.explanation.startswith(f"order {ch.order} certified:") and f"{b0:.4g}" in ch.explanation
+    )
     for r in tab.rows:
         if r.order < tab.chosen_order:
             assert not r.verdict and "not certified" in r.explanation
     rows = [r.to_dict() for r in tab.rows]
-    assert all(set(d) == {"order", "bound", "nugap", "b_reduced", "stable", "verdict", "explanation"}
-               for d in rows)
+    assert all(
+        set(d) == {"order", "bound", "nugap", "b_reduced", "stable", "verdict", "explanation"}
+        for d in rows
+    )
     # independent check: python-control's negative-feedback loop with the chosen controller
     assert tab.K_reduced.nstates == tab.chosen_order
     assert np.max(closed_loop_poles(P, tab.K_reduced).real) < 0

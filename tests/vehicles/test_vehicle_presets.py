@@ -24,7 +24,14 @@ def test_every_value_has_unit_and_source(name):
         assert set(rec) == {"value", "unit", "source", "guess"}, key
         assert rec["unit"] != "" or key == "mixer", key
         assert len(rec["source"]) > 5, key
-    for key in ("mass", "inertia", "rotors.k_f", "rotors.k_m", "rotors.omega_max", "rotors.positions"):
+    for key in (
+        "mass",
+        "inertia",
+        "rotors.k_f",
+        "rotors.k_m",
+        "rotors.omega_max",
+        "rotors.positions",
+    ):
         assert key in v.sources
 
 
@@ -49,8 +56,9 @@ def test_crazyflie_constants_seed_001a():
     np.testing.assert_array_equal(np.diag(v.inertia), [1.43e-5, 1.43e-5, 2.89e-5])
     r = v.rotors
     # "+" layout: rotor 1 at +x_B, 2 at +y_B, 3 at -x_B, 4 at -y_B; rotors 1, 3 give +z_B moment
-    np.testing.assert_allclose([ri.position for ri in r],
-                               [[0.046, 0, 0], [0, 0.046, 0], [-0.046, 0, 0], [0, -0.046, 0]])
+    np.testing.assert_allclose(
+        [ri.position for ri in r], [[0.046, 0, 0], [0, 0.046, 0], [-0.046, 0, 0], [0, -0.046, 0]]
+    )
     assert [ri.spin for ri in r] == [1, -1, 1, -1]
     assert all(ri.k_f == 2.3e-8 and ri.k_m == 7.8e-11 and ri.omega_max == 2500 for ri in r)
     # derived numbers (docs/studies/crazyflie_wind_and_rotor_failure.md): hover 1788.6 rad/s, T/W = 1.954, F_max = 0.14375 N
@@ -78,7 +86,9 @@ def test_bebop_constants_seed_003():
     l = 0.12905
     signs = [(1, -1), (-1, -1), (-1, 1), (1, 1)]
     for ri, (sx, sy) in zip(r, signs):
-        np.testing.assert_allclose(ri.position[:2], [sx * l / math.sqrt(2), sy * l / math.sqrt(2)], rtol=1e-6)
+        np.testing.assert_allclose(
+            ri.position[:2], [sx * l / math.sqrt(2), sy * l / math.sqrt(2)], rtol=1e-6
+        )
     # docs/studies/bebop2_sil.md: hover 378.7 rad/s, 4 b_f Omega_max^2 = 74.4 N, 18.6 N <=> Omega_max / 2
     assert round(math.sqrt(v.weight / (4 * r[0].k_f)), 1) == 378.7
     assert round(4 * r[0].k_f * 1475**2, 1) == 74.4

@@ -143,7 +143,9 @@ def firing_interval(x, ante: IT2Antecedents, normalise: bool = False):
     """
     x = np.atleast_2d(np.asarray(x, dtype=float))
     if x.shape[-1] != ante.n_in:
-        raise ModelError(f"firing_interval: x has {x.shape[-1]} inputs; the network expects {ante.n_in}")
+        raise ModelError(
+            f"firing_interval: x has {x.shape[-1]} inputs; the network expects {ante.n_in}"
+        )
     lo, up = _log_mf(x[..., :, None], ante.m_lower, ante.m_upper, ante.sigma)
     lf_lo, lf_up = lo.sum(axis=-2), up.sum(axis=-2)
     if normalise:
@@ -234,8 +236,10 @@ def km_type_reduce(f_lower, f_upper, w_left, w_right) -> TypeReduced:
     wl = np.broadcast_to(np.asarray(w_left, dtype=float), (nb, n))
     wr = np.broadcast_to(np.asarray(w_right, dtype=float), (nb, n))
     if np.any(f_lower < 0) or np.any(f_upper < f_lower) or np.any(f_upper.max(axis=1) <= 0):
-        raise ModelError("km_type_reduce: expected firing intervals 0 <= f_lower <= f_upper "
-                         "with some f_upper > 0 in every sample")
+        raise ModelError(
+            "km_type_reduce: expected firing intervals 0 <= f_lower <= f_upper "
+            "with some f_upper > 0 in every sample"
+        )
     y_r, R, phi_r = _switch_search(f_lower, f_upper, wr, maximise=True)
     y_l, L, phi_l = _switch_search(f_upper, f_lower, wl, maximise=False)
     return TypeReduced(
@@ -274,7 +278,9 @@ class IT2FNN:
         wr = np.asarray(self.w_right0, dtype=float).reshape(-1)
         n = self.antecedents.n_rules
         if wl.shape != (n,) or wr.shape != (n,):
-            raise ModelError(f"IT2FNN: w_left0 {wl.shape} and w_right0 {wr.shape} must have shape ({n},)")
+            raise ModelError(
+                f"IT2FNN: w_left0 {wl.shape} and w_right0 {wr.shape} must have shape ({n},)"
+            )
         object.__setattr__(self, "w_left0", wl)
         object.__setattr__(self, "w_right0", wr)
 
@@ -287,8 +293,9 @@ class IT2FNN:
         """Type-reduced output for inputs x (N, n_in) and weights w (N, 2n) or (2n,)."""
         w = self.w0 if w is None else np.asarray(w, dtype=float)
         n = self.antecedents.n_rules
-        fl, fu = firing_interval(np.asarray(x, dtype=float) * self.input_scale, self.antecedents,
-                                 normalise=True)
+        fl, fu = firing_interval(
+            np.asarray(x, dtype=float) * self.input_scale, self.antecedents, normalise=True
+        )
         return km_type_reduce(fl, fu, w[..., :n], w[..., n:])
 
     def __call__(self, x, w=None) -> np.ndarray:
@@ -298,12 +305,21 @@ class IT2FNN:
 
 # Paper's "initial formation" (docs/studies/octorotor_it2fnn.md); rows: input 1 (e), input 2 (ė).
 _PAPER_ANTE = {
-    "theta": ([[0.3, 0.1, 0.6], [0.3, 0.1, 1.6]], [[-0.5, -0.2, -0.2], [-1.5, -0.2, -0.2]],
-              [[5.2, 7.5, 3.5], [4.6, 5.5, 6.3]]),
-    "phi": ([[0.6, 0.8, 1.2], [0.3, 0.7, 1.4]], [[-1.7, -0.2, -0.1], [-1.3, -0.4, -0.2]],
-            [[5.6, 2.5, 4.6], [3.2, 5.5, 6.5]]),
-    "psi": ([[-0.1, 0.3, 0.9], [-0.3, 0.2, 1.2]], [[-0.3, 0.1, 0.5], [-0.6, -0.1, 0.6]],
-            [[1.2, 2.2, 2.3], [1.8, 1.5, 3.1]]),
+    "theta": (
+        [[0.3, 0.1, 0.6], [0.3, 0.1, 1.6]],
+        [[-0.5, -0.2, -0.2], [-1.5, -0.2, -0.2]],
+        [[5.2, 7.5, 3.5], [4.6, 5.5, 6.3]],
+    ),
+    "phi": (
+        [[0.6, 0.8, 1.2], [0.3, 0.7, 1.4]],
+        [[-1.7, -0.2, -0.1], [-1.3, -0.4, -0.2]],
+        [[5.6, 2.5, 4.6], [3.2, 5.5, 6.5]],
+    ),
+    "psi": (
+        [[-0.1, 0.3, 0.9], [-0.3, 0.2, 1.2]],
+        [[-0.3, 0.1, 0.5], [-0.6, -0.1, 0.6]],
+        [[1.2, 2.2, 2.3], [1.8, 1.5, 3.1]],
+    ),
 }
 # printed as [w_R, w_L] pairs; group 1 -> theta, group 2 -> phi (and psi by default) [I/U]
 _PAPER_GROUPS = {
@@ -365,8 +381,11 @@ def it2fnn_lyapunov(ebar, M_eta, W, W_star, k: float) -> np.ndarray:
     """
     ebar = np.atleast_2d(np.asarray(ebar, dtype=float))
     Me = np.asarray(M_eta, dtype=float)
-    kin = 0.5 * np.einsum("ni,...ij,nj->n", ebar, Me, ebar) if Me.ndim == 2 else \
-        0.5 * np.einsum("ni,nij,nj->n", ebar, Me, ebar)
+    kin = (
+        0.5 * np.einsum("ni,...ij,nj->n", ebar, Me, ebar)
+        if Me.ndim == 2
+        else 0.5 * np.einsum("ni,nij,nj->n", ebar, Me, ebar)
+    )
     dW = np.asarray(W_star, dtype=float) - np.asarray(W, dtype=float)
     dW = np.broadcast_to(dW, (ebar.shape[0],) + dW.shape[-2:])
     return kin + np.sum(dW**2, axis=(-2, -1)) / (2.0 * k)
@@ -418,13 +437,18 @@ class IT2FNNLaw:
         Kd = np.asarray(self.Kd, dtype=float)
         self.Kd = np.diag(Kd) if Kd.ndim == 1 else Kd
         if self.Kd.shape != (m, m) or np.any(np.linalg.eigvalsh(0.5 * (self.Kd + self.Kd.T)) <= 0):
-            raise ModelError(f"IT2FNNLaw: Kd = {self.Kd.tolist()}; expected a ({m}, {m}) positive definite matrix")
+            raise ModelError(
+                f"IT2FNNLaw: Kd = {self.Kd.tolist()}; expected a ({m}, {m}) positive definite matrix"
+            )
         self.Lam = np.broadcast_to(np.asarray(self.Lam, dtype=float), (m,)).copy()
         if np.any(self.Lam <= 0):
             raise ModelError(f"IT2FNNLaw: Lam = {self.Lam.tolist()}; expected entries > 0")
         w0 = np.stack([net.w0 for net in self.networks])
-        self.M = np.linalg.norm(w0, axis=1) if self.M is None else np.broadcast_to(
-            np.asarray(self.M, dtype=float), (m,)).copy()
+        self.M = (
+            np.linalg.norm(w0, axis=1)
+            if self.M is None
+            else np.broadcast_to(np.asarray(self.M, dtype=float), (m,)).copy()
+        )
         check_bound(self.M, "M")
         if self.residual not in ("ebar", "paper"):
             raise ModelError(f"IT2FNNLaw: residual = {self.residual!r}; expected 'ebar' or 'paper'")
@@ -446,8 +470,10 @@ class IT2FNNLaw:
         e = np.atleast_2d(np.asarray(e, dtype=float))
         edot = np.atleast_2d(np.asarray(edot, dtype=float))
         return np.stack(
-            [net.reduce(np.stack([e[:, i], edot[:, i]], axis=1), self.W[:, i]).regressor
-             for i, net in enumerate(self.networks)],
+            [
+                net.reduce(np.stack([e[:, i], edot[:, i]], axis=1), self.W[:, i]).regressor
+                for i, net in enumerate(self.networks)
+            ],
             axis=1,
         )
 

@@ -121,7 +121,9 @@ class NNDOB:
         shp = (self.m,)
         k = np.broadcast_to(np.asarray(self.k, dtype=float), shp).copy()
         if np.any(~np.isfinite(k)) or np.any(k == 0):
-            raise ModelError(f"NNDOB: k = {np.asarray(self.k).tolist()!r}; expected non-zero input gains")
+            raise ModelError(
+                f"NNDOB: k = {np.asarray(self.k).tolist()!r}; expected non-zero input gains"
+            )
         self.k = k
         self.alpha = _positive("alpha", self.alpha, shp)
         self.eta1 = _positive("eta1", self.eta1, shp)
@@ -197,8 +199,9 @@ def nndob_lyapunov(e, W, delta_hat, W_star, delta, eta1, eta2) -> np.ndarray:
     return np.sum(np.atleast_2d(per), axis=-1)
 
 
-def nndob_lyapunov_rate(e, delta_hat, delta, delta_dot, alpha, eta2, W=None, W_star=None,
-                        W_star_dot=None, eta1=None) -> np.ndarray:
+def nndob_lyapunov_rate(
+    e, delta_hat, delta, delta_dot, alpha, eta2, W=None, W_star=None, W_star_dot=None, eta1=None
+) -> np.ndarray:
     """Analytic V̇₂ along the closed loop, with time-varying ideal parameters allowed.
 
     V̇₂ = Σ_i [−α_i e_i² + (W*_i − W_i)ᵀ Ẇ*_i/η₁ + (δ_i − δ̂_i) δ̇_i/η₂];
@@ -210,7 +213,9 @@ def nndob_lyapunov_rate(e, delta_hat, delta, delta_dot, alpha, eta2, W=None, W_s
     """
     e = np.atleast_2d(np.asarray(e, dtype=float))
     dd = np.asarray(delta, dtype=float) - np.asarray(delta_hat, dtype=float)
-    per = -np.asarray(alpha, dtype=float) * e**2 + dd * np.asarray(delta_dot, dtype=float) / np.asarray(eta2)
+    per = -np.asarray(alpha, dtype=float) * e**2 + dd * np.asarray(
+        delta_dot, dtype=float
+    ) / np.asarray(eta2)
     if W_star_dot is not None:
         dW = np.asarray(W_star, dtype=float) - np.asarray(W, dtype=float)
         per = per + np.sum(dW * np.asarray(W_star_dot, dtype=float), axis=-1) / np.asarray(eta1)
@@ -244,7 +249,9 @@ def right_inverse(g, rcond: float = 1e-10) -> np.ndarray:
     """
     g = np.asarray(g, dtype=float)
     if g.shape[-1] < g.shape[-2]:
-        raise ModelError(f"right_inverse: g has shape {g.shape[-2:]}; expected at least as many inputs as states")
+        raise ModelError(
+            f"right_inverse: g has shape {g.shape[-2:]}; expected at least as many inputs as states"
+        )
     s = np.linalg.svd(g, compute_uv=False)
     ratio = s[..., -1] / np.where(s[..., 0] > 0, s[..., 0], 1.0)
     if np.any(ratio < rcond):
@@ -278,7 +285,9 @@ class NLMIMONNDOB:
     dob: NNDOB = field(init=False, repr=False, default=None)
 
     def __post_init__(self):
-        self.dob = NNDOB(k=1.0, alpha=self.alpha, eta1=self.eta1, eta2=self.eta2, layer=self.layer, m=self.n)
+        self.dob = NNDOB(
+            k=1.0, alpha=self.alpha, eta1=self.eta1, eta2=self.eta2, layer=self.layer, m=self.n
+        )
 
     def reset(self, n: int) -> None:
         self.dob.reset(n)

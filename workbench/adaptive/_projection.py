@@ -69,7 +69,9 @@ def project_ball(w, y, M, eps: float = 1e-9) -> np.ndarray:
     w = np.asarray(w, dtype=float)
     y = np.asarray(y, dtype=float)
     if w.shape != y.shape:
-        raise ModelError(f"project_ball: w has shape {w.shape} but y has shape {y.shape}; expected equal shapes")
+        raise ModelError(
+            f"project_ball: w has shape {w.shape} but y has shape {y.shape}; expected equal shapes"
+        )
     M_arr = check_bound(M)
     nrm2 = np.einsum("...i,...i->...", w, w)
     wy = np.einsum("...i,...i->...", w, y)

@@ -83,7 +83,9 @@ class RazinkovaTerms:
         _check_injection(self.injection)
         g = np.broadcast_to(np.asarray(self.gamma, dtype=float), (2,)).copy()
         if np.any(~np.isfinite(g)) or np.any(g < 0):
-            raise ModelError(f"RazinkovaTerms: gamma = {np.asarray(self.gamma).tolist()!r}; expected values >= 0")
+            raise ModelError(
+                f"RazinkovaTerms: gamma = {np.asarray(self.gamma).tolist()!r}; expected values >= 0"
+            )
         self.gamma = g
         self.reset(1)
 
@@ -152,7 +154,9 @@ class AxisLoop:
         if (self.kp_att is None) != (self.kd_att is None):
             raise ModelError("AxisLoop: give both kp_att and kd_att, or neither (ideal inner loop)")
         if self.kp_att is not None and not (self.kp_att > 0 and self.kd_att > 0):
-            raise ModelError(f"AxisLoop: kp_att = {self.kp_att!r}, kd_att = {self.kd_att!r}; expected values > 0")
+            raise ModelError(
+                f"AxisLoop: kp_att = {self.kp_att!r}, kd_att = {self.kd_att!r}; expected values > 0"
+            )
 
     def gamma_scale(self, injection: str) -> float:
         """γ' / γ of the reduced third-order loop: 1 (acceleration) or g/(I k_p,att) (torque)."""
@@ -160,11 +164,15 @@ class AxisLoop:
         if injection == "acceleration":
             return 1.0
         if self.kp_att is None:
-            raise ModelError("AxisLoop: torque injection needs the inner attitude gains kp_att, kd_att")
+            raise ModelError(
+                "AxisLoop: torque injection needs the inner attitude gains kp_att, kd_att"
+            )
         return self.g / (self.inertia * self.kp_att)
 
 
-def razinkova_axis_matrix(loop: AxisLoop, gamma: float, injection: str = "acceleration") -> np.ndarray:
+def razinkova_axis_matrix(
+    loop: AxisLoop, gamma: float, injection: str = "acceleration"
+) -> np.ndarray:
     """State matrix of the linearised PD + adaptive loop of one axis.
 
     States [x, ẋ, A] (ideal inner loop) or [x, ẋ, θ, θ̇, A]; x is the position error
@@ -180,16 +188,26 @@ def razinkova_axis_matrix(loop: AxisLoop, gamma: float, injection: str = "accele
         if injection == "torque":
             # ideal inner loop with torque injection: θ = θ_des + A/(I k_p,att) is undefined
             raise ModelError("razinkova_axis_matrix: torque injection needs kp_att, kd_att")
-        return np.array([[0.0, 1.0, 0.0], [-loop.kp, -loop.kd - loop.drag, 1.0], [-gamma, 0.0, 0.0]])
+        return np.array(
+            [[0.0, 1.0, 0.0], [-loop.kp, -loop.kd - loop.drag, 1.0], [-gamma, 0.0, 0.0]]
+        )
     g, kpa, kda = loop.g, loop.kp_att, loop.kd_att
     c_tq = (1.0 - c_acc) / loop.inertia
-    return np.array([
-        [0.0, 1.0, 0.0, 0.0, 0.0],
-        [0.0, -loop.drag, g, 0.0, 0.0],
-        [0.0, 0.0, 0.0, 1.0, 0.0],
-        [-kpa * loop.kp / g, -kpa * loop.kd / g, -kpa, -kda - loop.rate_damping, kpa * c_acc / g + c_tq],
-        [-gamma, 0.0, 0.0, 0.0, 0.0],
-    ])
+    return np.array(
+        [
+            [0.0, 1.0, 0.0, 0.0, 0.0],
+            [0.0, -loop.drag, g, 0.0, 0.0],
+            [0.0, 0.0, 0.0, 1.0, 0.0],
+            [
+                -kpa * loop.kp / g,
+                -kpa * loop.kd / g,
+                -kpa,
+                -kda - loop.rate_damping,
+                kpa * c_acc / g + c_tq,
+            ],
+            [-gamma, 0.0, 0.0, 0.0, 0.0],
+        ]
+    )
 
 
 def _decay(A):
@@ -219,6 +237,7 @@ def gamma_stability_region(loop: AxisLoop, injection: str = "acceleration"):
     q = p1 - p0
     # crossings: Im(p0(jw) conj(q(jw))) = 0 as a polynomial in w
     n = len(p0) - 1
+
     def jw_poly(c):
         # c(jw) = sum c_k (jw)^(n-k); split real/imag as polynomials in w
         re = np.zeros(n + 1)
@@ -231,6 +250,7 @@ def gamma_stability_region(loop: AxisLoop, injection: str = "acceleration"):
             else:
                 im[n - k] += ck * unit.imag
         return re, im
+
     p0r, p0i = jw_poly(p0)
     qr, qi = jw_poly(q)
     cross = np.polysub(np.polymul(p0i, qr), np.polymul(p0r, qi))
@@ -313,8 +333,13 @@ def _disturbance_gain(A, w):
     return float(abs(np.linalg.solve(1j * w * np.eye(n) - A, b)[0]))
 
 
-def analyse_gamma(loop: AxisLoop, injection: str = "acceleration", gamma: float | None = None,
-                  min_gain_margin: float = 1.0, disturbance_freqs=(0.0, 1.0)) -> GammaAnalysis:
+def analyse_gamma(
+    loop: AxisLoop,
+    injection: str = "acceleration",
+    gamma: float | None = None,
+    min_gain_margin: float = 1.0,
+    disturbance_freqs=(0.0, 1.0),
+) -> GammaAnalysis:
     """Choose γ for one axis: the decay-rate maximiser in the exact stability region.
 
     Parameters
@@ -369,13 +394,19 @@ def analyse_gamma(loop: AxisLoop, injection: str = "acceleration", gamma: float 
             vals = [_decay(razinkova_axis_matrix(loop, gm, injection)) for gm in grid]
             i = int(np.argmax(vals))
             left, right = grid[max(i - 1, 0)], grid[min(i + 1, len(grid) - 1)]
-            res = minimize_scalar(lambda gm: -_decay(razinkova_axis_matrix(loop, gm, injection)),
-                                  bounds=(left, right), method="bounded", options={"xatol": 1e-10 * right})
+            res = minimize_scalar(
+                lambda gm: -_decay(razinkova_axis_matrix(loop, gm, injection)),
+                bounds=(left, right),
+                method="bounded",
+                options={"xatol": 1e-10 * right},
+            )
             cand = (float(-res.fun), float(res.x))
             if best is None or cand[0] > best[0]:
                 best = cand
         if best is None:
-            raise SynthesisError(f"Razinkova gain analysis: no gamma meets min_gain_margin = {min_gain_margin}")
+            raise SynthesisError(
+                f"Razinkova gain analysis: no gamma meets min_gain_margin = {min_gain_margin}"
+            )
         gamma = best[1]
     A = razinkova_axis_matrix(loop, gamma, injection)
     lo, hi = next(((a, b) for a, b in region if a < gamma < b), (np.nan, np.nan))
@@ -393,7 +424,13 @@ def analyse_gamma(loop: AxisLoop, injection: str = "acceleration", gamma: float 
         pass
     dist = {float(w): _disturbance_gain(A, w) for w in disturbance_freqs}
     return GammaAnalysis(
-        gamma=float(gamma), injection=injection, region=region, decay_rate=_decay(A),
-        gain_margin=float(gm), gain_reduction_margin=float(gr), reduced_region=reduced,
-        disturbance_gain=dist, A=A,
+        gamma=float(gamma),
+        injection=injection,
+        region=region,
+        decay_rate=_decay(A),
+        gain_margin=float(gm),
+        gain_reduction_margin=float(gr),
+        reduced_region=reduced,
+        disturbance_gain=dist,
+        A=A,
     )

@@ -26,10 +26,21 @@ from .trajectory import (  # trajectory checks: projection invariance, Lyapunov 
 )
 
 __all__ = [
-    "lmi", "trajectory",
-    "LyapunovCertificate", "BoundedRealCertificate", "lyapunov_certificate",
-    "bounded_real_certificate", "hamiltonian_norm_below",
-    "ProjectionInvariance", "LyapunovDecrease", "TrackingConvergence", "LMIDecayCertificate",
-    "projection_invariance", "lyapunov_decrease", "tracking_convergence",
-    "lmi_decay_certificate", "pd_integral_lmi", "max_lmi_decay_rate",
+    "lmi",
+    "trajectory",
+    "LyapunovCertificate",
+    "BoundedRealCertificate",
+    "lyapunov_certificate",
+    "bounded_real_certificate",
+    "hamiltonian_norm_below",
+    "ProjectionInvariance",
+    "LyapunovDecrease",
+    "TrackingConvergence",
+    "LMIDecayCertificate",
+    "projection_invariance",
+    "lyapunov_decrease",
+    "tracking_convergence",
+    "lmi_decay_certificate",
+    "pd_integral_lmi",
+    "max_lmi_decay_rate",
 ]

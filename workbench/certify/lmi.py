@@ -39,10 +39,16 @@ def _data(G, name):
         dt = G.dt if G.dt not in (None, True, False) else 0.0
         if G.dt is True:
             raise ModelError(f"{name}: discrete-time system with unspecified sample time")
-        return (np.asarray(G.A, float), np.asarray(G.B, float), np.asarray(G.C, float),
-                np.asarray(G.D, float), float(dt or 0.0))
-    raise ModelError(f"{name}: expected a python-control StateSpace or TransferFunction, got "
-                     f"{type(G).__name__}")
+        return (
+            np.asarray(G.A, float),
+            np.asarray(G.B, float),
+            np.asarray(G.C, float),
+            np.asarray(G.D, float),
+            float(dt or 0.0),
+        )
+    raise ModelError(
+        f"{name}: expected a python-control StateSpace or TransferFunction, got {type(G).__name__}"
+    )
 
 
 @dataclass(frozen=True)
@@ -239,13 +245,22 @@ def lyapunov_certificate(A, *, eps: float = 1e-6, dt: float | None = None) -> Ly
     except NumericalError as exc:
         status = f"solver failed ({exc})"
     if P.value is None or status not in ("optimal", "optimal_inaccurate"):
-        return LyapunovCertificate(False, None, eps, math.nan, math.nan, eig_stable,
-                                   agrees=not eig_stable, status=str(status),
-                                   explanation=f"no Lyapunov certificate found (solver status {status})")
+        return LyapunovCertificate(
+            False,
+            None,
+            eps,
+            math.nan,
+            math.nan,
+            eig_stable,
+            agrees=not eig_stable,
+            status=str(status),
+            explanation=f"no Lyapunov certificate found (solver status {status})",
+        )
     # x_b = D⁻¹ x with A_b = D⁻¹ A D: P = D⁻¹ P_b D⁻¹
     Di = np.diag(1.0 / sc)
     Pv = Di @ ((P.value + P.value.T) / 2) @ Di
     Pv = (Pv + Pv.T) / 2
+
     def lyap(Q):
         return (A.T @ Q @ A - Q) if dt else (A.T @ Q + Q @ A)
 
@@ -256,10 +271,22 @@ def lyapunov_certificate(A, *, eps: float = 1e-6, dt: float | None = None) -> Ly
     mp = float(np.linalg.eigvalsh(Pv).min())
     ml = float(np.linalg.eigvalsh(lyap(Pv)).max())
     verdict = bool(mp > 0 and ml <= -eps * (1 - 1e-9))
-    msg = ("stable: Lyapunov certificate found" if verdict
-           else f"no Lyapunov certificate: min eig P = {mp:.3g}, max eig of the Lyapunov matrix = {ml:.3g}")
-    return LyapunovCertificate(verdict, Pv, eps, mp, ml, eig_stable, agrees=verdict == eig_stable,
-                               status=str(status), explanation=msg)
+    msg = (
+        "stable: Lyapunov certificate found"
+        if verdict
+        else f"no Lyapunov certificate: min eig P = {mp:.3g}, max eig of the Lyapunov matrix = {ml:.3g}"
+    )
+    return LyapunovCertificate(
+        verdict,
+        Pv,
+        eps,
+        mp,
+        ml,
+        eig_stable,
+        agrees=verdict == eig_stable,
+        status=str(status),
+        explanation=msg,
+    )
 
 
 def hamiltonian_norm_below(A, B, C, D, gamma, dt=0.0) -> bool:
@@ -270,7 +297,12 @@ def hamiltonian_norm_below(A, B, C, D, gamma, dt=0.0) -> bool:
     n = A.shape[0]
     if n and dt:
         M = np.linalg.inv(np.eye(n) + A)
-        A, B, C, D = (M @ (A - np.eye(n)), math.sqrt(2) * M @ B, math.sqrt(2) * C @ M, D - C @ M @ B)
+        A, B, C, D = (
+            M @ (A - np.eye(n)),
+            math.sqrt(2) * M @ B,
+            math.sqrt(2) * C @ M,
+            D - C @ M @ B,
+        )
     if n and np.max(np.linalg.eigvals(A).real) >= 0:
         return False
     sd = np.linalg.svd(D, compute_uv=False)[0] if D.size else 0.0
@@ -281,15 +313,15 @@ def hamiltonian_norm_below(A, B, C, D, gamma, dt=0.0) -> bool:
     R = gamma**2 * np.eye(D.shape[1]) - D.T @ D
     Ri = np.linalg.inv(R)
     Ah = A + B @ Ri @ D.T @ C
-    H = np.block([[Ah, B @ Ri @ B.T],
-                  [-C.T @ (np.eye(D.shape[0]) + D @ Ri @ D.T) @ C, -Ah.T]])
+    H = np.block([[Ah, B @ Ri @ B.T], [-C.T @ (np.eye(D.shape[0]) + D @ Ri @ D.T) @ C, -Ah.T]])
     ev = np.linalg.eigvals(H)
     tol = 1e-8 * max(1.0, np.linalg.norm(H, 1))
     return not bool(np.any(np.abs(ev.real) < tol))
 
 
-def bounded_real_certificate(G, gamma: float | None = None, *, rtol: float = 1e-5
-                             ) -> BoundedRealCertificate:
+def bounded_real_certificate(
+    G, gamma: float | None = None, *, rtol: float = 1e-5
+) -> BoundedRealCertificate:
     r"""Bounded-real certificate ``‖G‖∞ < γ`` (the KYP / bounded-real lemma).
 
     Continuous time: ``P ≻ 0`` and
@@ -365,9 +397,18 @@ def bounded_real_certificate(G, gamma: float | None = None, *, rtol: float = 1e-
 
     if not stable:
         gam = float(gamma) if gamma is not None else math.inf
-        return BoundedRealCertificate(False, gam, None, math.nan, hn, False, agrees=True,
-                                      rel_error=math.nan, status="not solved",
-                                      explanation="G is not stable: no bounded-real certificate exists")
+        return BoundedRealCertificate(
+            False,
+            gam,
+            None,
+            math.nan,
+            hn,
+            False,
+            agrees=True,
+            rel_error=math.nan,
+            status="not solved",
+            explanation="G is not stable: no bounded-real certificate exists",
+        )
     # the feasibility problem at a level just above the Hamiltonian norm: the fallback when
     # the minimisation fails or its optimum does not re-check (ill-conditioned, large norms)
     g_above = hn * (1 + rtol / 2) if hn > 0 else rtol
@@ -380,9 +421,18 @@ def bounded_real_certificate(G, gamma: float | None = None, *, rtol: float = 1e-
     if Pb is None:
         gam = float(gamma) if gamma is not None else math.inf
         hb = hamiltonian_norm_below(A, B, C, D, gam, dt) if math.isfinite(gam) else False
-        return BoundedRealCertificate(False, gam, None, math.nan, hn, hb, agrees=not hb,
-                                      rel_error=math.nan, status=str(status),
-                                      explanation=f"bounded-real LMI infeasible (solver status {status})")
+        return BoundedRealCertificate(
+            False,
+            gam,
+            None,
+            math.nan,
+            hn,
+            hb,
+            agrees=not hb,
+            rel_error=math.nan,
+            status=str(status),
+            explanation=f"bounded-real LMI infeasible (solver status {status})",
+        )
     ml, mp = check(Pb, gam)
     if gamma is None and not (ml < 0 and mp > 0):
         # the optimum sits on the boundary: certify strictly just above it
@@ -408,7 +458,20 @@ def bounded_real_certificate(G, gamma: float | None = None, *, rtol: float = 1e-
         hb = hamiltonian_norm_below(A, B, C, D, gam, dt)
         rel = math.nan
         agrees = verdict == hb
-    msg = (f"||G||inf < {gam:.6g} certified" if verdict
-           else f"bounded-real certificate at gamma = {gam:.6g} does not check (max eig {ml:.3g})")
-    return BoundedRealCertificate(verdict, gam, Pv, ml, hn, hb, agrees=agrees, rel_error=rel,
-                                  status=str(status), explanation=msg)
+    msg = (
+        f"||G||inf < {gam:.6g} certified"
+        if verdict
+        else f"bounded-real certificate at gamma = {gam:.6g} does not check (max eig {ml:.3g})"
+    )
+    return BoundedRealCertificate(
+        verdict,
+        gam,
+        Pv,
+        ml,
+        hn,
+        hb,
+        agrees=agrees,
+        rel_error=rel,
+        status=str(status),
+        explanation=msg,
+    )

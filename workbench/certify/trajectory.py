@@ -54,7 +54,9 @@ def _ax(ax):
 def _time(t, n, name):
     t = np.asarray(t, dtype=float).reshape(-1)
     if t.size != n or t.size < 2:
-        raise ModelError(f"{name}: t has {t.size} samples but the signal has {n}; expected equal counts >= 2")
+        raise ModelError(
+            f"{name}: t has {t.size} samples but the signal has {n}; expected equal counts >= 2"
+        )
     if np.any(np.diff(t) <= 0):
         raise ModelError(f"{name}: t must be strictly increasing")
     return t
@@ -91,11 +93,17 @@ class ProjectionInvariance(Certificate):
     ratio: np.ndarray = field(repr=False)
 
     def to_dict(self) -> dict:
-        return jsonable({
-            "check": "projection_invariance", "verdict": self.verdict, "max_ratio": self.max_ratio,
-            "t_worst": self.t_worst, "index_worst": list(self.index_worst), "tol": self.tol,
-            "explanation": self.explanation,
-        })
+        return jsonable(
+            {
+                "check": "projection_invariance",
+                "verdict": self.verdict,
+                "max_ratio": self.max_ratio,
+                "t_worst": self.t_worst,
+                "index_worst": list(self.index_worst),
+                "tol": self.tol,
+                "explanation": self.explanation,
+            }
+        )
 
     def plot(self, ax=None):
         ax = _ax(ax)
@@ -140,9 +148,10 @@ def projection_invariance(t, w, M, tol: float = 1e-6) -> ProjectionInvariance:
     worst = float(flat[k, j])
     idx = tuple(int(i) for i in np.unravel_index(j, ratio.shape[1:])) if ratio.ndim > 1 else ()
     ok = bool(worst <= 1.0 + tol)
-    expl = (
-        f"max ‖w‖/M = {worst:.12g} at t = {t[k]:.4g} s (vector {idx}); "
-        + (f"within the bound 1 + {tol:g}." if ok else f"exceeds the bound 1 + {tol:g} by {worst - 1.0:.3g}.")
+    expl = f"max ‖w‖/M = {worst:.12g} at t = {t[k]:.4g} s (vector {idx}); " + (
+        f"within the bound 1 + {tol:g}."
+        if ok
+        else f"exceeds the bound 1 + {tol:g} by {worst - 1.0:.3g}."
     )
     return ProjectionInvariance(ok, worst, float(t[k]), idx, float(tol), expl, t, flat.max(axis=1))
 
@@ -180,12 +189,18 @@ class LyapunovDecrease(Certificate):
     Vdot: np.ndarray | None = field(repr=False, default=None)
 
     def to_dict(self) -> dict:
-        return jsonable({
-            "check": "lyapunov_decrease", "verdict": self.verdict,
-            "max_increase": self.max_increase, "t_max_increase": self.t_max_increase,
-            "tol_increase": self.tol_increase, "derivative_error": self.derivative_error,
-            "derivative_rtol": self.derivative_rtol, "explanation": self.explanation,
-        })
+        return jsonable(
+            {
+                "check": "lyapunov_decrease",
+                "verdict": self.verdict,
+                "max_increase": self.max_increase,
+                "t_max_increase": self.t_max_increase,
+                "tol_increase": self.tol_increase,
+                "derivative_error": self.derivative_error,
+                "derivative_rtol": self.derivative_rtol,
+                "explanation": self.explanation,
+            }
+        )
 
     def plot(self, ax=None):
         ax = _ax(ax)
@@ -196,8 +211,9 @@ class LyapunovDecrease(Certificate):
         return arts
 
 
-def lyapunov_decrease(t, V, Vdot=None, rtol: float = 1e-9, atol: float = 1e-12,
-                      derivative_rtol: float = 1e-2) -> LyapunovDecrease:
+def lyapunov_decrease(
+    t, V, Vdot=None, rtol: float = 1e-9, atol: float = 1e-12, derivative_rtol: float = 1e-2
+) -> LyapunovDecrease:
     """Check V(t) non-increasing along a trajectory, and the analytic V̇ against dV/dt.
 
     Parameters
@@ -242,14 +258,30 @@ def lyapunov_decrease(t, V, Vdot=None, rtol: float = 1e-9, atol: float = 1e-12,
     ok = bool(ok_dec and ok_der)
     parts = [
         f"largest step increase of V is {inc:.3g} at t = {t[k + 1]:.4g} s "
-        + ("(within" if ok_dec else "(exceeds") + f" the tolerance {tol_inc:.3g})"
+        + ("(within" if ok_dec else "(exceeds")
+        + f" the tolerance {tol_inc:.3g})"
     ]
     if derr is not None:
-        parts.append(f"analytic V̇ matches dV/dt to {derr:.3g} of max|V̇| "
-                     + ("(≤" if ok_der else "(>") + f" {derivative_rtol:g})")
-    expl = "; ".join(parts) + (": V is non-increasing." if ok else ": the claimed decrease does not hold.")
-    return LyapunovDecrease(ok, inc, float(t[k + 1]), tol_inc, derr, float(derivative_rtol), expl,
-                            t, V, None if Vdot is None else np.asarray(Vdot, dtype=float))
+        parts.append(
+            f"analytic V̇ matches dV/dt to {derr:.3g} of max|V̇| "
+            + ("(≤" if ok_der else "(>")
+            + f" {derivative_rtol:g})"
+        )
+    expl = "; ".join(parts) + (
+        ": V is non-increasing." if ok else ": the claimed decrease does not hold."
+    )
+    return LyapunovDecrease(
+        ok,
+        inc,
+        float(t[k + 1]),
+        tol_inc,
+        derr,
+        float(derivative_rtol),
+        expl,
+        t,
+        V,
+        None if Vdot is None else np.asarray(Vdot, dtype=float),
+    )
 
 
 # --------------------------------------------------------------------------- convergence
@@ -288,12 +320,20 @@ class TrackingConvergence(Certificate):
     enorm: np.ndarray = field(repr=False)
 
     def to_dict(self) -> dict:
-        return jsonable({
-            "check": "tracking_convergence", "verdict": self.verdict,
-            "tail_error": self.tail_error, "peak_error": self.peak_error, "ise": self.ise,
-            "tail_ise_fraction": self.tail_ise_fraction, "max_rate": self.max_rate,
-            "tol": self.tol, "t_tail": self.t_tail, "explanation": self.explanation,
-        })
+        return jsonable(
+            {
+                "check": "tracking_convergence",
+                "verdict": self.verdict,
+                "tail_error": self.tail_error,
+                "peak_error": self.peak_error,
+                "ise": self.ise,
+                "tail_ise_fraction": self.tail_ise_fraction,
+                "max_rate": self.max_rate,
+                "tol": self.tol,
+                "t_tail": self.t_tail,
+                "explanation": self.explanation,
+            }
+        )
 
     def plot(self, ax=None):
         ax = _ax(ax)
@@ -305,7 +345,9 @@ class TrackingConvergence(Certificate):
         return arts
 
 
-def tracking_convergence(t, e, tol: float, tail: float = 0.2, bound: float = 1e6) -> TrackingConvergence:
+def tracking_convergence(
+    t, e, tol: float, tail: float = 0.2, bound: float = 1e6
+) -> TrackingConvergence:
     """Barbalat-type convergence check of a tracking error.
 
     Barbalat: if ∫e² is finite and e is uniformly continuous (ė bounded), then e → 0.  On a
@@ -353,10 +395,14 @@ def tracking_convergence(t, e, tol: float, tail: float = 0.2, bound: float = 1e6
     if not finite or peak > bound:
         expl = f"the error diverges (peak ‖e‖ = {peak:.3g} > {bound:g})."
     else:
-        expl = (f"‖e‖ peaks at {peak:.3g}, ends at max {tail_err:.3g} over t ≥ {t_tail:.4g} s "
-                f"(tol {tol:g}); the tail carries {100 * frac:.2g} % of ∫‖e‖²; max ‖ė‖ = {rate:.3g}: "
-                + ("the error converges." if ok else "the error does not settle within tol."))
-    return TrackingConvergence(ok, tail_err, peak, ise, frac, rate, float(tol), float(t_tail), expl, t, en)
+        expl = (
+            f"‖e‖ peaks at {peak:.3g}, ends at max {tail_err:.3g} over t ≥ {t_tail:.4g} s "
+            f"(tol {tol:g}); the tail carries {100 * frac:.2g} % of ∫‖e‖²; max ‖ė‖ = {rate:.3g}: "
+            + ("the error converges." if ok else "the error does not settle within tol.")
+        )
+    return TrackingConvergence(
+        ok, tail_err, peak, ise, frac, rate, float(tol), float(t_tail), expl, t, en
+    )
 
 
 # --------------------------------------------------------------------------- LMI
@@ -393,11 +439,18 @@ class LMIDecayCertificate(Certificate):
     eigenvalues: np.ndarray = field(repr=False, default=None)
 
     def to_dict(self) -> dict:
-        return jsonable({
-            "check": "lmi_decay_certificate", "verdict": self.verdict, "alpha": self.alpha,
-            "min_eig_P": self.min_eig_P, "max_eig_lhs": self.max_eig_lhs,
-            "eig_decay": self.eig_decay, "status": self.status, "explanation": self.explanation,
-        })
+        return jsonable(
+            {
+                "check": "lmi_decay_certificate",
+                "verdict": self.verdict,
+                "alpha": self.alpha,
+                "min_eig_P": self.min_eig_P,
+                "max_eig_lhs": self.max_eig_lhs,
+                "eig_decay": self.eig_decay,
+                "status": self.status,
+                "explanation": self.explanation,
+            }
+        )
 
     def plot(self, ax=None):
         ax = _ax(ax)
@@ -421,7 +474,9 @@ def _solve_decay_lmi(A, alpha, eps):
     prob = cp.Problem(cp.Minimize(0), cons)
     try:
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)  # "may be inaccurate": P is re-checked below
+            warnings.simplefilter(
+                "ignore", UserWarning
+            )  # "may be inaccurate": P is re-checked below
             prob.solve(solver=cp.CLARABEL)
     except cp.error.SolverError as exc:
         return None, f"solver error: {exc}"
@@ -434,7 +489,9 @@ def _solve_decay_lmi(A, alpha, eps):
     return 0.5 * (P.value + P.value.T), str(prob.status)
 
 
-def lmi_decay_certificate(A, alpha: float = 0.0, eps: float = 1e-7, balance: bool = True) -> LMIDecayCertificate:
+def lmi_decay_certificate(
+    A, alpha: float = 0.0, eps: float = 1e-7, balance: bool = True
+) -> LMIDecayCertificate:
     """LMI certificate that ẋ = A x decays at least as e^{−αt}: find P with
     εI ≼ P ≼ I and AᵀP + PA + 2αP ≼ −εI (cvxpy, solver Clarabel).
 
@@ -461,7 +518,9 @@ def lmi_decay_certificate(A, alpha: float = 0.0, eps: float = 1e-7, balance: boo
     """
     A = np.asarray(A, dtype=float)
     if A.ndim != 2 or A.shape[0] != A.shape[1] or not np.all(np.isfinite(A)):
-        raise ModelError(f"lmi_decay_certificate: A has shape {A.shape}; expected a finite square matrix")
+        raise ModelError(
+            f"lmi_decay_certificate: A has shape {A.shape}; expected a finite square matrix"
+        )
     if not (np.isfinite(alpha) and alpha >= 0):
         raise ModelError(f"lmi_decay_certificate: alpha = {alpha!r}; expected a decay rate >= 0")
     ev = np.linalg.eigvals(A)
@@ -486,11 +545,15 @@ def lmi_decay_certificate(A, alpha: float = 0.0, eps: float = 1e-7, balance: boo
     else:
         ok, mn, mx = False, float("nan"), float("nan")
     if ok:
-        expl = (f"P ≻ 0 found (λ_min(P) = {mn:.3g}) with AᵀP + PA + 2αP ≼ {mx:.3g}: every solution decays "
-                f"at least as e^(−{alpha:g} t); the exact rate from the eigenvalues is {eig_decay:.4g} 1/s.")
+        expl = (
+            f"P ≻ 0 found (λ_min(P) = {mn:.3g}) with AᵀP + PA + 2αP ≼ {mx:.3g}: every solution decays "
+            f"at least as e^(−{alpha:g} t); the exact rate from the eigenvalues is {eig_decay:.4g} 1/s."
+        )
     else:
-        expl = (f"no certificate for decay rate {alpha:g} 1/s (solver: {status}); the exact rate from the "
-                f"eigenvalues is {eig_decay:.4g} 1/s.")
+        expl = (
+            f"no certificate for decay rate {alpha:g} 1/s (solver: {status}); the exact rate from the "
+            f"eigenvalues is {eig_decay:.4g} 1/s."
+        )
     return LMIDecayCertificate(ok, float(alpha), P, mn, mx, eig_decay, status, expl, ev)
 
 

@@ -8,18 +8,27 @@ arrays, y (N, nx) the state layout, u (N, nu) rotor-speed (and flap) commands; p
 
 from ..protocols import Controller  # the controller protocol every class here implements
 
-from .pd import CascadedPD, allocation_matrix  # cascaded PD position/attitude (Crazyflie study eqs 6-9)
+from .pd import (
+    CascadedPD,
+    allocation_matrix,
+)  # cascaded PD position/attitude (Crazyflie study eqs 6-9)
 from .adaptive_pd import AdaptivePD, axis_loops  # PD + Razinkova adaptive terms (Crazyflie study)
 from .rotor_failure import (  # H∞ inner loop after a rotor failure (Lanzon et al.)
     AltitudeGains,
     RotorFailureController,
     tustin_to_continuous,
 )
-from .hover_loop import HoverLoopController as HoverLoopController  # H∞ loop-shaping altitude/attitude loop at hover
+from .hover_loop import (
+    HoverLoopController as HoverLoopController,
+)  # H∞ loop-shaping altitude/attitude loop at hover
 
 __all__ = [
     "Controller",
-    "CascadedPD", "allocation_matrix",
-    "AdaptivePD", "axis_loops",
-    "RotorFailureController", "AltitudeGains", "tustin_to_continuous",
+    "CascadedPD",
+    "allocation_matrix",
+    "AdaptivePD",
+    "axis_loops",
+    "RotorFailureController",
+    "AltitudeGains",
+    "tustin_to_continuous",
 ]

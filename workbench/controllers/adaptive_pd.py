@@ -39,12 +39,26 @@ def axis_loops(pd: CascadedPD) -> tuple:
     J = np.asarray(v.inertia, dtype=float)
     drag = np.asarray(getattr(v, "drag", np.zeros(3)), dtype=float)
     k_r = np.asarray(getattr(v, "k_r", np.zeros(3)), dtype=float)
-    lx = AxisLoop(kp=pd.kp_pos[0], kd=pd.kd_pos[0], kp_att=pd.kp_att[1], kd_att=pd.kd_att[1],
-                  inertia=J[1, 1], g=float(v.g), drag=float(drag[0]) / float(v.mass),
-                  rate_damping=float(k_r[1]) / J[1, 1])
-    ly = AxisLoop(kp=pd.kp_pos[1], kd=pd.kd_pos[1], kp_att=pd.kp_att[0], kd_att=pd.kd_att[0],
-                  inertia=J[0, 0], g=float(v.g), drag=float(drag[1]) / float(v.mass),
-                  rate_damping=float(k_r[0]) / J[0, 0])
+    lx = AxisLoop(
+        kp=pd.kp_pos[0],
+        kd=pd.kd_pos[0],
+        kp_att=pd.kp_att[1],
+        kd_att=pd.kd_att[1],
+        inertia=J[1, 1],
+        g=float(v.g),
+        drag=float(drag[0]) / float(v.mass),
+        rate_damping=float(k_r[1]) / J[1, 1],
+    )
+    ly = AxisLoop(
+        kp=pd.kp_pos[1],
+        kd=pd.kd_pos[1],
+        kp_att=pd.kp_att[0],
+        kd_att=pd.kd_att[0],
+        inertia=J[0, 0],
+        g=float(v.g),
+        drag=float(drag[1]) / float(v.mass),
+        rate_damping=float(k_r[0]) / J[0, 0],
+    )
     return lx, ly
 
 
@@ -79,22 +93,32 @@ class AdaptivePD:
     def __init__(self, vehicle, *, gamma="auto", injection: str = "acceleration", **pd_kwargs):
         self.pd = CascadedPD(vehicle, **pd_kwargs)
         if np.linalg.norm(np.asarray(vehicle.inertia) - np.diag(np.diag(vehicle.inertia))) > 0:
-            raise ModelError(f"AdaptivePD: vehicle {vehicle.name!r} has a non-diagonal inertia; "
-                             "torque-to-attitude mapping assumes a diagonal one")
+            raise ModelError(
+                f"AdaptivePD: vehicle {vehicle.name!r} has a non-diagonal inertia; "
+                "torque-to-attitude mapping assumes a diagonal one"
+            )
         self.injection = injection
         loops = axis_loops(self.pd)
         if isinstance(gamma, str):
             if gamma != "auto":
-                raise SpecError("AdaptivePD.gamma", f"expected a number, two numbers or 'auto', got {gamma!r}")
+                raise SpecError(
+                    "AdaptivePD.gamma", f"expected a number, two numbers or 'auto', got {gamma!r}"
+                )
             self.analysis = tuple(analyse_gamma(lp, injection) for lp in loops)
             gam = np.array([a.gamma for a in self.analysis])
         else:
             gam = np.broadcast_to(np.asarray(gamma, dtype=float), (2,)).copy()
-            self.analysis = tuple(analyse_gamma(lp, injection, gamma=float(g)) for lp, g in zip(loops, gam))
+            self.analysis = tuple(
+                analyse_gamma(lp, injection, gamma=float(g)) for lp, g in zip(loops, gam)
+            )
         self.terms = RazinkovaTerms(gam, injection)
         J = np.asarray(vehicle.inertia, dtype=float)
-        self._shift_gain = np.array([1.0 / (J[1, 1] * self.pd.kp_att[1]),   # δθ per A_x
-                                     1.0 / (J[0, 0] * self.pd.kp_att[0])])  # −δφ per A_y
+        self._shift_gain = np.array(
+            [
+                1.0 / (J[1, 1] * self.pd.kp_att[1]),  # δθ per A_x
+                1.0 / (J[0, 0] * self.pd.kp_att[0]),
+            ]
+        )  # −δφ per A_y
         self._g = float(vehicle.g)
         self.rate_hz = self.pd.rate_hz
         self.reset(0)
@@ -135,12 +159,16 @@ class AdaptivePD:
         n = y.shape[0]
         r11 = self._ref11
         if r11.shape[0] != n:
-            raise ModelError(f"AdaptivePD.update: reset({r11.shape[0]}) was called, got y for N = {n}")
+            raise ModelError(
+                f"AdaptivePD.update: reset({r11.shape[0]}) was called, got y for N = {n}"
+            )
         r11[:] = 0.0
         if ref is not None:
             ref = np.asarray(ref, dtype=float)
             if ref.ndim != 2 or ref.shape[0] != n or ref.shape[1] not in (3, 4, 11):
-                raise SpecError("ref", f"expected shape (N, 3), (N, 4) or (N, 11) with N = {n}, got {ref.shape}")
+                raise SpecError(
+                    "ref", f"expected shape (N, 3), (N, 4) or (N, 11) with N = {n}, got {ref.shape}"
+                )
             if ref.shape[1] == 11:
                 r11[:] = ref
             else:

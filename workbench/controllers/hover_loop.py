@@ -124,10 +124,18 @@ class HoverLoopModel:
         st = list(self.sys.state_labels)
         A = np.asarray(self.sys.A, float)
         rate = {"z": "vz", "phi": "p", "theta": "q", "psi": "r"}
-        return np.array([max(0.0, -A[st.index(rate[o]), st.index(rate[o])]) for o in self.output_labels])
+        return np.array(
+            [max(0.0, -A[st.index(rate[o]), st.index(rate[o])]) for o in self.output_labels]
+        )
 
-    def target_loop(self, crossover: float, corners=None, rolloff_corner: float | None = None, *,
-                    n_rolloff: int = 2) -> ct.StateSpace:
+    def target_loop(
+        self,
+        crossover: float,
+        corners=None,
+        rolloff_corner: float | None = None,
+        *,
+        n_rolloff: int = 2,
+    ) -> ct.StateSpace:
         """Diagonal target for :func:`workbench.synthesis.loopsyn`: one shape, each channel's damping.
 
         :func:`hover_target_loop` on every output with its own :attr:`damping`; above a few
@@ -138,23 +146,33 @@ class HoverLoopModel:
         control.StateSpace
             4 × 4 diagonal.
         """
-        parts = [ct.ss(hover_target_loop(crossover, corners, rolloff_corner, n_rolloff=n_rolloff,
-                                         damping=a)) for a in self.damping]
+        parts = [
+            ct.ss(
+                hover_target_loop(
+                    crossover, corners, rolloff_corner, n_rolloff=n_rolloff, damping=a
+                )
+            )
+            for a in self.damping
+        ]
         return ct.append(*parts)
 
     def scaled(self) -> ct.StateSpace:
         """The scaled plant diag(1/s_y) G diag(s_u) (inputs and outputs named ``*_s``)."""
         Su, Sy = np.diag(self.scaling.u), np.diag(1.0 / self.scaling.y)
         return ct.ss(
-            self.sys.A, self.sys.B @ Su, Sy @ self.sys.C, np.zeros((self.sys.noutputs, self.sys.ninputs)),
+            self.sys.A,
+            self.sys.B @ Su,
+            Sy @ self.sys.C,
+            np.zeros((self.sys.noutputs, self.sys.ninputs)),
             states=list(self.sys.state_labels),
             inputs=[f"{n}_s" for n in self.sys.input_labels],
             outputs=[f"{n}_s" for n in self.sys.output_labels],
             name=f"{self.sys.name}_scaled",
         )
 
-    def design_plant(self, rate_hz: float, *, delay_samples: float = 1.5,
-                     tau_m: float | None = None) -> ct.StateSpace:
+    def design_plant(
+        self, rate_hz: float, *, delay_samples: float = 1.5, tau_m: float | None = None
+    ) -> ct.StateSpace:
         """The scaled plant in series with the actuator model on each input.
 
         Per input the motor lag 1/(tau_m s + 1) and a first-order Padé approximation of
@@ -201,11 +219,19 @@ class HoverLoopModel:
             Bf[sl, j] = Ba[:, 0]
             Bf[:n, j] = B[:, j] * Da[0, 0]
         Cf = np.hstack([C, np.zeros((C.shape[0], na * nu))])
-        names = list(Gs.state_labels) + [f"{self.input_labels[j]}_act{k}" for j in range(nu)
-                                         for k in range(na)]
-        return ct.ss(Af, Bf, Cf, np.zeros((C.shape[0], nu)), states=names,
-                     inputs=list(Gs.input_labels), outputs=list(Gs.output_labels),
-                     name=f"{self.sys.name}_design")
+        names = list(Gs.state_labels) + [
+            f"{self.input_labels[j]}_act{k}" for j in range(nu) for k in range(na)
+        ]
+        return ct.ss(
+            Af,
+            Bf,
+            Cf,
+            np.zeros((C.shape[0], nu)),
+            states=names,
+            inputs=list(Gs.input_labels),
+            outputs=list(Gs.output_labels),
+            name=f"{self.sys.name}_design",
+        )
 
 
 def _as_vehicle(vehicle) -> Vehicle:
@@ -214,10 +240,13 @@ def _as_vehicle(vehicle) -> Vehicle:
 
         vehicle = load(vehicle)
     if not isinstance(vehicle, Vehicle):
-        raise ModelError(f"vehicle: expected a Vehicle or a preset name, got {type(vehicle).__name__}")
+        raise ModelError(
+            f"vehicle: expected a Vehicle or a preset name, got {type(vehicle).__name__}"
+        )
     if getattr(vehicle, "flaps", None) is not None:
-        raise ModelError(f"vehicle {vehicle.name!r} has flaps: the hover loop allocates [T, τ] "
-                         "to rotors only")
+        raise ModelError(
+            f"vehicle {vehicle.name!r} has flaps: the hover loop allocates [T, τ] to rotors only"
+        )
     return vehicle
 
 
@@ -225,18 +254,29 @@ def _as_scaling(scaling, vehicle) -> Scaling:
     if scaling is None:
         g = float(vehicle.g)
         I = np.asarray(vehicle.inertia, float)
-        return Scaling(u=np.array([vehicle.mass * g, I[0, 0] * g, I[1, 1] * g, I[2, 2] * g]),
-                       y=np.ones(4))
+        return Scaling(
+            u=np.array([vehicle.mass * g, I[0, 0] * g, I[1, 1] * g, I[2, 2] * g]), y=np.ones(4)
+        )
     if isinstance(scaling, Scaling):
         u, y = scaling.u, scaling.y
     elif isinstance(scaling, dict) and set(scaling) == {"u", "y"}:
         u, y = scaling["u"], scaling["y"]
     else:
-        raise ModelError(f"scaling = {scaling!r}: expected a Scaling, a dict with 'u' and 'y', or None")
+        raise ModelError(
+            f"scaling = {scaling!r}: expected a Scaling, a dict with 'u' and 'y', or None"
+        )
     u, y = np.asarray(u, float), np.asarray(y, float)
-    if u.shape != (4,) or y.shape != (4,) or np.any(~(u > 0)) or np.any(~(y > 0)) \
-            or not np.all(np.isfinite(u)) or not np.all(np.isfinite(y)):
-        raise ModelError(f"scaling: expected 4 positive finite input and 4 output scales, got u = {u}, y = {y}")
+    if (
+        u.shape != (4,)
+        or y.shape != (4,)
+        or np.any(~(u > 0))
+        or np.any(~(y > 0))
+        or not np.all(np.isfinite(u))
+        or not np.all(np.isfinite(y))
+    ):
+        raise ModelError(
+            f"scaling: expected 4 positive finite input and 4 output scales, got u = {u}, y = {y}"
+        )
     return Scaling(u=u, y=y)
 
 
@@ -277,27 +317,48 @@ def hover_loop_model(vehicle, *, scaling=None, rotor_gyro: bool = True) -> Hover
     veh = _as_vehicle(vehicle)
     G = hover_model(veh, inputs="wrench", outputs=list(HOVER_LOOP_OUTPUTS), rotor_gyro=rotor_gyro)
     if list(G.input_labels) != list(HOVER_LOOP_INPUTS):
-        raise ModelError(f"vehicle {veh.name!r}: the hover model has inputs {list(G.input_labels)}; "
-                         f"the hover loop needs {list(HOVER_LOOP_INPUTS)}")
+        raise ModelError(
+            f"vehicle {veh.name!r}: the hover model has inputs {list(G.input_labels)}; "
+            f"the hover loop needs {list(HOVER_LOOP_INPUTS)}"
+        )
     idx = [list(G.state_labels).index(s) for s in HOVER_LOOP_STATES]
     A = np.asarray(G.A, float)[np.ix_(idx, idx)]
     B = np.asarray(G.B, float)[idx].copy()
     # the minimum-norm mixer leaves round-off (~1e-14) off the diagonal
     B[np.abs(B) < 1e-12 * np.abs(B).max()] = 0.0
     C = np.asarray(G.C, float)[:, idx]
-    sys = ct.ss(A, B, C, np.zeros((4, 4)), states=list(HOVER_LOOP_STATES),
-                inputs=list(HOVER_LOOP_INPUTS), outputs=list(HOVER_LOOP_OUTPUTS),
-                name=f"{veh.name}_hover_loop")
+    sys = ct.ss(
+        A,
+        B,
+        C,
+        np.zeros((4, 4)),
+        states=list(HOVER_LOOP_STATES),
+        inputs=list(HOVER_LOOP_INPUTS),
+        outputs=list(HOVER_LOOP_OUTPUTS),
+        name=f"{veh.name}_hover_loop",
+    )
     check_minimal(sys, what=f"{veh.name} hover loop model")
     t = make_trim(veh, ignore_limits=True)
     wbar = np.array([float(veh.mass * veh.g), 0.0, 0.0, 0.0])
     tau_m = max(float(r.tau_m) for r in veh.rotors)
-    return HoverLoopModel(vehicle=veh, sys=sys, trim=t, scaling=_as_scaling(scaling, veh),
-                          wrench_bar=wbar, tau_m=tau_m)
+    return HoverLoopModel(
+        vehicle=veh,
+        sys=sys,
+        trim=t,
+        scaling=_as_scaling(scaling, veh),
+        wrench_bar=wbar,
+        tau_m=tau_m,
+    )
 
 
-def hover_target_loop(crossover: float, corners=None, rolloff_corner: float | None = None, *,
-                      n_rolloff: int = 2, damping: float = 0.0) -> ct.TransferFunction:
+def hover_target_loop(
+    crossover: float,
+    corners=None,
+    rolloff_corner: float | None = None,
+    *,
+    n_rolloff: int = 2,
+    damping: float = 0.0,
+) -> ct.TransferFunction:
     r"""Integrator-type SISO target loop for a double-integrator plant.
 
     ``gd(s) = k/(s + a) · ∏_j (s + ω_j)/s · 1/(s/ωr + 1)^{n_rolloff}`` with k such that
@@ -348,17 +409,27 @@ def hover_target_loop(crossover: float, corners=None, rolloff_corner: float | No
     wc = float(crossover)
     if not (math.isfinite(wc) and wc > 0):
         raise ModelError(f"hover_target_loop: crossover = {crossover!r}: expected > 0 rad/s")
-    ws = (wc / 3.0, wc / 5.0) if corners is None else tuple(float(w) for w in np.atleast_1d(corners))
+    ws = (
+        (wc / 3.0, wc / 5.0) if corners is None else tuple(float(w) for w in np.atleast_1d(corners))
+    )
     wr = 8.0 * wc if rolloff_corner is None else float(rolloff_corner)
     if not all(0 < w < wc for w in ws):
-        raise ModelError(f"hover_target_loop: corners = {ws}: expected each in (0, crossover = {wc:g}) rad/s")
+        raise ModelError(
+            f"hover_target_loop: corners = {ws}: expected each in (0, crossover = {wc:g}) rad/s"
+        )
     if not (math.isfinite(wr) and wr > wc):
-        raise ModelError(f"hover_target_loop: rolloff_corner = {wr:g}: expected above the crossover {wc:g} rad/s")
+        raise ModelError(
+            f"hover_target_loop: rolloff_corner = {wr:g}: expected above the crossover {wc:g} rad/s"
+        )
     if not (isinstance(n_rolloff, (int, np.integer)) and 0 <= n_rolloff <= 4):
-        raise ModelError(f"hover_target_loop: n_rolloff = {n_rolloff!r}: expected an integer in 0..4")
+        raise ModelError(
+            f"hover_target_loop: n_rolloff = {n_rolloff!r}: expected an integer in 0..4"
+        )
     a = float(damping)
     if not (math.isfinite(a) and 0 <= a < min(ws, default=wc)):
-        raise ModelError(f"hover_target_loop: damping = {damping!r}: expected 0 <= a < the corners (rad/s)")
+        raise ModelError(
+            f"hover_target_loop: damping = {damping!r}: expected 0 <= a < the corners (rad/s)"
+        )
     num, den = np.array([1.0]), np.array([1.0, a])
     for w in ws:
         num, den = np.polymul(num, [1.0, w]), np.polymul(den, [1.0, 0.0])
@@ -440,9 +511,18 @@ class HoverLoopController:
     [378.74, 378.74, 378.74, 378.74]
     """
 
-    def __init__(self, vehicle, model, K: ct.StateSpace, *, rate_hz: float | None = None,
-                 clipping: str = "naive", scaled: bool = True, method: str = "tustin",
-                 ref_filter=()):
+    def __init__(
+        self,
+        vehicle,
+        model,
+        K: ct.StateSpace,
+        *,
+        rate_hz: float | None = None,
+        clipping: str = "naive",
+        scaled: bool = True,
+        method: str = "tustin",
+        ref_filter=(),
+    ):
         self.vehicle = _as_vehicle(vehicle)
         if isinstance(model, HoverLoopModel):
             sys = model.sys
@@ -450,22 +530,28 @@ class HoverLoopController:
         elif isinstance(model, ct.StateSpace):
             sys, sc = model, None
         else:
-            raise ModelError(f"model: expected a HoverLoopModel or a control.StateSpace, got "
-                             f"{type(model).__name__}")
+            raise ModelError(
+                f"model: expected a HoverLoopModel or a control.StateSpace, got "
+                f"{type(model).__name__}"
+            )
         self.model = model
         outs, ins = list(sys.output_labels), list(sys.input_labels)
         bad_o = [o for o in outs if o not in FULL_STATES]
         bad_i = [i for i in ins if i not in _WRENCH]
         if bad_o or len(set(outs)) != len(outs):
-            raise ModelError(f"model outputs {outs}: expected distinct names among {list(FULL_STATES)}")
+            raise ModelError(
+                f"model outputs {outs}: expected distinct names among {list(FULL_STATES)}"
+            )
         if bad_i or len(set(ins)) != len(ins):
             raise ModelError(f"model inputs {ins}: expected distinct names among {list(_WRENCH)}")
         self.outputs, self.inputs = tuple(outs), tuple(ins)
         if not isinstance(K, ct.StateSpace):
             raise ModelError(f"K: expected a control.StateSpace, got {type(K).__name__}")
         if K.ninputs != len(outs) or K.noutputs != len(ins):
-            raise ModelError(f"K: expected {len(outs)} inputs and {len(ins)} outputs (the model's "
-                             f"outputs and inputs), got {K.ninputs} and {K.noutputs}")
+            raise ModelError(
+                f"K: expected {len(outs)} inputs and {len(ins)} outputs (the model's "
+                f"outputs and inputs), got {K.ninputs} and {K.noutputs}"
+            )
         if clipping not in ("naive", "compensate", "none"):
             raise ModelError(f"clipping = {clipping!r}: expected 'naive', 'compensate' or 'none'")
         self.clipping = clipping
@@ -483,7 +569,7 @@ class HoverLoopController:
         self._w_max = self._mixer.omega_max
         self.wrench_bar = np.array([float(self.vehicle.mass * self.vehicle.g), 0.0, 0.0, 0.0])
         # wrench of every rotor at its top speed: the scale of "delivered" in last_saturated
-        self._w_scale = np.abs(self._mixer.M) @ (self._w_max ** 2)
+        self._w_scale = np.abs(self._mixer.M) @ (self._w_max**2)
         self.n_rotors = len(self.vehicle.rotors)
 
         continuous = K.dt == 0 or K.dt is None
@@ -494,7 +580,9 @@ class HoverLoopController:
         else:
             dt = 1.0 / float(rate_hz) if rate_hz is not None else float(K.dt)
             if K.dt is not True and abs(float(K.dt) - dt) > 1e-12 * dt and K.nstates:
-                raise ModelError(f"K.dt = {K.dt!r} s does not match rate_hz = {rate_hz!r} Hz (dt = {dt:g} s)")
+                raise ModelError(
+                    f"K.dt = {K.dt!r} s does not match rate_hz = {rate_hz!r} Hz (dt = {dt:g} s)"
+                )
             rate_hz = 1.0 / dt
             self.K_continuous = None
         try:
@@ -533,7 +621,9 @@ class HoverLoopController:
         ModelError
             ``hz`` is not a positive rate, or a discrete K has a pole at z = −1.
         """
-        if not (isinstance(hz, (int, float, np.floating, np.integer)) and hz > 0 and math.isfinite(hz)):
+        if not (
+            isinstance(hz, (int, float, np.floating, np.integer)) and hz > 0 and math.isfinite(hz)
+        ):
             raise ModelError(f"at_rate: hz = {hz!r}: expected a positive rate in Hz")
         if self.K_continuous is not None:
             Kc = self.K_continuous
@@ -583,8 +673,11 @@ class HoverLoopController:
             if R.ndim == 1:
                 R = np.broadcast_to(R, (n, R.shape[0]))
             if R.ndim != 2 or R.shape[0] != n or R.shape[1] not in (3, 4, 6, 11):
-                raise SpecError("ref", f"expected shape (N, 3), (N, 4), (N, 6) or (N, 11) with N = {n}, "
-                                       f"got {np.shape(ref)}")
+                raise SpecError(
+                    "ref",
+                    f"expected shape (N, 3), (N, 4), (N, 6) or (N, 11) with N = {n}, "
+                    f"got {np.shape(ref)}",
+                )
             full[:, 0:3] = R[:, 0:3]
             if R.shape[1] == 4:
                 full[:, 8] = R[:, 3]

@@ -154,11 +154,21 @@ class CascadedPD:
     ``z̈ = −K_d z ż − K_p z (z − z_T)`` vertically.
     """
 
-    def __init__(self, vehicle, *, kp_pos=(4.0, 4.0, 6.0), kd_pos=(3.0, 3.0, 4.0),
-                 kp_att=(625.0, 625.0, 64.0), kd_att=(35.0, 35.0, 12.8), rate_hz=500.0,
-                 gyro_compensation=False):
+    def __init__(
+        self,
+        vehicle,
+        *,
+        kp_pos=(4.0, 4.0, 6.0),
+        kd_pos=(3.0, 3.0, 4.0),
+        kp_att=(625.0, 625.0, 64.0),
+        kd_att=(35.0, 35.0, 12.8),
+        rate_hz=500.0,
+        gyro_compensation=False,
+    ):
         if getattr(vehicle, "flaps", None) is not None:
-            raise ModelError(f"CascadedPD: vehicle {vehicle.name!r} has flaps; expected a plain multirotor")
+            raise ModelError(
+                f"CascadedPD: vehicle {vehicle.name!r} has flaps; expected a plain multirotor"
+            )
         self.vehicle = vehicle
         self.kp_pos = _gains(kp_pos, "kp_pos")
         self.kd_pos = _gains(kd_pos, "kd_pos")
@@ -167,9 +177,13 @@ class CascadedPD:
         try:
             self.rate_hz = float(rate_hz)
         except (TypeError, ValueError):
-            raise SpecError("CascadedPD.rate_hz", f"expected a positive number of Hz, got {rate_hz!r}") from None
+            raise SpecError(
+                "CascadedPD.rate_hz", f"expected a positive number of Hz, got {rate_hz!r}"
+            ) from None
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
-            raise SpecError("CascadedPD.rate_hz", f"expected a positive number of Hz, got {rate_hz!r}")
+            raise SpecError(
+                "CascadedPD.rate_hz", f"expected a positive number of Hz, got {rate_hz!r}"
+            )
         self.gyro_compensation = bool(gyro_compensation)
         B = allocation_matrix(vehicle)
         if np.linalg.matrix_rank(B) < 4:
@@ -198,11 +212,28 @@ class CascadedPD:
         """Rotor-speed commands (N, n_rotors), rad/s, from y (N, nx) and ref."""
         n = y.shape[0]
         if self._out.shape[0] != n:
-            raise ModelError(f"CascadedPD.update: reset({self._out.shape[0]}) was called, got y for N = {n}")
+            raise ModelError(
+                f"CascadedPD.update: reset({self._out.shape[0]}) was called, got y for N = {n}"
+            )
         if ref is None:
             ref = self._zref
         elif ref.ndim != 2 or ref.shape[0] != n or ref.shape[1] not in (3, 4, 11):
-            raise SpecError("ref", f"expected shape (N, 3), (N, 4) or (N, 11) with N = {n}, got {ref.shape}")
-        _pd_kernel(y, ref, ref.shape[1], self._out, self._m, self._g, self._J, self.kp_pos,
-                   self.kd_pos, self.kp_att, self.kd_att, self._Minv, self.gyro_compensation)
+            raise SpecError(
+                "ref", f"expected shape (N, 3), (N, 4) or (N, 11) with N = {n}, got {ref.shape}"
+            )
+        _pd_kernel(
+            y,
+            ref,
+            ref.shape[1],
+            self._out,
+            self._m,
+            self._g,
+            self._J,
+            self.kp_pos,
+            self.kd_pos,
+            self.kp_att,
+            self.kd_att,
+            self._Minv,
+            self.gyro_compensation,
+        )
         return self._out

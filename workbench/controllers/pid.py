@@ -70,14 +70,16 @@ class CascadedPID:
         n = y.shape[0]
         r11 = self._ref11
         if r11.shape[0] != n:
-            raise ModelError(f"CascadedPID.update: reset({r11.shape[0]}) was called, got y for "
-                             f"N = {n}")
+            raise ModelError(
+                f"CascadedPID.update: reset({r11.shape[0]}) was called, got y for N = {n}"
+            )
         r11[:] = 0.0
         if ref is not None:
             ref = np.asarray(ref, dtype=float)
             if ref.ndim != 2 or ref.shape[0] != n or ref.shape[1] not in (3, 4, 11):
-                raise SpecError("ref", f"expected shape (N, 3), (N, 4) or (N, 11) with N = {n}, "
-                                       f"got {ref.shape}")
+                raise SpecError(
+                    "ref", f"expected shape (N, 3), (N, 4) or (N, 11) with N = {n}, got {ref.shape}"
+                )
             if ref.shape[1] == 11:
                 r11[:] = ref
             else:
@@ -91,7 +93,8 @@ class CascadedPID:
         self.integral += e / self.rate_hz
         # clamp: the integral never asks for more than a_max
         with np.errstate(divide="ignore"):
-            lim = np.where(self.ki_pos > 0, self.a_max / np.where(self.ki_pos > 0, self.ki_pos, 1),
-                           np.inf)
+            lim = np.where(
+                self.ki_pos > 0, self.a_max / np.where(self.ki_pos > 0, self.ki_pos, 1), np.inf
+            )
         np.clip(self.integral, -lim, lim, out=self.integral)
         return u

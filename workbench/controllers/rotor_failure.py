@@ -51,8 +51,9 @@ def tustin_to_continuous(Ad, Bd, Cd, Dd, dt: float) -> ct.StateSpace:
     I = np.eye(n)
     P = Ad + I
     if np.linalg.cond(P) > 1e12:
-        raise ModelError("at_rate: the discrete K has a pole at z = -1; it has no Tustin "
-                         "continuous counterpart")
+        raise ModelError(
+            "at_rate: the discrete K has a pole at z = -1; it has no Tustin continuous counterpart"
+        )
     A = (2.0 / dt) * (Ad - I) @ np.linalg.inv(P)
     ima = I - 0.5 * dt * A
     B = ima @ Bd / dt
@@ -83,9 +84,13 @@ def _as_gains(altitude):
     if isinstance(altitude, dict):
         bad = set(altitude) - {"kp", "kd", "ki"}
         if bad:
-            raise ModelError(f"altitude = {altitude!r}: unknown keys {sorted(bad)}; expected kp, kd, ki")
+            raise ModelError(
+                f"altitude = {altitude!r}: unknown keys {sorted(bad)}; expected kp, kd, ki"
+            )
         return AltitudeGains(**{k: float(v) for k, v in altitude.items()})
-    raise ModelError(f"altitude = {altitude!r}: expected AltitudeGains, a dict of kp/kd/ki, or None")
+    raise ModelError(
+        f"altitude = {altitude!r}: expected AltitudeGains, a dict of kp/kd/ki, or None"
+    )
 
 
 class RotorFailureController:
@@ -155,11 +160,15 @@ class RotorFailureController:
         if not isinstance(K, ct.StateSpace):
             raise ModelError(f"K: expected a control.StateSpace, got {type(K).__name__}")
         if K.ninputs != 3 or K.noutputs != 3:
-            raise ModelError(f"K: expected 3 inputs and 3 outputs, got {K.ninputs} and {K.noutputs}")
+            raise ModelError(
+                f"K: expected 3 inputs and 3 outputs, got {K.ninputs} and {K.noutputs}"
+            )
         if law not in ("rates", "exact"):
             raise ModelError(f"law = {law!r}: expected 'rates' or 'exact'")
         if force_rate_max is not None and not force_rate_max > 0:
-            raise ModelError(f"force_rate_max = {force_rate_max!r}: expected a rate > 0 N/s or None")
+            raise ModelError(
+                f"force_rate_max = {force_rate_max!r}: expected a rate > 0 N/s or None"
+            )
         self.model = model
         self.law = law
         self.scaled = bool(scaled)
@@ -184,7 +193,9 @@ class RotorFailureController:
         else:
             dt = 1.0 / float(rate_hz) if rate_hz is not None else float(K.dt)
             if K.dt is not True and abs(float(K.dt) - dt) > 1e-12 * dt and not is_static:
-                raise ModelError(f"K.dt = {K.dt!r} s does not match rate_hz = {rate_hz!r} Hz (dt = {dt:g} s)")
+                raise ModelError(
+                    f"K.dt = {K.dt!r} s does not match rate_hz = {rate_hz!r} Hz (dt = {dt:g} s)"
+                )
             rate_hz = 1.0 / dt
             self.K_continuous = None
         if not (rate_hz > 0 and np.isfinite(rate_hz)):

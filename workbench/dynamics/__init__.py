@@ -20,8 +20,20 @@ from .allocation import STRATEGIES, Mixer, effectiveness  # mixers and clipping 
 from . import allocation, disturbances, faults  # submodules: mixers, wind/noise, timed faults
 
 __all__ = [
-    "Model", "Env", "POS", "VEL", "QUAT", "RATE",
-    "rotation_matrix", "quat_to_euler", "euler_to_quat", "quat_multiply",
-    "Mixer", "effectiveness", "STRATEGIES",
-    "allocation", "disturbances", "faults",
+    "Model",
+    "Env",
+    "POS",
+    "VEL",
+    "QUAT",
+    "RATE",
+    "rotation_matrix",
+    "quat_to_euler",
+    "euler_to_quat",
+    "quat_multiply",
+    "Mixer",
+    "effectiveness",
+    "STRATEGIES",
+    "allocation",
+    "disturbances",
+    "faults",
 ]

@@ -29,8 +29,19 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["rhs_batch", "step_serial", "step_parallel", "prepare_state", "NP", "NR",
-           "INSTANT", "SATURATE", "GYRO", "REVERSIBLE", "LANES"]
+__all__ = [
+    "rhs_batch",
+    "step_serial",
+    "step_parallel",
+    "prepare_state",
+    "NP",
+    "NR",
+    "INSTANT",
+    "SATURATE",
+    "GYRO",
+    "REVERSIBLE",
+    "LANES",
+]
 
 # indices in the scalar parameter vector ``sp``
 _MASS, _G, _FTAU, _FMIN, _FMAX, _DV = range(6)
@@ -301,7 +312,7 @@ def rhs_batch(X, U, sp, J, body, rot, nf, E3, EFF, ISCALE, flags):
     for c0 in range(0, n, LANES):
         m = min(LANES, n - c0)
         _load(X, U, E3, EFF, ISCALE, c0, m, xs, us, es)
-        _deriv(xs, us, ks, m, sp, J, body, rot, nf, es[0:9], es[9:9 + nr], es[9 + nr], flags, acc)
+        _deriv(xs, us, ks, m, sp, J, body, rot, nf, es[0:9], es[9 : 9 + nr], es[9 + nr], flags, acc)
         for l in range(m):
             for j in range(nx):
                 out[c0 + l, j] = ks[j, l]
@@ -321,7 +332,7 @@ def prepare_state(X, U, sp, rot, nf, EFF, flags):
     for c0 in range(0, n, LANES):
         m = min(LANES, n - c0)
         _load(X, U, E3, EFF, ISC, c0, m, xs, us, es)
-        _prepare(xs, us, m, sp, rot, nf, es[9:9 + nr], flags)
+        _prepare(xs, us, m, sp, rot, nf, es[9 : 9 + nr], flags)
         for l in range(m):
             for j in range(nx):
                 out[c0 + l, j] = xs[j, l]
@@ -329,8 +340,9 @@ def prepare_state(X, U, sp, rot, nf, EFF, flags):
 
 
 @numba.njit(cache=True, fastmath=False)
-def _step_chunk(X, U, out, c0, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, flags,
-                ws, us, es, acc):
+def _step_chunk(
+    X, U, out, c0, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, flags, ws, us, es, acc
+):
     """RK4 of vehicles c0 .. c0 + LANES - 1 (or to the end), written into ``out``."""
     n, nx = X.shape
     nr = rot.shape[0]
@@ -343,7 +355,7 @@ def _step_chunk(X, U, out, c0, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE
     k4 = ws[4]
     xt = ws[5]
     e3 = es[0:9]
-    eff = es[9:9 + nr]
+    eff = es[9 : 9 + nr]
     isc = es[9 + nr]
     h2 = 0.5 * dt
     h6 = dt / 6.0
@@ -378,8 +390,9 @@ def step_serial(X, U, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, flags):
     out = np.empty((n, nx))
     ws, us, es, acc = _scratch(nx, U.shape[1], rot.shape[0], n)
     for c0 in range(0, n, LANES):
-        _step_chunk(X, U, out, c0, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, flags,
-                    ws, us, es, acc)
+        _step_chunk(
+            X, U, out, c0, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, flags, ws, us, es, acc
+        )
     return out
 
 
@@ -391,6 +404,25 @@ def step_parallel(X, U, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, flags
     nchunks = (n + LANES - 1) // LANES
     for c in numba.prange(nchunks):
         ws, us, es, acc = _scratch(nx, U.shape[1], rot.shape[0], n)
-        _step_chunk(X, U, out, c * LANES, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE,
-                    flags, ws, us, es, acc)
+        _step_chunk(
+            X,
+            U,
+            out,
+            c * LANES,
+            dt,
+            nsteps,
+            sp,
+            J,
+            body,
+            rot,
+            nf,
+            E3,
+            EFF,
+            ISCALE,
+            flags,
+            ws,
+            us,
+            es,
+            acc,
+        )
     return out

@@ -66,8 +66,16 @@ class Env:
     without copying; assign into them (``env.wind_force[:] = f`` or ``env.wind_force = f``).
     """
 
-    def __init__(self, n: int, n_rotors: int, *, instant_motors: bool = False,
-                 saturate: bool = True, rotor_gyro: bool = True, reversible: bool = False):
+    def __init__(
+        self,
+        n: int,
+        n_rotors: int,
+        *,
+        instant_motors: bool = False,
+        saturate: bool = True,
+        rotor_gyro: bool = True,
+        reversible: bool = False,
+    ):
         if not (isinstance(n, (int, np.integer)) and n >= 1):
             raise ModelError(f"Env: n: expected an integer >= 1, got {n!r}")
         if not (isinstance(n_rotors, (int, np.integer)) and n_rotors >= 1):
@@ -91,12 +99,15 @@ class Env:
                 f"{np.shape(value)}"
             ) from None
 
-    wind_force = property(lambda self: self._e3[:, 0, :],
-                          lambda self, v: self._set(0, v, "wind_force"))
-    wind_velocity = property(lambda self: self._e3[:, 1, :],
-                             lambda self, v: self._set(1, v, "wind_velocity"))
-    ext_torque = property(lambda self: self._e3[:, 2, :],
-                          lambda self, v: self._set(2, v, "ext_torque"))
+    wind_force = property(
+        lambda self: self._e3[:, 0, :], lambda self, v: self._set(0, v, "wind_force")
+    )
+    wind_velocity = property(
+        lambda self: self._e3[:, 1, :], lambda self, v: self._set(1, v, "wind_velocity")
+    )
+    ext_torque = property(
+        lambda self: self._e3[:, 2, :], lambda self, v: self._set(2, v, "ext_torque")
+    )
 
     @property
     def rotor_effectiveness(self) -> np.ndarray:
@@ -126,18 +137,30 @@ class Env:
         try:
             self._iscale[...] = v
         except ValueError:
-            raise ModelError(f"Env.inertia_scale: expected shape ({self.n},), got {v.shape}") from None
+            raise ModelError(
+                f"Env.inertia_scale: expected shape ({self.n},), got {v.shape}"
+            ) from None
 
     @property
     def flags(self) -> int:
         """Kernel flag bits (instant motors, saturate, rotor gyro, reversible rotors)."""
-        return ((K.INSTANT if self.instant_motors else 0) | (K.SATURATE if self.saturate else 0)
-                | (K.GYRO if self.rotor_gyro else 0) | (K.REVERSIBLE if self.reversible else 0))
+        return (
+            (K.INSTANT if self.instant_motors else 0)
+            | (K.SATURATE if self.saturate else 0)
+            | (K.GYRO if self.rotor_gyro else 0)
+            | (K.REVERSIBLE if self.reversible else 0)
+        )
 
     def copy(self) -> Env:
         """An independent copy."""
-        e = Env(self.n, self.n_rotors, instant_motors=self.instant_motors,
-                saturate=self.saturate, rotor_gyro=self.rotor_gyro, reversible=self.reversible)
+        e = Env(
+            self.n,
+            self.n_rotors,
+            instant_motors=self.instant_motors,
+            saturate=self.saturate,
+            rotor_gyro=self.rotor_gyro,
+            reversible=self.reversible,
+        )
         e._e3[...] = self._e3
         e._eff[...] = self._eff
         e._iscale[...] = self._iscale
@@ -150,9 +173,11 @@ class Env:
         self._iscale[...] = 1.0
 
     def __repr__(self):
-        return (f"Env(n={self.n}, n_rotors={self.n_rotors}, instant_motors={self.instant_motors}, "
-                f"saturate={self.saturate}, rotor_gyro={self.rotor_gyro}, "
-                f"reversible={self.reversible})")
+        return (
+            f"Env(n={self.n}, n_rotors={self.n_rotors}, instant_motors={self.instant_motors}, "
+            f"saturate={self.saturate}, rotor_gyro={self.rotor_gyro}, "
+            f"reversible={self.reversible})"
+        )
 
 
 class Model:
@@ -215,7 +240,9 @@ class Model:
             raise ModelError(f"Model: geometry: expected 'nominal' or 'sil', got {geometry!r}")
         self.vehicle = vehicle
         self.geometry = geometry
-        rotors = vehicle.sil_rotors if (geometry == "sil" and vehicle.sil_rotors) else vehicle.rotors
+        rotors = (
+            vehicle.sil_rotors if (geometry == "sil" and vehicle.sil_rotors) else vehicle.rotors
+        )
         self.rotors = rotors
         self.n_rotors = len(rotors)
         self.n_flaps = vehicle.n_flaps
@@ -224,18 +251,32 @@ class Model:
         self.ROTOR = slice(13, 13 + self.n_rotors)
         self.FLAP = slice(13 + self.n_rotors, self.nx)
         fl = vehicle.flaps
-        self._sp = np.array([
-            vehicle.mass, vehicle.g,
-            fl.tau if fl else 0.0, fl.angle_min if fl else 0.0, fl.angle_max if fl else 0.0,
-            fl.d_V if fl else 0.0,
-        ])
+        self._sp = np.array(
+            [
+                vehicle.mass,
+                vehicle.g,
+                fl.tau if fl else 0.0,
+                fl.angle_min if fl else 0.0,
+                fl.angle_max if fl else 0.0,
+                fl.d_V if fl else 0.0,
+            ]
+        )
         J0 = np.array(vehicle.inertia, dtype=float)
         self._J = np.ascontiguousarray(np.stack([J0, np.linalg.inv(J0)]))
         self._body = np.ascontiguousarray(np.stack([vehicle.k_r, vehicle.drag]).astype(float))
         rot = np.empty((self.n_rotors, K.NR))
         for i, r in enumerate(rotors):
-            rot[i] = [*r.position, r.spin, r.k_f, r.k_m, r.omega_min, r.omega_max, r.tau_m,
-                      r.rate_max, r.inertia]
+            rot[i] = [
+                *r.position,
+                r.spin,
+                r.k_f,
+                r.k_m,
+                r.omega_min,
+                r.omega_max,
+                r.tau_m,
+                r.rate_max,
+                r.inertia,
+            ]
         self._rot = rot
         from .allocation import effectiveness
 
@@ -248,8 +289,9 @@ class Model:
         self.u_max.setflags(write=False)
         flaps = [f"alpha{j + 1}" for j in range(self.n_flaps)]
         rot = [f"omega{i + 1}" for i in range(self.n_rotors)]
-        self.state_names = (["x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "p", "q", "r"]
-                            + rot + flaps)
+        self.state_names = (
+            ["x", "y", "z", "vx", "vy", "vz", "qw", "qx", "qy", "qz", "p", "q", "r"] + rot + flaps
+        )
         self.input_names = [f"{n}_cmd" for n in rot + flaps]
 
     # ------------------------------------------------------------------ helpers
@@ -305,12 +347,24 @@ class Model:
             (and flap) rows are zero and the forces use the clipped command.
         """
         X, U, env, single = self._batch(x, u, env)
-        out = K.rhs_batch(X, U, self._sp, self._J, self._body, self._rot, self.n_flaps,
-                          env._e3, env._eff, env._iscale, env.flags)
+        out = K.rhs_batch(
+            X,
+            U,
+            self._sp,
+            self._J,
+            self._body,
+            self._rot,
+            self.n_flaps,
+            env._e3,
+            env._eff,
+            env._iscale,
+            env.flags,
+        )
         return out[0] if single else out
 
-    def step(self, x, u, dt: float, env: Env | None = None, nsteps: int = 1,
-             parallel: bool | None = None) -> np.ndarray:
+    def step(
+        self, x, u, dt: float, env: Env | None = None, nsteps: int = 1, parallel: bool | None = None
+    ) -> np.ndarray:
         """Advance ``nsteps`` fixed RK4 steps of size ``dt`` with ``u`` held.
 
         Parameters
@@ -336,11 +390,27 @@ class Model:
         if not (isinstance(nsteps, (int, np.integer)) and nsteps >= 1):
             raise ModelError(f"nsteps: expected an integer >= 1, got {nsteps!r}")
         if parallel is None:
-            parallel = (PARALLEL_MIN_N is not None and X.shape[0] >= PARALLEL_MIN_N
-                        and numba.get_num_threads() > 1)
+            parallel = (
+                PARALLEL_MIN_N is not None
+                and X.shape[0] >= PARALLEL_MIN_N
+                and numba.get_num_threads() > 1
+            )
         fn = K.step_parallel if parallel else K.step_serial
-        out = fn(X, U, float(dt), int(nsteps), self._sp, self._J, self._body, self._rot,
-                 self.n_flaps, env._e3, env._eff, env._iscale, env.flags)
+        out = fn(
+            X,
+            U,
+            float(dt),
+            int(nsteps),
+            self._sp,
+            self._J,
+            self._body,
+            self._rot,
+            self.n_flaps,
+            env._e3,
+            env._eff,
+            env._iscale,
+            env.flags,
+        )
         return out[0] if single else out
 
     def actuator_state(self, x, u, env: Env | None = None) -> np.ndarray:
@@ -374,5 +444,6 @@ class Model:
         return x
 
     def __repr__(self):
-        return (f"Model({self.vehicle.name!r}, geometry={self.geometry!r}, nx={self.nx}, "
-                f"nu={self.nu})")
+        return (
+            f"Model({self.vehicle.name!r}, geometry={self.geometry!r}, nx={self.nx}, nu={self.nu})"
+        )

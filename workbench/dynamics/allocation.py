@@ -111,7 +111,9 @@ class Mixer:
         if geometry not in ("nominal", "sil"):
             raise ModelError(f"Mixer: geometry: expected 'nominal' or 'sil', got {geometry!r}")
         self.vehicle = vehicle
-        rotors = vehicle.sil_rotors if (geometry == "sil" and vehicle.sil_rotors) else vehicle.rotors
+        rotors = (
+            vehicle.sil_rotors if (geometry == "sil" and vehicle.sil_rotors) else vehicle.rotors
+        )
         self.rotors = rotors
         self.n_rotors = len(rotors)
         self.flaps = vehicle.flaps

@@ -75,7 +75,11 @@ class _Normals:
                 rngs = list(rng)
             except TypeError:
                 rngs = None
-            if rngs is None or len(rngs) != n or not all(isinstance(r, np.random.Generator) for r in rngs):
+            if (
+                rngs is None
+                or len(rngs) != n
+                or not all(isinstance(r, np.random.Generator) for r in rngs)
+            ):
                 raise ModelError(
                     f"reset: rng: expected a numpy.random.Generator or a sequence of {n} of them, "
                     f"got {type(rng).__name__}"
@@ -178,12 +182,21 @@ class SinusoidalWind(_Deterministic):
     0.002
     """
 
-    def __init__(self, amplitude, frequency: float, phase: float = 0.0, offset=(0.0, 0.0, 0.0),
-                 t0: float = 0.0, target: str = "wind_force"):
+    def __init__(
+        self,
+        amplitude,
+        frequency: float,
+        phase: float = 0.0,
+        offset=(0.0, 0.0, 0.0),
+        t0: float = 0.0,
+        target: str = "wind_force",
+    ):
         self.amplitude = _vec3(amplitude, "SinusoidalWind.amplitude")
         self.offset = _vec3(offset, "SinusoidalWind.offset")
         if not (math.isfinite(frequency) and frequency >= 0):
-            raise ModelError(f"SinusoidalWind.frequency: expected a number >= 0 Hz, got {frequency!r}")
+            raise ModelError(
+                f"SinusoidalWind.frequency: expected a number >= 0 Hz, got {frequency!r}"
+            )
         self.frequency, self.phase, self.t0 = float(frequency), float(phase), float(t0)
         self.target = _target(target)
 
@@ -220,8 +233,14 @@ class DiscreteGust(_Deterministic):
     [0.0, 1.0, 0.0]
     """
 
-    def __init__(self, amplitude, duration: float, times=0.0, shape: str = "burst",
-                 target: str = "wind_force"):
+    def __init__(
+        self,
+        amplitude,
+        duration: float,
+        times=0.0,
+        shape: str = "burst",
+        target: str = "wind_force",
+    ):
         self.amplitude = _vec3(amplitude, "DiscreteGust.amplitude")
         if not (math.isfinite(duration) and duration > 0):
             raise ModelError(f"DiscreteGust.duration: expected a number > 0 s, got {duration!r}")
@@ -344,20 +363,36 @@ class DrydenTurbulence:
     0.5
     """
 
-    def __init__(self, sigma, length, airspeed: float, heading: float = 0.0,
-                 target: str | None = None, force_gain=None):
+    def __init__(
+        self,
+        sigma,
+        length,
+        airspeed: float,
+        heading: float = 0.0,
+        target: str | None = None,
+        force_gain=None,
+    ):
         self.sigma = np.asarray(sigma, dtype=float)
         self.length = np.asarray(length, dtype=float)
         if self.sigma.shape != (3,) or np.any(~np.isfinite(self.sigma)) or np.any(self.sigma < 0):
             raise ModelError(f"DrydenTurbulence.sigma: expected 3 values >= 0 m/s, got {sigma!r}")
-        if self.length.shape != (3,) or np.any(~np.isfinite(self.length)) or np.any(self.length <= 0):
+        if (
+            self.length.shape != (3,)
+            or np.any(~np.isfinite(self.length))
+            or np.any(self.length <= 0)
+        ):
             raise ModelError(f"DrydenTurbulence.length: expected 3 values > 0 m, got {length!r}")
         if not (math.isfinite(airspeed) and airspeed > 0):
-            raise ModelError(f"DrydenTurbulence.airspeed: expected a number > 0 m/s, got {airspeed!r}")
+            raise ModelError(
+                f"DrydenTurbulence.airspeed: expected a number > 0 m/s, got {airspeed!r}"
+            )
         self.airspeed = float(airspeed)
         self.heading = float(heading)
-        self.force_gain = None if force_gain is None else np.broadcast_to(
-            np.asarray(force_gain, dtype=float), (3,)).copy()
+        self.force_gain = (
+            None
+            if force_gain is None
+            else np.broadcast_to(np.asarray(force_gain, dtype=float), (3,)).copy()
+        )
         if target is None:
             target = "wind_velocity" if force_gain is None else "wind_force"
         self.target = _target(target)

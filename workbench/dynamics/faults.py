@@ -40,7 +40,9 @@ def _rows(env, vehicles):
     idx = np.asarray(vehicles)
     if idx.dtype == bool:
         if idx.shape != (env.n,):
-            raise ModelError(f"vehicles: expected a boolean mask of shape ({env.n},), got {idx.shape}")
+            raise ModelError(
+                f"vehicles: expected a boolean mask of shape ({env.n},), got {idx.shape}"
+            )
         return idx
     idx = idx.astype(int).ravel()
     if idx.size and (idx.min() < -env.n or idx.max() >= env.n):
@@ -50,7 +52,9 @@ def _rows(env, vehicles):
 
 def _rotor(env, rotor, name):
     if not (isinstance(rotor, (int, np.integer)) and 1 <= rotor <= env.n_rotors):
-        raise ModelError(f"{name}.rotor: expected a rotor number in 1..{env.n_rotors}, got {rotor!r}")
+        raise ModelError(
+            f"{name}.rotor: expected a rotor number in 1..{env.n_rotors}, got {rotor!r}"
+        )
     return int(rotor) - 1
 
 
@@ -66,7 +70,9 @@ class RotorLoss:
         _check_t(self.t, "RotorLoss")
 
     def apply(self, env) -> None:
-        env.rotor_effectiveness[_rows(env, self.vehicles), _rotor(env, self.rotor, "RotorLoss")] = 0.0
+        env.rotor_effectiveness[_rows(env, self.vehicles), _rotor(env, self.rotor, "RotorLoss")] = (
+            0.0
+        )
 
 
 @dataclass(frozen=True)
@@ -82,11 +88,14 @@ class RotorEffectiveness:
     def __post_init__(self):
         _check_t(self.t, "RotorEffectiveness")
         if not (isinstance(self.factor, (int, float)) and 0.0 <= self.factor <= 1.0):
-            raise ModelError(f"RotorEffectiveness.factor: expected a number in [0, 1], got {self.factor!r}")
+            raise ModelError(
+                f"RotorEffectiveness.factor: expected a number in [0, 1], got {self.factor!r}"
+            )
 
     def apply(self, env) -> None:
-        env.rotor_effectiveness[_rows(env, self.vehicles),
-                                _rotor(env, self.rotor, "RotorEffectiveness")] = float(self.factor)
+        env.rotor_effectiveness[
+            _rows(env, self.vehicles), _rotor(env, self.rotor, "RotorEffectiveness")
+        ] = float(self.factor)
 
 
 @dataclass(frozen=True)
@@ -100,7 +109,9 @@ class InertiaChange:
 
     def __post_init__(self):
         _check_t(self.t, "InertiaChange")
-        if not (isinstance(self.factor, (int, float)) and math.isfinite(self.factor) and self.factor > 0):
+        if not (
+            isinstance(self.factor, (int, float)) and math.isfinite(self.factor) and self.factor > 0
+        ):
             raise ModelError(f"InertiaChange.factor: expected a number > 0, got {self.factor!r}")
 
     def apply(self, env) -> None:
@@ -120,7 +131,9 @@ class FaultSchedule:
         events = list(events)
         for e in events:
             if not hasattr(e, "apply") or not hasattr(e, "t"):
-                raise ModelError(f"FaultSchedule: expected fault events with t and apply(), got {e!r}")
+                raise ModelError(
+                    f"FaultSchedule: expected fault events with t and apply(), got {e!r}"
+                )
         self.events = sorted(events, key=lambda e: e.t)
         self.reset()
 

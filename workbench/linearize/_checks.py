@@ -111,10 +111,14 @@ def check_minimal(sys, *, tol: float = 1e-9, what: str = "model") -> dict:
     n = A.shape[0]
     for l, c in zip(rec["eigenvalues"], rec["ctrb_margin"]):
         if c < tol:
-            msgs.append(f"mode λ = {_fmt(l)} is uncontrollable (PBH margin {c:.2g} < {tol:g}, rank < {n})")
+            msgs.append(
+                f"mode λ = {_fmt(l)} is uncontrollable (PBH margin {c:.2g} < {tol:g}, rank < {n})"
+            )
     for l, o in zip(rec["eigenvalues"], rec["obsv_margin"]):
         if o < tol:
-            msgs.append(f"mode λ = {_fmt(l)} is unobservable (PBH margin {o:.2g} < {tol:g}, rank < {n})")
+            msgs.append(
+                f"mode λ = {_fmt(l)} is unobservable (PBH margin {o:.2g} < {tol:g}, rank < {n})"
+            )
     if msgs:
         raise ModelError(f"{what}: " + "; ".join(msgs))
     return rec

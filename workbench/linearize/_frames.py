@@ -76,9 +76,7 @@ def euler_rates(euler, omega):
     phi, theta = e[..., 0], e[..., 1]
     p, q, r = w[..., 0], w[..., 1], w[..., 2]
     sf, cf, tt, ct = np.sin(phi), np.cos(phi), np.tan(theta), np.cos(theta)
-    return np.stack(
-        [p + (q * sf + r * cf) * tt, q * cf - r * sf, (q * sf + r * cf) / ct], axis=-1
-    )
+    return np.stack([p + (q * sf + r * cf) * tt, q * cf - r * sf, (q * sf + r * cf) / ct], axis=-1)
 
 
 def wrench_matrix(vehicle) -> np.ndarray:

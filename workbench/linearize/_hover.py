@@ -99,8 +99,14 @@ def hover_model(
     """
     veh = resolve_vehicle(vehicle, geometry)
     if method == "numerical":
-        return linearize(veh, make_trim(veh, ignore_limits=True), inputs=inputs, outputs=outputs,
-                         actuators=actuators, rotor_gyro=rotor_gyro)
+        return linearize(
+            veh,
+            make_trim(veh, ignore_limits=True),
+            inputs=inputs,
+            outputs=outputs,
+            actuators=actuators,
+            rotor_gyro=rotor_gyro,
+        )
     if method != "analytic":
         raise ModelError(f"method = {method!r}: expected 'analytic' or 'numerical'")
     if inputs not in ("rotors", "wrench"):

@@ -114,8 +114,13 @@ class _Evaluator:
         self.rotor_gyro = rotor_gyro
 
     def env(self, n):
-        e = self.Env(n, self.nr, instant_motors=not self.actuators, saturate=False,
-                     rotor_gyro=self.rotor_gyro)
+        e = self.Env(
+            n,
+            self.nr,
+            instant_motors=not self.actuators,
+            saturate=False,
+            rotor_gyro=self.rotor_gyro,
+        )
         e.rotor_effectiveness = np.broadcast_to(self.trim.rotor_effectiveness, (n, self.nr))
         return e
 
@@ -250,8 +255,12 @@ def linearize(
         k = len(z0) - nr - nf
         scale[k : k + nr] = np.maximum(trim.speeds, 1.0)
     hz = rel * np.maximum(np.abs(z0), scale)
-    A = jacobian(lambda Z: ev.derivative(Z, np.broadcast_to(u0, (len(Z), len(u0)))), z0,
-                 steps=hz, batched=True)
+    A = jacobian(
+        lambda Z: ev.derivative(Z, np.broadcast_to(u0, (len(Z), len(u0)))),
+        z0,
+        steps=hz,
+        batched=True,
+    )
 
     # --- input Jacobian
     k_f = np.array([r.k_f for r in model.rotors])
@@ -263,11 +272,12 @@ def linearize(
         def to_u(V):
             U = np.tile(u0, (len(V), 1))
             U[:, active] = V[:, : len(active)]
-            U[:, nr:] = V[:, len(active):]
+            U[:, nr:] = V[:, len(active) :]
             return U
 
-        B = jacobian(lambda V: ev.derivative(np.tile(z0, (len(V), 1)), to_u(V)), v0,
-                     steps=hv, batched=True)
+        B = jacobian(
+            lambda V: ev.derivative(np.tile(z0, (len(V), 1)), to_u(V)), v0, steps=hv, batched=True
+        )
         in_names = [f"Omega{i + 1}" for i in active] + [f"alpha{j + 1}" for j in range(nf)]
     else:
         # Jacobian in the squared speeds of the working rotors (the rhs is affine in them),
@@ -280,12 +290,17 @@ def linearize(
         def to_u(V):
             U = np.tile(u0, (len(V), 1))
             U[:, active] = np.sqrt(np.maximum(V[:, : len(active)], 0.0))
-            U[:, nr:] = V[:, len(active):]
+            U[:, nr:] = V[:, len(active) :]
             return U
 
-        Bw = jacobian(lambda V: ev.derivative(np.tile(z0, (len(V), 1)), to_u(V)), v0,
-                      steps=hv, lower=lower, batched=True)
-        Bw2, Bfl = Bw[:, : len(active)], Bw[:, len(active):]
+        Bw = jacobian(
+            lambda V: ev.derivative(np.tile(z0, (len(V), 1)), to_u(V)),
+            v0,
+            steps=hv,
+            lower=lower,
+            batched=True,
+        )
+        Bw2, Bfl = Bw[:, : len(active)], Bw[:, len(active) :]
         flap_names = [f"alpha{j + 1}" for j in range(nf)]
         if inputs == "thrusts":
             B = np.hstack([Bw2 / k_f[active], Bfl])
@@ -305,13 +320,18 @@ def linearize(
             B_uR = np.hstack([Bw2 @ np.linalg.pinv(Mw), Bfl])
             d_V = float(veh.flaps.d_V)
             uR0 = np.array([float(np.sum(trim.forces)), float(trim.wrench[3]), 0.0, 0.0])
-            Jf = jacobian(lambda r: flap_wrench(r[0], r[1], r[2], r[3], d_V), uR0,
-                          steps=rel * np.maximum(np.abs(uR0), 1.0))
+            Jf = jacobian(
+                lambda r: flap_wrench(r[0], r[1], r[2], r[3], d_V),
+                uR0,
+                steps=rel * np.maximum(np.abs(uR0), 1.0),
+            )
             B = B_uR @ np.linalg.inv(Jf)
             in_names = ["T", "tau_x", "tau_y", "tau_z"]
         else:
             if trim.kind != "rotor_failure":
-                raise ModelError("inputs='failure' needs a rotor-failure trim (trim(vehicle, failed_rotor))")
+                raise ModelError(
+                    "inputs='failure' needs a rotor-failure trim (trim(vehicle, failed_rotor))"
+                )
             if failure_model is None:
                 from ._rotor_failure import rotor_failure_model
 
@@ -352,9 +372,19 @@ def named_ss(A, B, st_names, in_names, outputs, name: str) -> ct.StateSpace:
     outputs = list(outputs)
     bad = [o for o in outputs if o not in st_names]
     if bad:
-        raise ModelError(f"outputs = {outputs!r}: unknown names {bad}; expected state names {st_names}")
+        raise ModelError(
+            f"outputs = {outputs!r}: unknown names {bad}; expected state names {st_names}"
+        )
     C = np.zeros((len(outputs), len(st_names)))
     for i, o in enumerate(outputs):
         C[i, st_names.index(o)] = 1.0
-    return ct.ss(A, B, C, np.zeros((len(outputs), B.shape[1])), states=st_names, inputs=in_names,
-                 outputs=outputs, name=name)
+    return ct.ss(
+        A,
+        B,
+        C,
+        np.zeros((len(outputs), B.shape[1])),
+        states=st_names,
+        inputs=in_names,
+        outputs=outputs,
+        name=name,
+    )

@@ -332,30 +332,32 @@ class RotorFailureModel(Result):
     # ------------------------------------------------------------- results
     def to_dict(self) -> dict:
         """JSON-able summary (``poles`` complex as ``{"re": [...], "im": [...]}``)."""
-        return jsonable({
-            "vehicle": getattr(self.vehicle, "name", ""),
-            "failed_rotor": self.failed_rotor,
-            "opposite_rotor": self.opposite_rotor,
-            "pair": list(self.pair),
-            "sigma": self.sigma,
-            "r_bar": float(self.r_bar),
-            "arm": float(self.arm),
-            "d": float(self.d),
-            "u_bar": [float(v) for v in self.u_bar],
-            "forces_bar": [float(v) for v in self.forces_bar],
-            "speeds_bar": [float(v) for v in self.speeds_bar],
-            "inputs": list(self.sys.input_labels),
-            "states": list(STATES),
-            "outputs": list(OUTPUTS),
-            "A": self.A.tolist(),
-            "B": self.B.tolist(),
-            "C": self.C.tolist(),
-            "poles": np.linalg.eigvals(self.A).astype(complex),
-            "rotor_gyro": bool(self.rotor_gyro),
-            "scaling": self.scaling.to_dict(),
-            "limits_ignored": bool(self.limits_ignored),
-            "feasibility": self.feasibility.to_dict(),
-        })
+        return jsonable(
+            {
+                "vehicle": getattr(self.vehicle, "name", ""),
+                "failed_rotor": self.failed_rotor,
+                "opposite_rotor": self.opposite_rotor,
+                "pair": list(self.pair),
+                "sigma": self.sigma,
+                "r_bar": float(self.r_bar),
+                "arm": float(self.arm),
+                "d": float(self.d),
+                "u_bar": [float(v) for v in self.u_bar],
+                "forces_bar": [float(v) for v in self.forces_bar],
+                "speeds_bar": [float(v) for v in self.speeds_bar],
+                "inputs": list(self.sys.input_labels),
+                "states": list(STATES),
+                "outputs": list(OUTPUTS),
+                "A": self.A.tolist(),
+                "B": self.B.tolist(),
+                "C": self.C.tolist(),
+                "poles": np.linalg.eigvals(self.A).astype(complex),
+                "rotor_gyro": bool(self.rotor_gyro),
+                "scaling": self.scaling.to_dict(),
+                "limits_ignored": bool(self.limits_ignored),
+                "feasibility": self.feasibility.to_dict(),
+            }
+        )
 
     def arrays(self) -> dict:
         """Name -> array, for npz."""
@@ -479,7 +481,9 @@ def rotor_failure_model(
         name=f"{vehicle.name}_rotor{failed_rotor}_lost",
     )
     m, g = float(vehicle.mass), float(vehicle.g)
-    arm = float(np.mean([np.linalg.norm(np.asarray(vehicle.rotors[i - 1].position)[:2]) for i in pair]))
+    arm = float(
+        np.mean([np.linalg.norm(np.asarray(vehicle.rotors[i - 1].position)[:2]) for i in pair])
+    )
     d = float(vehicle.rotors[pair[0] - 1].k_m / vehicle.rotors[pair[0] - 1].k_f)
     if scaling is None:
         scaling = Scaling(u=np.array([m * g, m * g * arm, m * g * d]), y=np.ones(3))

@@ -63,7 +63,9 @@ def opposite_rotor(vehicle, failed_rotor: int) -> int:
     pos = np.array([np.asarray(r.position, float)[:2] for r in vehicle.rotors])
     pj = pos[failed_rotor - 1]
     cos = [
-        np.dot(pj, p) / (np.linalg.norm(pj) * np.linalg.norm(p)) if i != failed_rotor - 1 else np.inf
+        np.dot(pj, p) / (np.linalg.norm(pj) * np.linalg.norm(p))
+        if i != failed_rotor - 1
+        else np.inf
         for i, p in enumerate(pos)
     ]
     return int(np.argmin(cos)) + 1
@@ -113,22 +115,24 @@ class Feasibility(Result):
 
     def to_dict(self) -> dict:
         """JSON-able summary (the per-rotor arrays as lists: they are short)."""
-        return jsonable({
-            "verdict": bool(self.verdict),
-            "limits_ignored": bool(self.limits_ignored),
-            "violating": [int(i) for i in self.violating],
-            "speed_needed": [float(v) for v in self.speed_needed],
-            "speed_min": [float(v) for v in self.speed_min],
-            "speed_max": [float(v) for v in self.speed_max],
-            "thrust_needed": [float(v) for v in self.thrust_needed],
-            "thrust_available": [float(v) for v in self.thrust_available],
-            "total_thrust": float(self.total_thrust),
-            "thrust_cap": None if self.thrust_cap is None else float(self.thrust_cap),
-            "mass": float(self.mass),
-            "max_feasible_mass": float(self.max_feasible_mass),
-            "min_feasible_mass": float(self.min_feasible_mass),
-            "explanation": self.explanation,
-        })
+        return jsonable(
+            {
+                "verdict": bool(self.verdict),
+                "limits_ignored": bool(self.limits_ignored),
+                "violating": [int(i) for i in self.violating],
+                "speed_needed": [float(v) for v in self.speed_needed],
+                "speed_min": [float(v) for v in self.speed_min],
+                "speed_max": [float(v) for v in self.speed_max],
+                "thrust_needed": [float(v) for v in self.thrust_needed],
+                "thrust_available": [float(v) for v in self.thrust_available],
+                "total_thrust": float(self.total_thrust),
+                "thrust_cap": None if self.thrust_cap is None else float(self.thrust_cap),
+                "mass": float(self.mass),
+                "max_feasible_mass": float(self.max_feasible_mass),
+                "min_feasible_mass": float(self.min_feasible_mass),
+                "explanation": self.explanation,
+            }
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -189,18 +193,20 @@ class Trim(Result):
 
     def to_dict(self) -> dict:
         """JSON-able summary (scalars and short lists)."""
-        return jsonable({
-            "vehicle": getattr(self.vehicle, "name", str(self.vehicle)),
-            "kind": self.kind,
-            "r_bar": float(self.r_bar),
-            "forces": [float(v) for v in self.forces],
-            "speeds": [float(v) for v in self.speeds],
-            "wrench": [float(v) for v in self.wrench],
-            "failed_rotor": self.failed_rotor,
-            "opposite_rotor": self.opposite_rotor,
-            "limits_ignored": bool(self.limits_ignored),
-            "feasibility": self.feasibility.to_dict(),
-        })
+        return jsonable(
+            {
+                "vehicle": getattr(self.vehicle, "name", str(self.vehicle)),
+                "kind": self.kind,
+                "r_bar": float(self.r_bar),
+                "forces": [float(v) for v in self.forces],
+                "speeds": [float(v) for v in self.speeds],
+                "wrench": [float(v) for v in self.wrench],
+                "failed_rotor": self.failed_rotor,
+                "opposite_rotor": self.opposite_rotor,
+                "limits_ignored": bool(self.limits_ignored),
+                "feasibility": self.feasibility.to_dict(),
+            }
+        )
 
     def arrays(self) -> dict:
         """Name -> array, for npz."""
@@ -289,7 +295,9 @@ def _check_limits(vehicle, forces, active, *, context, ignore_limits) -> Feasibi
         )
     else:
         msg = (
-            f"{context}: trim infeasible: " + "; ".join(parts) + f"; {mass_txt} (vehicle {format_mass(m)})"
+            f"{context}: trim infeasible: "
+            + "; ".join(parts)
+            + f"; {mass_txt} (vehicle {format_mass(m)})"
         )
         if ignore_limits:
             msg += " [limits ignored on request]"
@@ -312,7 +320,11 @@ def _check_limits(vehicle, forces, active, *, context, ignore_limits) -> Feasibi
 
 
 def trim(
-    vehicle, failed_rotor: int | None = None, *, ignore_limits: bool = False, geometry: str = "nominal"
+    vehicle,
+    failed_rotor: int | None = None,
+    *,
+    ignore_limits: bool = False,
+    geometry: str = "nominal",
 ) -> Trim:
     """Hover trim of a vehicle, or a quadrotor's spinning hover after losing one rotor.
 
@@ -400,8 +412,13 @@ def trim(
                 f"{vehicle.name}, rotor {failed_rotor} lost (spinning hover): trim infeasible: "
                 f"{_rotor_list(neg)} would need {forces[neg[0] - 1]:.4g} N of thrust (a rotor "
                 "cannot push down, at any mass or speed limit); this holds even with limits ignored",
-                details={"verdict": False, "violating": neg, "thrust_needed": [float(f) for f in forces],
-                         "mass": m, "max_feasible_mass": float("nan")},
+                details={
+                    "verdict": False,
+                    "violating": neg,
+                    "thrust_needed": [float(f) for f in forces],
+                    "mass": m,
+                    "max_feasible_mass": float("nan"),
+                },
             )
         tau_z = float(M[3] @ forces)
         if k_r[2] <= 0:
@@ -425,9 +442,7 @@ def trim(
     speeds = np.sqrt(np.maximum(forces, 0.0) / k_f)
     n_flaps = _n_flaps(vehicle)
     rates = np.array([0.0, 0.0, r_bar])
-    state = np.concatenate(
-        [np.zeros(6), [1.0, 0.0, 0.0, 0.0], rates, speeds, np.zeros(n_flaps)]
-    )
+    state = np.concatenate([np.zeros(6), [1.0, 0.0, 0.0, 0.0], rates, speeds, np.zeros(n_flaps)])
     u = np.concatenate([speeds, np.zeros(n_flaps)])
     eff = active.astype(float)
     return Trim(

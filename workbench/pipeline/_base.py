@@ -30,8 +30,13 @@ Name = Annotated[str, Strict(), Field(pattern=NAME_PATTERN)]
 class Spec(BaseModel):
     """A section of a design file (frozen; unknown keys are errors)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid", validate_default=True,
-                              use_attribute_docstrings=False, ser_json_inf_nan="strings")
+    model_config = ConfigDict(
+        frozen=True,
+        extra="forbid",
+        validate_default=True,
+        use_attribute_docstrings=False,
+        ser_json_inf_nan="strings",
+    )
 
     def to_plain(self) -> dict:
         """The section as plain TOML-able data (tuples as lists, None omitted)."""

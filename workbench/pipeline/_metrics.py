@@ -16,11 +16,21 @@ __all__ = ["per_run_metric", "envelope", "QUANTILES"]
 QUANTILES = (0.0, 0.05, 0.5, 0.95, 1.0)
 
 
-def per_run_metric(metric: str, *, t: np.ndarray, x: np.ndarray, u_cmd: np.ndarray,
-                   valid: np.ndarray, ok: np.ndarray, u_max: np.ndarray, r_trim: float,
-                   working: np.ndarray, after: float = 0.0,
-                   p_ref: np.ndarray | None = None,
-                   yaw_ref: np.ndarray | None = None) -> np.ndarray:
+def per_run_metric(
+    metric: str,
+    *,
+    t: np.ndarray,
+    x: np.ndarray,
+    u_cmd: np.ndarray,
+    valid: np.ndarray,
+    ok: np.ndarray,
+    u_max: np.ndarray,
+    r_trim: float,
+    working: np.ndarray,
+    after: float = 0.0,
+    p_ref: np.ndarray | None = None,
+    yaw_ref: np.ndarray | None = None,
+) -> np.ndarray:
     """One requirement metric per run.
 
     Parameters
@@ -92,7 +102,9 @@ def per_run_metric(metric: str, *, t: np.ndarray, x: np.ndarray, u_cmd: np.ndarr
     elif metric in ("max_position_error", "final_position_error", "rms_position_error"):
         sig = np.linalg.norm(x[..., :3] - p_ref, axis=-1)
         if metric == "final_position_error":
-            last = np.where(mask.any(axis=1), mask.shape[1] - 1 - np.argmax(mask[:, ::-1], axis=1), 0)
+            last = np.where(
+                mask.any(axis=1), mask.shape[1] - 1 - np.argmax(mask[:, ::-1], axis=1), 0
+            )
             out = sig[np.arange(n), last]
             return np.where(ok, out, np.inf)
         if metric == "rms_position_error":

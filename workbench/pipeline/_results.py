@@ -28,7 +28,7 @@ class VehicleResult(Result):
     overrides: dict
     n_rotors: int
     mass: float
-    parameters: tuple          # ({name, value, unit, source, guess}, ...)
+    parameters: tuple  # ({name, value, unit, source, guess}, ...)
     limits_ignored: bool
     vehicle: Any = live()
     sim_vehicle: Any = live()  # without speed limits and thrust cap when model.ignore_limits
@@ -50,13 +50,13 @@ class ModelResult(Result):
     feasible: bool
     explanation: str
     limits_ignored: bool
-    trim: tuple                # ({name, value, unit}, ...)
+    trim: tuple  # ({name, value, unit}, ...)
     r_bar: float
     states: tuple
     inputs: tuple
     outputs: tuple
     scalings: dict
-    actuator: dict | None      # {tau_m, pade_order} when model.actuator
+    actuator: dict | None  # {tau_m, pade_order} when model.actuator
     A: np.ndarray
     B: np.ndarray
     C: np.ndarray
@@ -65,7 +65,7 @@ class ModelResult(Result):
     zeros: np.ndarray
     trim_speeds: np.ndarray
     trim_state: np.ndarray
-    linear: Any = live()       # the linearize room's model object (RotorFailureModel / hover)
+    linear: Any = live()  # the linearize room's model object (RotorFailureModel / hover)
     plant: Any = live()
     scaled: Any = live()
     check_list: tuple = live(())
@@ -113,10 +113,10 @@ class VerificationResult(Result):
     fidelity_settings: dict
     metrics: dict
     metric_names: tuple
-    flights: tuple             # FlightResult, ...
+    flights: tuple  # FlightResult, ...
     notes: tuple
-    data: dict = field(default_factory=dict)   # "<V>/<S>/<F>/<name>" -> ndarray
-    results: Any = live()      # (V, S, F) -> SimResult
+    data: dict = field(default_factory=dict)  # "<V>/<S>/<F>/<name>" -> ndarray
+    results: Any = live()  # (V, S, F) -> SimResult
     controllers: Any = live()  # V -> controller
     check_list: tuple = live(())
 

@@ -46,11 +46,32 @@ from ..runs import ARRAYS, DESIGN, RESULTS, RESULTS_SCHEMA, atomic_folder
 from ._kinds import get_kind
 from ._spec import Design, design_to_toml
 
-__all__ = ["Stage", "Check", "StageRecord", "RunResult", "run", "run_stages", "provenance",
-           "design_stages", "RESULTS_SCHEMA"]
+__all__ = [
+    "Stage",
+    "Check",
+    "StageRecord",
+    "RunResult",
+    "run",
+    "run_stages",
+    "provenance",
+    "design_stages",
+    "RESULTS_SCHEMA",
+]
 
-_PACKAGES = ("workbench", "numpy", "scipy", "control", "slycot", "cvxpy", "clarabel",
-             "matplotlib", "numba", "jinja2", "pydantic", "weasyprint")
+_PACKAGES = (
+    "workbench",
+    "numpy",
+    "scipy",
+    "control",
+    "slycot",
+    "cvxpy",
+    "clarabel",
+    "matplotlib",
+    "numba",
+    "jinja2",
+    "pydantic",
+    "weasyprint",
+)
 
 
 @dataclass(frozen=True)
@@ -77,6 +98,8 @@ class Stage:
     needs: tuple = ()
     title: str = ""
     args: tuple = ()
+
+
 @dataclass(frozen=True)
 class StageRecord:
     """What happened to one stage: ``status`` is ``"ok"``, ``"failed"`` or ``"skipped"``."""
@@ -186,9 +209,15 @@ def design_stages(design: Design) -> list[Stage]:
     """The stages of ``design`` in order: vehicle, model, each variant's own, verification."""
     from ._stages import build_model, build_vehicle, variant_context, verify
 
-    stages = [Stage("vehicle", lambda: build_vehicle(design), (), "vehicle"),
-              Stage("model", lambda vehicle: build_model(design, vehicle), ("vehicle",),
-                    "trim and linearisation")]
+    stages = [
+        Stage("vehicle", lambda: build_vehicle(design), (), "vehicle"),
+        Stage(
+            "model",
+            lambda vehicle: build_model(design, vehicle),
+            ("vehicle",),
+            "trim and linearisation",
+        ),
+    ]
     variant_ids = {}
     for vname, vspec in design.controllers.items():
         kind = get_kind(vspec.kind)
@@ -197,11 +226,17 @@ def design_stages(design: Design) -> list[Stage]:
 
             def func(vehicle, model, _st=st, _v=vname, **inputs):
                 return _st.func(variant_context(design, _v, vehicle, model), **inputs)
+
             sid = f"{vname}/{st.name}"
-            stages.append(Stage(sid, func, ("vehicle", "model")
-                                + tuple(f"{vname}/{n}" for n in st.needs),
-                                f"{vname}: {st.title or st.name}",
-                                ("vehicle", "model") + tuple(st.needs)))
+            stages.append(
+                Stage(
+                    sid,
+                    func,
+                    ("vehicle", "model") + tuple(f"{vname}/{n}" for n in st.needs),
+                    f"{vname}: {st.title or st.name}",
+                    ("vehicle", "model") + tuple(st.needs),
+                )
+            )
             ids.append((st.name, sid))
         variant_ids[vname] = ids
 
@@ -209,19 +244,33 @@ def design_stages(design: Design) -> list[Stage]:
         variants = {}
         for vname, ids in variant_ids.items():
             if all(sid in _done for _, sid in ids):
-                variants[vname] = (variant_context(design, vname, vehicle, model),
-                                   {n: _done[sid] for n, sid in ids})
+                variants[vname] = (
+                    variant_context(design, vname, vehicle, model),
+                    {n: _done[sid] for n, sid in ids},
+                )
         if not variants:
             raise NumericalError("no controller variant has a result to fly")
         return verify(design, vehicle, model, variants)
 
-    stages.append(Stage("verification", verification, ("vehicle", "model"),
-                        "nonlinear verification", ("vehicle", "model", "_done")))
+    stages.append(
+        Stage(
+            "verification",
+            verification,
+            ("vehicle", "model"),
+            "nonlinear verification",
+            ("vehicle", "model", "_done"),
+        )
+    )
     return stages
 
 
-def run_stages(design: Design, stages: Sequence[Stage] | None = None, *, progress: bool = False,
-               inputs: dict | None = None) -> tuple[list[StageRecord], list[Check], int]:
+def run_stages(
+    design: Design,
+    stages: Sequence[Stage] | None = None,
+    *,
+    progress: bool = False,
+    inputs: dict | None = None,
+) -> tuple[list[StageRecord], list[Check], int]:
     """Run ``stages`` (default :func:`design_stages`) in order on ``design``; no files.
 
     Parameters
@@ -250,17 +299,28 @@ def run_stages(design: Design, stages: Sequence[Stage] | None = None, *, progres
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(stages), file=sys.stderr, unit="stage", leave=False,
-                   bar_format="{desc:<32}{bar:20}| {n_fmt}/{total_fmt} [{elapsed}]")
+        bar = tqdm(
+            total=len(stages),
+            file=sys.stderr,
+            unit="stage",
+            leave=False,
+            bar_format="{desc:<32}{bar:20}| {n_fmt}/{total_fmt} [{elapsed}]",
+        )
     try:
         for stage in stages:
             if bar is not None:
                 bar.set_description_str(stage.title or stage.name)
             missing = [n for n in stage.needs if n not in done]
             if missing:
-                records.append(StageRecord(stage.name, stage.title, "skipped", 0.0,
-                                           error={"message": "not run: needs "
-                                                  + ", ".join(missing)}))
+                records.append(
+                    StageRecord(
+                        stage.name,
+                        stage.title,
+                        "skipped",
+                        0.0,
+                        error={"message": "not run: needs " + ", ".join(missing)},
+                    )
+                )
                 if bar is not None:
                     bar.update()
                 continue
@@ -276,8 +336,11 @@ def run_stages(design: Design, stages: Sequence[Stage] | None = None, *, progres
                 raise
             except Exception as exc:  # every failure of a stage is reported, none is hidden
                 err = _error_record(exc, stage)
-                records.append(StageRecord(stage.name, stage.title, "failed",
-                                           time.perf_counter() - t0, error=err))
+                records.append(
+                    StageRecord(
+                        stage.name, stage.title, "failed", time.perf_counter() - t0, error=err
+                    )
+                )
                 if code == EXIT_OK or code == EXIT_REQUIREMENT:
                     code = err["exit_code"] if err["exit_code"] != EXIT_OK else EXIT_NUMERICAL
                 if bar is not None:
@@ -302,9 +365,14 @@ def _folder_name(design: Design) -> str:
     return f"{design.name}-seed{design.simulation.seed}"
 
 
-def run(design: Design, *, out: str | Path = "reports", stages: Sequence[Stage] | None = None,
-        progress: bool = False,
-        finalize: Callable[[Path], Sequence[Path]] | None = None) -> RunResult:
+def run(
+    design: Design,
+    *,
+    out: str | Path = "reports",
+    stages: Sequence[Stage] | None = None,
+    progress: bool = False,
+    finalize: Callable[[Path], Sequence[Path]] | None = None,
+) -> RunResult:
     """Run every stage of ``design`` and write its run folder.
 
     :func:`run_stages` runs the stages without writing anything.
@@ -362,5 +430,6 @@ def run(design: Design, *, out: str | Path = "reports", stages: Sequence[Stage] 
         np.savez_compressed(tmp / ARRAYS, **arrays)
         written = list(finalize(tmp)) if finalize is not None else []
     reports = tuple(final / Path(p).relative_to(tmp) for p in written)
-    return RunResult(design, tuple(records), tuple(checks), code, run_dir=final,
-                     reports=reports, provenance=prov)
+    return RunResult(
+        design, tuple(records), tuple(checks), code, run_dir=final, reports=reports, provenance=prov
+    )

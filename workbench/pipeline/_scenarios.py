@@ -64,8 +64,11 @@ def initial_states(seed: int, scenario, trim_state: np.ndarray, r_bar: float) ->
 
 def _min_jerk(s):
     """Position, velocity, acceleration shape of a rest-to-rest minimum-jerk leg, s in [0, 1]."""
-    return (10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4,
-            60 * s - 180 * s**2 + 120 * s**3)
+    return (
+        10 * s**3 - 15 * s**4 + 6 * s**5,
+        30 * s**2 - 60 * s**3 + 30 * s**4,
+        60 * s - 180 * s**2 + 120 * s**3,
+    )
 
 
 def reference_function(scenario, trim_position):
@@ -89,6 +92,7 @@ def reference_function(scenario, trim_position):
 
         def hold(t, _o=out):
             return _o
+
         return hold
     if ref.kind == "step":
         a, b = np.asarray(ref.start, float), np.asarray(ref.target, float)
@@ -100,6 +104,7 @@ def reference_function(scenario, trim_position):
             else:
                 r[:3] = a
             return r
+
         return stepf
     if ref.kind == "schedule":
         times = np.asarray(ref.times, float)
@@ -111,6 +116,7 @@ def reference_function(scenario, trim_position):
             r = np.zeros(11)
             r[:3], r[9] = pos[max(i, 0)], yaws[max(i, 0)]
             return r
+
         return sched
     pts = np.asarray(ref.points, float)
     dur = np.asarray(ref.durations, float)
@@ -137,6 +143,7 @@ def reference_function(scenario, trim_position):
             r[:3] = pts[k] + d * s
             r[3:6] = d / dur[k]
         return r
+
     return legs
 
 
@@ -150,8 +157,14 @@ def disturbances(scenario):
         out.append(ConstantWind(list(w.mean), target="wind_velocity"))
     if w.turbulence > 0:
         speed = max(float(np.linalg.norm(w.mean)), 1.0)
-        out.append(DrydenTurbulence([w.turbulence] * 3, [50.0, 50.0, 10.0], airspeed=speed,
-                                    heading=math.atan2(w.mean[1], w.mean[0])))
+        out.append(
+            DrydenTurbulence(
+                [w.turbulence] * 3,
+                [50.0, 50.0, 10.0],
+                airspeed=speed,
+                heading=math.atan2(w.mean[1], w.mean[0]),
+            )
+        )
     if any(w.force):
         out.append(ConstantWind(list(w.force), target="wind_force"))
     for d in scenario.disturbances:
@@ -160,11 +173,21 @@ def disturbances(scenario):
             continue
         target = "wind_force" if d.kind == "force" else "ext_torque"
         if any(d.amplitude) and d.frequency > 0:
-            out.append(SinusoidalWind(list(d.amplitude), frequency=d.frequency,
-                                      offset=list(d.offset), t0=d.start, target=target))
+            out.append(
+                SinusoidalWind(
+                    list(d.amplitude),
+                    frequency=d.frequency,
+                    offset=list(d.offset),
+                    t0=d.start,
+                    target=target,
+                )
+            )
         elif any(d.offset):
-            out.append(SinusoidalWind([0.0, 0.0, 0.0], frequency=0.0, offset=list(d.offset),
-                                      t0=d.start, target=target))
+            out.append(
+                SinusoidalWind(
+                    [0.0, 0.0, 0.0], frequency=0.0, offset=list(d.offset), t0=d.start, target=target
+                )
+            )
     return out
 
 

@@ -35,11 +35,31 @@ from ._base import Bool, Int, Name, Num, Spec, Str, field
 from ._kinds import all_kinds
 
 __all__ = [
-    "SCHEMA_VERSION", "METRICS", "Design", "VehicleSpec", "ModelSpec", "SimulationSpec",
-    "NoiseSpec", "ScenarioSpec", "InitialStatesSpec", "WindSpec", "ReferenceSpec",
-    "DisturbanceSpec", "FaultSpec", "RequirementSpec", "ReportSpec", "DesignErrors",
-    "load_design", "parse_design", "design_to_toml", "design_hash", "with_seed",
-    "with_changes", "json_schema", "schema_markdown", "FIDELITIES",
+    "SCHEMA_VERSION",
+    "METRICS",
+    "Design",
+    "VehicleSpec",
+    "ModelSpec",
+    "SimulationSpec",
+    "NoiseSpec",
+    "ScenarioSpec",
+    "InitialStatesSpec",
+    "WindSpec",
+    "ReferenceSpec",
+    "DisturbanceSpec",
+    "FaultSpec",
+    "RequirementSpec",
+    "ReportSpec",
+    "DesignErrors",
+    "load_design",
+    "parse_design",
+    "design_to_toml",
+    "design_hash",
+    "with_seed",
+    "with_changes",
+    "json_schema",
+    "schema_markdown",
+    "FIDELITIES",
 ]
 
 SCHEMA_VERSION = 2
@@ -52,28 +72,36 @@ Vec3 = tuple[Num, Num, Num]
 #: worst run counts.
 METRICS = {
     "max_abs_roll_pitch": ("rad", "largest |φ| or |θ| (ZYX Euler angles)"),
-    "max_yaw_rate_error": ("rad/s", "largest |r − r̄| (body yaw rate minus its trim value; "
-                                    "r̄ = 0 at hover)"),
+    "max_yaw_rate_error": (
+        "rad/s",
+        "largest |r − r̄| (body yaw rate minus its trim value; r̄ = 0 at hover)",
+    ),
     "max_yaw_error": ("rad", "largest |ψ − ψ_ref| (wrapped to [0, π])"),
-    "max_altitude_error": ("m", "largest |z − z_ref| (z_ref: the reference altitude, or z(0) "
-                                "when the reference holds the start)"),
+    "max_altitude_error": (
+        "m",
+        "largest |z − z_ref| (z_ref: the reference altitude, or z(0) "
+        "when the reference holds the start)",
+    ),
     "max_position_error": ("m", "largest ‖p − p_ref‖ (position minus the reference)"),
     "final_position_error": ("m", "‖p − p_ref‖ at the end of the flight"),
     "rms_position_error": ("m", "root mean square of ‖p − p_ref‖ over t >= after"),
-    "max_saturation_time": ("s", "longest total time a working rotor is commanded at or above "
-                                 "its speed limit"),
+    "max_saturation_time": (
+        "s",
+        "longest total time a working rotor is commanded at or above its speed limit",
+    ),
     "diverged_fraction": ("-", "fraction of runs that left the simulator's validity bounds"),
 }
 
 CHANGES_FROM_V1 = (
     "got 1; expected 2. Version 2 makes a design variants and scenarios: "
     "[synthesis], [reduction], [certificates] and [controller] move into a controller variant "
-    "[controllers.<name>] with kind = \"hinf_loopsyn\" (as its [..synthesis], [..reduction], "
+    '[controllers.<name>] with kind = "hinf_loopsyn" (as its [..synthesis], [..reduction], '
     "[..certificates] and [..inner_loop]; verification.controller_hz becomes its rate_hz); "
     "[verification] splits into [simulation] (physics_hz, fidelity, delay, seed, noise) and one "
     "or more [scenarios.<name>] (duration, initial_states, wind, faults); "
     "[[verification.requirements]] becomes top-level [[requirements]] (optionally per variant and "
-    "scenario). See designs/README.md and designs/flagship.toml")
+    "scenario). See designs/README.md and designs/flagship.toml"
+)
 
 
 class DesignErrors(SpecError):
@@ -97,17 +125,22 @@ class DesignErrors(SpecError):
 
 # ------------------------------------------------------------------ common sections
 
+
 class VehicleSpec(Spec):
     """The vehicle: a preset of :mod:`workbench.vehicles` plus overrides."""
 
     preset: Str = field(doc="preset name (see `workbench list`)")
     overrides: dict[Str, Num | Str | list[Num] | None] = field(
-        {}, doc="Vehicle fields to change, e.g. `mass = 0.028` (SI units); checked by the "
-                "vehicles room")
+        {},
+        doc="Vehicle fields to change, e.g. `mass = 0.028` (SI units); checked by the "
+        "vehicles room",
+    )
     reversible_rotors: Bool = field(
-        False, doc="true: at ideal fidelity the simulated rotors can pull (thrust k_f Ω|Ω|, "
-                   "negative speeds allowed) — physically impossible for fixed-pitch rotors; "
-                   "realistic fidelity keeps the zero-thrust floor")
+        False,
+        doc="true: at ideal fidelity the simulated rotors can pull (thrust k_f Ω|Ω|, "
+        "negative speeds allowed) — physically impossible for fixed-pitch rotors; "
+        "realistic fidelity keeps the zero-thrust floor",
+    )
 
     @model_validator(mode="after")
     def _freeze(self):
@@ -124,24 +157,35 @@ class ModelSpec(Spec):
 
     kind: Literal["hover", "rotor_failure"] = field(
         doc="`hover`: the hover linearisation (position, velocity, attitude, rates); "
-            "`rotor_failure`: the reduced spinning-hover model (A_r, B_r) after a rotor loss")
-    failed_rotor: Int | None = field(None, ge=1, doc="1-based index of the lost rotor "
-                                                     "(rotor_failure only)")
-    ignore_limits: Bool = field(False, doc="design and verify without rotor-speed limits "
-                                           "(as a paper did); the report says so")
-    actuator: Bool = field(False, doc="design on the plant in series with, on each input, the "
-                                      "rotors' motor lag 1/(τ_m s + 1) and a first-order Padé "
-                                      "approximation of 1.5 controller samples of delay (ZOH "
-                                      "plus one sample of computation delay)")
+        "`rotor_failure`: the reduced spinning-hover model (A_r, B_r) after a rotor loss"
+    )
+    failed_rotor: Int | None = field(
+        None, ge=1, doc="1-based index of the lost rotor (rotor_failure only)"
+    )
+    ignore_limits: Bool = field(
+        False,
+        doc="design and verify without rotor-speed limits (as a paper did); the report says so",
+    )
+    actuator: Bool = field(
+        False,
+        doc="design on the plant in series with, on each input, the "
+        "rotors' motor lag 1/(τ_m s + 1) and a first-order Padé "
+        "approximation of 1.5 controller samples of delay (ZOH "
+        "plus one sample of computation delay)",
+    )
 
     @model_validator(mode="after")
     def _rotor(self):
         if self.kind == "rotor_failure" and self.failed_rotor is None:
-            raise ValueError("failed_rotor: missing; expected the 1-based index of the lost "
-                             "rotor when kind = 'rotor_failure'")
+            raise ValueError(
+                "failed_rotor: missing; expected the 1-based index of the lost "
+                "rotor when kind = 'rotor_failure'"
+            )
         if self.kind == "hover" and self.failed_rotor is not None:
-            raise ValueError(f"failed_rotor: got {self.failed_rotor}; a hover model has no "
-                             f"lost rotor (use a scenario fault for a rotor loss in flight)")
+            raise ValueError(
+                f"failed_rotor: got {self.failed_rotor}; a hover model has no "
+                f"lost rotor (use a scenario fault for a rotor loss in flight)"
+            )
         return self
 
 
@@ -159,11 +203,13 @@ class SimulationSpec(Spec):
 
     physics_hz: Num = field(2000.0, gt=0, le=100000, unit="Hz", doc="physics (RK4) rate")
     log_hz: Num = field(200.0, gt=0, unit="Hz", doc="logging rate (histories in the run folder)")
-    fidelity: tuple[Fid, ...] = field(FIDELITIES, min_length=1,
-                                      doc="fidelity levels every variant flies")
+    fidelity: tuple[Fid, ...] = field(
+        FIDELITIES, min_length=1, doc="fidelity levels every variant flies"
+    )
     delay: Bool = field(True, doc="one-sample computation delay at realistic fidelity")
-    seed: Int = field(0, ge=0, doc="random seed (`--seed` overrides it); the same for every "
-                                   "variant")
+    seed: Int = field(
+        0, ge=0, doc="random seed (`--seed` overrides it); the same for every variant"
+    )
     noise: NoiseSpec = field(NoiseSpec, doc="sensor noise at realistic fidelity")
 
 
@@ -172,7 +218,8 @@ class InitialStatesSpec(Spec):
 
     count: Int = field(100, ge=1, le=100000, doc="Monte-Carlo runs per flight")
     distribution: Literal["uniform", "normal"] = field(
-        "uniform", doc="uniform on [−a, a] or normal with standard deviation a")
+        "uniform", doc="uniform on [−a, a] or normal with standard deviation a"
+    )
     attitude: Num = field(0.0, ge=0, unit="rad", doc="a for roll and pitch")
     rates: Num = field(0.0, ge=0, unit="rad/s", doc="a for p and q")
     yaw_rate: Num = field(0.0, ge=0, unit="rad/s", doc="a for r about its trim value r̄")
@@ -183,8 +230,11 @@ class InitialStatesSpec(Spec):
 class WindSpec(Spec):
     """Wind at every fidelity."""
 
-    mean: Vec3 = field((0.0, 0.0, 0.0), unit="m/s",
-                       doc="mean wind velocity, world frame (acts through translational drag)")
+    mean: Vec3 = field(
+        (0.0, 0.0, 0.0),
+        unit="m/s",
+        doc="mean wind velocity, world frame (acts through translational drag)",
+    )
     turbulence: Num = field(0.0, ge=0, unit="m/s", doc="Dryden gust intensity σ")
     force: Vec3 = field((0.0, 0.0, 0.0), unit="N", doc="constant wind force, world frame")
 
@@ -193,8 +243,9 @@ class HoldReference(Spec):
     """Hold the start position (and yaw 0)."""
 
     kind: Literal["hold"] = "hold"
-    position: Vec3 | None = field(None, unit="m", doc="position to hold; omitted: the trim "
-                                                      "position")
+    position: Vec3 | None = field(
+        None, unit="m", doc="position to hold; omitted: the trim position"
+    )
     yaw: Num = field(0.0, unit="rad", doc="yaw to hold")
 
 
@@ -212,8 +263,9 @@ class ScheduleReference(Spec):
     """Piecewise-constant positions and yaws: each holds from its time on."""
 
     kind: Literal["schedule"] = "schedule"
-    times: tuple[Num, ...] = field(unit="s", min_length=1, doc="start time of each entry, "
-                                                              "increasing; the first is 0")
+    times: tuple[Num, ...] = field(
+        unit="s", min_length=1, doc="start time of each entry, increasing; the first is 0"
+    )
     positions: tuple[Vec3, ...] = field(unit="m", min_length=1, doc="position of each entry")
     yaws: tuple[Num, ...] | None = field(None, unit="rad", doc="yaw of each entry (default 0)")
 
@@ -221,8 +273,9 @@ class ScheduleReference(Spec):
     def _lengths(self):
         _check_times(self.times, len(self.positions), "positions")
         if self.yaws is not None and len(self.yaws) != len(self.times):
-            raise ValueError(f"yaws: got {len(self.yaws)} values; expected {len(self.times)} "
-                             f"(one per time)")
+            raise ValueError(
+                f"yaws: got {len(self.yaws)} values; expected {len(self.times)} (one per time)"
+            )
         return self
 
 
@@ -262,21 +315,26 @@ def _check_times(times, n, what):
 
 def _check_legs(points, durations):
     if len(durations) != len(points) - 1:
-        raise ValueError(f"durations: got {len(durations)} values; expected {len(points) - 1} "
-                         f"(one per leg between {len(points)} points)")
+        raise ValueError(
+            f"durations: got {len(durations)} values; expected {len(points) - 1} "
+            f"(one per leg between {len(points)} points)"
+        )
     if any(d <= 0 for d in durations):
         raise ValueError(f"durations: got {list(durations)}; expected every leg > 0 s")
 
 
-ReferenceSpec = Annotated[HoldReference | StepReference | ScheduleReference | WaypointsReference | MinJerkReference,
-                          Field(discriminator="kind")]
+ReferenceSpec = Annotated[
+    HoldReference | StepReference | ScheduleReference | WaypointsReference | MinJerkReference,
+    Field(discriminator="kind"),
+]
 
 
 class ProfileDisturbance(Spec):
     """A force or torque as a function of time: offset + amplitude sin(2π f (t − start))."""
 
-    kind: Literal["force", "torque"] = field(doc="`force`: world-frame force on the body, N; "
-                                                 "`torque`: body torque, N m")
+    kind: Literal["force", "torque"] = field(
+        doc="`force`: world-frame force on the body, N; `torque`: body torque, N m"
+    )
     offset: Vec3 = field((0.0, 0.0, 0.0), unit="N or N m", doc="constant part")
     amplitude: Vec3 = field((0.0, 0.0, 0.0), unit="N or N m", doc="sinusoid amplitude")
     frequency: Num = field(0.0, ge=0, unit="Hz", doc="sinusoid frequency")
@@ -292,8 +350,7 @@ class GustDisturbance(Spec):
     times: tuple[Num, ...] = field(unit="s", min_length=1, doc="start time of each burst")
 
 
-DisturbanceSpec = Annotated[ProfileDisturbance | GustDisturbance,
-                            Field(discriminator="kind")]
+DisturbanceSpec = Annotated[ProfileDisturbance | GustDisturbance, Field(discriminator="kind")]
 
 
 class RotorLossFault(Spec):
@@ -321,8 +378,7 @@ class InertiaFault(Spec):
     at: Num = field(0.0, ge=0, unit="s", doc="onset time")
 
 
-FaultSpec = Annotated[RotorLossFault | PartialFault | InertiaFault,
-                      Field(discriminator="kind")]
+FaultSpec = Annotated[RotorLossFault | PartialFault | InertiaFault, Field(discriminator="kind")]
 
 
 class ScenarioSpec(Spec):
@@ -332,12 +388,14 @@ class ScenarioSpec(Spec):
     description: Str = field("", doc="one line on what it tests")
     duration: Num = field(gt=0, le=3600, unit="s", doc="simulated time")
     initial_states: InitialStatesSpec = field(InitialStatesSpec, doc="random initial states")
-    reference: ReferenceSpec = field(HoldReference, doc="the reference (kind: hold, step, "
-                                                       "schedule, waypoints, min_jerk)")
+    reference: ReferenceSpec = field(
+        HoldReference, doc="the reference (kind: hold, step, schedule, waypoints, min_jerk)"
+    )
     wind: WindSpec = field(WindSpec, doc="wind")
     disturbances: tuple[DisturbanceSpec, ...] = field((), doc="force/torque profiles and gusts")
-    faults: tuple[FaultSpec, ...] = field((), doc="timed faults (rotor_failure models add "
-                                                  "their rotor loss at t = 0 themselves)")
+    faults: tuple[FaultSpec, ...] = field(
+        (), doc="timed faults (rotor_failure models add their rotor loss at t = 0 themselves)"
+    )
 
 
 class RequirementSpec(Spec):
@@ -355,7 +413,8 @@ class ReportSpec(Spec):
     """The report."""
 
     formats: tuple[Literal["html", "pdf"], ...] = field(
-        ("html",), min_length=1, doc="`html`, `pdf` or both (`--format` overrides it)")
+        ("html",), min_length=1, doc="`html`, `pdf` or both (`--format` overrides it)"
+    )
     title: Str = field("", doc="report title; empty: the design's description")
 
 
@@ -379,8 +438,9 @@ class Design(Spec):
     vehicle: VehicleSpec = field(doc="the vehicle")
     model: ModelSpec = field(doc="the plant model used for design")
     controllers: dict[Name, VariantSpec] = field(
-        min_length=1, doc="the controller variants, by name; each has a `kind` (see "
-                          "`workbench list`)")
+        min_length=1,
+        doc="the controller variants, by name; each has a `kind` (see `workbench list`)",
+    )
     simulation: SimulationSpec = field(SimulationSpec, doc="settings every flight shares")
     scenarios: dict[Name, ScenarioSpec] = field(min_length=1, doc="the scenarios, by name")
     requirements: tuple[RequirementSpec, ...] = field((), doc="pass/fail requirements")
@@ -424,37 +484,51 @@ def cross_errors(d) -> list[str]:
     errs = []
     sim, model = d.simulation, d.model
     for i, req in enumerate(d.requirements):
-        for key, names, known in (("variants", req.variants, d.controllers),
-                                  ("scenarios", req.scenarios, d.scenarios)):
+        for key, names, known in (
+            ("variants", req.variants, d.controllers),
+            ("scenarios", req.scenarios, d.scenarios),
+        ):
             for n in names:
                 if known is not None and n not in known:
-                    errs.append(f"requirements[{i}].{key}: got {n!r}; expected one of "
-                                f"{', '.join(map(repr, known))}" + _hint(n, known))
+                    errs.append(
+                        f"requirements[{i}].{key}: got {n!r}; expected one of "
+                        f"{', '.join(map(repr, known))}" + _hint(n, known)
+                    )
         if sim is not None:
             missing = [f for f in req.fidelity if f not in sim.fidelity]
             if missing:
-                errs.append(f"requirements[{i}].fidelity: got {list(req.fidelity)}; "
-                            f"{', '.join(missing)} is not in simulation.fidelity = "
-                            f"{list(sim.fidelity)}, so it would never be checked")
-        for s_ in (req.scenarios or tuple(d.scenarios)):
+                errs.append(
+                    f"requirements[{i}].fidelity: got {list(req.fidelity)}; "
+                    f"{', '.join(missing)} is not in simulation.fidelity = "
+                    f"{list(sim.fidelity)}, so it would never be checked"
+                )
+        for s_ in req.scenarios or tuple(d.scenarios):
             sc = d.scenarios.get(s_)
             if sc is not None and req.after >= sc.duration:
-                errs.append(f"requirements[{i}].after: got {req.after:g} s; expected less "
-                            f"than scenarios.{s_}.duration = {sc.duration:g} s")
+                errs.append(
+                    f"requirements[{i}].after: got {req.after:g} s; expected less "
+                    f"than scenarios.{s_}.duration = {sc.duration:g} s"
+                )
     for name, v in d.controllers.items():
         kind = all_kinds()[v.kind]
         if model is not None and model.kind not in kind.plants:
-            errs.append(f"controllers.{name}.kind: {v.kind!r} cannot be designed on "
-                        f"model.kind = {model.kind!r}; it takes "
-                        f"{', '.join(map(repr, kind.plants))}")
+            errs.append(
+                f"controllers.{name}.kind: {v.kind!r} cannot be designed on "
+                f"model.kind = {model.kind!r}; it takes "
+                f"{', '.join(map(repr, kind.plants))}"
+            )
         if sim is not None:
             ph, rate = sim.physics_hz, v.rate_hz
             if rate > ph:
-                errs.append(f"controllers.{name}.rate_hz: got {rate:g}; expected at most "
-                            f"simulation.physics_hz = {ph:g} Hz")
+                errs.append(
+                    f"controllers.{name}.rate_hz: got {rate:g}; expected at most "
+                    f"simulation.physics_hz = {ph:g} Hz"
+                )
             elif abs(ph / rate - round(ph / rate)) > 1e-9:
-                errs.append(f"controllers.{name}.rate_hz: got {rate:g}; expected a divisor of "
-                            f"simulation.physics_hz = {ph:g} Hz")
+                errs.append(
+                    f"controllers.{name}.rate_hz: got {rate:g}; expected a divisor of "
+                    f"simulation.physics_hz = {ph:g} Hz"
+                )
         if kind.check is not None:
             errs.extend(f"controllers.{name}.{key}: {msg}" for key, msg in kind.check(d, name, v))
     return errs
@@ -479,13 +553,19 @@ def _partial_cross_errors(raw: dict, file: str | None) -> list[SpecError]:
     ns = SimpleNamespace(
         model=one(ModelSpec, raw["model"]) if isinstance(raw.get("model"), dict) else None,
         simulation=one(SimulationSpec, table("simulation")),
-        controllers={k: c for k, v in table("controllers").items()
-                     if (c := one(VariantSpec, v)) is not None},
-        scenarios={k: c for k, v in table("scenarios").items()
-                   if (c := one(ScenarioSpec, v)) is not None},
-        requirements=tuple(r for v in (raw.get("requirements") or [])
-                           if isinstance(raw.get("requirements"), list)
-                           and (r := one(RequirementSpec, v)) is not None))
+        controllers={
+            k: c for k, v in table("controllers").items() if (c := one(VariantSpec, v)) is not None
+        },
+        scenarios={
+            k: c for k, v in table("scenarios").items() if (c := one(ScenarioSpec, v)) is not None
+        },
+        requirements=tuple(
+            r
+            for v in (raw.get("requirements") or [])
+            if isinstance(raw.get("requirements"), list)
+            and (r := one(RequirementSpec, v)) is not None
+        ),
+    )
     out = []
     for line in cross_errors(ns):
         key, _, msg = line.partition(": ")
@@ -499,6 +579,7 @@ def _hint(word: str, choices) -> str:
 
 
 # ------------------------------------------------------------------ errors
+
 
 def _walk(loc):
     """(dotted key as the file spells it, model owning the last key) of a pydantic loc.
@@ -610,8 +691,11 @@ def _errors_from(exc: ValidationError, file: str | None) -> list[SpecError]:
     for e in exc.errors(include_url=False):
         loc = tuple(e["loc"])
         typ = e["type"]
-        if typ == "value_error" and "\n" in str(e.get("ctx", {}).get("error", "")) or (
-                typ == "value_error" and not loc):
+        if (
+            typ == "value_error"
+            and "\n" in str(e.get("ctx", {}).get("error", ""))
+            or (typ == "value_error" and not loc)
+        ):
             msg = str(e["ctx"]["error"]) if "ctx" in e else e["msg"]
             for line in msg.splitlines():
                 key, _, rest = line.partition(": ")
@@ -623,8 +707,14 @@ def _errors_from(exc: ValidationError, file: str | None) -> list[SpecError]:
             cls = _model_at(loc)
             names = list(cls.model_fields) if cls is not None else []
             hint = _hint(loc[-1], names)
-            out.append(SpecError(path, "unknown key" + (hint or (
-                f"; expected one of {', '.join(names)}" if names else "")), file=file))
+            out.append(
+                SpecError(
+                    path,
+                    "unknown key"
+                    + (hint or (f"; expected one of {', '.join(names)}" if names else "")),
+                    file=file,
+                )
+            )
         elif typ == "missing":
             out.append(SpecError(path, "missing; " + _expected_for(loc), file=file))
         elif typ == "value_error":
@@ -635,17 +725,28 @@ def _errors_from(exc: ValidationError, file: str | None) -> list[SpecError]:
             else:
                 out.append(SpecError(path, msg, file=file))
         elif typ == "string_pattern_mismatch":
-            out.append(SpecError(path, f"got {_fmt_input(e.get('input'))}; expected letters, "
-                                       f"digits, _ and - only (at most 64, starting with a "
-                                       f"letter or digit): it names folders and keys",
-                                 file=file))
+            out.append(
+                SpecError(
+                    path,
+                    f"got {_fmt_input(e.get('input'))}; expected letters, "
+                    f"digits, _ and - only (at most 64, starting with a "
+                    f"letter or digit): it names folders and keys",
+                    file=file,
+                )
+            )
         elif typ in ("union_tag_invalid", "union_tag_not_found"):
             tags = [t for m in _union_at(loc) for t in _tags(m)]
             got = e.get("ctx", {}).get("tag")
             expected = ", ".join(map(repr, tags)) or e.get("ctx", {}).get("expected_tags", "")
-            out.append(SpecError(path + ".kind", (f"got {got!r}; " if got else "missing; ")
-                                 + f"expected one of {expected}"
-                                 + (_hint(got, tags) if got else ""), file=file))
+            out.append(
+                SpecError(
+                    path + ".kind",
+                    (f"got {got!r}; " if got else "missing; ")
+                    + f"expected one of {expected}"
+                    + (_hint(got, tags) if got else ""),
+                    file=file,
+                )
+            )
         elif typ == "literal_error":
             import ast
 
@@ -657,12 +758,18 @@ def _errors_from(exc: ValidationError, file: str | None) -> list[SpecError]:
                 except (ValueError, SyntaxError):
                     pass
             got = e.get("input")
-            out.append(SpecError(path, f"got {_fmt_input(got)}; expected {exp}"
-                                 + (_hint(got, [str(c) for c in choices])
-                                    if isinstance(got, str) else ""), file=file))
+            out.append(
+                SpecError(
+                    path,
+                    f"got {_fmt_input(got)}; expected {exp}"
+                    + (_hint(got, [str(c) for c in choices]) if isinstance(got, str) else ""),
+                    file=file,
+                )
+            )
         else:
-            out.append(SpecError(path, f"got {_fmt_input(e.get('input'))}; {_lower(e['msg'])}",
-                                 file=file))
+            out.append(
+                SpecError(path, f"got {_fmt_input(e.get('input'))}; {_lower(e['msg'])}", file=file)
+            )
     return out
 
 
@@ -698,8 +805,10 @@ def _expected_for(loc) -> str:
 
 # ------------------------------------------------------------------ reading and writing
 
-def parse_design(raw: dict, *, file: str | None = None, name: str | None = None,
-                 check_vehicle: bool = True) -> Design:
+
+def parse_design(
+    raw: dict, *, file: str | None = None, name: str | None = None, check_vehicle: bool = True
+) -> Design:
     """Build a :class:`Design` from an already parsed TOML table.
 
     Parameters
@@ -731,15 +840,23 @@ def parse_design(raw: dict, *, file: str | None = None, name: str | None = None,
         errors = _merge(_errors_from(exc, file))
         seen = {(x.path, x.msg) for x in errors}
         errors += [x for x in _partial_cross_errors(raw, file) if (x.path, x.msg) not in seen]
-        preset = raw.get("vehicle", {}).get("preset") if isinstance(raw.get("vehicle"), dict) \
-            else None
+        preset = (
+            raw.get("vehicle", {}).get("preset") if isinstance(raw.get("vehicle"), dict) else None
+        )
         if check_vehicle and isinstance(preset, str):  # a bad preset is worth saying too
             from ..vehicles import list_presets
 
             presets = list(list_presets())
             if preset not in presets:
-                errors.append(SpecError("vehicle.preset", f"got {preset!r}; expected one of "
-                                        + ", ".join(presets) + _hint(preset, presets), file=file))
+                errors.append(
+                    SpecError(
+                        "vehicle.preset",
+                        f"got {preset!r}; expected one of "
+                        + ", ".join(presets)
+                        + _hint(preset, presets),
+                        file=file,
+                    )
+                )
         raise DesignErrors(errors, file) from None
     except RecursionError:
         raise DesignErrors([SpecError("<toml>", "nested too deeply", file=file)], file) from None
@@ -757,17 +874,30 @@ def _check_vehicle(design: Design, file: str | None) -> list[SpecError]:
 
     presets = list(list_presets())
     if design.vehicle.preset not in presets:
-        return [SpecError("vehicle.preset", f"got {design.vehicle.preset!r}; expected one of "
-                          + ", ".join(presets) + _hint(design.vehicle.preset, presets),
-                          file=file)]
+        return [
+            SpecError(
+                "vehicle.preset",
+                f"got {design.vehicle.preset!r}; expected one of "
+                + ", ".join(presets)
+                + _hint(design.vehicle.preset, presets),
+                file=file,
+            )
+        ]
     names = list(OVERRIDES)
     errors = []
     for key in design.vehicle.overrides:
         if key not in names or key == "name":
-            errors.append(SpecError(f"vehicle.overrides.{key}", "unknown override"
-                                    + (_hint(key, names) or f"; expected one of "
-                                       f"{', '.join(n for n in names if n != 'name')}"),
-                                    file=file))
+            errors.append(
+                SpecError(
+                    f"vehicle.overrides.{key}",
+                    "unknown override"
+                    + (
+                        _hint(key, names)
+                        or f"; expected one of {', '.join(n for n in names if n != 'name')}"
+                    ),
+                    file=file,
+                )
+            )
     if errors:
         return errors
     try:
@@ -776,14 +906,24 @@ def _check_vehicle(design: Design, file: str | None) -> list[SpecError]:
         return [SpecError("vehicle.overrides", str(exc), file=file)]
     n = v.n_rotors
     if design.model.failed_rotor is not None and design.model.failed_rotor > n:
-        errors.append(SpecError("model.failed_rotor", f"got {design.model.failed_rotor}; "
-                                f"{v.name} has rotors 1..{n}", file=file))
+        errors.append(
+            SpecError(
+                "model.failed_rotor",
+                f"got {design.model.failed_rotor}; {v.name} has rotors 1..{n}",
+                file=file,
+            )
+        )
     for s, sc in design.scenarios.items():
         for i, f in enumerate(sc.faults):
             r = getattr(f, "rotor", None)
             if r is not None and r > n:
-                errors.append(SpecError(f"scenarios.{s}.faults[{i}].rotor",
-                                        f"got {r}; {v.name} has rotors 1..{n}", file=file))
+                errors.append(
+                    SpecError(
+                        f"scenarios.{s}.faults[{i}].rotor",
+                        f"got {r}; {v.name} has rotors 1..{n}",
+                        file=file,
+                    )
+                )
     return errors
 
 
@@ -807,11 +947,15 @@ def load_design(path: str | os.PathLike, *, seed: int | None = None) -> Design:
     try:
         text = p.read_bytes()
     except OSError as exc:
-        raise DesignErrors([SpecError("<file>", f"cannot read: {exc.strerror}", file=file)], file) from None
+        raise DesignErrors(
+            [SpecError("<file>", f"cannot read: {exc.strerror}", file=file)], file
+        ) from None
     try:
         raw = tomllib.loads(text.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise DesignErrors([SpecError("<toml>", f"not valid TOML: {exc}", file=file)], file) from None
+        raise DesignErrors(
+            [SpecError("<toml>", f"not valid TOML: {exc}", file=file)], file
+        ) from None
     except RecursionError:
         raise DesignErrors([SpecError("<toml>", "nested too deeply", file=file)], file) from None
     design = parse_design(raw, file=file, name=p.stem)
@@ -822,8 +966,9 @@ def with_seed(design: Design, seed: int) -> Design:
     """A copy of ``design`` with ``simulation.seed`` replaced."""
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise SpecError("simulation.seed", f"got {seed!r}; expected an integer >= 0")
-    return design.model_copy(update={"simulation": design.simulation.model_copy(
-        update={"seed": seed})})
+    return design.model_copy(
+        update={"simulation": design.simulation.model_copy(update={"seed": seed})}
+    )
 
 
 def with_changes(design: Design, changes: dict) -> Design:
@@ -858,19 +1003,23 @@ def design_hash(design: Design) -> str:
 
 def design_to_toml(design: Design) -> str:
     """The resolved design as TOML text; ``load_design`` of it gives ``design`` back."""
-    return (f"# resolved design {design.name}, sha256 {design.hash}\n"
-            + tomli_w.dumps(design.to_dict()))
+    return f"# resolved design {design.name}, sha256 {design.hash}\n" + tomli_w.dumps(
+        design.to_dict()
+    )
 
 
 # ------------------------------------------------------------------ schema exports
+
 
 def json_schema() -> dict:
     """The JSON Schema of a design file (what ``designs/schema.json`` holds)."""
     schema = Design.model_json_schema(mode="validation")
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     schema["title"] = "workbench design file"
-    schema["description"] = ("A workbench design (schema_version 2). Generated from the "
-                             "pydantic models of workbench.pipeline; do not edit by hand.")
+    schema["description"] = (
+        "A workbench design (schema_version 2). Generated from the "
+        "pydantic models of workbench.pipeline; do not edit by hand."
+    )
     return schema
 
 
@@ -894,7 +1043,8 @@ def _type_name(ann) -> str:
     if origin is list:
         return f"array of {_type_name(get_args(ann)[0])}"
     return {float: "number", int: "integer", bool: "boolean", str: "string"}.get(
-        ann, getattr(ann, "__name__", str(ann)))
+        ann, getattr(ann, "__name__", str(ann))
+    )
 
 
 def _rows(cls, prefix: str):
@@ -904,22 +1054,40 @@ def _rows(cls, prefix: str):
         key = f"{prefix}{name}"
         ann = f.annotation
         sub = _inner_model(ann)
-        unit = (f.json_schema_extra or {}).get("unit", "") if isinstance(
-            f.json_schema_extra, dict) else ""
-        bounds = [f"{sym} {getattr(m, attr):g}" for m in f.metadata
-                  for attr, sym in (("ge", "≥"), ("gt", ">"), ("le", "≤"), ("lt", "<"))
-                  if getattr(m, attr, None) is not None]
+        unit = (
+            (f.json_schema_extra or {}).get("unit", "")
+            if isinstance(f.json_schema_extra, dict)
+            else ""
+        )
+        bounds = [
+            f"{sym} {getattr(m, attr):g}"
+            for m in f.metadata
+            for attr, sym in (("ge", "≥"), ("gt", ">"), ("le", "≤"), ("lt", "<"))
+            if getattr(m, attr, None) is not None
+        ]
         if f.default is not PydanticUndefined:
             d = f.default
-            default = "`" + json.dumps(d.to_plain() if hasattr(d, "to_plain") else
-                                       (list(d) if isinstance(d, tuple) else d),
-                                       ensure_ascii=False) + "`"
+            default = (
+                "`"
+                + json.dumps(
+                    d.to_plain()
+                    if hasattr(d, "to_plain")
+                    else (list(d) if isinstance(d, tuple) else d),
+                    ensure_ascii=False,
+                )
+                + "`"
+            )
         elif f.default_factory is not None:
             default = "(table)"
         else:
             default = "required"
-        yield key, _type_name(ann) + (" " + ", ".join(bounds) if bounds else ""), unit, \
-            default, f.description or ""
+        yield (
+            key,
+            _type_name(ann) + (" " + ", ".join(bounds) if bounds else ""),
+            unit,
+            default,
+            f.description or "",
+        )
         from typing import get_origin
 
         if get_origin(ann) is dict and sub is not None and len(_union_models(ann)) == 1:
@@ -929,8 +1097,9 @@ def _rows(cls, prefix: str):
             if len(sub_models) > 1:
                 for m in sub_models:
                     tag = " or ".join(map(repr, _tags(m)))
-                    yield from _rows(m, f"{key}{'[]' if get_origin(ann) is tuple else ''}"
-                                        f" (kind = {tag}).")
+                    yield from _rows(
+                        m, f"{key}{'[]' if get_origin(ann) is tuple else ''} (kind = {tag})."
+                    )
             else:
                 yield from _rows(sub, f"{key}{'[]' if get_origin(ann) is tuple else ''}.")
 
@@ -957,8 +1126,11 @@ def schema_markdown() -> str:
     def table(cls, prefix):
         for key, tname, unit, default, doc in _rows(cls, prefix):
             cells = [f"`{key}`", tname, unit, default, doc]
-            out.append("| " + " | ".join(c.replace("|", "\\|").replace("\\\\|", "\\|")
-                                         for c in cells) + " |")
+            out.append(
+                "| "
+                + " | ".join(c.replace("|", "\\|").replace("\\\\|", "\\|") for c in cells)
+                + " |"
+            )
 
     table(Design, "")
     for kind in all_kinds().values():

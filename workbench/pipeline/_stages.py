@@ -37,6 +37,7 @@ __all__ = ["build_vehicle", "build_model", "variant_context", "run_variant", "ve
 
 # ------------------------------------------------------------------ stage: vehicle
 
+
 def build_vehicle(design: Design) -> VehicleResult:
     """The vehicle of ``design`` with its parameter table (value, unit, source, guess)."""
     from ..vehicles import load
@@ -45,25 +46,58 @@ def build_vehicle(design: Design) -> VehicleResult:
     vehicle = load(design.vehicle.preset, **ov)
     sim_vehicle = vehicle
     if design.model.ignore_limits:
-        sim_vehicle = load(design.vehicle.preset, **{**ov, "omega_max": math.inf,
-                                                     "thrust_cap": None})
-    params = tuple({"name": key, "value": rec.get("value"), "unit": rec.get("unit", ""),
-                    "source": rec.get("source", ""), "guess": bool(rec.get("guess", False))}
-                   for key, rec in sorted(vehicle.sources.items()))
-    return VehicleResult(preset=design.vehicle.preset, name=vehicle.name,
-                         description=getattr(vehicle, "description", ""), overrides=ov,
-                         n_rotors=vehicle.n_rotors, mass=float(vehicle.mass), parameters=params,
-                         limits_ignored=bool(design.model.ignore_limits), vehicle=vehicle,
-                         sim_vehicle=sim_vehicle)
+        sim_vehicle = load(
+            design.vehicle.preset, **{**ov, "omega_max": math.inf, "thrust_cap": None}
+        )
+    params = tuple(
+        {
+            "name": key,
+            "value": rec.get("value"),
+            "unit": rec.get("unit", ""),
+            "source": rec.get("source", ""),
+            "guess": bool(rec.get("guess", False)),
+        }
+        for key, rec in sorted(vehicle.sources.items())
+    )
+    return VehicleResult(
+        preset=design.vehicle.preset,
+        name=vehicle.name,
+        description=getattr(vehicle, "description", ""),
+        overrides=ov,
+        n_rotors=vehicle.n_rotors,
+        mass=float(vehicle.mass),
+        parameters=params,
+        limits_ignored=bool(design.model.ignore_limits),
+        vehicle=vehicle,
+        sim_vehicle=sim_vehicle,
+    )
 
 
 # ------------------------------------------------------------------ stage: model
 
+
 def _feasibility_check(feas, explanation: str) -> Check:
-    worst = max((float(n) / float(m) for n, m in zip(feas.speed_needed, feas.speed_max)
-                 if math.isfinite(float(m)) and m > 0), default=0.0)
-    return Check("trim within the rotor-speed limits", "feasibility", bool(feas.verdict), worst,
-                 1.0, "× ω_max", "<=", "", "", "", explanation)
+    worst = max(
+        (
+            float(n) / float(m)
+            for n, m in zip(feas.speed_needed, feas.speed_max)
+            if math.isfinite(float(m)) and m > 0
+        ),
+        default=0.0,
+    )
+    return Check(
+        "trim within the rotor-speed limits",
+        "feasibility",
+        bool(feas.verdict),
+        worst,
+        1.0,
+        "× ω_max",
+        "<=",
+        "",
+        "",
+        "",
+        explanation,
+    )
 
 
 def build_model(design: Design, vehicle: VehicleResult) -> ModelResult:
@@ -90,9 +124,15 @@ def _speed_rows(t, fd):
     rows = []
     for i, (w, wmax) in enumerate(zip(t.speeds, fd.get("speed_max", [math.inf] * len(t.speeds)))):
         wmax = float(wmax) if not isinstance(wmax, str) else math.inf
-        rows.append({"name": f"rotor {i + 1} speed (limit {wmax:.0f} rad/s)"
-                     if math.isfinite(wmax) else f"rotor {i + 1} speed",
-                     "value": float(w), "unit": "rad/s"})
+        rows.append(
+            {
+                "name": f"rotor {i + 1} speed (limit {wmax:.0f} rad/s)"
+                if math.isfinite(wmax)
+                else f"rotor {i + 1} speed",
+                "value": float(w),
+                "unit": "rad/s",
+            }
+        )
     return rows
 
 
@@ -101,8 +141,9 @@ def _rotor_failure_model(design, v, actuator) -> ModelResult:
 
     spec = design.model
     if not 1 <= spec.failed_rotor <= v.n_rotors:
-        raise ModelError(f"model.failed_rotor = {spec.failed_rotor}: {v.name} has rotors 1.."
-                         f"{v.n_rotors}")
+        raise ModelError(
+            f"model.failed_rotor = {spec.failed_rotor}: {v.name} has rotors 1..{v.n_rotors}"
+        )
     scaling = None
     hinf = [c for c in design.controllers.values() if c.kind == "hinf_loopsyn"]
     if hinf:  # the first H∞ variant's scaling, when it gives one
@@ -111,13 +152,15 @@ def _rotor_failure_model(design, v, actuator) -> ModelResult:
         for key, val, name in (("u", sc_.inputs, "inputs"), ("y", sc_.outputs, "outputs")):
             if val != "auto":
                 if len(val) != 3:
-                    raise ModelError(f"synthesis.scaling.{name}: got {len(val)} scales; the "
-                                     f"model has 3 {name}")
+                    raise ModelError(
+                        f"synthesis.scaling.{name}: got {len(val)} scales; the model has 3 {name}"
+                    )
                 out[key] = list(val)
         scaling = out or None
     try:
-        model = rotor_failure_model(v, spec.failed_rotor, ignore_limits=spec.ignore_limits,
-                                    scaling=scaling)
+        model = rotor_failure_model(
+            v, spec.failed_rotor, ignore_limits=spec.ignore_limits, scaling=scaling
+        )
         explanation = model.feasibility.explanation
     except InfeasibleTrim as exc:  # reported as a failed check; the design goes on
         explanation = str(exc)
@@ -126,30 +169,52 @@ def _rotor_failure_model(design, v, actuator) -> ModelResult:
     plant = model.sys
     t = model.trim
     fd = feas.to_dict()
-    trim_rows = [{"name": "spin rate r̄", "value": float(model.r_bar), "unit": "rad/s"},
-                 {"name": "total thrust u_f", "value": float(model.u_bar[0]), "unit": "N"},
-                 {"name": "yaw moment τ̄_r", "value": float(model.u_bar[2]), "unit": "N m"}]
+    trim_rows = [
+        {"name": "spin rate r̄", "value": float(model.r_bar), "unit": "rad/s"},
+        {"name": "total thrust u_f", "value": float(model.u_bar[0]), "unit": "N"},
+        {"name": "yaw moment τ̄_r", "value": float(model.u_bar[2]), "unit": "N m"},
+    ]
     trim_rows += _speed_rows(t, fd)
-    trim_rows.append({"name": "largest feasible mass", "value": float(feas.max_feasible_mass),
-                      "unit": "kg"})
+    trim_rows.append(
+        {"name": "largest feasible mass", "value": float(feas.max_feasible_mass), "unit": "kg"}
+    )
     checks = () if spec.ignore_limits else (_feasibility_check(feas, explanation),)
     poles = np.linalg.eigvals(np.asarray(plant.A))
     zeros = np.asarray(plant.zeros() if hasattr(plant, "zeros") else [], complex)
     return ModelResult(
         kind="rotor_failure",
-        description=(f"{v.name}, rotor {spec.failed_rotor} lost: reduced spinning-hover model "
-                     f"(A_r, B_r, C), {plant.nstates} states"),
-        failed_rotor=spec.failed_rotor, opposite_rotor=model.opposite_rotor,
-        feasible=bool(feas.verdict), explanation=explanation,
-        limits_ignored=bool(spec.ignore_limits), trim=tuple(trim_rows), r_bar=float(model.r_bar),
-        states=tuple(plant.state_labels), inputs=tuple(plant.input_labels),
+        description=(
+            f"{v.name}, rotor {spec.failed_rotor} lost: reduced spinning-hover model "
+            f"(A_r, B_r, C), {plant.nstates} states"
+        ),
+        failed_rotor=spec.failed_rotor,
+        opposite_rotor=model.opposite_rotor,
+        feasible=bool(feas.verdict),
+        explanation=explanation,
+        limits_ignored=bool(spec.ignore_limits),
+        trim=tuple(trim_rows),
+        r_bar=float(model.r_bar),
+        states=tuple(plant.state_labels),
+        inputs=tuple(plant.input_labels),
         outputs=tuple(plant.output_labels),
-        scalings={"inputs": [float(x) for x in model.scaling.u],
-                  "outputs": [float(x) for x in model.scaling.y]},
-        actuator=actuator, A=np.asarray(plant.A), B=np.asarray(plant.B), C=np.asarray(plant.C),
-        D=np.asarray(plant.D), poles=poles, zeros=zeros, trim_speeds=np.asarray(t.speeds, float),
-        trim_state=np.asarray(t.state, float), linear=model, plant=plant,
-        scaled=model.scaled(), check_list=checks)
+        scalings={
+            "inputs": [float(x) for x in model.scaling.u],
+            "outputs": [float(x) for x in model.scaling.y],
+        },
+        actuator=actuator,
+        A=np.asarray(plant.A),
+        B=np.asarray(plant.B),
+        C=np.asarray(plant.C),
+        D=np.asarray(plant.D),
+        poles=poles,
+        zeros=zeros,
+        trim_speeds=np.asarray(t.speeds, float),
+        trim_state=np.asarray(t.state, float),
+        linear=model,
+        plant=plant,
+        scaled=model.scaled(),
+        check_list=checks,
+    )
 
 
 def _hover_model(design, v, actuator) -> ModelResult:
@@ -173,28 +238,52 @@ def _hover_model(design, v, actuator) -> ModelResult:
     poles = np.linalg.eigvals(np.asarray(plant.A))
     zeros = np.asarray(plant.zeros() if hasattr(plant, "zeros") else [], complex)
     return ModelResult(
-        kind="hover", description=(f"{v.name} at hover: linearisation with inputs "
-                                   f"{', '.join(plant.input_labels)} and outputs "
-                                   f"{', '.join(plant.output_labels)}, {plant.nstates} states"),
-        failed_rotor=None, opposite_rotor=None, feasible=bool(feas.verdict),
-        explanation=explanation, limits_ignored=bool(spec.ignore_limits), trim=tuple(trim_rows),
-        r_bar=0.0, states=tuple(plant.state_labels), inputs=tuple(plant.input_labels),
+        kind="hover",
+        description=(
+            f"{v.name} at hover: linearisation with inputs "
+            f"{', '.join(plant.input_labels)} and outputs "
+            f"{', '.join(plant.output_labels)}, {plant.nstates} states"
+        ),
+        failed_rotor=None,
+        opposite_rotor=None,
+        feasible=bool(feas.verdict),
+        explanation=explanation,
+        limits_ignored=bool(spec.ignore_limits),
+        trim=tuple(trim_rows),
+        r_bar=0.0,
+        states=tuple(plant.state_labels),
+        inputs=tuple(plant.input_labels),
         outputs=tuple(plant.output_labels),
-        scalings={"inputs": [float(x) for x in model.scaling.u],
-                  "outputs": [float(x) for x in model.scaling.y]},
-        actuator=actuator, A=np.asarray(plant.A), B=np.asarray(plant.B), C=np.asarray(plant.C),
-        D=np.asarray(plant.D), poles=poles, zeros=zeros, trim_speeds=np.asarray(t.speeds, float),
-        trim_state=np.asarray(t.state, float), linear=model, plant=plant, scaled=scaled,
-        check_list=checks)
+        scalings={
+            "inputs": [float(x) for x in model.scaling.u],
+            "outputs": [float(x) for x in model.scaling.y],
+        },
+        actuator=actuator,
+        A=np.asarray(plant.A),
+        B=np.asarray(plant.B),
+        C=np.asarray(plant.C),
+        D=np.asarray(plant.D),
+        poles=poles,
+        zeros=zeros,
+        trim_speeds=np.asarray(t.speeds, float),
+        trim_state=np.asarray(t.state, float),
+        linear=model,
+        plant=plant,
+        scaled=scaled,
+        check_list=checks,
+    )
 
 
 # ------------------------------------------------------------------ variants
 
-def variant_context(design: Design, name: str, vehicle: VehicleResult,
-                    model: ModelResult) -> VariantContext:
+
+def variant_context(
+    design: Design, name: str, vehicle: VehicleResult, model: ModelResult
+) -> VariantContext:
     """What the stages of variant ``name`` see."""
-    return VariantContext(design=design, name=name, spec=design.controllers[name],
-                          vehicle=vehicle, model=model)
+    return VariantContext(
+        design=design, name=name, spec=design.controllers[name], vehicle=vehicle, model=model
+    )
 
 
 def run_variant(ctx: VariantContext) -> dict:
@@ -207,6 +296,7 @@ def run_variant(ctx: VariantContext) -> dict:
 
 # ------------------------------------------------------------------ stage: verification
 
+
 def _label(req) -> str:
     return f"{req.metric} after {req.after:g} s" if req.after > 0 else req.metric
 
@@ -215,15 +305,21 @@ def _fidelity(design: Design, fid: str):
     from ..sim import Fidelity
 
     if fid == "ideal":  # rotors that can pull only at ideal fidelity, when asked
-        return (Fidelity.ideal(reversible_rotors=True) if design.vehicle.reversible_rotors
-                else Fidelity.ideal())
+        return (
+            Fidelity.ideal(reversible_rotors=True)
+            if design.vehicle.reversible_rotors
+            else Fidelity.ideal()
+        )
     return Fidelity.realistic(controller_delay=design.simulation.delay)
 
 
 def _requirements_for(design: Design, variant: str, scenario: str):
-    return [r for r in design.requirements
-            if (not r.variants or variant in r.variants)
-            and (not r.scenarios or scenario in r.scenarios)]
+    return [
+        r
+        for r in design.requirements
+        if (not r.variants or variant in r.variants)
+        and (not r.scenarios or scenario in r.scenarios)
+    ]
 
 
 def _reference(design, model, scenario):
@@ -237,8 +333,9 @@ def _reference(design, model, scenario):
     return f, f
 
 
-def verify(design: Design, vehicle: VehicleResult, model: ModelResult,
-           variants: dict) -> VerificationResult:
+def verify(
+    design: Design, vehicle: VehicleResult, model: ModelResult, variants: dict
+) -> VerificationResult:
     """Every variant flies every scenario at every fidelity in the nonlinear simulator.
 
     Parameters
@@ -266,9 +363,12 @@ def verify(design: Design, vehicle: VehicleResult, model: ModelResult,
         kind = get_kind(ctx.spec.kind)
         controller = kind.controller(ctx, vres)
         controllers[vname] = controller
-        vinfo[vname] = {"kind": ctx.spec.kind, "label": ctx.spec.label or vname,
-                        "rate_hz": float(ctx.spec.rate_hz),
-                        "description": kind.describe(ctx, vres) if kind.describe else ""}
+        vinfo[vname] = {
+            "kind": ctx.spec.kind,
+            "label": ctx.spec.label or vname,
+            "rate_hz": float(ctx.spec.rate_hz),
+            "description": kind.describe(ctx, vres) if kind.describe else "",
+        }
     for sname, scen in design.scenarios.items():
         lost = [f.rotor for f in scen.faults if f.kind == "rotor_loss"]
         working = np.ones(nr, bool)
@@ -277,39 +377,68 @@ def verify(design: Design, vehicle: VehicleResult, model: ModelResult,
         for r in lost:
             working[r - 1] = False
         x0 = sc.initial_states(sim.seed, scen, model.trim_state, model.r_bar)
-        sinfo[sname] = {"label": scen.label or sname, "description": scen.description,
-                        "duration": float(scen.duration), "count": int(scen.initial_states.count),
-                        "reference": scen.reference.kind,
-                        "setup": _setup(design, model, scen)}
+        sinfo[sname] = {
+            "label": scen.label or sname,
+            "description": scen.description,
+            "duration": float(scen.duration),
+            "count": int(scen.initial_states.count),
+            "reference": scen.reference.kind,
+            "setup": _setup(design, model, scen),
+        }
         for vname, (ctx, vres) in variants.items():
             for fid in sim.fidelity:
-                flight, fdata, fchecks, res = _fly(design, model, ctx, vres, controllers[vname],
-                                                   sname, scen, fid, x0, working, metric_names,
-                                                   sensors)
+                flight, fdata, fchecks, res = _fly(
+                    design,
+                    model,
+                    ctx,
+                    vres,
+                    controllers[vname],
+                    sname,
+                    scen,
+                    fid,
+                    x0,
+                    working,
+                    metric_names,
+                    sensors,
+                )
                 results[(vname, sname, fid)] = res
                 flights.append(flight)
                 data.update(fdata)
                 checks.extend(fchecks)
     notes = []
     if model.opposite_rotor is not None:
-        notes.append(f"The rotor opposite the lost one ({model.opposite_rotor}) carries no "
-                     f"thrust at the trim and can only push, so it pulses.")
+        notes.append(
+            f"The rotor opposite the lost one ({model.opposite_rotor}) carries no "
+            f"thrust at the trim and can only push, so it pulses."
+        )
     if design.vehicle.reversible_rotors:
-        notes.append("As in the paper: no speed limits and rotors that can pull (negative "
-                     "thrust) — physically impossible for fixed-pitch rotors. At ideal fidelity "
-                     "the simulated thrust and reaction torque are k_f Ω|Ω| and k_m Ω|Ω| "
-                     "(a negative speed pulls); realistic fidelity keeps the zero-thrust floor, "
-                     "so there the rotor opposite the lost one can still only push.")
+        notes.append(
+            "As in the paper: no speed limits and rotors that can pull (negative "
+            "thrust) — physically impossible for fixed-pitch rotors. At ideal fidelity "
+            "the simulated thrust and reaction torque are k_f Ω|Ω| and k_m Ω|Ω| "
+            "(a negative speed pulls); realistic fidelity keeps the zero-thrust floor, "
+            "so there the rotor opposite the lost one can still only push."
+        )
     elif design.model.ignore_limits:
-        notes.append("Rotor-speed limits and the thrust cap are removed in these simulations, "
-                     "as in the paper; they do not show what the real vehicle can do. A rotor "
-                     "still cannot pull: thrust stays at or above zero.")
+        notes.append(
+            "Rotor-speed limits and the thrust cap are removed in these simulations, "
+            "as in the paper; they do not show what the real vehicle can do. A rotor "
+            "still cannot pull: thrust stays at or above zero."
+        )
     return VerificationResult(
-        variants=vinfo, scenarios=sinfo, fidelities=tuple(sim.fidelity),
+        variants=vinfo,
+        scenarios=sinfo,
+        fidelities=tuple(sim.fidelity),
         fidelity_settings={f: _fidelity(design, f).to_dict() for f in sim.fidelity},
         metrics={m: {"unit": METRICS[m][0], "meaning": METRICS[m][1]} for m in METRICS},
-        metric_names=tuple(metric_names), flights=tuple(flights), notes=tuple(notes),
-        data=data, results=results, controllers=controllers, check_list=tuple(checks))
+        metric_names=tuple(metric_names),
+        flights=tuple(flights),
+        notes=tuple(notes),
+        data=data,
+        results=results,
+        controllers=controllers,
+        check_list=tuple(checks),
+    )
 
 
 def _sensors(sim):
@@ -325,12 +454,18 @@ def _sensors(sim):
     for name in ("position_hz", "velocity_hz", "attitude_hz", "rate_hz"):
         k = max(1, math.ceil(sim.physics_hz / getattr(base, name) - 1e-9))
         rates[name] = sim.physics_hz / k
-    return Sensors(position_std=sim.noise.position, velocity_std=sim.noise.velocity,
-                   attitude_std=sim.noise.attitude, rate_std=sim.noise.rates, **rates)
+    return Sensors(
+        position_std=sim.noise.position,
+        velocity_std=sim.noise.velocity,
+        attitude_std=sim.noise.attitude,
+        rate_std=sim.noise.rates,
+        **rates,
+    )
 
 
-def _fly(design, model, ctx, vres, controller, sname, scen, fid, x0, working, metric_names,
-         sensors):
+def _fly(
+    design, model, ctx, vres, controller, sname, scen, fid, x0, working, metric_names, sensors
+):
     """One flight: a variant in a scenario at a fidelity; its summary, arrays and checks."""
     from ..dynamics import quat_to_euler
     from ..sim import simulate
@@ -341,17 +476,36 @@ def _fly(design, model, ctx, vres, controller, sname, scen, fid, x0, working, me
     ref, ref_f = _reference(design, model, scen)
     reqs = _requirements_for(design, vname, sname)
     t0 = time.perf_counter()
-    res = simulate(ctx.vehicle.sim_vehicle, controller, x0, scen.duration,
-                   dt=1.0 / sim.physics_hz, fidelity=_fidelity(design, fid), ref=ref,
-                   disturbances=sc.disturbances(scen), faults=sc.faults(scen, model.failed_rotor),
-                   sensors=sensors, seed=sim.seed,
-                   decimate=max(1, int(round(sim.physics_hz / sim.log_hz))))
+    res = simulate(
+        ctx.vehicle.sim_vehicle,
+        controller,
+        x0,
+        scen.duration,
+        dt=1.0 / sim.physics_hz,
+        fidelity=_fidelity(design, fid),
+        ref=ref,
+        disturbances=sc.disturbances(scen),
+        faults=sc.faults(scen, model.failed_rotor),
+        sensors=sensors,
+        seed=sim.seed,
+        decimate=max(1, int(round(sim.physics_hz / sim.log_hz))),
+    )
     seconds = time.perf_counter() - t0
     r_log = np.array([ref_f(float(t)) for t in res.t])
     p_ref = r_log[:, :3]
     ok = res.ok
-    common = dict(t=res.t, x=res.x, u_cmd=res.u_cmd, valid=res.valid, ok=ok, u_max=res.u_max,
-                  r_trim=model.r_bar, working=working, p_ref=p_ref, yaw_ref=r_log[:, 9])
+    common = dict(
+        t=res.t,
+        x=res.x,
+        u_cmd=res.u_cmd,
+        valid=res.valid,
+        ok=ok,
+        u_max=res.u_max,
+        r_trim=model.r_bar,
+        working=working,
+        p_ref=p_ref,
+        yaw_ref=r_log[:, 9],
+    )
     per_run: dict = {}
 
     def metric(m, after):
@@ -375,11 +529,28 @@ def _fly(design, model, ctx, vres, controller, sname, scen, fid, x0, working, me
             continue
         vals = metric(req.metric, req.after)
         value = worst_value(req.metric, vals)
-        expl = (f"{n_bad} of {res.n} runs did not reach the end" if n_bad
-                else f"worst of {res.n} runs: run {int(np.argmax(vals))}")
-        checks.append(Check(_label(req), "requirement", bool(value <= req.max), value, req.max,
-                            METRICS[req.metric][0], "<=", fid, vname, sname, expl,
-                            metric=req.metric, after=float(req.after)))
+        expl = (
+            f"{n_bad} of {res.n} runs did not reach the end"
+            if n_bad
+            else f"worst of {res.n} runs: run {int(np.argmax(vals))}"
+        )
+        checks.append(
+            Check(
+                _label(req),
+                "requirement",
+                bool(value <= req.max),
+                value,
+                req.max,
+                METRICS[req.metric][0],
+                "<=",
+                fid,
+                vname,
+                sname,
+                expl,
+                metric=req.metric,
+                after=float(req.after),
+            )
+        )
     kind = get_kind(ctx.spec.kind)
     if kind.analyse is not None:
         checks.extend(kind.analyse(ctx, vres, sname, scen, fid, res, p_ref))
@@ -394,20 +565,22 @@ def _fly(design, model, ctx, vres, controller, sname, scen, fid, x0, working, me
         data[f"{pre}/{which}/euler"] = eul[i]
         data[f"{pre}/{which}/rates"] = res.x[i, :, 10:13]
         data[f"{pre}/{which}/position"] = res.x[i, :, 0:3]
-        data[f"{pre}/{which}/rotors"] = res.x[i, :, 13:13 + nr]
+        data[f"{pre}/{which}/rotors"] = res.x[i, :, 13 : 13 + nr]
     data[f"{pre}/worst/saturated"] = sat.any(axis=-1)
-    data.update({
-        f"{pre}/t": res.t,
-        f"{pre}/ref_position": p_ref,
-        f"{pre}/ref_yaw": r_log[:, 9],
-        f"{pre}/omega_max": res.u_max[:nr],
-        f"{pre}/r_trim": np.array(model.r_bar),
-        f"{pre}/env/tilt": envelope(tilt, res.valid),
-        f"{pre}/env/yaw_rate_error": envelope(res.x[..., 12] - model.r_bar, res.valid),
-        f"{pre}/env/position_error": envelope(perr, res.valid),
-        f"{pre}/env/altitude_error": envelope(res.x[..., 2] - p_ref[None, :, 2], res.valid),
-        f"{pre}/outcome": np.array([o.code for o in res.outcome], np.int8),
-    })
+    data.update(
+        {
+            f"{pre}/t": res.t,
+            f"{pre}/ref_position": p_ref,
+            f"{pre}/ref_yaw": r_log[:, 9],
+            f"{pre}/omega_max": res.u_max[:nr],
+            f"{pre}/r_trim": np.array(model.r_bar),
+            f"{pre}/env/tilt": envelope(tilt, res.valid),
+            f"{pre}/env/yaw_rate_error": envelope(res.x[..., 12] - model.r_bar, res.valid),
+            f"{pre}/env/position_error": envelope(perr, res.valid),
+            f"{pre}/env/altitude_error": envelope(res.x[..., 2] - p_ref[None, :, 2], res.valid),
+            f"{pre}/outcome": np.array([o.code for o in res.outcome], np.int8),
+        }
+    )
     counts: dict = {}
     for o in res.outcome:
         counts[str(o)] = counts.get(str(o), 0) + 1
@@ -416,12 +589,22 @@ def _fly(design, model, ctx, vres, controller, sname, scen, fid, x0, working, me
         o = model.opposite_rotor - 1
         at_zero = (res.u_cmd[..., o] <= 0.0) & res.valid
         frac = float(at_zero.sum() / max(res.valid.sum(), 1))
-        notes.append(f"rotor {model.opposite_rotor} (opposite the lost one) commanded to zero "
-                     f"{100 * frac:.0f} % of the time")
+        notes.append(
+            f"rotor {model.opposite_rotor} (opposite the lost one) commanded to zero "
+            f"{100 * frac:.0f} % of the time"
+        )
     flight = FlightResult(
-        variant=vname, scenario=sname, fidelity=fid, n=res.n, outcomes=counts,
-        metrics=summary_metrics, worst_run=worst, seconds=round(seconds, 3),
-        messages=tuple(m for m, o in zip(res.messages(), ok) if not o)[:5], notes=tuple(notes))
+        variant=vname,
+        scenario=sname,
+        fidelity=fid,
+        n=res.n,
+        outcomes=counts,
+        metrics=summary_metrics,
+        worst_run=worst,
+        seconds=round(seconds, 3),
+        messages=tuple(m for m, o in zip(res.messages(), ok) if not o)[:5],
+        notes=tuple(notes),
+    )
     return flight, data, checks, res
 
 
@@ -430,15 +613,26 @@ def _setup(design: Design, model: ModelResult, scen) -> str:
     sim = design.simulation
     ic = scen.initial_states
     pm = "±" if ic.distribution == "uniform" else "σ "
-    drawn = [f"{name} {pm}{a:g} {unit}" for name, a, unit in (
-        ("roll and pitch", ic.attitude, "rad"), ("p and q", ic.rates, "rad/s"),
-        ("r − r̄", ic.yaw_rate, "rad/s"), ("position", ic.position, "m"),
-        ("velocity", ic.velocity, "m/s")) if a > 0]
+    drawn = [
+        f"{name} {pm}{a:g} {unit}"
+        for name, a, unit in (
+            ("roll and pitch", ic.attitude, "rad"),
+            ("p and q", ic.rates, "rad/s"),
+            ("r − r̄", ic.yaw_rate, "rad/s"),
+            ("position", ic.position, "m"),
+            ("velocity", ic.velocity, "m/s"),
+        )
+        if a > 0
+    ]
     ref = scen.reference
-    refs = {"hold": "hold the start", "step": f"position step to {list(ref.__dict__.get('target', []))} m "
-            f"at {ref.__dict__.get('at', 0):g} s", "schedule": "a position schedule",
-            "waypoints": "straight legs between waypoints",
-            "min_jerk": "minimum-jerk legs between waypoints"}[ref.kind]
+    refs = {
+        "hold": "hold the start",
+        "step": f"position step to {list(ref.__dict__.get('target', []))} m "
+        f"at {ref.__dict__.get('at', 0):g} s",
+        "schedule": "a position schedule",
+        "waypoints": "straight legs between waypoints",
+        "min_jerk": "minimum-jerk legs between waypoints",
+    }[ref.kind]
     w = scen.wind
     wind = []
     if any(w.mean):
@@ -451,13 +645,16 @@ def _setup(design: Design, model: ModelResult, scen) -> str:
     if model.failed_rotor is not None:
         faults.append(f"rotor {model.failed_rotor} lost at t = 0")
     faults += [f"{f.kind} at {f.at:g} s" for f in scen.faults]
-    return (f"{ic.count} seeded initial states (seed {sim.seed}; {ic.distribution}: "
-            + (", ".join(drawn) if drawn else "no perturbation") + f"), {scen.duration:g} s; "
-            f"reference: {refs}; " + ("; ".join(wind) if wind else "no wind")
-            + (f"; {len(scen.disturbances)} force/torque disturbance(s)" if scen.disturbances
-               else "")
-            + ("; " + ", ".join(faults) if faults else "")
-            + f". Physics {sim.physics_hz:g} Hz; realistic fidelity adds motor lag, rotor-speed "
-              f"saturation, sampled sensors with noise (attitude σ {sim.noise.attitude:g} rad, "
-              f"rates σ {sim.noise.rates:g} rad/s), the as-built rotor geometry where the vehicle "
-              f"has one and {'a' if sim.delay else 'no'} one-sample computation delay.")
+    return (
+        f"{ic.count} seeded initial states (seed {sim.seed}; {ic.distribution}: "
+        + (", ".join(drawn) if drawn else "no perturbation")
+        + f"), {scen.duration:g} s; "
+        f"reference: {refs}; "
+        + ("; ".join(wind) if wind else "no wind")
+        + (f"; {len(scen.disturbances)} force/torque disturbance(s)" if scen.disturbances else "")
+        + ("; " + ", ".join(faults) if faults else "")
+        + f". Physics {sim.physics_hz:g} Hz; realistic fidelity adds motor lag, rotor-speed "
+        f"saturation, sampled sensors with noise (attitude σ {sim.noise.attitude:g} rad, "
+        f"rates σ {sim.noise.rates:g} rad/s), the as-built rotor geometry where the vehicle "
+        f"has one and {'a' if sim.delay else 'no'} one-sample computation delay."
+    )

@@ -16,14 +16,46 @@ Controller kinds
     section of its variants with ``@register("kind")``.
 """
 
-from ._figures import (envelope_plot, history_plot, hsv_plot, new_axes,  # figures
-                       overlay_plot, pzmap_plot, rotor_speed_plot, sigma_plot, step_plot, to_svg)
-from ._html import (SECTIONS, build_figures, check_formats, render_html,  # HTML, PDF
-                    report_figures, report_sections, write_pdf, write_reports)
+from ._figures import (
+    envelope_plot,
+    history_plot,
+    hsv_plot,
+    new_axes,  # figures
+    overlay_plot,
+    pzmap_plot,
+    rotor_speed_plot,
+    sigma_plot,
+    step_plot,
+    to_svg,
+)
+from ._html import (
+    SECTIONS,
+    build_figures,
+    check_formats,
+    render_html,  # HTML, PDF
+    report_figures,
+    report_sections,
+    write_pdf,
+    write_reports,
+)
 
 __all__ = [
-    "sigma_plot", "pzmap_plot", "hsv_plot", "step_plot", "history_plot", "overlay_plot",
-    "envelope_plot", "rotor_speed_plot", "new_axes", "to_svg",
-    "SECTIONS", "report_sections", "report_figures", "render_html", "build_figures",
-    "write_reports", "write_pdf", "check_formats",
+    "sigma_plot",
+    "pzmap_plot",
+    "hsv_plot",
+    "step_plot",
+    "history_plot",
+    "overlay_plot",
+    "envelope_plot",
+    "rotor_speed_plot",
+    "new_axes",
+    "to_svg",
+    "SECTIONS",
+    "report_sections",
+    "report_figures",
+    "render_html",
+    "build_figures",
+    "write_reports",
+    "write_pdf",
+    "check_formats",
 ]

@@ -38,13 +38,37 @@ from markupsafe import Markup, escape
 
 from ..runs import SavedRun
 
-__all__ = ["Heading", "Para", "Note", "Table", "Cell", "Figure", "StageState", "Pre", "Section",
-           "Markup", "escape", "fmt", "complex_list", "slug", "stage_record", "stage_error",
-           "variants", "variant_info", "scenarios", "scenario_info", "fidelities", "flights",
-           "flight_key", "verdict_cell", "dict_table"]
+__all__ = [
+    "Heading",
+    "Para",
+    "Note",
+    "Table",
+    "Cell",
+    "Figure",
+    "StageState",
+    "Pre",
+    "Section",
+    "Markup",
+    "escape",
+    "fmt",
+    "complex_list",
+    "slug",
+    "stage_record",
+    "stage_error",
+    "variants",
+    "variant_info",
+    "scenarios",
+    "scenario_info",
+    "fidelities",
+    "flights",
+    "flight_key",
+    "verdict_cell",
+    "dict_table",
+]
 
 
 # ------------------------------------------------------------------ blocks
+
 
 @dataclass(frozen=True)
 class Heading:
@@ -136,6 +160,7 @@ class Section:
 
 # ------------------------------------------------------------------ formatting
 
+
 def fmt(v, digits: int = 4) -> str:
     """Numbers for people: 4 significant digits, strings as they are."""
     if v is None:
@@ -206,12 +231,19 @@ def dict_table(rows: list, *, cls: str = "") -> Table:
             if k not in cols:
                 cols.append(k)
     body = tuple(tuple(r.get(c) for c in cols) for r in rows)
-    numeric = tuple(all(isinstance(r.get(c), (int, float)) and not isinstance(r.get(c), bool)
-                        for r in rows if r.get(c) is not None) for c in cols)
+    numeric = tuple(
+        all(
+            isinstance(r.get(c), (int, float)) and not isinstance(r.get(c), bool)
+            for r in rows
+            if r.get(c) is not None
+        )
+        for c in cols
+    )
     return Table(tuple(cols), body, cls=cls, numeric=numeric)
 
 
 # ------------------------------------------------------------------ reading a run
+
 
 def stage_record(run: SavedRun, stage: str) -> dict | None:
     """The stage's record (``title``, ``status``, ``seconds``, ``result``, ``error``) or None."""
@@ -251,17 +283,24 @@ def _ordered(*sources) -> list:
 def variants(run: SavedRun) -> list[str]:
     """Controller variant names, in the order the run's stages ran them."""
     stage_prefixes = [s.split("/", 1)[0] for s in run.results.get("stage_order", []) if "/" in s]
-    return _ordered(stage_prefixes, (_design(run).get("controllers") or {}),
-                    (_verification(run).get("variants") or {}),
-                    (f.get("variant") for f in _verification(run).get("flights", [])))
+    return _ordered(
+        stage_prefixes,
+        (_design(run).get("controllers") or {}),
+        (_verification(run).get("variants") or {}),
+        (f.get("variant") for f in _verification(run).get("flights", [])),
+    )
 
 
 def variant_info(run: SavedRun, variant: str) -> dict:
     """``kind``, ``label``, ``description``, ``rate_hz`` of a variant (from whatever ran)."""
     table = dict((_design(run).get("controllers") or {}).get(variant) or {})
     ver = (_verification(run).get("variants") or {}).get(variant) or {}
-    info = {"kind": table.get("kind", "?"), "label": table.get("label") or variant,
-            "description": table.get("description", ""), "rate_hz": table.get("rate_hz")}
+    info = {
+        "kind": table.get("kind", "?"),
+        "label": table.get("label") or variant,
+        "description": table.get("description", ""),
+        "rate_hz": table.get("rate_hz"),
+    }
     for k in ("kind", "label", "description", "rate_hz"):
         if ver.get(k) not in (None, ""):
             info[k] = ver[k]
@@ -271,16 +310,24 @@ def variant_info(run: SavedRun, variant: str) -> dict:
 def scenarios(run: SavedRun) -> list[str]:
     """Scenario names, in the order the verification flew them."""
     v = _verification(run)
-    return _ordered((f.get("scenario") for f in v.get("flights", [])), (v.get("scenarios") or {}),
-                    (_design(run).get("scenarios") or {}))
+    return _ordered(
+        (f.get("scenario") for f in v.get("flights", [])),
+        (v.get("scenarios") or {}),
+        (_design(run).get("scenarios") or {}),
+    )
 
 
 def scenario_info(run: SavedRun, scenario: str) -> dict:
     """``label``, ``description``, ``setup``, ``duration``, ``count`` of a scenario."""
     table = dict((_design(run).get("scenarios") or {}).get(scenario) or {})
     ver = (_verification(run).get("scenarios") or {}).get(scenario) or {}
-    info = {"label": table.get("label") or scenario, "description": table.get("description", ""),
-            "setup": "", "duration": table.get("duration"), "count": table.get("count")}
+    info = {
+        "label": table.get("label") or scenario,
+        "description": table.get("description", ""),
+        "setup": "",
+        "duration": table.get("duration"),
+        "count": table.get("count"),
+    }
     if info["count"] is None:
         info["count"] = (table.get("initial_states") or {}).get("count")
     for k in info:
@@ -297,8 +344,10 @@ def fidelities(run: SavedRun) -> list[str]:
 
 def flights(run: SavedRun) -> dict:
     """(variant, scenario, fidelity) -> the verification's flight record."""
-    return {(f.get("variant"), f.get("scenario"), f.get("fidelity")): f
-            for f in _verification(run).get("flights", [])}
+    return {
+        (f.get("variant"), f.get("scenario"), f.get("fidelity")): f
+        for f in _verification(run).get("flights", [])
+    }
 
 
 def flight_key(variant: str, scenario: str, fidelity: str, name: str) -> str:

@@ -37,8 +37,15 @@ def _mpl():
     return matplotlib, plt
 
 
-def new_axes(ncols: int = 1, *, nrows: int = 1, width: float = 6.4, height: float = 3.0,
-             sharey: bool | str = False, sharex: bool = False):
+def new_axes(
+    ncols: int = 1,
+    *,
+    nrows: int = 1,
+    width: float = 6.4,
+    height: float = 3.0,
+    sharey: bool | str = False,
+    sharex: bool = False,
+):
     """A figure with ``nrows`` × ``ncols`` axes (Figure, list of Axes row by row), no pyplot state.
 
     ``sharey`` may be ``"row"`` to share the y axis along each row only.
@@ -51,9 +58,14 @@ def new_axes(ncols: int = 1, *, nrows: int = 1, width: float = 6.4, height: floa
     # a fixed layout: constrained layout would double the drawing time of a report
     gap = 0.55  # inches between rows, room for the x label and the next title
     ax_h = max((height - 0.8 - gap * (nrows - 1)) / nrows, 0.3)
-    fig.subplots_adjust(left=0.85 / width, right=1 - 0.15 / width, bottom=0.5 / height,
-                        top=1 - 0.3 / height, wspace=0.12 if sharey else 0.3,
-                        hspace=gap / ax_h)
+    fig.subplots_adjust(
+        left=0.85 / width,
+        right=1 - 0.15 / width,
+        bottom=0.5 / height,
+        top=1 - 0.3 / height,
+        wspace=0.12 if sharey else 0.3,
+        hspace=gap / ax_h,
+    )
     return fig, list(axes)
 
 
@@ -75,8 +87,15 @@ def _thin(t, *ys):
     if k == 1:
         return (t, *ys)
     idx = np.r_[np.arange(0, t.size - 1, k), t.size - 1]
-    return (t[idx], *(np.asarray(y)[..., idx] if np.ndim(y) and np.shape(y)[-1] == t.size
-                      else np.asarray(y)[idx] for y in ys))
+    return (
+        t[idx],
+        *(
+            np.asarray(y)[..., idx]
+            if np.ndim(y) and np.shape(y)[-1] == t.size
+            else np.asarray(y)[idx]
+            for y in ys
+        ),
+    )
 
 
 def _db(x):
@@ -105,8 +124,14 @@ def sigma_plot(omega, curves: dict, ax=None, *, title: str = ""):
         sv = np.atleast_2d(np.asarray(sv, float))
         style = "--" if "target" in label.lower() else "-"
         for j, row in enumerate(sv):
-            lines += ax.semilogx(omega, _db(row), style, color=_COLORS[i % len(_COLORS)],
-                                 lw=1.2, label=label if j == 0 else None)
+            lines += ax.semilogx(
+                omega,
+                _db(row),
+                style,
+                color=_COLORS[i % len(_COLORS)],
+                lw=1.2,
+                label=label if j == 0 else None,
+            )
     ax.axhline(0.0, color="0.6", lw=0.6)
     ax.set_xlabel("frequency (rad/s)")
     ax.set_ylabel("singular values (dB)")
@@ -124,8 +149,16 @@ def pzmap_plot(poles, zeros, ax=None, *, title: str = ""):
     zeros = np.asarray(zeros, complex).ravel()
     arts = [ax.scatter(poles.real, poles.imag, marker="x", color=_COLORS[0], label="poles")]
     if zeros.size:
-        arts.append(ax.scatter(zeros.real, zeros.imag, marker="o", facecolors="none",
-                               edgecolors=_COLORS[1], label="zeros"))
+        arts.append(
+            ax.scatter(
+                zeros.real,
+                zeros.imag,
+                marker="o",
+                facecolors="none",
+                edgecolors=_COLORS[1],
+                label="zeros",
+            )
+        )
     ax.axhline(0, color="0.6", lw=0.6)
     ax.axvline(0, color="0.6", lw=0.6)
     ax.set_xlabel("real (1/s)")
@@ -145,11 +178,13 @@ def hsv_plot(hsv, order: int | None = None, ax=None, *, bound=None):
     kept = idx <= (order if order is not None else hsv.size)
     arts = [ax.semilogy(idx[kept], hsv[kept], "o", color=_COLORS[0], label="kept")[0]]
     if (~kept).any():
-        arts.append(ax.semilogy(idx[~kept], hsv[~kept], "o", color="0.6", mfc="none",
-                                label="truncated")[0])
+        arts.append(
+            ax.semilogy(idx[~kept], hsv[~kept], "o", color="0.6", mfc="none", label="truncated")[0]
+        )
     if order is not None and order < hsv.size:
-        arts.append(ax.axvline(order + 0.5, color=_COLORS[1], lw=1, ls="--",
-                               label=f"chosen order {order}"))
+        arts.append(
+            ax.axvline(order + 0.5, color=_COLORS[1], lw=1, ls="--", label=f"chosen order {order}")
+        )
     if bound is not None:
         arts.append(ax.axhline(bound, color="0.4", lw=0.8, ls=":", label="threshold"))
     ax.set_xlabel("state index")
@@ -177,8 +212,11 @@ def _limit_lines(ax, limits, t_end=None):
             v, t0 = float(lim[0]), float(lim[1])
             out += ax.plot([t0, max(t0, float(t_end))], [v, v], color="k", lw=0.8, ls=":")
         else:
-            out.append(ax.axhline(float(lim[0] if isinstance(lim, tuple) else lim), color="k",
-                                  lw=0.8, ls=":"))
+            out.append(
+                ax.axhline(
+                    float(lim[0] if isinstance(lim, tuple) else lim), color="k", lw=0.8, ls=":"
+                )
+            )
     return out
 
 
@@ -192,14 +230,21 @@ def step_plot(t, responses: dict, ax=None, *, title: str = "", ylabel: str = "ou
             y = y[:, None, None]
         style = "-" if i == 0 else "--"
         for k in range(min(y.shape[1], y.shape[2])):
-            lines += ax.plot(t, y[:, k, k], style, color=_COLORS[k % len(_COLORS)], lw=1.1,
-                             label=f"{label} ch{k + 1}")
+            lines += ax.plot(
+                t,
+                y[:, k, k],
+                style,
+                color=_COLORS[k % len(_COLORS)],
+                lw=1.1,
+                label=f"{label} ch{k + 1}",
+            )
     _time_axes(ax, ylabel, title, legend_size=6, ncol=2)
     return lines
 
 
-def history_plot(t, signals: dict, ax=None, *, title: str = "", ylabel: str = "",
-                 limits: tuple | None = None):
+def history_plot(
+    t, signals: dict, ax=None, *, title: str = "", ylabel: str = "", limits: tuple | None = None
+):
     """Time histories: ``signals`` maps label -> (T,) array; optional horizontal limit lines."""
     ax = _ax(ax)
     lines = []
@@ -211,8 +256,15 @@ def history_plot(t, signals: dict, ax=None, *, title: str = "", ylabel: str = ""
     return lines
 
 
-def overlay_plot(groups: dict, ax=None, *, title: str = "", ylabel: str = "",
-                 limits: tuple | None = None, colors: dict | None = None):
+def overlay_plot(
+    groups: dict,
+    ax=None,
+    *,
+    title: str = "",
+    ylabel: str = "",
+    limits: tuple | None = None,
+    colors: dict | None = None,
+):
     """Curves of several groups (e.g. controller variants), one colour per group.
 
     Parameters
@@ -238,8 +290,14 @@ def overlay_plot(groups: dict, ax=None, *, title: str = "", ylabel: str = "",
         c = (colors or {}).get(group, _COLORS[i % len(_COLORS)])
         for j, (label, (t, y)) in enumerate(curves.items()):
             tt, yy = _thin(t, np.asarray(y, float))
-            lines += ax.plot(tt, yy, "-" if j == 0 else "--", color=c,
-                             lw=1.1 if j == 0 else 0.9, label=f"{group}: {label}")
+            lines += ax.plot(
+                tt,
+                yy,
+                "-" if j == 0 else "--",
+                color=c,
+                lw=1.1 if j == 0 else 0.9,
+                label=f"{group}: {label}",
+            )
             if np.size(t):
                 t_end = max(float(np.max(t)), t_end if t_end is not None else -np.inf)
     lines += _limit_lines(ax, limits, t_end)
@@ -247,8 +305,17 @@ def overlay_plot(groups: dict, ax=None, *, title: str = "", ylabel: str = "",
     return lines
 
 
-def envelope_plot(t, quantiles, ax=None, *, title: str = "", ylabel: str = "",
-                  limits: tuple | None = None, color: str | None = None, label: str = ""):
+def envelope_plot(
+    t,
+    quantiles,
+    ax=None,
+    *,
+    title: str = "",
+    ylabel: str = "",
+    limits: tuple | None = None,
+    color: str | None = None,
+    label: str = "",
+):
     """Monte-Carlo envelope: ``quantiles`` is (5, T): min, 5 %, median, 95 %, max.
 
     Returns the artists (two bands and the median line).
@@ -256,10 +323,10 @@ def envelope_plot(t, quantiles, ax=None, *, title: str = "", ylabel: str = "",
     ax = _ax(ax)
     t, q = _thin(t, np.asarray(quantiles, float))
     c = color or _COLORS[0]
-    arts = [ax.fill_between(t, q[0], q[4], color=c, alpha=0.15, lw=0,
-                            label=f"{label} min–max".strip()),
-            ax.fill_between(t, q[1], q[3], color=c, alpha=0.35, lw=0,
-                            label=f"{label} 5–95 %".strip())]
+    arts = [
+        ax.fill_between(t, q[0], q[4], color=c, alpha=0.15, lw=0, label=f"{label} min–max".strip()),
+        ax.fill_between(t, q[1], q[3], color=c, alpha=0.35, lw=0, label=f"{label} 5–95 %".strip()),
+    ]
     arts += ax.plot(t, q[2], color=c, lw=1.0, label=f"{label} median".strip())
     arts += _limit_lines(ax, limits, np.max(t) if np.size(t) else None)
     _time_axes(ax, ylabel, title)
@@ -279,16 +346,27 @@ def rotor_speed_plot(t, speeds, omega_max=None, ax=None, *, title: str = "", sat
         _, saturated = _thin(t_all, np.asarray(saturated, bool))
     arts = []
     for i in range(speeds.shape[1]):
-        arts += ax.plot(t, speeds[:, i], color=_COLORS[i % len(_COLORS)], lw=1.0,
-                        label=f"rotor {i + 1}")
+        arts += ax.plot(
+            t, speeds[:, i], color=_COLORS[i % len(_COLORS)], lw=1.0, label=f"rotor {i + 1}"
+        )
     if omega_max is not None:
         for w in np.unique(np.asarray(omega_max, float)):
             if np.isfinite(w):
                 arts.append(ax.axhline(w, color="k", lw=0.8, ls=":", label="speed limit"))
     if saturated is not None and np.any(saturated):
         lo, hi = ax.get_ylim()
-        arts.append(ax.fill_between(t, lo, hi, where=np.asarray(saturated, bool), color="r",
-                                    alpha=0.12, lw=0, label="saturated"))
+        arts.append(
+            ax.fill_between(
+                t,
+                lo,
+                hi,
+                where=np.asarray(saturated, bool),
+                color="r",
+                alpha=0.12,
+                lw=0,
+                label="saturated",
+            )
+        )
         ax.set_ylim(lo, hi)
     _time_axes(ax, "rotor speed (rad/s)", title, legend_size=6, ncol=2)
     return arts
@@ -302,7 +380,8 @@ def to_svg(fig) -> str:
     """Deterministic SVG text of ``fig`` (no XML header, fixed hash salt, no date)."""
     matplotlib, _ = _mpl()
     buf = io.StringIO()
-    with matplotlib.rc_context({"svg.hashsalt": "workbench", "svg.fonttype": "none",
-                                "svg.id": None}):
+    with matplotlib.rc_context(
+        {"svg.hashsalt": "workbench", "svg.fonttype": "none", "svg.id": None}
+    ):
         fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": "workbench"})
     return _SVG_META.sub("", _SVG_HEAD.sub("", buf.getvalue(), count=1), count=1)

@@ -14,8 +14,17 @@ from . import _figures as F
 from ._blocks import Cell, Figure, Note, Section, StageState, fmt, stage_error
 from ._sections import SECTIONS, build_sections
 
-__all__ = ["SECTIONS", "report_sections", "report_figures", "render_html", "build_figures",
-           "write_reports", "check_formats", "write_pdf", "missing_array_text"]
+__all__ = [
+    "SECTIONS",
+    "report_sections",
+    "report_figures",
+    "render_html",
+    "build_figures",
+    "write_reports",
+    "check_formats",
+    "write_pdf",
+    "missing_array_text",
+]
 
 
 def _as_run(run) -> SavedRun:
@@ -94,8 +103,9 @@ def _resolve(run: SavedRun, sections: list[Section], figs: dict, problems: dict)
     """Sections ready for the template: stage states become errors, figures their SVG or note."""
     out = []
     for sec in sections:
-        shown = {b.stage for b in sec.blocks if isinstance(b, StageState)
-                 and stage_error(run, b.stage)}
+        shown = {
+            b.stage for b in sec.blocks if isinstance(b, StageState) and stage_error(run, b.stage)
+        }
         blocks, said = [], set()
         for b in sec.blocks:
             if isinstance(b, StageState):
@@ -123,16 +133,27 @@ def _figure_view(run, b: Figure, figs, problems, shown) -> _FigureView | None:
         return _FigureView(b.id, b.caption, None, f"Figure {b.id} not drawn. {err}")
     missing = [k for k in b.needs if k not in run.arrays]
     if missing:
-        more = f" (and {len(missing) - 1} more missing arrays: " + ", ".join(
-            repr(k) for k in missing[1:4]) + (", …" if len(missing) > 4 else "") + ")" \
-            if len(missing) > 1 else ""
-        return _FigureView(b.id, b.caption, None, f"Figure {b.id} not drawn: "
-                           f"{missing_array_text(run, missing[0])}{more}.")
+        more = (
+            f" (and {len(missing) - 1} more missing arrays: "
+            + ", ".join(repr(k) for k in missing[1:4])
+            + (", …" if len(missing) > 4 else "")
+            + ")"
+            if len(missing) > 1
+            else ""
+        )
+        return _FigureView(
+            b.id,
+            b.caption,
+            None,
+            f"Figure {b.id} not drawn: {missing_array_text(run, missing[0])}{more}.",
+        )
     if b.id in problems:
-        return _FigureView(b.id, b.caption, None,
-                           f"Figure {b.id} could not be drawn: {problems[b.id]}")
-    return _FigureView(b.id, b.caption, None, f"Figure {b.id} was not among the figures given "
-                                              f"to the report.")
+        return _FigureView(
+            b.id, b.caption, None, f"Figure {b.id} could not be drawn: {problems[b.id]}"
+        )
+    return _FigureView(
+        b.id, b.caption, None, f"Figure {b.id} was not among the figures given to the report."
+    )
 
 
 def _cell(value, numeric: bool = False) -> Markup:
@@ -168,10 +189,14 @@ def _env():
         import jinja2
     except ImportError as exc:  # jinja2 is a core dependency; say so plainly if it is gone
         raise MissingDependency("jinja2", "HTML reports") from exc
-    env = jinja2.Environment(loader=jinja2.PackageLoader("workbench.report", "templates"),
-                             autoescape=jinja2.select_autoescape(["html", "j2"]),
-                             undefined=jinja2.StrictUndefined, trim_blocks=True,
-                             lstrip_blocks=True, keep_trailing_newline=True)
+    env = jinja2.Environment(
+        loader=jinja2.PackageLoader("workbench.report", "templates"),
+        autoescape=jinja2.select_autoescape(["html", "j2"]),
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        keep_trailing_newline=True,
+    )
     env.filters["fmt"] = fmt
     env.filters["cell"] = _cell
     env.filters["btype"] = _btype
@@ -182,10 +207,19 @@ def _render(run: SavedRun, sections: list[Section], figs: dict, problems: dict) 
     res = run.results
     design = res.get("design", {}) or {}
     prov = res.get("provenance", {}) or {}
-    title = ((design.get("report") or {}).get("title") or design.get("description")
-             or design.get("name") or "workbench run")
-    return _env().get_template("report.html.j2").render(
-        title=title, design=design, prov=prov, sections=_resolve(run, sections, figs, problems))
+    title = (
+        (design.get("report") or {}).get("title")
+        or design.get("description")
+        or design.get("name")
+        or "workbench run"
+    )
+    return (
+        _env()
+        .get_template("report.html.j2")
+        .render(
+            title=title, design=design, prov=prov, sections=_resolve(run, sections, figs, problems)
+        )
+    )
 
 
 def render_html(run: SavedRun | str | Path, figures: dict[str, str] | None = None) -> str:
@@ -248,8 +282,9 @@ def write_pdf(html: str, path: str | Path, base: str | Path | None = None) -> Pa
         raise ValueError(f"report tried to fetch {url!r}")
 
     path = Path(path)
-    weasyprint.HTML(string=html, base_url=str(base) if base else None,
-                    url_fetcher=no_fetch).write_pdf(path)
+    weasyprint.HTML(
+        string=html, base_url=str(base) if base else None, url_fetcher=no_fetch
+    ).write_pdf(path)
     return path
 
 

@@ -61,6 +61,8 @@ _LOWER_PREFIXES = ("max_", "rms_", "final_")
 
 def lower_is_better(metric: str) -> bool:
     return metric in LOWER_IS_BETTER or metric.startswith(_LOWER_PREFIXES)
+
+
 POSITION_METRICS = ("max_position_error", "final_position_error", "rms_position_error")
 _KIND_RANK = {"feasibility": 0, "certificate": 1, "requirement": 2}
 
@@ -82,12 +84,14 @@ def variant_section_id(variant: str) -> str:
 
 # ------------------------------------------------------------------ summary
 
+
 def _verdict(code) -> Markup:
     if code == 0:
         return Markup('<span class="pass">every check passed</span>')
     if code == 1:
-        return Markup('<span class="fail">a requirement, certificate or feasibility check '
-                      'failed</span>')
+        return Markup(
+            '<span class="fail">a requirement, certificate or feasibility check failed</span>'
+        )
     if code == 2:
         return Markup('<span class="fail">the run stopped on bad input</span>')
     if code == 3:
@@ -130,11 +134,19 @@ def _sorted_checks(run: SavedRun) -> list:
         return seq.index(x) if x in seq else len(seq)
 
     checks = list(run.results.get("checks", []))
-    return sorted(checks, key=lambda c: (
-        rank(vs, c.get("variant", "")), c.get("variant", ""),
-        rank(ss, c.get("scenario", "")), c.get("scenario", ""),
-        _KIND_RANK.get(c.get("kind"), 3), c.get("name", ""),
-        rank(fs, c.get("fidelity", "")), c.get("fidelity", "")))
+    return sorted(
+        checks,
+        key=lambda c: (
+            rank(vs, c.get("variant", "")),
+            c.get("variant", ""),
+            rank(ss, c.get("scenario", "")),
+            c.get("scenario", ""),
+            _KIND_RANK.get(c.get("kind"), 3),
+            c.get("name", ""),
+            rank(fs, c.get("fidelity", "")),
+            c.get("fidelity", ""),
+        ),
+    )
 
 
 def _checks_table(run: SavedRun) -> Table:
@@ -148,11 +160,20 @@ def _checks_table(run: SavedRun) -> Table:
         name = Markup("{}").format(c.get("name", ""))
         if c.get("explanation"):
             name += Markup("<br><small>{}</small>").format(c["explanation"])
-        rows.append((name, c.get("kind", ""), c.get("fidelity", ""), c.get("value"),
-                     Cell(f"{c.get('relation', '')} {fmt(c.get('limit'))}".strip(), "num"),
-                     c.get("unit", ""), verdict_cell(c.get("verdict"))))
-    return Table(cols, tuple(rows), cls="checks",
-                 numeric=(False, False, False, True, False, False, False))
+        rows.append(
+            (
+                name,
+                c.get("kind", ""),
+                c.get("fidelity", ""),
+                c.get("value"),
+                Cell(f"{c.get('relation', '')} {fmt(c.get('limit'))}".strip(), "num"),
+                c.get("unit", ""),
+                verdict_cell(c.get("verdict")),
+            )
+        )
+    return Table(
+        cols, tuple(rows), cls="checks", numeric=(False, False, False, True, False, False, False)
+    )
 
 
 def _summary(run: SavedRun) -> list:
@@ -160,19 +181,28 @@ def _summary(run: SavedRun) -> list:
     code = res.get("exit_code")
     checks = res.get("checks", [])
     n_ok = sum(bool(c.get("verdict")) for c in checks)
-    out = [Para(Markup("Verdict: {} — {} (exit code {}; {} of {} checks pass).").format(
-        _verdict(code), res.get("summary", ""), code, n_ok, len(checks)))]
+    out = [
+        Para(
+            Markup("Verdict: {} — {} (exit code {}; {} of {} checks pass).").format(
+                _verdict(code), res.get("summary", ""), code, n_ok, len(checks)
+            )
+        )
+    ]
     model, vehicle = run.stage("model") or {}, run.stage("vehicle") or {}
     design = res.get("design", {})
     if model.get("limits_ignored") or vehicle.get("limits_ignored"):
-        text = ("Actuator limits ignored. This design removes the rotor-speed limits and the "
-                "thrust cap, as the seed paper did (\"input saturation limits were not "
-                "incorporated\"): the verification below does not show what the real vehicle "
-                "can do.")
+        text = (
+            "Actuator limits ignored. This design removes the rotor-speed limits and the "
+            'thrust cap, as the seed paper did ("input saturation limits were not '
+            'incorporated"): the verification below does not show what the real vehicle '
+            "can do."
+        )
         if (design.get("vehicle") or {}).get("reversible_rotors"):
-            text += (" The rotors can also pull (negative thrust) at ideal fidelity, as the "
-                     "paper's unsaturated simulation implied: physically impossible for "
-                     "fixed-pitch rotors; realistic fidelity keeps the zero-thrust floor.")
+            text += (
+                " The rotors can also pull (negative thrust) at ideal fidelity, as the "
+                "paper's unsaturated simulation implied: physically impossible for "
+                "fixed-pitch rotors; realistic fidelity keeps the zero-thrust floor."
+            )
         else:
             text += " A rotor still cannot pull, so thrust stays at or above zero."
         out.append(Note(text))
@@ -183,27 +213,42 @@ def _summary(run: SavedRun) -> list:
     else:
         out.append(Para("No checks were evaluated."))
     stages = res.get("stages", {})
-    order = list(res.get("stage_order", [])) + sorted(s for s in stages
-                                                      if s not in res.get("stage_order", []))
+    order = list(res.get("stage_order", [])) + sorted(
+        s for s in stages if s not in res.get("stage_order", [])
+    )
     rows = []
     for sid in order:
         rec = stages.get(sid) or {}
         st = rec.get("status", "not run")
         err = rec.get("error") or {}
         note = ": ".join(x for x in (err.get("type", ""), err.get("message", "")) if x)
-        rows.append((sid, rec.get("title", sid), Cell(st, "pass" if st == "ok" else "fail"),
-                     Cell(_volatile(_seconds(rec.get("seconds"))), "num"), note))
-    out.append(Table(("stage", "title", "status", "wall time (s)", "note"), tuple(rows),
-                     cls="stages"))
+        rows.append(
+            (
+                sid,
+                rec.get("title", sid),
+                Cell(st, "pass" if st == "ok" else "fail"),
+                Cell(_volatile(_seconds(rec.get("seconds"))), "num"),
+                note,
+            )
+        )
+    out.append(
+        Table(("stage", "title", "status", "wall time (s)", "note"), tuple(rows), cls="stages")
+    )
     return out
 
 
 # ------------------------------------------------------------------ design
 
+
 def _design(run: SavedRun) -> list:
     design = run.results.get("design", {}) or {}
-    out = [Para(Markup("Design <code>{}</code>: {}").format(design.get("name", ""),
-                                                            design.get("description", "")))]
+    out = [
+        Para(
+            Markup("Design <code>{}</code>: {}").format(
+                design.get("name", ""), design.get("description", "")
+            )
+        )
+    ]
     vs = variants(run)
     if vs:
         rows = []
@@ -211,38 +256,66 @@ def _design(run: SavedRun) -> list:
             info = variant_info(run, v)
             link = Markup('<a href="#{}">{}</a>').format(variant_section_id(v), v)
             rows.append((link, info["kind"], info["label"], info["rate_hz"], info["description"]))
-        out += [Heading("Controller variants"),
-                Table(("variant", "kind", "label", "rate (Hz)", "description"), tuple(rows),
-                      cls="variants", numeric=(False, False, False, True, False))]
+        out += [
+            Heading("Controller variants"),
+            Table(
+                ("variant", "kind", "label", "rate (Hz)", "description"),
+                tuple(rows),
+                cls="variants",
+                numeric=(False, False, False, True, False),
+            ),
+        ]
     else:
         out.append(Note("The design names no controller variant."))
     ss = scenarios(run)
     if ss:
-        rows = tuple((s, i["label"], i["setup"] or i["description"], i["duration"], i["count"])
-                     for s in ss for i in (scenario_info(run, s),))
-        out += [Heading("Scenarios"),
-                Para("Every variant flies every scenario at every fidelity with the same seeds "
-                     "(run 0 has the same initial state and noise for every variant)."),
-                Table(("scenario", "label", "setup", "duration (s)", "runs"), rows,
-                      cls="scenarios", numeric=(False, False, False, True, True))]
+        rows = tuple(
+            (s, i["label"], i["setup"] or i["description"], i["duration"], i["count"])
+            for s in ss
+            for i in (scenario_info(run, s),)
+        )
+        out += [
+            Heading("Scenarios"),
+            Para(
+                "Every variant flies every scenario at every fidelity with the same seeds "
+                "(run 0 has the same initial state and noise for every variant)."
+            ),
+            Table(
+                ("scenario", "label", "setup", "duration (s)", "runs"),
+                rows,
+                cls="scenarios",
+                numeric=(False, False, False, True, True),
+            ),
+        ]
     fs = fidelities(run)
     settings = (run.stage("verification") or {}).get("fidelity_settings") or {}
     if fs:
-        out += [Heading("Fidelities"),
-                Table(("fidelity", "settings"), tuple((f, fmt(settings.get(f, {}))) for f in fs),
-                      cls="fidelities")]
+        out += [
+            Heading("Fidelities"),
+            Table(
+                ("fidelity", "settings"),
+                tuple((f, fmt(settings.get(f, {}))) for f in fs),
+                cls="fidelities",
+            ),
+        ]
     reqs = design.get("requirements") or []
     if reqs and all(isinstance(r, dict) for r in reqs):
-        shown = [{k: ("all" if isinstance(x, list) and not x else x) for k, x in r.items()}
-                 for r in reqs]
-        out += [Heading("Requirements"),
-                Para("Each requirement holds from its time \"after\" (s) on, for the "
-                     "fidelities, scenarios and variants listed (\"all\": every one)."),
-                dict_table(shown, cls="requirements")]
+        shown = [
+            {k: ("all" if isinstance(x, list) and not x else x) for k, x in r.items()} for r in reqs
+        ]
+        out += [
+            Heading("Requirements"),
+            Para(
+                'Each requirement holds from its time "after" (s) on, for the '
+                'fidelities, scenarios and variants listed ("all": every one).'
+            ),
+            dict_table(shown, cls="requirements"),
+        ]
     return out
 
 
 # ------------------------------------------------------------------ vehicle, trim, plant
+
 
 def _vehicle(run: SavedRun) -> list:
     out = [StageState("vehicle")]
@@ -251,13 +324,21 @@ def _vehicle(run: SavedRun) -> list:
         return out
     ov = veh.get("overrides") or {}
     text = Markup("Preset <code>{}</code> ({}{}).").format(
-        veh.get("preset", ""), veh.get("name", ""),
-        f", {veh['n_rotors']} rotors, {fmt(veh.get('mass'))} kg" if "n_rotors" in veh else "")
+        veh.get("preset", ""),
+        veh.get("name", ""),
+        f", {veh['n_rotors']} rotors, {fmt(veh.get('mass'))} kg" if "n_rotors" in veh else "",
+    )
     if ov:
-        text += Markup(" Overrides: ") + Markup(", ").join(
-            Markup("<code>{} = {}</code>").format(k, fmt(x)) for k, x in ov.items()) + "."
-    text += Markup(' Values marked <span class="guess">guess</span> are estimates, not '
-                   'measurements.')
+        text += (
+            Markup(" Overrides: ")
+            + Markup(", ").join(
+                Markup("<code>{} = {}</code>").format(k, fmt(x)) for k, x in ov.items()
+            )
+            + "."
+        )
+    text += Markup(
+        ' Values marked <span class="guess">guess</span> are estimates, not measurements.'
+    )
     out.append(Para(text))
     if veh.get("description"):
         out.append(Para(veh["description"]))
@@ -267,8 +348,14 @@ def _vehicle(run: SavedRun) -> list:
         if p.get("guess"):
             src += Markup(' <span class="guess">(guess)</span>')
         rows.append((p.get("name"), p.get("value"), p.get("unit", ""), src))
-    out.append(Table(("parameter", "value", "unit", "source"), tuple(rows), cls="parameters",
-                     numeric=(False, True, False, False)))
+    out.append(
+        Table(
+            ("parameter", "value", "unit", "source"),
+            tuple(rows),
+            cls="parameters",
+            numeric=(False, True, False, False),
+        )
+    )
     return out
 
 
@@ -278,21 +365,37 @@ def _trim(run: SavedRun) -> list:
     if not model:
         return out
     feasible = model.get("feasible", True)
-    out.append(Para(Markup("Model: <b>{}</b>. Feasible within the actuator limits: {}. {}").format(
-        model.get("description") or model.get("kind", ""),
-        Markup('<span class="pass">yes</span>') if feasible
-        else Markup('<span class="fail">no</span>'), model.get("explanation", ""))))
+    out.append(
+        Para(
+            Markup("Model: <b>{}</b>. Feasible within the actuator limits: {}. {}").format(
+                model.get("description") or model.get("kind", ""),
+                Markup('<span class="pass">yes</span>')
+                if feasible
+                else Markup('<span class="fail">no</span>'),
+                model.get("explanation", ""),
+            )
+        )
+    )
     rotor_failure = model.get("kind") == "rotor_failure"
     failed, opposite = model.get("failed_rotor"), model.get("opposite_rotor")
     if rotor_failure:
-        out.append(Para(f"Rotor failure: rotor {fmt(failed)} has lost its thrust; the opposite "
-                        f"rotor {fmt(opposite)} runs slower, and the vehicle hovers spinning "
-                        f"about its thrust axis at r̄ = {fmt(model.get('r_bar'))} rad/s."))
+        out.append(
+            Para(
+                f"Rotor failure: rotor {fmt(failed)} has lost its thrust; the opposite "
+                f"rotor {fmt(opposite)} runs slower, and the vehicle hovers spinning "
+                f"about its thrust axis at r̄ = {fmt(model.get('r_bar'))} rad/s."
+            )
+        )
     trim = model.get("trim") or []
     if trim:
-        out.append(Table(("trim quantity", "value", "unit"),
-                         tuple((q.get("name"), q.get("value"), q.get("unit", "")) for q in trim),
-                         cls="trim", numeric=(False, True, False)))
+        out.append(
+            Table(
+                ("trim quantity", "value", "unit"),
+                tuple((q.get("name"), q.get("value"), q.get("unit", "")) for q in trim),
+                cls="trim",
+                numeric=(False, True, False),
+            )
+        )
     key = "model/trim_speeds"
     if rotor_failure and key in run.arrays:
         parts = []
@@ -305,40 +408,68 @@ def _trim(run: SavedRun) -> list:
             parts.append(f"rotor {i + 1} {fmt(float(w))}{role}")
         out.append(Para("Trim rotor speeds: " + ", ".join(parts) + " rad/s.", cls="trim-speeds"))
     out.append(Heading("Plant"))
-    out.append(Para(f"States {', '.join(model.get('states', []))}; inputs "
-                    f"{', '.join(model.get('inputs', []))}; outputs "
-                    f"{', '.join(model.get('outputs', []))}."))
+    out.append(
+        Para(
+            f"States {', '.join(model.get('states', []))}; inputs "
+            f"{', '.join(model.get('inputs', []))}; outputs "
+            f"{', '.join(model.get('outputs', []))}."
+        )
+    )
     act = model.get("actuator")
     if act:
-        out.append(Para(f"Actuator model: motor lag τ_m = {fmt(act.get('tau_m'))} s, delay "
-                        f"{fmt(act.get('delay'))} s (Padé order {fmt(act.get('pade_order'))}); "
-                        f"the controllers are designed on the plant in series with it."))
-    rows = [("poles", ", ".join(complex_list(run.arrays["model/poles"]))
-             if "model/poles" in run.arrays else "—"),
-            ("transmission zeros", (", ".join(complex_list(run.arrays["model/zeros"])) or
-                                    "none (finite)") if "model/zeros" in run.arrays else "—")]
+        out.append(
+            Para(
+                f"Actuator model: motor lag τ_m = {fmt(act.get('tau_m'))} s, delay "
+                f"{fmt(act.get('delay'))} s (Padé order {fmt(act.get('pade_order'))}); "
+                f"the controllers are designed on the plant in series with it."
+            )
+        )
+    rows = [
+        (
+            "poles",
+            ", ".join(complex_list(run.arrays["model/poles"]))
+            if "model/poles" in run.arrays
+            else "—",
+        ),
+        (
+            "transmission zeros",
+            (", ".join(complex_list(run.arrays["model/zeros"])) or "none (finite)")
+            if "model/zeros" in run.arrays
+            else "—",
+        ),
+    ]
     sc = model.get("scalings") or {}
     if sc:
-        rows += [("input scales D_u", fmt(sc.get("inputs"))),
-                 ("output scales D_y", fmt(sc.get("outputs")))]
+        rows += [
+            ("input scales D_u", fmt(sc.get("inputs"))),
+            ("output scales D_y", fmt(sc.get("outputs"))),
+        ]
     out.append(Table(("", ""), tuple(rows), cls="plant"))
 
     def draw():
         fig, (ax,) = F.new_axes(width=5.0, height=3.2)
-        F.pzmap_plot(run.array("model/poles"), run.array("model/zeros"), ax=ax,
-                     title="plant poles and zeros")
+        F.pzmap_plot(
+            run.array("model/poles"), run.array("model/zeros"), ax=ax, title="plant poles and zeros"
+        )
         return fig
 
-    out.append(Figure("pzmap", "Poles (×) and transmission zeros (○) of the linearised plant "
-                      "(physical units).", draw, ("model/poles", "model/zeros"), "model"))
+    out.append(
+        Figure(
+            "pzmap",
+            "Poles (×) and transmission zeros (○) of the linearised plant (physical units).",
+            draw,
+            ("model/poles", "model/zeros"),
+            "model",
+        )
+    )
     return out
 
 
 # ------------------------------------------------------------------ comparison
 
+
 def _colors(run: SavedRun) -> dict:
-    return {display(run, v): F._COLORS[i % len(F._COLORS)]
-            for i, v in enumerate(variants(run))}
+    return {display(run, v): F._COLORS[i % len(F._COLORS)] for i, v in enumerate(variants(run))}
 
 
 def _metric_units(run: SavedRun) -> dict:
@@ -352,8 +483,9 @@ def _listed(x) -> list:
     return [x] if isinstance(x, str) else list(x)
 
 
-def _limits(run: SavedRun, metric: str, scenario: str, fidelity: str,
-            variants_: list | None = None) -> list[tuple]:
+def _limits(
+    run: SavedRun, metric: str, scenario: str, fidelity: str, variants_: list | None = None
+) -> list[tuple]:
     """Requirement limits on ``metric`` here, as ``(limit, from time)``.
 
     From the design's requirements (``metric``, ``max``, ``after``, and the
@@ -367,16 +499,22 @@ def _limits(run: SavedRun, metric: str, scenario: str, fidelity: str,
             continue
         lim = r.get("max", r.get("limit"))
         fid, sc, va = (_listed(r.get(k)) for k in ("fidelity", "scenarios", "variants"))
-        if ((fid and fidelity not in fid) or (sc and scenario not in sc)
-                or (va and variants_ is not None and not set(va) & set(variants_))):
+        if (
+            (fid and fidelity not in fid)
+            or (sc and scenario not in sc)
+            or (va and variants_ is not None and not set(va) & set(variants_))
+        ):
             continue
         if isinstance(lim, (int, float)) and np.isfinite(lim):
             out.add((float(lim), float(r.get("after") or 0.0)))
     if out:
         return sorted(out)
     for c in run.results.get("checks", []):
-        if c.get("kind") != "requirement" or c.get("scenario", "") not in ("", scenario) \
-                or c.get("fidelity", "") not in ("", fidelity):
+        if (
+            c.get("kind") != "requirement"
+            or c.get("scenario", "") not in ("", scenario)
+            or c.get("fidelity", "") not in ("", fidelity)
+        ):
             continue
         name = c.get("metric") or str(c.get("name", "")).split(" ")[0]
         lim = c.get("limit")
@@ -409,8 +547,10 @@ def _comparison_table(run: SavedRun, names: list) -> Table:
     fl = flights(run)
     vs, ss, fs = variants(run), scenarios(run), fidelities(run)
     cols = ["scenario", "fidelity", "variant", "runs", "outcomes"]
-    cols += [Markup("{}<br>({})").format(Markup("_<wbr>").join(m.split("_")), units.get(m) or "-")
-             for m in names]
+    cols += [
+        Markup("{}<br>({})").format(Markup("_<wbr>").join(m.split("_")), units.get(m) or "-")
+        for m in names
+    ]
     cols.append("wall time (s)")
     rows = []
     for s in ss:
@@ -418,9 +558,13 @@ def _comparison_table(run: SavedRun, names: list) -> Table:
             group = [(v, fl.get((v, s, f))) for v in vs]
             best = {}
             for m in names:
-                vals = [float(r["metrics"][m]) for _, r in group
-                        if r and isinstance((r.get("metrics") or {}).get(m), (int, float))
-                        and not math.isnan(r["metrics"][m])]
+                vals = [
+                    float(r["metrics"][m])
+                    for _, r in group
+                    if r
+                    and isinstance((r.get("metrics") or {}).get(m), (int, float))
+                    and not math.isnan(r["metrics"][m])
+                ]
                 if lower_is_better(m) and len(vals) > 1 and not all(x == vals[0] for x in vals):
                     best[m] = min(vals)
             for v, r in group:
@@ -436,8 +580,12 @@ def _comparison_table(run: SavedRun, names: list) -> Table:
                     cells.append(Cell(x, "num best") if m in best and x == best[m] else x)
                 cells.append(Cell(_volatile(_seconds(r.get("seconds"))), "num"))
                 rows.append(tuple(cells))
-    return Table(tuple(cols), tuple(rows), cls="comparison",
-                 numeric=(False, False, False, True, False) + (True,) * len(names) + (False,))
+    return Table(
+        tuple(cols),
+        tuple(rows),
+        cls="comparison",
+        numeric=(False, False, False, True, False) + (True,) * len(names) + (False,),
+    )
 
 
 def _ref_curves(run, v, s, f, rec, fn):
@@ -474,15 +622,38 @@ def _overlay(run, s, f, quantity):
     fl = flights(run)
     flown = [(v, fl[(v, s, f)]) for v in variants(run) if (v, s, f) in fl]
     spec = {
-        "tilt": (_tilt, ("euler",), "max(|φ|, |θ|) (deg)", "tilt",
-                 "Largest tilt max(|φ|, |θ|)", "max_abs_roll_pitch"),
-        "position": (_pos_error, ("position",), "|p − p_ref| (m)", "position error",
-                     "Distance from the reference position", "max_position_error"),
-        "altitude": (_alt_error, ("position",), "z − z_ref (m)", "altitude error",
-                     "Altitude relative to the reference", "max_altitude_error"),
-        "yaw_rate": (_yaw_rate, ("rates",), "yaw rate r (rad/s)", "yaw rate",
-                     "Yaw rate about the spinning equilibrium r̄ (dotted, with r̄ ± the "
-                     "requirement's limit)", None),
+        "tilt": (
+            _tilt,
+            ("euler",),
+            "max(|φ|, |θ|) (deg)",
+            "tilt",
+            "Largest tilt max(|φ|, |θ|)",
+            "max_abs_roll_pitch",
+        ),
+        "position": (
+            _pos_error,
+            ("position",),
+            "|p − p_ref| (m)",
+            "position error",
+            "Distance from the reference position",
+            "max_position_error",
+        ),
+        "altitude": (
+            _alt_error,
+            ("position",),
+            "z − z_ref (m)",
+            "altitude error",
+            "Altitude relative to the reference",
+            "max_altitude_error",
+        ),
+        "yaw_rate": (
+            _yaw_rate,
+            ("rates",),
+            "yaw rate r (rad/s)",
+            "yaw rate",
+            "Yaw rate about the spinning equilibrium r̄ (dotted, with r̄ ± the requirement's limit)",
+            None,
+        ),
     }[quantity]
     fn, arrays, ylabel, short, caption, metric = spec
     needs = []
@@ -497,28 +668,39 @@ def _overlay(run, s, f, quantity):
     colors = _colors(run)
 
     def draw():
-        groups = {display(run, v): _ref_curves(run, v, s, f, rec, fn)
-                  for v, rec in flown}
+        groups = {display(run, v): _ref_curves(run, v, s, f, rec, fn) for v, rec in flown}
         names = [v for v, _ in flown]
         limits = []
         if metric:
             lims = _limits(run, metric, s, f, names)
-            limits = _scaled(lims, np.rad2deg(1.0) if quantity == "tilt" else 1.0,
-                             both=quantity == "altitude")
+            limits = _scaled(
+                lims, np.rad2deg(1.0) if quantity == "tilt" else 1.0, both=quantity == "altitude"
+            )
         if quantity == "yaw_rate":
             r_bar = float(run.array(flight_key(flown[0][0], s, f, "r_trim")))
-            limits = [r_bar] + _scaled(_limits(run, "max_yaw_rate_error", s, f, names),
-                                       both=True, offset=r_bar)
+            limits = [r_bar] + _scaled(
+                _limits(run, "max_yaw_rate_error", s, f, names), both=True, offset=r_bar
+            )
         fig, (ax,) = F.new_axes(width=6.4, height=2.9)
-        F.overlay_plot(groups, ax=ax, ylabel=ylabel, limits=tuple(limits), colors=colors,
-                       title=f"{s} at {f}: {short}, every variant")
+        F.overlay_plot(
+            groups,
+            ax=ax,
+            ylabel=ylabel,
+            limits=tuple(limits),
+            colors=colors,
+            title=f"{s} at {f}: {short}, every variant",
+        )
         return fig
 
-    return Figure(f"cmp-{slug(s)}-{slug(f)}-{quantity}",
-                  f"{caption}, scenario {s} at {f} fidelity: run 0 of each variant (solid; the "
-                  f"same initial state and noise for every variant) and its worst run (dashed)"
-                  + ("; dotted: the requirement's limit." if metric else "."),
-                  draw, tuple(needs), "verification")
+    return Figure(
+        f"cmp-{slug(s)}-{slug(f)}-{quantity}",
+        f"{caption}, scenario {s} at {f} fidelity: run 0 of each variant (solid; the "
+        f"same initial state and noise for every variant) and its worst run (dashed)"
+        + ("; dotted: the requirement's limit." if metric else "."),
+        draw,
+        tuple(needs),
+        "verification",
+    )
 
 
 def _rotor_figure(run, s, f):
@@ -526,30 +708,48 @@ def _rotor_figure(run, s, f):
     flown = [v for v in variants(run) if (v, s, f) in fl]
     needs = []
     for v in flown:
-        needs += [flight_key(v, s, f, n) for n in ("t", "worst/rotors", "omega_max",
-                                                   "worst/saturated")]
+        needs += [
+            flight_key(v, s, f, n) for n in ("t", "worst/rotors", "omega_max", "worst/saturated")
+        ]
 
     def draw():
         n = max(len(flown), 1)
         ncols = min(n, 2)
         nrows = -(-n // ncols)
-        fig, axes = F.new_axes(ncols, nrows=nrows, width=6.4 if n == 1 else 3.4 * ncols,
-                               height=2.8 * nrows, sharey=True)
+        fig, axes = F.new_axes(
+            ncols,
+            nrows=nrows,
+            width=6.4 if n == 1 else 3.4 * ncols,
+            height=2.8 * nrows,
+            sharey=True,
+        )
         for ax, v in zip(axes, flown):
             w = int(fl[(v, s, f)].get("worst_run", 0) or 0)
-            key = [flight_key(v, s, f, n) for n in ("t", "worst/rotors", "omega_max",
-                                                    "worst/saturated")]
-            F.rotor_speed_plot(run.array(key[0]), run.array(key[1]), run.array(key[2]), ax=ax,
-                               saturated=run.array(key[3]),
-                               title=f"{display(run, v)}: worst run ({w})")
-        for ax in axes[len(flown):]:
+            key = [
+                flight_key(v, s, f, n)
+                for n in ("t", "worst/rotors", "omega_max", "worst/saturated")
+            ]
+            F.rotor_speed_plot(
+                run.array(key[0]),
+                run.array(key[1]),
+                run.array(key[2]),
+                ax=ax,
+                saturated=run.array(key[3]),
+                title=f"{display(run, v)}: worst run ({w})",
+            )
+        for ax in axes[len(flown) :]:
             ax.set_visible(False)
         return fig
 
-    return Figure(f"cmp-{slug(s)}-{slug(f)}-rotors",
-                  f"Rotor speeds of each variant's worst run, scenario {s} at {f} fidelity, "
-                  f"against their limits (dotted); red shading: a rotor command at or beyond "
-                  f"its limit.", draw, tuple(needs), "verification")
+    return Figure(
+        f"cmp-{slug(s)}-{slug(f)}-rotors",
+        f"Rotor speeds of each variant's worst run, scenario {s} at {f} fidelity, "
+        f"against their limits (dotted); red shading: a rotor command at or beyond "
+        f"its limit.",
+        draw,
+        tuple(needs),
+        "verification",
+    )
 
 
 def _comparison(run: SavedRun) -> list:
@@ -559,15 +759,25 @@ def _comparison(run: SavedRun) -> list:
         return out
     names = list(ver.get("metric_names") or [])
     meta = ver.get("metrics") or {}
-    out.append(Para("One row per scenario, fidelity and variant; each metric is the worst value "
-                    "over the scenario's runs (a run that did not reach the end counts as ∞), "
-                    "the best variant's in bold."))
+    out.append(
+        Para(
+            "One row per scenario, fidelity and variant; each metric is the worst value "
+            "over the scenario's runs (a run that did not reach the end counts as ∞), "
+            "the best variant's in bold."
+        )
+    )
     out.append(_comparison_table(run, names))
     if names:
-        out.append(Table(("metric", "unit", "meaning"),
-                         tuple((m, (meta.get(m) or {}).get("unit", ""),
-                                (meta.get(m) or {}).get("meaning", "")) for m in names),
-                         cls="metrics"))
+        out.append(
+            Table(
+                ("metric", "unit", "meaning"),
+                tuple(
+                    (m, (meta.get(m) or {}).get("unit", ""), (meta.get(m) or {}).get("meaning", ""))
+                    for m in names
+                ),
+                cls="metrics",
+            )
+        )
     for (v, s, f), rec in flights(run).items():
         for msg in list(rec.get("messages") or []) + list(rec.get("notes") or []):
             out.append(Note(f"{v} / {s} / {f}: {msg}"))
@@ -593,22 +803,28 @@ def _comparison(run: SavedRun) -> list:
 
 # ------------------------------------------------------------------ Monte-Carlo
 
+
 def _envelope_figure(run, v, s) -> Figure:
     fs = [f for f in fidelities(run) if (v, s, f) in flights(run)]
     position = _uses(run, s, POSITION_METRICS)
-    rows = [("tilt", "max(|φ|, |θ|) (deg)", "max_abs_roll_pitch", "#1f77b4"),
-            ("position_error", "|p − p_ref| (m)", "max_position_error", "#ff7f0e") if position
-            else ("altitude_error", "z − z_ref (m)", "max_altitude_error", "#ff7f0e")]
+    rows = [
+        ("tilt", "max(|φ|, |θ|) (deg)", "max_abs_roll_pitch", "#1f77b4"),
+        ("position_error", "|p − p_ref| (m)", "max_position_error", "#ff7f0e")
+        if position
+        else ("altitude_error", "z − z_ref (m)", "max_altitude_error", "#ff7f0e"),
+    ]
     if _spins(run):
         rows.append(("yaw_rate_error", "r − r̄ (rad/s)", "max_yaw_rate_error", "#2ca02c"))
-    needs = tuple(flight_key(v, s, f, n) for f in fs
-                  for n in ["t"] + [f"env/{q}" for q, *_ in rows])
+    needs = tuple(
+        flight_key(v, s, f, n) for f in fs for n in ["t"] + [f"env/{q}" for q, *_ in rows]
+    )
     label = display(run, v)
 
     def draw():
         nc = max(len(fs), 1)
-        fig, axes = F.new_axes(nc, nrows=len(rows), width=3.4 * nc, height=2.1 * len(rows),
-                               sharey="row", sharex=True)
+        fig, axes = F.new_axes(
+            nc, nrows=len(rows), width=3.4 * nc, height=2.1 * len(rows), sharey="row", sharex=True
+        )
         for i, (q, ylabel, metric, color) in enumerate(rows):
             for j, f in enumerate(fs):
                 ax = axes[i * nc + j]
@@ -618,19 +834,30 @@ def _envelope_figure(run, v, s) -> Figure:
                     quant, lims = np.rad2deg(quant), _scaled(lims, np.rad2deg(1.0))
                 else:  # a signed error has the limit both ways
                     lims = _scaled(lims, both=bool(np.nanmin(quant) < 0))
-                F.envelope_plot(run.array(flight_key(v, s, f, "t")), quant, ax=ax, color=color,
-                                limits=tuple(lims), ylabel=ylabel if j == 0 else "",
-                                title=f"{s} at {f}" if i == 0 else "")
+                F.envelope_plot(
+                    run.array(flight_key(v, s, f, "t")),
+                    quant,
+                    ax=ax,
+                    color=color,
+                    limits=tuple(lims),
+                    ylabel=ylabel if j == 0 else "",
+                    title=f"{s} at {f}" if i == 0 else "",
+                )
                 if i < len(rows) - 1:
                     ax.set_xlabel("")
                 if j > 0 and ax.get_legend() is not None:
                     ax.get_legend().remove()
         return fig
 
-    return Figure(f"env-{slug(v)}-{slug(s)}",
-                  f"Variant {label}, scenario {s}: over all runs, the min–max band, the 5–95 % "
-                  f"band and the median of each quantity, one column per fidelity; dotted: the "
-                  f"requirement's limit.", draw, needs, "verification")
+    return Figure(
+        f"env-{slug(v)}-{slug(s)}",
+        f"Variant {label}, scenario {s}: over all runs, the min–max band, the 5–95 % "
+        f"band and the median of each quantity, one column per fidelity; dotted: the "
+        f"requirement's limit.",
+        draw,
+        needs,
+        "verification",
+    )
 
 
 def _montecarlo(run: SavedRun) -> list:
@@ -639,8 +866,9 @@ def _montecarlo(run: SavedRun) -> list:
         return out
     for v in variants(run):
         out.append(Heading(_named("Variant", v, variant_info(run, v)["label"])))
-        flown = [s for s in scenarios(run) if any((v, s, f) in flights(run)
-                                                  for f in fidelities(run))]
+        flown = [
+            s for s in scenarios(run) if any((v, s, f) in flights(run) for f in fidelities(run))
+        ]
         if not flown:
             out.append(Note(f"Variant {v} flew no scenario.", "error"))
         for s in flown:
@@ -650,21 +878,27 @@ def _montecarlo(run: SavedRun) -> list:
 
 # ------------------------------------------------------------------ provenance
 
+
 def _provenance(run: SavedRun) -> list:
     prov = run.results.get("provenance", {}) or {}
     design = run.results.get("design", {}) or {}
     pk = ", ".join(f"{k} {x}" for k, x in (prov.get("packages") or {}).items())
     st = ", ".join(f"{k} {_seconds(x)}" for k, x in (prov.get("stage_seconds") or {}).items())
-    wall = _volatile(f"{_seconds(prov.get('pipeline_seconds'))} s wall, "
-                     f"{_seconds(prov.get('pipeline_cpu_seconds'))} s CPU on "
-                     f"{prov.get('cpu_count', '?')} cores ({st}); stages only, the report is "
-                     f"rendered after")
-    rows = (("design", prov.get("design_name") or design.get("name", "")),
-            ("design sha256", Markup("<code>{}</code>").format(prov.get("design_hash", ""))),
-            ("seed", prov.get("seed", "")),
-            ("python", f"{prov.get('python', '')} on {prov.get('platform', '')}"),
-            ("packages", pk), ("pipeline wall time", wall),
-            ("created", _volatile(str(prov.get("created", "")))))
+    wall = _volatile(
+        f"{_seconds(prov.get('pipeline_seconds'))} s wall, "
+        f"{_seconds(prov.get('pipeline_cpu_seconds'))} s CPU on "
+        f"{prov.get('cpu_count', '?')} cores ({st}); stages only, the report is "
+        f"rendered after"
+    )
+    rows = (
+        ("design", prov.get("design_name") or design.get("name", "")),
+        ("design sha256", Markup("<code>{}</code>").format(prov.get("design_hash", ""))),
+        ("seed", prov.get("seed", "")),
+        ("python", f"{prov.get('python', '')} on {prov.get('platform', '')}"),
+        ("packages", pk),
+        ("pipeline wall time", wall),
+        ("created", _volatile(str(prov.get("created", "")))),
+    )
     out = [Table(("", ""), tuple((Cell(k, header=True), x) for k, x in rows), cls="provenance")]
     if run.design_toml:
         out += [Para("Resolved design:"), Pre(run.design_toml)]
@@ -673,22 +907,29 @@ def _provenance(run: SavedRun) -> list:
 
 # ------------------------------------------------------------------ all
 
+
 def _variant_heading(run: SavedRun, v: str) -> str:
     info = variant_info(run, v)
-    return f"Controller {v} ({info['kind']})" + (f": {info['label']}" if info["label"] != v
-                                                  else "")
+    return f"Controller {v} ({info['kind']})" + (f": {info['label']}" if info["label"] != v else "")
 
 
 def build_sections(run: SavedRun) -> list[Section]:
     """Every section of the report of ``run``, in order."""
-    builders = {"summary": _summary, "design": _design, "vehicle": _vehicle, "trim": _trim,
-                "comparison": _comparison, "montecarlo": _montecarlo, "provenance": _provenance}
+    builders = {
+        "summary": _summary,
+        "design": _design,
+        "vehicle": _vehicle,
+        "trim": _trim,
+        "comparison": _comparison,
+        "montecarlo": _montecarlo,
+        "provenance": _provenance,
+    }
     out = []
     for sid, heading in SECTIONS:
         if sid == "comparison":
             for v in variants(run):
-                out.append(Section(variant_section_id(v), _variant_heading(run, v),
-                                   variant_blocks(run, v)))
+                out.append(
+                    Section(variant_section_id(v), _variant_heading(run, v), variant_blocks(run, v))
+                )
         out.append(Section(sid, heading, builders[sid](run)))
     return out
-

@@ -56,13 +56,15 @@ class Campaign(Result):
     def to_dict(self) -> dict:
         """JSON-able record (results must themselves be JSON-able: plain data, numpy values,
         results with ``to_dict()``)."""
-        return jsonable({
-            "n_tasks": len(self.results),
-            "entropy": str(self.entropy),
-            "executor": self.executor,
-            "params": list(self.params),
-            "results": list(self.results),
-        })
+        return jsonable(
+            {
+                "n_tasks": len(self.results),
+                "entropy": str(self.entropy),
+                "executor": self.executor,
+                "params": list(self.params),
+                "results": list(self.results),
+            }
+        )
 
 
 def run_campaign(fn, params, executor: cf.Executor | None = None, seed=0) -> Campaign:
@@ -104,15 +106,21 @@ def run_campaign(fn, params, executor: cf.Executor | None = None, seed=0) -> Cam
         raise SpecError("run_campaign.fn", f"expected a callable fn(param, seed), got {fn!r}")
     params = tuple(params)
     if isinstance(seed, np.random.SeedSequence):
-        root = np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key, pool_size=seed.pool_size)
+        root = np.random.SeedSequence(
+            seed.entropy, spawn_key=seed.spawn_key, pool_size=seed.pool_size
+        )
     elif isinstance(seed, (int, np.integer)) and seed >= 0:
         root = np.random.SeedSequence(int(seed))
     else:
-        raise SpecError("run_campaign.seed", f"expected a non-negative int or a SeedSequence, got {seed!r}")
+        raise SpecError(
+            "run_campaign.seed", f"expected a non-negative int or a SeedSequence, got {seed!r}"
+        )
     seeds = root.spawn(len(params))
     ex = _InProcess() if executor is None else executor
     if not isinstance(ex, cf.Executor) and not hasattr(ex, "submit"):
-        raise SpecError("run_campaign.executor", f"expected a concurrent.futures.Executor, got {executor!r}")
+        raise SpecError(
+            "run_campaign.executor", f"expected a concurrent.futures.Executor, got {executor!r}"
+        )
     futures = [ex.submit(fn, p, s) for p, s in zip(params, seeds)]
     results = tuple(f.result() for f in futures)
     return Campaign(

@@ -65,7 +65,8 @@ def _initial_state(x0, nx):
     nq = np.linalg.norm(q, axis=1)
     if np.any(np.abs(nq - 1.0) > 1e-6):
         raise SpecError(
-            "x0", f"the quaternion x0[..., 6:10] must have unit norm, got norms {nq[np.abs(nq - 1) > 1e-6][:3]}"
+            "x0",
+            f"the quaternion x0[..., 6:10] must have unit norm, got norms {nq[np.abs(nq - 1) > 1e-6][:3]}",
         )
     x[:, 6:10] /= nq[:, None]
     return np.ascontiguousarray(x)
@@ -76,15 +77,20 @@ def _ref_source(ref, n):
     if ref is None:
         return lambda t: None, False
     if callable(ref):
+
         def f(t, _ref=ref):
             r = np.asarray(_ref(t), dtype=float)
             return np.broadcast_to(r, (n, r.shape[-1])) if r.ndim == 1 else r
+
         return f, True
     r = np.array(ref, dtype=float)
     if r.ndim == 1:
         r = np.repeat(r[None, :], n, axis=0)
     if r.ndim != 2 or r.shape[0] != n:
-        raise SpecError("ref", f"expected shape (nref,), (N, nref) with N = {n}, or a callable; got {np.shape(ref)}")
+        raise SpecError(
+            "ref",
+            f"expected shape (nref,), (N, nref) with N = {n}, or a callable; got {np.shape(ref)}",
+        )
     r.setflags(write=False)
     return (lambda t, _r=r: _r), False
 
@@ -189,7 +195,9 @@ def simulate(
     duration = _positive(duration, "duration")
     n_steps = int(round(duration / dt))
     if abs(n_steps * dt - duration) > 1e-9 * max(1.0, duration):
-        raise SpecError("duration", f"{duration:g} s is not a whole number of physics steps dt = {dt:g} s")
+        raise SpecError(
+            "duration", f"{duration:g} s is not a whole number of physics steps dt = {dt:g} s"
+        )
     if not isinstance(decimate, numbers.Integral) or decimate < 1:
         raise SpecError("decimate", f"expected an integer >= 1, got {decimate!r}")
     decimate = int(decimate)
@@ -203,7 +211,9 @@ def simulate(
         raise SpecError("sensors", f"expected a Sensors(...) or None, got {sensors!r}")
     for name in ("rate_hz", "reset", "update"):
         if not hasattr(controller, name):
-            raise SpecError("controller", f"{type(controller).__name__} has no {name!r} (controller protocol)")
+            raise SpecError(
+                "controller", f"{type(controller).__name__} has no {name!r} (controller protocol)"
+            )
 
     model, vehicle = _plant.build_model(vehicle_or_model, fid)
     nx, nu, nr = model.nx, model.nu, model.n_rotors
@@ -239,7 +249,9 @@ def simulate(
     # -- seeds: child i of the root belongs to vehicle i
     root, per_vehicle = _vehicle_seeds(seed, n)
     # per vehicle: child 0 feeds the sensors, child 1 + j disturbance j
-    sensor_rngs = [np.random.default_rng(_child(s, 0)) for s in per_vehicle] if fid.sensor_noise else []
+    sensor_rngs = (
+        [np.random.default_rng(_child(s, 0)) for s in per_vehicle] if fid.sensor_noise else []
+    )
     dist_seeds = [[_child(s, 1 + j) for s in per_vehicle] for j in range(len(disturbances))]
     noise = _NoiseBuffer(sensor_rngs, 3, 1024) if fid.sensor_noise else None
     zeros3 = np.zeros((n, 3))
@@ -274,7 +286,9 @@ def simulate(
         marks.append(np.arange(0, n_steps, kd))
     events = np.unique(np.concatenate([np.asarray(m, dtype=np.int64) for m in marks]))
     events = events[events <= n_steps]
-    ev_groups = np.ascontiguousarray(need[:, events].T)  # (E, 4) sensor groups sampled at each event
+    ev_groups = np.ascontiguousarray(
+        need[:, events].T
+    )  # (E, 4) sensor groups sampled at each event
     ev_any = ev_groups.any(axis=1).tolist()
     events = events.tolist()
     events.append(n_steps + 1)
@@ -284,7 +298,9 @@ def simulate(
     if fid.reversible_rotors:  # rotors that can pull: speeds in [-omega_max, omega_max]
         u_min[:nr] = -u_max[:nr]
     clip = clip_compensate if fid.clipping == "compensate" else clip_naive
-    shift = _plant.shift_direction(model, vehicle, nr) if fid.clipping == "compensate" else np.ones(nr)
+    shift = (
+        _plant.shift_direction(model, vehicle, nr) if fid.clipping == "compensate" else np.ones(nr)
+    )
 
     # -- logs
     n_log = n_steps // decimate + 1
@@ -422,7 +438,9 @@ def simulate(
         "physics_rate_hz": 1.0 / dt,
         "physics_steps": n_steps,
         "events": len(events) - 1,
-        "seed": None if root is None else (int(root.entropy) if isinstance(root.entropy, int) else repr(root.entropy)),
+        "seed": None
+        if root is None
+        else (int(root.entropy) if isinstance(root.entropy, int) else repr(root.entropy)),
         "sensors": sensors.to_dict() if use_y else None,
         "bounds": bounds.to_dict(),
         "disturbances": [type(d).__name__ for d in disturbances],
@@ -430,9 +448,21 @@ def simulate(
         "faults": [repr(f) for f in getattr(faults, "events", faults)],
     }
     return SimResult(
-        t=t_log, x=x_log, u=u_log, u_cmd=ucmd_log, valid=valid, outcome=outcome, reason=reason,
-        t_end=t_end, ref=ref_log, u_min=u_min, u_max=u_max, dt=dt, decimate=decimate,
-        fidelity=fid.to_dict(), info=info,
+        t=t_log,
+        x=x_log,
+        u=u_log,
+        u_cmd=ucmd_log,
+        valid=valid,
+        outcome=outcome,
+        reason=reason,
+        t_end=t_end,
+        ref=ref_log,
+        u_min=u_min,
+        u_max=u_max,
+        dt=dt,
+        decimate=decimate,
+        fidelity=fid.to_dict(),
+        info=info,
     )
 
 
@@ -442,16 +472,22 @@ def _vehicle_seeds(seed, n):
     sequence of N SeedSequences is used as given."""
     if isinstance(seed, (list, tuple)):
         if len(seed) != n or not all(isinstance(s, np.random.SeedSequence) for s in seed):
-            raise SpecError("seed", f"expected an int, a SeedSequence or {n} SeedSequences, got {seed!r}")
+            raise SpecError(
+                "seed", f"expected an int, a SeedSequence or {n} SeedSequences, got {seed!r}"
+            )
         return None, list(seed)
     if isinstance(seed, np.random.SeedSequence):
         root = seed
     elif isinstance(seed, numbers.Integral) and seed >= 0:
         root = np.random.SeedSequence(int(seed))
     else:
-        raise SpecError("seed", f"expected a non-negative int, a SeedSequence or a list of them, got {seed!r}")
+        raise SpecError(
+            "seed", f"expected a non-negative int, a SeedSequence or a list of them, got {seed!r}"
+        )
     kids = [
-        np.random.SeedSequence(root.entropy, spawn_key=tuple(root.spawn_key) + (i,), pool_size=root.pool_size)
+        np.random.SeedSequence(
+            root.entropy, spawn_key=tuple(root.spawn_key) + (i,), pool_size=root.pool_size
+        )
         for i in range(n)
     ]
     return root, kids
@@ -459,7 +495,9 @@ def _vehicle_seeds(seed, n):
 
 def _child(ss, k):
     """Child k of a SeedSequence, from its spawn key (does not consume ``ss``)."""
-    return np.random.SeedSequence(ss.entropy, spawn_key=tuple(ss.spawn_key) + (k,), pool_size=ss.pool_size)
+    return np.random.SeedSequence(
+        ss.entropy, spawn_key=tuple(ss.spawn_key) + (k,), pool_size=ss.pool_size
+    )
 
 
 def vehicle_seed(seed, i):
@@ -474,7 +512,9 @@ def vehicle_seed(seed, i):
     True
     """
     root, _ = _vehicle_seeds(seed, 0)
-    return np.random.SeedSequence(root.entropy, spawn_key=tuple(root.spawn_key) + (int(i),), pool_size=root.pool_size)
+    return np.random.SeedSequence(
+        root.entropy, spawn_key=tuple(root.spawn_key) + (int(i),), pool_size=root.pool_size
+    )
 
 
 def _reason(code, xv, bounds):

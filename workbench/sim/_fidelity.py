@@ -199,7 +199,10 @@ class Sensors(Result):
             ok = isinstance(v, (int, float)) and math.isfinite(v)
             ok = ok and (v > 0 if f.name.endswith("_hz") else v >= 0)
             if not ok:
-                raise SpecError(f"sensors.{f.name}", f"expected a finite {'positive' if f.name.endswith('_hz') else 'non-negative'} number, got {v!r}")
+                raise SpecError(
+                    f"sensors.{f.name}",
+                    f"expected a finite {'positive' if f.name.endswith('_hz') else 'non-negative'} number, got {v!r}",
+                )
 
 
 @dataclass(frozen=True)

@@ -150,4 +150,3 @@ def clip_compensate(u, out, lo, hi, nr, v):
             elif x > hi[j]:
                 x = hi[j]
             out[i, j] = x
-

@@ -9,12 +9,21 @@ import numpy as np
 
 from ..errors import ModelError, SpecError
 
-__all__ = ["build_model", "make_env", "Disturbances", "schedule_faults", "apply_fault", "input_limits",
-           "shift_direction"]
+__all__ = [
+    "build_model",
+    "make_env",
+    "Disturbances",
+    "schedule_faults",
+    "apply_fault",
+    "input_limits",
+    "shift_direction",
+]
 
 
 def _is_model(obj) -> bool:
-    return all(hasattr(obj, a) for a in ("nx", "nu", "n_rotors", "step", "hover_state", "hover_input"))
+    return all(
+        hasattr(obj, a) for a in ("nx", "nu", "n_rotors", "step", "hover_state", "hover_input")
+    )
 
 
 def build_model(vehicle_or_model, fid):
@@ -44,8 +53,9 @@ def make_env(model, n, fid):
     """A per-vehicle environment for n vehicles with the fidelity's actuator flags
     (``Env.saturate`` covers the speed limits and the motor rate limit)."""
     if fid.reversible_rotors:
-        return model.env(n, instant_motors=not fid.motor_lag, saturate=fid.saturation,
-                         reversible=True)
+        return model.env(
+            n, instant_motors=not fid.motor_lag, saturate=fid.saturation, reversible=True
+        )
     return model.env(n, instant_motors=not fid.motor_lag, saturate=fid.saturation)
 
 
@@ -129,13 +139,19 @@ class Disturbances:
         self.env = env
         for d, s in zip(self.items, seeds):
             if not (hasattr(d, "reset") and hasattr(d, "sample")):
-                raise SpecError("disturbances", f"{type(d).__name__} has no reset(n, rng)/sample(t, dt)")
+                raise SpecError(
+                    "disturbances", f"{type(d).__name__} has no reset(n, rng)/sample(t, dt)"
+                )
             target = getattr(d, "target", "wind_force")
             if target not in self.ENV_TARGETS + ("measurement",):
                 raise SpecError("disturbances", f"{type(d).__name__}: unknown target {target!r}")
             d.reset(n, BatchGenerator(s))
-        self.env_items = [d for d in self.items if getattr(d, "target", "wind_force") != "measurement"]
-        self.meas_items = [d for d in self.items if getattr(d, "target", "wind_force") == "measurement"]
+        self.env_items = [
+            d for d in self.items if getattr(d, "target", "wind_force") != "measurement"
+        ]
+        self.meas_items = [
+            d for d in self.items if getattr(d, "target", "wind_force") == "measurement"
+        ]
         self.fields = [getattr(env, k) for k in self.ENV_TARGETS]  # views into the Env
         self.base = [f.copy() for f in self.fields]
         self.index = {k: i for i, k in enumerate(self.ENV_TARGETS)}
@@ -192,7 +208,9 @@ def input_limits(model):
     v = getattr(model, "vehicle", None)
     rotors = getattr(model, "rotors", None) or getattr(v, "rotors", None)
     if rotors is None:
-        raise ModelError(f"{type(model).__name__}: no rotors or u_min/u_max to take input limits from")
+        raise ModelError(
+            f"{type(model).__name__}: no rotors or u_min/u_max to take input limits from"
+        )
     lo = [r.omega_min for r in rotors]
     hi = [r.omega_max for r in rotors]
     if getattr(v, "flaps", None) is not None:

@@ -144,7 +144,9 @@ class SimResult(Result):
             msgs = self.messages()
             head = "; ".join(f"vehicle {i}: {msgs[i]}" for i in bad[:3])
             more = f" (and {len(bad) - 3} more)" if len(bad) > 3 else ""
-            raise SimulationDiverged(f"simulation: {len(bad)} of {self.n} vehicles stopped: {head}{more}")
+            raise SimulationDiverged(
+                f"simulation: {len(bad)} of {self.n} vehicles stopped: {head}{more}"
+            )
         return self
 
     def euler(self) -> np.ndarray:
@@ -155,10 +157,21 @@ class SimResult(Result):
         """The result of vehicle i alone (N = 1)."""
         sl = slice(i, i + 1)
         return SimResult(
-            t=self.t, x=self.x[sl], u=self.u[sl], u_cmd=self.u_cmd[sl], valid=self.valid[sl],
-            outcome=self.outcome[sl], reason=self.reason[sl], t_end=self.t_end[sl],
-            ref=None if self.ref is None else self.ref[sl], u_min=self.u_min, u_max=self.u_max,
-            dt=self.dt, decimate=self.decimate, fidelity=self.fidelity, info=self.info,
+            t=self.t,
+            x=self.x[sl],
+            u=self.u[sl],
+            u_cmd=self.u_cmd[sl],
+            valid=self.valid[sl],
+            outcome=self.outcome[sl],
+            reason=self.reason[sl],
+            t_end=self.t_end[sl],
+            ref=None if self.ref is None else self.ref[sl],
+            u_min=self.u_min,
+            u_max=self.u_max,
+            dt=self.dt,
+            decimate=self.decimate,
+            fidelity=self.fidelity,
+            info=self.info,
         )
 
     # ----------------------------------------------------------------- metrics
@@ -171,7 +184,12 @@ class SimResult(Result):
                 raise ValueError("target: no reference was logged; pass target=")
             target = self.ref[..., : sig.shape[-1]] if sig.ndim == 3 else self.ref[..., 0]
         tgt = np.asarray(target, dtype=float)
-        if sig.ndim == 3 and tgt.ndim == 2 and tgt.shape[0] == self.n and tgt.shape[1] == sig.shape[-1]:
+        if (
+            sig.ndim == 3
+            and tgt.ndim == 2
+            and tgt.shape[0] == self.n
+            and tgt.shape[1] == sig.shape[-1]
+        ):
             tgt = tgt[:, None, :]
         elif sig.ndim == 2 and tgt.ndim == 1 and tgt.shape[0] == self.n:
             tgt = tgt[:, None]
@@ -211,8 +229,9 @@ class SimResult(Result):
         out = np.where(m, en, -np.inf).max(axis=1)
         return np.where(m.any(axis=1), out, np.nan)
 
-    def settling_time(self, idx: int, final, *, t_step: float = 0.0, tol: float = 0.02,
-                      initial=None) -> np.ndarray:
+    def settling_time(
+        self, idx: int, final, *, t_step: float = 0.0, tol: float = 0.02, initial=None
+    ) -> np.ndarray:
         """(N,) time after ``t_step`` from which component ``idx`` stays within
         ``tol·|final − initial|`` of ``final``, s; ``inf`` if it never does
         (or the vehicle stopped early).
@@ -283,24 +302,32 @@ class SimResult(Result):
         if self.ref is not None and self.ref.shape[-1] >= 3:
             metrics["position_rms_error_m"] = [float(v) for v in self.rms_error()]
             metrics["position_max_error_m"] = [float(v) for v in self.max_error()]
-        return jsonable({
-            "n": self.n,
-            "duration": float(self.t[-1]),
-            "dt": float(self.dt),
-            "decimate": int(self.decimate),
-            "fidelity": dict(self.fidelity),
-            "outcomes": counts,
-            "vehicles": vehicles,
-            "metrics": metrics,
-            "info": self.info,
-        })
+        return jsonable(
+            {
+                "n": self.n,
+                "duration": float(self.t[-1]),
+                "dt": float(self.dt),
+                "decimate": int(self.decimate),
+                "fidelity": dict(self.fidelity),
+                "outcomes": counts,
+                "vehicles": vehicles,
+                "metrics": metrics,
+                "info": self.info,
+            }
+        )
 
     def arrays(self) -> dict:
         """Name → numpy array, for ``numpy.savez``."""
         out = {
-            "t": self.t, "x": self.x, "u": self.u, "u_cmd": self.u_cmd, "valid": self.valid,
-            "t_end": self.t_end, "outcome": np.array([o.code for o in self.outcome], dtype=np.int8),
-            "u_min": self.u_min, "u_max": self.u_max,
+            "t": self.t,
+            "x": self.x,
+            "u": self.u,
+            "u_cmd": self.u_cmd,
+            "valid": self.valid,
+            "t_end": self.t_end,
+            "outcome": np.array([o.code for o in self.outcome], dtype=np.int8),
+            "u_min": self.u_min,
+            "u_max": self.u_max,
         }
         if self.ref is not None:
             out["ref"] = self.ref

@@ -54,8 +54,10 @@ def _partition(P, nmeas, ncon):
         raise ModelError("P: hinfsyn supports continuous-time generalised plants only")
     ny, nu = D.shape
     if not (0 < ncon < nu) or not (0 < nmeas < ny):
-        raise ModelError(f"nmeas/ncon: expected 0 < ncon < {nu} and 0 < nmeas < {ny}, got "
-                         f"nmeas={nmeas}, ncon={ncon}")
+        raise ModelError(
+            f"nmeas/ncon: expected 0 < ncon < {nu} and 0 < nmeas < {ny}, got "
+            f"nmeas={nmeas}, ncon={ncon}"
+        )
     nw, nz = nu - ncon, ny - nmeas
     B1, B2 = B[:, :nw], B[:, nw:]
     C1, C2 = C[:nz], C[nz:]
@@ -75,11 +77,16 @@ def _lft(parts, K):
     Yw = Mi @ D21
     Ux = np.hstack([np.zeros((Ck.shape[0], n)), Ck]) + Dk @ Yx
     Uw = Dk @ Yw
-    Acl = np.block([[A, np.zeros((n, nk))], [np.zeros((nk, n)), Ak]]) \
-        + np.vstack([B2, np.zeros((nk, B2.shape[1]))]) @ Ux \
+    Acl = (
+        np.block([[A, np.zeros((n, nk))], [np.zeros((nk, n)), Ak]])
+        + np.vstack([B2, np.zeros((nk, B2.shape[1]))]) @ Ux
         + np.vstack([np.zeros((n, Bk.shape[1])), Bk]) @ Yx
-    Bcl = np.vstack([B1, np.zeros((nk, B1.shape[1]))]) + np.vstack([B2, np.zeros((nk, B2.shape[1]))]) @ Uw \
+    )
+    Bcl = (
+        np.vstack([B1, np.zeros((nk, B1.shape[1]))])
+        + np.vstack([B2, np.zeros((nk, B2.shape[1]))]) @ Uw
         + np.vstack([np.zeros((n, Bk.shape[1])), Bk]) @ Yw
+    )
     Ccl = np.hstack([C1, np.zeros((C1.shape[0], nk))]) + D12 @ Ux
     Dcl = D11 + D12 @ Uw
     return Acl, Bcl, Ccl, Dcl
@@ -101,8 +108,10 @@ def _h2_controller(parts):
         X = sla.solve_continuous_are(A, B2, C1.T @ C1 + eps * np.eye(n), R1, s=C1.T @ D12)
         Y = sla.solve_continuous_are(A.T, C2.T, B1 @ B1.T + eps * np.eye(n), R2, s=B1 @ D21.T)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise SynthesisError(f"hinfsyn: no stabilising H2 controller ((A, B2) not stabilisable or "
-                             f"(C2, A) not detectable): {exc}") from exc
+        raise SynthesisError(
+            f"hinfsyn: no stabilising H2 controller ((A, B2) not stabilisable or "
+            f"(C2, A) not detectable): {exc}"
+        ) from exc
     F = -np.linalg.solve(R1, B2.T @ X + D12.T @ C1)
     L = -(Y @ C2.T + B1 @ D21.T) @ np.linalg.inv(R2)
     # observer on y − D22 u:  ẋk = A xk + B2 u + L (C2 xk + D22 u − y), u = F xk
@@ -110,8 +119,9 @@ def _h2_controller(parts):
     return Ak, -L, F, np.zeros((F.shape[0], C2.shape[0]))
 
 
-def hinfsyn(P, nmeas: int, ncon: int, *, gtol: float = 1e-6, gamma_start: float | None = None
-            ) -> HinfsynResult:
+def hinfsyn(
+    P, nmeas: int, ncon: int, *, gtol: float = 1e-6, gamma_start: float | None = None
+) -> HinfsynResult:
     r"""H∞ output-feedback synthesis for a continuous generalised plant.
 
     ``P`` maps ``[w; u]`` to ``[z; y]`` (the last ``nmeas`` outputs are the
@@ -177,7 +187,12 @@ def hinfsyn(P, nmeas: int, ncon: int, *, gtol: float = 1e-6, gamma_start: float 
 
     def unpack(o):
         K = tuple(np.atleast_2d(np.asarray(x, dtype=float)) for x in o[1:5])
-        return (K[0].reshape(n, n), K[1].reshape(n, nmeas), K[2].reshape(ncon, n), K[3].reshape(ncon, nmeas))
+        return (
+            K[0].reshape(n, n),
+            K[1].reshape(n, nmeas),
+            K[2].reshape(ncon, n),
+            K[3].reshape(ncon, nmeas),
+        )
 
     # The controller at the bisection's last γ is nearly optimal and can be
     # numerically fragile; back off γ slightly (job 4: suboptimal controller at
@@ -199,13 +214,21 @@ def hinfsyn(P, nmeas: int, ncon: int, *, gtol: float = 1e-6, gamma_start: float 
         if g <= gam * (1 + 1e-6) + 1e-12:
             break
     else:
-        raise SynthesisError(f"hinfsyn: no verified controller near gamma = {gam_opt:.6g} "
-                             "(closed loop unstable or its norm above gamma)")
+        raise SynthesisError(
+            f"hinfsyn: no verified controller near gamma = {gam_opt:.6g} "
+            "(closed loop unstable or its norm above gamma)"
+        )
     poles = np.linalg.eigvals(cl[0])
     Kneg = (Kl[0], Kl[1], -Kl[2], -Kl[3])
-    return HinfsynResult(K=_lti.make_ss(*Kneg), K_lft=_lti.make_ss(*Kl), gamma=gam, hinf_norm=float(g),
-                         gamma_start=float(gamma_start), closed_loop=_lti.make_ss(*cl),
-                         closed_loop_poles=poles)
+    return HinfsynResult(
+        K=_lti.make_ss(*Kneg),
+        K_lft=_lti.make_ss(*Kl),
+        gamma=gam,
+        hinf_norm=float(g),
+        gamma_start=float(gamma_start),
+        closed_loop=_lti.make_ss(*cl),
+        closed_loop_poles=poles,
+    )
 
 
 def ncf_plant(G) -> control.StateSpace:

@@ -18,9 +18,13 @@ from ._ncf import NcfsynResult, ncfsyn
 __all__ = ["target_loop", "loopsyn", "LoopsynResult", "FitRow"]
 
 
-def target_loop(dc_gain_db: float = 60.0, crossover: float = 100.0, slope: float = -20.0,
-                rolloff: float | None = None, rolloff_corner: float | None = None,
-                ) -> control.TransferFunction:
+def target_loop(
+    dc_gain_db: float = 60.0,
+    crossover: float = 100.0,
+    slope: float = -20.0,
+    rolloff: float | None = None,
+    rolloff_corner: float | None = None,
+) -> control.TransferFunction:
     r"""A SISO target loop shape from its features.
 
     ``gd(s) = g0 / (s/ωb + 1)^k · 1/(s/ωr + 1)^m`` with ``g0 = 10^(dc_gain_db/20)``,
@@ -64,7 +68,8 @@ def target_loop(dc_gain_db: float = 60.0, crossover: float = 100.0, slope: float
     m = -rolloff / 20.0 - k
     if m < 0 or abs(m - round(m)) > 1e-12:
         raise ModelError(
-            f"target_loop: rolloff must be a multiple of -20 dB/decade not above slope {slope}, got {rolloff}")
+            f"target_loop: rolloff must be a multiple of -20 dB/decade not above slope {slope}, got {rolloff}"
+        )
     m = int(round(m))
     wr = 10.0 * crossover if rolloff_corner is None else float(rolloff_corner)
     g0 = 10 ** (dc_gain_db / 20.0)
@@ -74,7 +79,9 @@ def target_loop(dc_gain_db: float = 60.0, crossover: float = 100.0, slope: float
 
     wb0 = crossover / math.sqrt(g0 ** (2.0 / k) - 1.0)
     if m:
-        wb = so.brentq(lambda lw: math.log(mag(math.exp(lw))), math.log(wb0) - 10, math.log(crossover))
+        wb = so.brentq(
+            lambda lw: math.log(mag(math.exp(lw))), math.log(wb0) - 10, math.log(crossover)
+        )
         wb = math.exp(wb)
     else:
         wb = wb0
@@ -164,6 +171,7 @@ class LoopsynResult(Result):
 def _crossover(gd, dt):
     """Gain-crossover frequency of the SISO target, rad/s."""
     A, B, C, D, _ = _lti.ss_data(gd)
+
     def f(lw):
         return abs(_lti.freqresp(A, B, C, D, [math.exp(lw)], dt)[0, 0, 0]) - 1.0
 
@@ -197,7 +205,7 @@ def _smooth_log(y, half_width):
     """Running median over ±half_width samples (removes narrow resonance spikes)."""
     out = np.empty_like(y)
     for i in range(y.size):
-        out[i] = np.median(y[max(0, i - half_width): i + half_width + 1])
+        out[i] = np.median(y[max(0, i - half_width) : i + half_width + 1])
     return out
 
 
@@ -227,18 +235,23 @@ def _fit_minphase(w, target_db, weight, max_order):
             pts = np.linspace(lo, hi, npl + nz + 2)[1:-1]
             x0 = np.concatenate([[np.median(target_db[:5]) / 20], pts[1::2][:nz], pts[0::2][:npl]])
             if x0.size != 1 + nz + npl:
-                x0 = np.concatenate([[target_db[0] / 20], np.linspace(lo, hi, nz + 2)[1:-1],
-                                     np.linspace(lo, hi, npl + 2)[1:-1]])
+                x0 = np.concatenate(
+                    [
+                        [target_db[0] / 20],
+                        np.linspace(lo, hi, nz + 2)[1:-1],
+                        np.linspace(lo, hi, npl + 2)[1:-1],
+                    ]
+                )
             lb = np.concatenate([[-np.inf], np.full(nz + npl, lo)])
             ub = np.concatenate([[np.inf], np.full(nz + npl, hi)])
             x0 = np.clip(x0, lb + 1e-9, ub - 1e-9)
             r = so.least_squares(fun, x0, jac=jac, bounds=(lb, ub), max_nfev=400)
-            rms = math.sqrt(np.mean(r.fun ** 2))
+            rms = math.sqrt(np.mean(r.fun**2))
             # prefer lower orders unless the fit improves by more than 0.25 dB or 10 % rms
             if best is None or rms < min(best[0] - 0.25, 0.9 * best[0]):
                 best = (rms, r.x, nz, npl)
     _, x, nz, npl = best
-    z, p = 10 ** x[1:1 + nz], 10 ** x[1 + nz:]
+    z, p = 10 ** x[1 : 1 + nz], 10 ** x[1 + nz :]
     # DC gain 10^(x0): k ∏(s+z)/∏(s+p) with k = 10^x0 ∏p/∏z
     k = 10 ** x[0] * np.prod(p) / np.prod(z)
     num = k * np.poly(-z) if nz else np.array([k])
@@ -256,7 +269,12 @@ def _fit_table(L, gd_resp, w, wc, dt):
     gsv = _svals(gd_resp)
     gmin, gmax = gsv[:, -1], gsv[:, 0]
     rows = []
-    bands = [("low", w[0], wc / 10), ("below", wc / 10, wc), ("above", wc, wc * 10), ("high", wc * 10, w[-1])]
+    bands = [
+        ("low", w[0], wc / 10),
+        ("below", wc / 10, wc),
+        ("above", wc, wc * 10),
+        ("high", wc * 10, w[-1]),
+    ]
     for name, a, b in bands:
         sel = (w >= a) & (w <= b)
         if not sel.any():
@@ -269,13 +287,29 @@ def _fit_table(L, gd_resp, w, wc, dt):
         else:
             short = 0.0
             exc = float(np.max(20 * np.log10(sv[sel, 0] / gmax[sel])))
-        rows.append(FitRow(band=name, w_lo=float(a), w_hi=float(b), shortfall_db=short,
-                           excess_db=exc, mean_dev_db=float(dev)))
+        rows.append(
+            FitRow(
+                band=name,
+                w_lo=float(a),
+                w_hi=float(b),
+                shortfall_db=short,
+                excess_db=exc,
+                mean_dev_db=float(dev),
+            )
+        )
     return tuple(rows)
 
 
-def loopsyn(G, Gd, *, W=None, factor: float = 1.1, tol: float | None = None,
-            fit_order: int = 3, band_decades: tuple = (3.0, 2.0)) -> LoopsynResult:
+def loopsyn(
+    G,
+    Gd,
+    *,
+    W=None,
+    factor: float = 1.1,
+    tol: float | None = None,
+    fit_order: int = 3,
+    band_decades: tuple = (3.0, 2.0),
+) -> LoopsynResult:
     r"""H∞ loop-shaping design to a target loop ``Gd`` (square plants, or ``ny ≤ nu``).
 
     Method (this workbench's own construction, after the shaping procedure of
@@ -336,7 +370,9 @@ def loopsyn(G, Gd, *, W=None, factor: float = 1.1, tol: float | None = None,
     """
     A0, B0, C0, D0, dt = _lti.ss_data(G, "G")
     if dt:
-        raise ModelError("G: loopsyn needs a continuous-time plant (discretise the controller afterwards)")
+        raise ModelError(
+            "G: loopsyn needs a continuous-time plant (discretise the controller afterwards)"
+        )
     ny, nu = D0.shape
     if ny > nu:
         raise ModelError(f"G: loopsyn needs ny <= nu, got ny={ny}, nu={nu}")
@@ -345,7 +381,9 @@ def loopsyn(G, Gd, *, W=None, factor: float = 1.1, tol: float | None = None,
         raise ModelError("Gd: the target loop must be continuous time")
     if gD.shape == (1, 1):
         gd_list = [Gd] * ny
-        gd_full = _lti.ss_data(control.append(*([control.ss(Gd)] * ny)) if ny > 1 else control.ss(Gd))[:4]
+        gd_full = _lti.ss_data(
+            control.append(*([control.ss(Gd)] * ny)) if ny > 1 else control.ss(Gd)
+        )[:4]
     elif gD.shape == (ny, ny):
         Gds = _lti.as_ss(Gd, "Gd")
         gd_list = [Gds[i, i] for i in range(ny)]
@@ -398,7 +436,18 @@ def loopsyn(G, Gd, *, W=None, factor: float = 1.1, tol: float | None = None,
     m_out = margins(_lti.make_ss(*L_out))
     m_in = margins(_lti.make_ss(*L_in))
     Kss = _lti.make_ss(*K)
-    return LoopsynResult(K=Kss, W=Wss, Gd=control.tf(Gd) if not isinstance(Gd, control.TransferFunction) else Gd,
-                         gamma=design.gamma, gamma_min=design.gamma_min, b=float(b), design=design,
-                         fit_shaped=fit_s, fit_achieved=fit_a, margins_output=m_out, margins_input=m_in,
-                         crossover=float(wc), order=int(Kss.nstates))
+    return LoopsynResult(
+        K=Kss,
+        W=Wss,
+        Gd=control.tf(Gd) if not isinstance(Gd, control.TransferFunction) else Gd,
+        gamma=design.gamma,
+        gamma_min=design.gamma_min,
+        b=float(b),
+        design=design,
+        fit_shaped=fit_s,
+        fit_achieved=fit_a,
+        margins_output=m_out,
+        margins_input=m_in,
+        crossover=float(wc),
+        order=int(Kss.nstates),
+    )

@@ -54,11 +54,11 @@ def as_ss(G: Any, name: str = "G") -> control.StateSpace:
         return control.ss([], [], [], [[float(G)]])
     if isinstance(G, np.ndarray) and G.ndim <= 2 and np.isrealobj(G):
         D = np.atleast_2d(np.asarray(G, dtype=float))
-        return control.ss(np.zeros((0, 0)), np.zeros((0, D.shape[1])),
-                          np.zeros((D.shape[0], 0)), D)
+        return control.ss(np.zeros((0, 0)), np.zeros((0, D.shape[1])), np.zeros((D.shape[0], 0)), D)
     raise ModelError(
         f"{name}: expected a python-control StateSpace/TransferFunction, a scalar or a "
-        f"real 2-D array, got {type(G).__name__}")
+        f"real 2-D array, got {type(G).__name__}"
+    )
 
 
 def ss_data(G: Any, name: str = "G"):
@@ -172,8 +172,7 @@ def hinfnorm(A, B, C, D, dt=0.0, *, stable: bool | None = None) -> tuple[float, 
     from slycot import ab13dd
 
     try:
-        gpeak, fpeak = ab13dd("D" if dt else "C", "I", "N", "D", n, nu, ny,
-                              A, np.eye(n), B, C, D)
+        gpeak, fpeak = ab13dd("D" if dt else "C", "I", "N", "D", n, nu, ny, A, np.eye(n), B, C, D)
     except Exception as exc:  # pragma: no cover - slycot failure is exotic
         raise NumericalError(f"H-infinity norm (SLICOT AB13DD) failed: {exc}") from exc
     g, f = float(gpeak), float(fpeak)
@@ -305,7 +304,9 @@ def _care(a, b, q, r, what):
     try:
         X = sla.solve_continuous_are(a, b, q, r)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise SynthesisError(f"{what}: the Riccati equation has no stabilising solution ({exc})") from exc
+        raise SynthesisError(
+            f"{what}: the Riccati equation has no stabilising solution ({exc})"
+        ) from exc
     X = (X + X.T) / 2
     Acl = a - b @ np.linalg.solve(r, b.T @ X)
     if not np.all(np.isfinite(X)) or not is_stable(Acl, 0.0, tol=1e-12):

@@ -54,7 +54,9 @@ def ncfmargin(P, K) -> float:
             raise ModelError(f"K: sample time {Kd[4]} does not match the plant's {Pd[4]}")
     ny, nu = Pd[3].shape
     if Kd[3].shape != (nu, ny):
-        raise ModelError(f"K: expected {nu}x{ny} (nu x ny of P), got {Kd[3].shape[0]}x{Kd[3].shape[1]}")
+        raise ModelError(
+            f"K: expected {nu}x{ny} (nu x ny of P), got {Kd[3].shape[0]}x{Kd[3].shape[1]}"
+        )
     b, _ = stability_margin(_lti.minreal(*Pd[:4]), _lti.minreal(*Kd[:4]), Pd[4])
     return float(b)
 
@@ -124,8 +126,9 @@ def nugap(P1, P2) -> float:
         g2 = _resp(G2, wv, 0.0)
         det = np.array([np.linalg.det(g2[k].conj().T @ g1[k]) for k in range(wv.size)])
         # κ(P1, P2) = σ̄(G̃2 G1) = sqrt(1 − σ_min(G2ᴴ G1)²)
-        smin = np.array([np.linalg.svd(g2[k].conj().T @ g1[k], compute_uv=False)[-1]
-                         for k in range(wv.size)])
+        smin = np.array(
+            [np.linalg.svd(g2[k].conj().T @ g1[k], compute_uv=False)[-1] for k in range(wv.size)]
+        )
         kap = np.sqrt(np.clip(1.0 - smin**2, 0.0, 1.0))
         return det, kap
 
@@ -301,9 +304,21 @@ def margins(L) -> Margins:
             dgm = ((2 - alpha) / (2 + alpha), (2 + alpha) / (2 - alpha))
         else:
             dgm = (0.0, math.inf)
-        loops.append(LoopMargins(
-            channel=i, gain_margin=float(gm), phase_margin=float(pm),
-            gm_frequency=float(wpc), pm_frequency=float(wgc), disk_margin=float(alpha),
-            disk_gain_margin=dgm, disk_phase_margin=float(math.degrees(2 * math.atan(alpha / 2)))))
-    return Margins(loops=tuple(loops), disk_margin_multiloop=float(dm_all), stable=bool(stable),
-                   closed_loop_poles=poles)
+        loops.append(
+            LoopMargins(
+                channel=i,
+                gain_margin=float(gm),
+                phase_margin=float(pm),
+                gm_frequency=float(wpc),
+                pm_frequency=float(wgc),
+                disk_margin=float(alpha),
+                disk_gain_margin=dgm,
+                disk_phase_margin=float(math.degrees(2 * math.atan(alpha / 2))),
+            )
+        )
+    return Margins(
+        loops=tuple(loops),
+        disk_margin_multiloop=float(dm_all),
+        stable=bool(stable),
+        closed_loop_poles=poles,
+    )

@@ -86,7 +86,9 @@ def expand_weight(W, n: int, dt: float, name: str):
         C = sla.block_diag(*([C] * n)) if A.size else np.zeros((n, 0))
         D = float(D[0, 0]) * np.eye(n)
     if D.shape != (n, n):
-        raise ModelError(f"{name}: expected a {n}x{n} weight (or a scalar), got {D.shape[0]}x{D.shape[1]}")
+        raise ModelError(
+            f"{name}: expected a {n}x{n} weight (or a scalar), got {D.shape[0]}x{D.shape[1]}"
+        )
     return A, B, C, D
 
 
@@ -110,8 +112,11 @@ def stability_margin(P, K, dt=0.0):
     Acl, Bcl, Ccl, Dcl = _lti.closed_loop_4block(P, (Ak, Bk, -Ck, -Dk))
     poles = np.linalg.eigvals(Acl) if Acl.size else np.zeros(0, complex)
     if poles.size:
-        stable = bool(np.max(np.abs(poles)) < 1 - 1e-10) if dt else \
-            bool(np.max(poles.real) < -_lti.stability_tol(Acl))
+        stable = (
+            bool(np.max(np.abs(poles)) < 1 - 1e-10)
+            if dt
+            else bool(np.max(poles.real) < -_lti.stability_tol(Acl))
+        )
     else:
         stable = True
     g, _ = _lti.hinfnorm(Acl, Bcl, Ccl, Dcl, dt, stable=stable)
@@ -132,11 +137,13 @@ def _check_plant(A, B, C, dt):
         sc = np.linalg.svd(np.hstack([M, B]), compute_uv=False)
         if sc[-1] <= 1e-10 * sc[0]:
             raise SynthesisError(
-                f"ncfsyn: the shaped plant is not stabilisable: mode {lam:.6g} is uncontrollable")
+                f"ncfsyn: the shaped plant is not stabilisable: mode {lam:.6g} is uncontrollable"
+            )
         so = np.linalg.svd(np.vstack([M, C]), compute_uv=False)
         if so[-1] <= 1e-10 * so[0]:
             raise SynthesisError(
-                f"ncfsyn: the shaped plant is not detectable: mode {lam:.6g} is unobservable")
+                f"ncfsyn: the shaped plant is not detectable: mode {lam:.6g} is unobservable"
+            )
 
 
 def _central_controller(A, B, C, D, gamma, X, Z):
@@ -154,8 +161,9 @@ def _central_controller(A, B, C, D, gamma, X, Z):
     return Ak, Bk, Ck, Dk
 
 
-def ncfsyn(G, W1=1.0, W2=1.0, *, gamma: float | None = None, factor: float = 1.1,
-           tol: float | None = None) -> NcfsynResult:
+def ncfsyn(
+    G, W1=1.0, W2=1.0, *, gamma: float | None = None, factor: float = 1.1, tol: float | None = None
+) -> NcfsynResult:
     r"""Glover–McFarlane H∞ loop-shaping controller.
 
     The shaped plant ``Gs = W2 G W1`` is robustly stabilised against
@@ -263,12 +271,16 @@ def ncfsyn(G, W1=1.0, W2=1.0, *, gamma: float | None = None, factor: float = 1.1
         raise SynthesisError(
             f"ncfsyn: the central controller at gamma = {gamma:.6g} (gamma/gamma_min - 1 = "
             f"{gamma / gmin - 1:.2g}) does not stabilise the shaped plant numerically; "
-            "the central formulas are ill-conditioned this close to gamma_min: raise factor/tol")
+            "the central formulas are ill-conditioned this close to gamma_min: raise factor/tol"
+        )
     if b_s < (1.0 / gamma) * (1 - 1e-6) - 1e-9:
         raise SynthesisError(
-            f"ncfsyn: achieved margin b(Gs, Ks) = {b_s:.6g} is below 1/gamma = {1/gamma:.6g}")
+            f"ncfsyn: achieved margin b(Gs, Ks) = {b_s:.6g} is below 1/gamma = {1 / gamma:.6g}"
+        )
     K = _lti.series(_lti.series(W2d, Ks), W1d)
-    identity_weights = all(W[0].size == 0 and np.array_equal(W[3], np.eye(W[3].shape[0])) for W in (W1d, W2d))
+    identity_weights = all(
+        W[0].size == 0 and np.array_equal(W[3], np.eye(W[3].shape[0])) for W in (W1d, W2d)
+    )
     if identity_weights:  # G = Gs and K = Ks: the same loop
         b_p, poles = b_s, poles_s
     else:
@@ -277,10 +289,20 @@ def ncfsyn(G, W1=1.0, W2=1.0, *, gamma: float | None = None, factor: float = 1.1
         raise SynthesisError("ncfsyn: K = W1 Ks W2 does not stabilise G (check the weights)")
     Pf = _prefilter((A0, B0, C0, D0), K, dt)
     return NcfsynResult(
-        K=_lti.make_ss(*K, dt), Ks=_lti.make_ss(*Ks, dt), Gs=_lti.make_ss(As, Bs, Cs, Ds, dt),
-        gamma=float(gamma), gamma_min=gmin, eps_max=1.0 / gmin, b_achieved=float(b_s),
-        b_plant=float(b_p), W1=_lti.make_ss(*W1d, dt), W2=_lti.make_ss(*W2d, dt),
-        prefilter=Pf, closed_loop_poles=poles, dt=dt)
+        K=_lti.make_ss(*K, dt),
+        Ks=_lti.make_ss(*Ks, dt),
+        Gs=_lti.make_ss(As, Bs, Cs, Ds, dt),
+        gamma=float(gamma),
+        gamma_min=gmin,
+        eps_max=1.0 / gmin,
+        b_achieved=float(b_s),
+        b_plant=float(b_p),
+        W1=_lti.make_ss(*W1d, dt),
+        W2=_lti.make_ss(*W2d, dt),
+        prefilter=Pf,
+        closed_loop_poles=poles,
+        dt=dt,
+    )
 
 
 def _prefilter(P, K, dt):

@@ -17,8 +17,17 @@ from . import _lti
 from ._margins import nugap
 from ._ncf import stability_margin
 
-__all__ = ["hsvd", "balred", "ncfmr", "reduce_controller", "balancing_projections", "ReducedModel",
-           "NcfmrResult", "ReductionRow", "ReductionTable"]
+__all__ = [
+    "hsvd",
+    "balred",
+    "ncfmr",
+    "reduce_controller",
+    "balancing_projections",
+    "ReducedModel",
+    "NcfmrResult",
+    "ReductionRow",
+    "ReductionTable",
+]
 
 
 def _gramian_factors(A, B, C, dt):
@@ -192,7 +201,13 @@ def balred(G, order: int, method: str = "truncate") -> ReducedModel:
     if As.size:
         Ar, Br, Cr, Dr, s = _reduce_stable(As, Bs, Cs, D, rs, dt, method)
     else:
-        Ar, Br, Cr, Dr, s = np.zeros((0, 0)), np.zeros((0, B.shape[1])), np.zeros((C.shape[0], 0)), D, np.zeros(0)
+        Ar, Br, Cr, Dr, s = (
+            np.zeros((0, 0)),
+            np.zeros((0, B.shape[1])),
+            np.zeros((C.shape[0], 0)),
+            D,
+            np.zeros(0),
+        )
     hs = np.zeros(As.shape[0])
     hs[: s.size] = s
     hsv = np.concatenate([np.full(nu_, np.inf), hs])
@@ -200,8 +215,14 @@ def balred(G, order: int, method: str = "truncate") -> ReducedModel:
     Af = sla.block_diag(Ar, Au) if nu_ else Ar
     Bf = np.vstack([Br, Bu])
     Cf = np.hstack([Cr, Cu])
-    return ReducedModel(G=_lti.make_ss(Af, Bf, Cf, Dr, dt), order=int(Af.shape[0]), n_unstable=nu_,
-                        hsv=hsv, bound=bound, method=method)
+    return ReducedModel(
+        G=_lti.make_ss(Af, Bf, Cf, Dr, dt),
+        order=int(Af.shape[0]),
+        n_unstable=nu_,
+        hsv=hsv,
+        bound=bound,
+        method=method,
+    )
 
 
 @dataclass(frozen=True)
@@ -268,7 +289,9 @@ def ncfmr(K, order: int) -> NcfmrResult:
     Dk = Dmi @ Dnr
     if dt:
         Ak, Bk, Ck, Dk = _lti.c2d_bilinear(Ak, Bk, Ck, Dk, 2.0 / dt)
-    return NcfmrResult(K=_lti.make_ss(Ak, Bk, Ck, Dk, dt), order=int(Ak.shape[0]), hsv=hsv, bound=bound)
+    return NcfmrResult(
+        K=_lti.make_ss(Ak, Bk, Ck, Dk, dt), order=int(Ak.shape[0]), hsv=hsv, bound=bound
+    )
 
 
 @dataclass(frozen=True)
@@ -336,15 +359,18 @@ class ReductionTable(Result):
 def _row_explanation(r, cert, stable, bound, ng, crit, b0, br, min_fraction, keeps) -> str:
     """The sentence of one :class:`ReductionRow`: which conditions hold, with the numbers."""
     what = "bound 2Σσ_i" if math.isnan(ng) or bound <= ng else "ν-gap"
-    parts = [f"{what} {crit:.4g} {'<' if crit < b0 else '≥'} b(P, K) = {b0:.4g}",
-             "closed loop stable" if stable else "closed loop (P, K_r) unstable",
-             f"b(P, K_r) = {br:.4g} {'≥' if keeps else '<'} {min_fraction:.3g}·b(P, K) "
-             f"= {min_fraction * b0:.4g}"]
+    parts = [
+        f"{what} {crit:.4g} {'<' if crit < b0 else '≥'} b(P, K) = {b0:.4g}",
+        "closed loop stable" if stable else "closed loop (P, K_r) unstable",
+        f"b(P, K_r) = {br:.4g} {'≥' if keeps else '<'} {min_fraction:.3g}·b(P, K) "
+        f"= {min_fraction * b0:.4g}",
+    ]
     return f"order {r} {'certified' if cert else 'not certified'}: " + "; ".join(parts)
 
 
-def reduce_controller(P, K, *, min_fraction: float = 2.0 / 3.0, use_nugap: bool = True,
-                      orders=None) -> ReductionTable:
+def reduce_controller(
+    P, K, *, min_fraction: float = 2.0 / 3.0, use_nugap: bool = True, orders=None
+) -> ReductionTable:
     r"""The smallest-order controller whose reduction is certified.
 
     ``K`` is reduced by :func:`ncfmr` to every order ``r``.  Order ``r`` is
@@ -406,15 +432,30 @@ def reduce_controller(P, K, *, min_fraction: float = 2.0 / 3.0, use_nugap: bool 
         crit = min(bound, ng) if not math.isnan(ng) else bound
         keeps = br >= min_fraction * b0 * (1 - 1e-12)
         cert = bool(stable and crit < b0 and keeps)
-        rows.append(ReductionRow(order=r, bound=float(bound), nugap=float(ng), b_reduced=float(br),
-                                 stable=bool(stable), verdict=cert,
-                                 explanation=_row_explanation(r, cert, bool(stable), bound, ng, crit,
-                                                              b0, br, min_fraction, keeps)))
+        rows.append(
+            ReductionRow(
+                order=r,
+                bound=float(bound),
+                nugap=float(ng),
+                b_reduced=float(br),
+                stable=bool(stable),
+                verdict=cert,
+                explanation=_row_explanation(
+                    r, cert, bool(stable), bound, ng, crit, b0, br, min_fraction, keeps
+                ),
+            )
+        )
         if cert and chosen is None:
             chosen, Kbest = r, Kr
     if chosen is None:
         chosen, Kbest = nk, Kmin
     if hsv is None:
         hsv = ncfmr(Kmin, 0).hsv if nk else np.zeros(0)
-    return ReductionTable(rows=tuple(rows), chosen_order=int(chosen), K_reduced=Kbest, b_full=float(b0),
-                          min_fraction=float(min_fraction), hsv=hsv)
+    return ReductionTable(
+        rows=tuple(rows),
+        chosen_order=int(chosen),
+        K_reduced=Kbest,
+        b_full=float(b0),
+        min_fraction=float(min_fraction),
+        hsv=hsv,
+    )

@@ -25,7 +25,9 @@ _ROTOR_FIELDS = ("k_f", "k_m", "omega_min", "omega_max", "tau_m", "rate_max", "i
 def _frozen_array(a, shape, name) -> np.ndarray:
     arr = np.array(a, dtype=float)
     if arr.shape != shape:
-        raise ModelError(f"{name}: expected an array of shape {shape}, got shape {arr.shape} ({a!r})")
+        raise ModelError(
+            f"{name}: expected an array of shape {shape}, got shape {arr.shape} ({a!r})"
+        )
     if not np.all(np.isfinite(arr)):
         raise ModelError(f"{name}: expected finite values, got {a!r}")
     arr.setflags(write=False)
@@ -84,10 +86,14 @@ class Rotor:
             object.__setattr__(self, name, v)
         for name in ("k_f", "omega_max", "rate_max"):
             if getattr(self, name) <= 0:
-                raise ModelError(f"rotor.{name}: expected a number > 0, got {getattr(self, name)!r}")
+                raise ModelError(
+                    f"rotor.{name}: expected a number > 0, got {getattr(self, name)!r}"
+                )
         for name in ("k_f", "k_m", "omega_min", "tau_m", "inertia"):
             if math.isinf(getattr(self, name)):
-                raise ModelError(f"rotor.{name}: expected a finite number, got {getattr(self, name)!r}")
+                raise ModelError(
+                    f"rotor.{name}: expected a finite number, got {getattr(self, name)!r}"
+                )
         if self.omega_min > self.omega_max:
             raise ModelError(
                 f"rotor.omega_min: expected omega_min <= omega_max = {self.omega_max}, got {self.omega_min}"
@@ -216,9 +222,13 @@ class Vehicle:
             try:
                 cap = float(self.thrust_cap)
             except (TypeError, ValueError):
-                raise ModelError(f"thrust_cap: expected a number > 0 or None, got {self.thrust_cap!r}") from None
+                raise ModelError(
+                    f"thrust_cap: expected a number > 0 or None, got {self.thrust_cap!r}"
+                ) from None
             if not cap > 0:
-                raise ModelError(f"thrust_cap: expected a number > 0 or None, got {self.thrust_cap!r}")
+                raise ModelError(
+                    f"thrust_cap: expected a number > 0 or None, got {self.thrust_cap!r}"
+                )
             object.__setattr__(self, "thrust_cap", cap)
         if self.mixer not in MIXERS:
             raise ModelError(f"mixer: expected one of {MIXERS}, got {self.mixer!r}")
@@ -239,7 +249,9 @@ class Vehicle:
                 f"got mixer={self.mixer!r}, flaps={self.flaps!r}"
             )
         if self.flaps is not None and len(rotors) != 2:
-            raise ModelError(f"rotors: a flap-vectored vehicle needs 2 coaxial rotors, got {len(rotors)}")
+            raise ModelError(
+                f"rotors: a flap-vectored vehicle needs 2 coaxial rotors, got {len(rotors)}"
+            )
 
     @property
     def n_rotors(self) -> int:
@@ -375,7 +387,9 @@ def load(name: str, **overrides) -> Vehicle:
     kw: dict = {}
     for key in ("mass", "g", "inertia", "k_r", "drag"):
         kw[key] = _record(src, key, _entry(body, key, "body"))
-    kw["thrust_cap"] = _record(src, "thrust_cap", body["thrust_cap"]) if "thrust_cap" in body else None
+    kw["thrust_cap"] = (
+        _record(src, "thrust_cap", body["thrust_cap"]) if "thrust_cap" in body else None
+    )
     positions = _record(src, "rotors.positions", _entry(rot, "positions", "rotors"))
     if mixers:
         spin = _record(src, "rotors.spin", _entry(mixers[mixer], "spin", f"mixers.{mixer}"))
@@ -392,24 +406,38 @@ def load(name: str, **overrides) -> Vehicle:
     for key in ("mass", "g", "inertia", "k_r", "drag", "thrust_cap"):
         if key in overrides:
             kw[key] = overrides[key]
-            src[key] = {"value": overrides[key], "unit": src.get(key, {}).get("unit", ""),
-                        "source": "override", "guess": False}
+            src[key] = {
+                "value": overrides[key],
+                "unit": src.get(key, {}).get("unit", ""),
+                "source": "override",
+                "guess": False,
+            }
     for key in _ROTOR_FIELDS:
         okey = "rotor_inertia" if key == "inertia" else key
         if okey in overrides:
             v = overrides[okey]
             per[key] = [v] * n
-            src[f"rotors.{key}"] = {"value": v, "unit": src[f"rotors.{key}"]["unit"],
-                                    "source": "override", "guess": False}
+            src[f"rotors.{key}"] = {
+                "value": v,
+                "unit": src[f"rotors.{key}"]["unit"],
+                "source": "override",
+                "guess": False,
+            }
     if mixers:
-        src["mixer"] = {"value": mixer, "unit": "", "source": "override" if "mixer" in overrides
-                        else "preset default", "guess": False}
+        src["mixer"] = {
+            "value": mixer,
+            "unit": "",
+            "source": "override" if "mixer" in overrides else "preset default",
+            "guess": False,
+        }
 
     def make_rotors(pos):
         out = []
         for i in range(n):
             try:
-                out.append(Rotor(position=pos[i], spin=spin[i], **{k: per[k][i] for k in _ROTOR_FIELDS}))
+                out.append(
+                    Rotor(position=pos[i], spin=spin[i], **{k: per[k][i] for k in _ROTOR_FIELDS})
+                )
             except ModelError as exc:
                 raise ModelError(f"{name} rotor {i + 1}: {exc}") from None
         return tuple(out)
@@ -417,11 +445,18 @@ def load(name: str, **overrides) -> Vehicle:
     rotors = make_rotors(positions)
     sil = None
     if "sil_rotors" in data:
-        sil = make_rotors(_record(src, "sil_rotors.positions", _entry(data["sil_rotors"], "positions", "sil_rotors")))
+        sil = make_rotors(
+            _record(
+                src, "sil_rotors.positions", _entry(data["sil_rotors"], "positions", "sil_rotors")
+            )
+        )
     flaps = None
     if "flaps" in data:
         fl = data["flaps"]
-        fkw = {k: _record(src, f"flaps.{k}", _entry(fl, k, "flaps")) for k in ("count", "angle_min", "angle_max", "tau", "d_V")}
+        fkw = {
+            k: _record(src, f"flaps.{k}", _entry(fl, k, "flaps"))
+            for k in ("count", "angle_min", "angle_max", "tau", "d_V")
+        }
         if "flap_tau" in overrides:
             fkw["tau"] = overrides["flap_tau"]
             src["flaps.tau"].update(value=overrides["flap_tau"], source="override", guess=False)

@@ -30,30 +30,38 @@ __all__ = ["HinfLoopsynSpec", "SynthesisResult", "ReductionResult", "Certificate
 
 # ------------------------------------------------------------------ the design-file table
 
+
 class TargetSpec(Spec):
     """Target loop shape G_d(s), the same on every channel."""
 
     kind: Literal["integrator", "lag", "pid"] = field(
-        "integrator", doc="`integrator`: G_d = ω_c/s; `lag`: G_d = gain/(tau s + 1); `pid` "
-                          "(hover models): the double-integrator shape k/(s + a) · Π(s + ω_j)/s · "
-                          "1/(s/ω_r + 1)², −20 dB/decade at the crossover, integral action below "
-                          "the corners, each channel with its own rotational damping a")
-    crossover: Num | None = field(None, gt=0, unit="rad/s", doc="ω_c of the integrator or pid "
-                                                                "target (default 10)")
-    corners: tuple[Num, ...] | None = field(None, unit="rad/s",
-                                            doc="pid: corner frequencies ω_j, each below the "
-                                                "crossover (default ω_c/3, ω_c/5)")
-    rolloff: Num | None = field(None, gt=0, unit="rad/s", doc="pid: roll-off corner ω_r above "
-                                                              "the crossover (default 8 ω_c)")
+        "integrator",
+        doc="`integrator`: G_d = ω_c/s; `lag`: G_d = gain/(tau s + 1); `pid` "
+        "(hover models): the double-integrator shape k/(s + a) · Π(s + ω_j)/s · "
+        "1/(s/ω_r + 1)², −20 dB/decade at the crossover, integral action below "
+        "the corners, each channel with its own rotational damping a",
+    )
+    crossover: Num | None = field(
+        None, gt=0, unit="rad/s", doc="ω_c of the integrator or pid target (default 10)"
+    )
+    corners: tuple[Num, ...] | None = field(
+        None,
+        unit="rad/s",
+        doc="pid: corner frequencies ω_j, each below the crossover (default ω_c/3, ω_c/5)",
+    )
+    rolloff: Num | None = field(
+        None, gt=0, unit="rad/s", doc="pid: roll-off corner ω_r above the crossover (default 8 ω_c)"
+    )
     gain: Num | None = field(None, gt=0, unit="-", doc="DC gain of the lag target (lag only)")
-    tau: Num | None = field(None, gt=0, unit="s", doc="time constant of the lag target (lag "
-                                                      "only)")
+    tau: Num | None = field(None, gt=0, unit="s", doc="time constant of the lag target (lag only)")
 
     def resolved(self) -> tuple:
         if self.kind in ("integrator", "pid"):
             return (self.crossover if self.crossover is not None else 10.0,)
-        return (self.gain if self.gain is not None else 1000.0,
-                self.tau if self.tau is not None else 10.0)
+        return (
+            self.gain if self.gain is not None else 1000.0,
+            self.tau if self.tau is not None else 10.0,
+        )
 
 
 class WeightSpec(Spec):
@@ -67,18 +75,23 @@ class ScalingSpec(Spec):
     """Input and output scalings of the design plant, G_scaled = Dy⁻¹ G Du."""
 
     inputs: Literal["auto"] | tuple[Num, ...] = field(
-        "auto", unit="plant input units", doc="Du diagonal; `auto` takes the model's physical "
-                                              "scales")
+        "auto",
+        unit="plant input units",
+        doc="Du diagonal; `auto` takes the model's physical scales",
+    )
     outputs: Literal["auto"] | tuple[Num, ...] = field(
-        "auto", unit="plant output units", doc="Dy diagonal; `auto` takes the model's physical "
-                                               "scales")
+        "auto",
+        unit="plant output units",
+        doc="Dy diagonal; `auto` takes the model's physical scales",
+    )
 
 
 class SynthesisSpec(Spec):
     """H∞ loop-shaping synthesis."""
 
     method: Literal["loopsyn", "ncfsyn"] = field(
-        doc="`loopsyn`: shape to a target loop; `ncfsyn`: Glover–McFarlane with the weight W1")
+        doc="`loopsyn`: shape to a target loop; `ncfsyn`: Glover–McFarlane with the weight W1"
+    )
     gamma_factor: Num = field(1.1, ge=1.0, unit="-", doc="γ = gamma_factor · γ_min")
     target: TargetSpec = field(TargetSpec, doc="loopsyn target loop")
     weights: WeightSpec = field(WeightSpec, doc="ncfsyn weight W1")
@@ -89,58 +102,93 @@ class ReductionSpec(Spec):
     """Controller order reduction."""
 
     method: Literal["certified", "fixed", "none"] = field(
-        "certified", doc="`certified`: smallest order whose closed loop is stable and keeps "
-                         "the margin; `fixed`: the given order; `none`: keep the full order")
+        "certified",
+        doc="`certified`: smallest order whose closed loop is stable and keeps "
+        "the margin; `fixed`: the given order; `none`: keep the full order",
+    )
     order: Int | None = field(None, ge=1, doc="the order for method = 'fixed'")
     nugap: Bool = field(False, doc="also certify with the ν-gap (less conservative, slower)")
-    margin_keep: Num = field(2 / 3, gt=0, le=1, unit="-",
-                             doc="the reduced loop must keep this fraction of the full loop's "
-                                 "ncfmargin (certified)")
+    margin_keep: Num = field(
+        2 / 3,
+        gt=0,
+        le=1,
+        unit="-",
+        doc="the reduced loop must keep this fraction of the full loop's ncfmargin (certified)",
+    )
 
 
 class CertificatesSpec(Spec):
     """Certificates computed on the reduced, discretised loop."""
 
     lyapunov: Bool = field(True, doc="Lyapunov LMI: the discrete closed loop is stable")
-    bounded_real: Bool = field(True, doc="bounded-real LMI: a certified bound on the peak "
-                                         "sensitivity M_s = ‖(I + G K_r)⁻¹‖∞")
-    hinf_max: Num = field(2.0, gt=0, unit="-", doc="the certified M_s bound must not exceed "
-                                                   "this (2 = 6 dB)")
-    ncfmargin_min: Num = field(0.01, gt=0, lt=1, unit="-",
-                               doc="the reduced loop's b(G, K_r) on the scaled design plant must "
-                                   "be at least this (it depends on the scaling)")
+    bounded_real: Bool = field(
+        True,
+        doc="bounded-real LMI: a certified bound on the peak sensitivity M_s = ‖(I + G K_r)⁻¹‖∞",
+    )
+    hinf_max: Num = field(
+        2.0, gt=0, unit="-", doc="the certified M_s bound must not exceed this (2 = 6 dB)"
+    )
+    ncfmargin_min: Num = field(
+        0.01,
+        gt=0,
+        lt=1,
+        unit="-",
+        doc="the reduced loop's b(G, K_r) on the scaled design plant must "
+        "be at least this (it depends on the scaling)",
+    )
     disk_margin_min: Num | None = field(
-        None, gt=0, unit="-", doc="smallest loop-at-a-time disk margin α at the plant input "
-                                  "(0.54 guarantees ±30° and ±4.8 dB); omitted: reported only")
+        None,
+        gt=0,
+        unit="-",
+        doc="smallest loop-at-a-time disk margin α at the plant input "
+        "(0.54 guarantees ±30° and ±4.8 dB); omitted: reported only",
+    )
     disk_margin_multiloop_min: Num | None = field(
-        None, gt=0, unit="-", doc="smallest multiloop disk margin α at the plant input (0.5: "
-                                  "±28° and ±4.4 dB); omitted: reported only")
-    b_shaped_min: Num | None = field(None, gt=0, lt=1, unit="-",
-                                     doc="b(G_s, K_s) of the shaped design must be at least this "
-                                         "(0.3, i.e. γ ≤ 3.3, is the usual rule); omitted: "
-                                         "reported only")
+        None,
+        gt=0,
+        unit="-",
+        doc="smallest multiloop disk margin α at the plant input (0.5: "
+        "±28° and ±4.4 dB); omitted: reported only",
+    )
+    b_shaped_min: Num | None = field(
+        None,
+        gt=0,
+        lt=1,
+        unit="-",
+        doc="b(G_s, K_s) of the shaped design must be at least this "
+        "(0.3, i.e. γ ≤ 3.3, is the usual rule); omitted: "
+        "reported only",
+    )
 
 
 class InnerLoopSpec(Spec):
     """The loop that runs in the simulator around the reduced K."""
 
     law: Literal["rates", "exact"] = field(
-        "rates", doc="rotor_failure: feedback-linearising law u = α(x) + β(x) v; `rates` "
-                     "cancels the gyroscopic terms, `exact` also the attitude kinematics")
+        "rates",
+        doc="rotor_failure: feedback-linearising law u = α(x) + β(x) v; `rates` "
+        "cancels the gyroscopic terms, `exact` also the attitude kinematics",
+    )
     clipping: Literal["priority", "naive", "none"] = field(
-        "priority", doc="when a rotor would need negative thrust: `priority` holds it at 0 and "
-                        "keeps thrust and the free moment; `naive` clips each force alone; "
-                        "`none`: no zero-thrust floor, signed speed commands (for "
-                        "`vehicle.reversible_rotors`)")
-    force_rate_max: Num = field(0.0, ge=0, unit="N/s", doc="largest rate of change of each "
-                                                           "rotor force; 0: none")
+        "priority",
+        doc="when a rotor would need negative thrust: `priority` holds it at 0 and "
+        "keeps thrust and the free moment; `naive` clips each force alone; "
+        "`none`: no zero-thrust floor, signed speed commands (for "
+        "`vehicle.reversible_rotors`)",
+    )
+    force_rate_max: Num = field(
+        0.0, ge=0, unit="N/s", doc="largest rate of change of each rotor force; 0: none"
+    )
     altitude_kp: Num = field(4.0, ge=0, unit="1/s²", doc="altitude loop P gain (rotor_failure)")
     altitude_kd: Num = field(3.0, ge=0, unit="1/s", doc="altitude loop D gain (rotor_failure)")
     altitude_ki: Num = field(0.0, ge=0, unit="1/s³", doc="altitude loop I gain (rotor_failure)")
-    ref_filter: tuple[Num, ...] = field((), unit="rad/s",
-                                        doc="hover: reference prefilter poles Π ω/(s + ω), so a "
-                                            "set-point step does not saturate the rotors (the "
-                                            "loop itself is unchanged); empty: none")
+    ref_filter: tuple[Num, ...] = field(
+        (),
+        unit="rad/s",
+        doc="hover: reference prefilter poles Π ω/(s + ω), so a "
+        "set-point step does not saturate the rotors (the "
+        "loop itself is unchanged); empty: none",
+    )
 
 
 class HinfLoopsynSpec(Spec):
@@ -148,8 +196,12 @@ class HinfLoopsynSpec(Spec):
 
     kind: Literal["hinf_loopsyn"]
     label: Str = field("", doc="human name; default: the variant's key")
-    rate_hz: Num = field(500.0, gt=0, unit="Hz", doc="controller rate (realistic fidelity; "
-                                                     "ideal runs at the physics rate)")
+    rate_hz: Num = field(
+        500.0,
+        gt=0,
+        unit="Hz",
+        doc="controller rate (realistic fidelity; ideal runs at the physics rate)",
+    )
     synthesis: SynthesisSpec = field(doc="the synthesis")
     reduction: ReductionSpec = field(ReductionSpec, doc="order reduction")
     certificates: CertificatesSpec = field(CertificatesSpec, doc="certificates")
@@ -157,6 +209,7 @@ class HinfLoopsynSpec(Spec):
 
 
 # ------------------------------------------------------------------ stage results
+
 
 @dataclass(frozen=True, eq=False)
 class SynthesisResult(Result):
@@ -229,6 +282,7 @@ class CertificatesResult(Result):
 
 # ------------------------------------------------------------------ stages
 
+
 def _plant(ctx):
     """The design plant of this variant: scaled, with actuators when model.actuator."""
     return ctx.model.design_plant(ctx.spec.rate_hz)
@@ -237,16 +291,19 @@ def _plant(ctx):
 def _design_plant_text(ctx) -> str:
     m, rate = ctx.model, ctx.spec.rate_hz
     G = _plant(ctx)
-    base = ("the scaled rotor-failure model" if m.kind == "rotor_failure"
-            else "the scaled hover model")
+    base = (
+        "the scaled rotor-failure model" if m.kind == "rotor_failure" else "the scaled hover model"
+    )
     if m.actuator is None:
         return f"{base} alone ({m.plant.nstates} states): no motor lag and no sampling delay"
-    return (f"{base} in series with, on each of its {m.scaled.ninputs} inputs, the motor lag "
-            f"1/({m.actuator['tau_m']:g} s + 1) and a first-order Padé approximation of "
-            f"{1e3 * 1.5 / rate:g} ms of delay (1.5 samples at {rate:g} Hz: ZOH plus the "
-            f"one-sample computation delay); {G.nstates} states. The controller runs on the "
-            f"model's scaled inputs and outputs; the lag and delay states are only in the "
-            f"design plant")
+    return (
+        f"{base} in series with, on each of its {m.scaled.ninputs} inputs, the motor lag "
+        f"1/({m.actuator['tau_m']:g} s + 1) and a first-order Padé approximation of "
+        f"{1e3 * 1.5 / rate:g} ms of delay (1.5 samples at {rate:g} Hz: ZOH plus the "
+        f"one-sample computation delay); {G.nstates} states. The controller runs on the "
+        f"model's scaled inputs and outputs; the lag and delay states are only in the "
+        f"design plant"
+    )
 
 
 def synthesise(ctx) -> SynthesisResult:
@@ -272,9 +329,12 @@ def synthesise(ctx) -> SynthesisResult:
             (wc0,) = tg.resolved()
             Gd = ctx.model.linear.target_loop(wc0, tg.corners, tg.rolloff)
             corners = tg.corners if tg.corners is not None else (wc0 / 3, wc0 / 5)
-            tdesc = ("G_d = k/(s + a) · " + "".join(f"(s + {w:g})" for w in corners)
-                     + f"/s^{len(corners)} · 1/(s/{tg.rolloff or 8 * wc0:g} + 1)² per loop, "
-                     f"|G_d(j{wc0:g})| = 1, a = the channel's rotational damping")
+            tdesc = (
+                "G_d = k/(s + a) · "
+                + "".join(f"(s + {w:g})" for w in corners)
+                + f"/s^{len(corners)} · 1/(s/{tg.rolloff or 8 * wc0:g} + 1)² per loop, "
+                f"|G_d(j{wc0:g})| = 1, a = the channel's rotational damping"
+            )
         else:
             gain, tau = tg.resolved()
             Gd, tdesc = ct.tf([gain], [tau, 1.0]), f"G_d = {gain:g}/({tau:g} s + 1) per loop"
@@ -288,8 +348,11 @@ def synthesise(ctx) -> SynthesisResult:
         Gd, Gs, Ks = None, res.Gs, res.Ks
         tdesc = f"W1 = {w.gain:g}(s + {w.zero:g})/s per loop" if w.zero else f"W1 = {w.gain:g}"
         m_out, m_in = syn.margins(G * res.K), syn.margins(res.K * G)
-        wc = float(np.median([lm.pm_frequency for lm in m_out.loops
-                              if math.isfinite(lm.pm_frequency)] or [10.0]))
+        wc = float(
+            np.median(
+                [lm.pm_frequency for lm in m_out.loops if math.isfinite(lm.pm_frequency)] or [10.0]
+            )
+        )
     K = res.K
     if not m_out.stable:
         raise NumericalError("synthesis: the designed closed loop is unstable")
@@ -299,29 +362,58 @@ def synthesise(ctx) -> SynthesisResult:
         sv_target = np.abs(np.asarray(ct.frequency_response(Gd, omega).magnitude)).reshape(1, -1)
     b = float(syn.ncfmargin(G, K))
     b_shaped = float(syn.ncfmargin(Gs, Ks))
-    q = [{"name": "γ_min (optimal for the shaped plant)", "value": float(res.gamma_min),
-          "unit": "-"},
-         {"name": "γ (achieved)", "value": float(res.gamma), "unit": "-"},
-         {"name": "b(G_s, K_s) of the shaped design", "value": b_shaped, "unit": "-"},
-         {"name": "b(G, K) = ncfmargin", "value": b, "unit": "-"},
-         {"name": "multiloop disk margin at the plant output",
-          "value": float(m_out.disk_margin_multiloop), "unit": "-"},
-         {"name": "multiloop disk margin at the plant input",
-          "value": float(m_in.disk_margin_multiloop), "unit": "-"}]
+    q = [
+        {
+            "name": "γ_min (optimal for the shaped plant)",
+            "value": float(res.gamma_min),
+            "unit": "-",
+        },
+        {"name": "γ (achieved)", "value": float(res.gamma), "unit": "-"},
+        {"name": "b(G_s, K_s) of the shaped design", "value": b_shaped, "unit": "-"},
+        {"name": "b(G, K) = ncfmargin", "value": b, "unit": "-"},
+        {
+            "name": "multiloop disk margin at the plant output",
+            "value": float(m_out.disk_margin_multiloop),
+            "unit": "-",
+        },
+        {
+            "name": "multiloop disk margin at the plant input",
+            "value": float(m_in.disk_margin_multiloop),
+            "unit": "-",
+        },
+    ]
     for where, m in (("output", m_out), ("input", m_in)):
         for lm in m.loops:
             ch = f"loop {lm.channel + 1} at the plant {where}"
-            q += [{"name": f"{ch}: gain margin", "value": float(lm.gain_margin), "unit": "×"},
-                  {"name": f"{ch}: phase margin", "value": float(lm.phase_margin), "unit": "deg"},
-                  {"name": f"{ch}: disk margin α", "value": float(lm.disk_margin), "unit": "-"}]
+            q += [
+                {"name": f"{ch}: gain margin", "value": float(lm.gain_margin), "unit": "×"},
+                {"name": f"{ch}: phase margin", "value": float(lm.phase_margin), "unit": "deg"},
+                {"name": f"{ch}: disk margin α", "value": float(lm.disk_margin), "unit": "-"},
+            ]
     return SynthesisResult(
-        method=spec.method, target=tdesc, design_plant=_design_plant_text(ctx), crossover=wc,
-        order=int(K.nstates), gamma_min=float(res.gamma_min), gamma=float(res.gamma),
-        ncfmargin=b, b_shaped=b_shaped, quantities=tuple(q),
+        method=spec.method,
+        target=tdesc,
+        design_plant=_design_plant_text(ctx),
+        crossover=wc,
+        order=int(K.nstates),
+        gamma_min=float(res.gamma_min),
+        gamma=float(res.gamma),
+        ncfmargin=b,
+        b_shaped=b_shaped,
+        quantities=tuple(q),
         fit=tuple(r.to_dict() for r in getattr(res, "fit_achieved", ())),
-        omega=omega, sv_plant=sigma(G, omega), sv_shaped=sigma(Gs, omega),
-        sv_loop=sigma(G * K, omega), cl_poles=np.asarray(m_out.closed_loop_poles),
-        sv_target=sv_target, K=K, result=res, Gs=Gs, Ks=Ks, G=G)
+        omega=omega,
+        sv_plant=sigma(G, omega),
+        sv_shaped=sigma(Gs, omega),
+        sv_loop=sigma(G * K, omega),
+        cl_poles=np.asarray(m_out.closed_loop_poles),
+        sv_target=sv_target,
+        K=K,
+        result=res,
+        Gs=Gs,
+        Ks=Ks,
+        G=G,
+    )
 
 
 def reduce_order(ctx, synthesis: SynthesisResult) -> ReductionResult:
@@ -345,21 +437,28 @@ def reduce_order(ctx, synthesis: SynthesisResult) -> ReductionResult:
         Kr, order, rule = K, full, "No reduction asked for."
     elif spec.method == "fixed":
         if spec.order is None:
-            raise ModelError(f"controllers.{ctx.name}.reduction.order: missing; expected an "
-                             f"integer >= 1 when method = 'fixed'")
+            raise ModelError(
+                f"controllers.{ctx.name}.reduction.order: missing; expected an "
+                f"integer >= 1 when method = 'fixed'"
+            )
         if spec.order > full:
-            raise ModelError(f"controllers.{ctx.name}.reduction.order = {spec.order}: the "
-                             f"controller has {full} states")
+            raise ModelError(
+                f"controllers.{ctx.name}.reduction.order = {spec.order}: the "
+                f"controller has {full} states"
+            )
         order = spec.order
         Kr = syn.ncfmr(K, order).K if order < full else K
         row = next(r for r in table.rows if r.order == order)
-        rule = (f"Fixed order {order}: " + ("certified." if row.verdict else
-                                            "NOT certified by the table's rule."))
+        rule = f"Fixed order {order}: " + (
+            "certified." if row.verdict else "NOT certified by the table's rule."
+        )
     else:
         Kr, order = table.K_reduced, int(table.chosen_order)
         crit = "the coprime-factor bound 2Σσ_i" + (" or the ν-gap" if spec.nugap else "")
-        rule = (f"Smallest certified order: {crit} below b(G, K) = {table.b_full:.4g}, the "
-                f"reduced loop stable and b(G, K_r) ≥ {table.min_fraction:.3g}·b(G, K).")
+        rule = (
+            f"Smallest certified order: {crit} below b(G, K) = {table.b_full:.4g}, the "
+            f"reduced loop stable and b(G, K_r) ≥ {table.min_fraction:.3g}·b(G, K)."
+        )
     rate = ctx.spec.rate_hz
     Kd = ct.sample_system(ct.ss(Kr), 1.0 / rate, method="tustin")
     omega = synthesis.omega
@@ -368,13 +467,27 @@ def reduce_order(ctx, synthesis: SynthesisResult) -> ReductionResult:
     T_full = ct.feedback(G * K, np.eye(n))
     T_red = ct.feedback(G * Kr, np.eye(n))
     return ReductionResult(
-        method=spec.method, full_order=full, order=order, table=rows,
+        method=spec.method,
+        full_order=full,
+        order=order,
+        table=rows,
         columns=("order", "bound", "nugap", "b_reduced", "stable", "verdict"),
-        b_full=float(table.b_full), rule=rule, rate_hz=rate, discretisation="Tustin",
-        hsv=np.asarray(table.hsv, float), omega=omega, sv_full=sigma(K, omega),
-        sv_reduced=sigma(Kr, omega), t_step=t_step, step_full=step(T_full, t_step),
-        step_reduced=step(T_red, t_step), K_full=K, K_reduced=Kr, K_discrete=Kd,
-        order_table=table)
+        b_full=float(table.b_full),
+        rule=rule,
+        rate_hz=rate,
+        discretisation="Tustin",
+        hsv=np.asarray(table.hsv, float),
+        omega=omega,
+        sv_full=sigma(K, omega),
+        sv_reduced=sigma(Kr, omega),
+        t_step=t_step,
+        step_full=step(T_full, t_step),
+        step_reduced=step(T_red, t_step),
+        K_full=K,
+        K_reduced=Kr,
+        K_discrete=Kd,
+        order_table=table,
+    )
 
 
 def closed_loops(G, K, rate_hz: float):
@@ -394,8 +507,10 @@ def closed_loops(G, K, rate_hz: float):
     dt = 1.0 / rate_hz
     n = G.noutputs
     S = ct.feedback(ct.ss([], [], [], np.eye(n)), ct.ss(G) * ct.ss(K))
-    disc = ct.feedback(ct.sample_system(ct.ss(G), dt, method="zoh"),
-                       ct.sample_system(ct.ss(K), dt, method="tustin"))
+    disc = ct.feedback(
+        ct.sample_system(ct.ss(G), dt, method="zoh"),
+        ct.sample_system(ct.ss(K), dt, method="tustin"),
+    )
     return S, disc
 
 
@@ -422,67 +537,132 @@ def certify(ctx, synthesis: SynthesisResult, reduction: ReductionResult) -> Cert
     b_shaped = synthesis.b_shaped
     if spec.b_shaped_min is not None:
         lim = spec.b_shaped_min
-        items.append({"name": "b(G_s, K_s) of the shaped design", "value": float(b_shaped),
-                      "verdict": float(b_shaped) >= lim, "limit": lim, "relation": ">=",
-                      "explanation": f"γ = 1/b = {1.0 / float(b_shaped):.4g}; b ≥ 0.3 (γ ≤ 3.3) "
-                                     f"is the usual rule for a robust loop-shaping design"})
+        items.append(
+            {
+                "name": "b(G_s, K_s) of the shaped design",
+                "value": float(b_shaped),
+                "verdict": float(b_shaped) >= lim,
+                "limit": lim,
+                "relation": ">=",
+                "explanation": f"γ = 1/b = {1.0 / float(b_shaped):.4g}; b ≥ 0.3 (γ ≤ 3.3) "
+                f"is the usual rule for a robust loop-shaping design",
+            }
+        )
     b = float(syn.ncfmargin(G, Kr))
-    items.append({"name": "ncfmargin b(G, K_r) of the reduced loop",
-                  "verdict": b >= spec.ncfmargin_min, "value": b, "limit": spec.ncfmargin_min,
-                  "relation": ">=",
-                  "explanation": "robust stability to normalised coprime-factor perturbations "
-                                 "of this size"})
+    items.append(
+        {
+            "name": "ncfmargin b(G, K_r) of the reduced loop",
+            "verdict": b >= spec.ncfmargin_min,
+            "value": b,
+            "limit": spec.ncfmargin_min,
+            "relation": ">=",
+            "explanation": "robust stability to normalised coprime-factor perturbations "
+            "of this size",
+        }
+    )
     rho = float(np.max(np.abs(np.linalg.eigvals(np.asarray(disc.A)))))
     if spec.lyapunov:
         c = lmi.lyapunov_certificate(disc)
-        items.append({"name": "Lyapunov LMI: discrete closed loop stable",
-                      "verdict": bool(c.verdict), "value": rho, "limit": 1.0, "relation": "<",
-                      "explanation": (f"P ≻ 0 with AᵀPA − P ≺ 0 at {rate:g} Hz (value: spectral "
-                                      f"radius; eigenvalues agree: "
-                                      f"{'yes' if c.agrees else 'NO'}). {c.explanation}")})
+        items.append(
+            {
+                "name": "Lyapunov LMI: discrete closed loop stable",
+                "verdict": bool(c.verdict),
+                "value": rho,
+                "limit": 1.0,
+                "relation": "<",
+                "explanation": (
+                    f"P ≻ 0 with AᵀPA − P ≺ 0 at {rate:g} Hz (value: spectral "
+                    f"radius; eigenvalues agree: "
+                    f"{'yes' if c.agrees else 'NO'}). {c.explanation}"
+                ),
+            }
+        )
     if spec.bounded_real:
         c = lmi.bounded_real_certificate(S)
         bound = float(c.gamma)
-        items.append({"name": "bounded-real LMI: peak sensitivity ‖(I + G K_r)⁻¹‖∞",
-                      "verdict": bool(c.verdict) and bound <= spec.hinf_max,
-                      "value": bound, "limit": spec.hinf_max, "relation": "<=",
-                      "explanation": (f"certified upper bound on M_s (output disturbance to "
-                                      f"output); the Hamiltonian method gives "
-                                      f"{float(c.hinf_norm):.5g} (relative difference "
-                                      f"{float(c.rel_error):.1e})")})
+        items.append(
+            {
+                "name": "bounded-real LMI: peak sensitivity ‖(I + G K_r)⁻¹‖∞",
+                "verdict": bool(c.verdict) and bound <= spec.hinf_max,
+                "value": bound,
+                "limit": spec.hinf_max,
+                "relation": "<=",
+                "explanation": (
+                    f"certified upper bound on M_s (output disturbance to "
+                    f"output); the Hamiltonian method gives "
+                    f"{float(c.hinf_norm):.5g} (relative difference "
+                    f"{float(c.rel_error):.1e})"
+                ),
+            }
+        )
     m_in = syn.margins(Kr * G)
     loop_dm = float(min(lm.disk_margin for lm in m_in.loops))
     for name, value, lim, detail in (
-            ("loop-at-a-time disk margin at the plant input", loop_dm, spec.disk_margin_min,
-             "smallest symmetric disk margin α = 2/‖S − T‖∞ of one input loop of K_r G broken "
-             "with the others closed; per loop α = " + ", ".join(
-                 f"{lm.disk_margin:.3g} (PM {lm.phase_margin:.0f}°)" for lm in m_in.loops)),
-            ("multiloop disk margin at the plant input", float(m_in.disk_margin_multiloop),
-             spec.disk_margin_multiloop_min,
-             "α = 2/‖S − T‖∞ of the MIMO loop K_r G: simultaneous independent gain and phase "
-             "changes on every input")):
+        (
+            "loop-at-a-time disk margin at the plant input",
+            loop_dm,
+            spec.disk_margin_min,
+            "smallest symmetric disk margin α = 2/‖S − T‖∞ of one input loop of K_r G broken "
+            "with the others closed; per loop α = "
+            + ", ".join(f"{lm.disk_margin:.3g} (PM {lm.phase_margin:.0f}°)" for lm in m_in.loops),
+        ),
+        (
+            "multiloop disk margin at the plant input",
+            float(m_in.disk_margin_multiloop),
+            spec.disk_margin_multiloop_min,
+            "α = 2/‖S − T‖∞ of the MIMO loop K_r G: simultaneous independent gain and phase "
+            "changes on every input",
+        ),
+    ):
         if lim is None:
             continue
         a = max(min(value, 1.999), 0.0)
         deg, db = math.degrees(2 * math.atan(a / 2)), 20 * math.log10((2 + a) / (2 - a))
-        items.append({"name": name, "value": value, "limit": lim,
-                      "verdict": bool(m_in.stable) and value >= lim, "relation": ">=",
-                      "explanation": f"{detail}; the disk guarantees ±{deg:.0f}° and "
-                                     f"±{db:.1f} dB"})
-    checks = tuple(Check(i["name"], "certificate", bool(i["verdict"]), float(i["value"]),
-                         float(i["limit"]), "", i["relation"], "", ctx.name, "",
-                         i["explanation"]) for i in items)
-    margins = {"b_shaped": float(b_shaped),
-               "disk_margin_input_loops": [float(lm.disk_margin) for lm in m_in.loops],
-               "disk_margin_input_multiloop": float(m_in.disk_margin_multiloop),
-               "phase_margin_input_loops": [float(lm.phase_margin) for lm in m_in.loops],
-               "plant_states": int(G.nstates)}
-    return CertificatesResult(items=tuple(items), margins=margins,
-                              cl_poles_discrete=np.linalg.eigvals(np.asarray(disc.A)),
-                              sensitivity=S, closed_loop_discrete=disc, check_list=checks)
+        items.append(
+            {
+                "name": name,
+                "value": value,
+                "limit": lim,
+                "verdict": bool(m_in.stable) and value >= lim,
+                "relation": ">=",
+                "explanation": f"{detail}; the disk guarantees ±{deg:.0f}° and ±{db:.1f} dB",
+            }
+        )
+    checks = tuple(
+        Check(
+            i["name"],
+            "certificate",
+            bool(i["verdict"]),
+            float(i["value"]),
+            float(i["limit"]),
+            "",
+            i["relation"],
+            "",
+            ctx.name,
+            "",
+            i["explanation"],
+        )
+        for i in items
+    )
+    margins = {
+        "b_shaped": float(b_shaped),
+        "disk_margin_input_loops": [float(lm.disk_margin) for lm in m_in.loops],
+        "disk_margin_input_multiloop": float(m_in.disk_margin_multiloop),
+        "phase_margin_input_loops": [float(lm.phase_margin) for lm in m_in.loops],
+        "plant_states": int(G.nstates),
+    }
+    return CertificatesResult(
+        items=tuple(items),
+        margins=margins,
+        cl_poles_discrete=np.linalg.eigvals(np.asarray(disc.A)),
+        sensitivity=S,
+        closed_loop_discrete=disc,
+        check_list=checks,
+    )
 
 
 # ------------------------------------------------------------------ the controller flown
+
 
 def controller(ctx, results):
     """The reduced K inside its inner loop, as the simulator flies it."""
@@ -495,53 +675,90 @@ def controller(ctx, results):
 
         rf = m.linear
         if ctx.design.model.ignore_limits:  # the controller clips to the limits of what it flies
-            rf = rotor_failure_model(ctx.vehicle.sim_vehicle, ctx.design.model.failed_rotor,
-                                     ignore_limits=True,
-                                     scaling={"u": list(rf.scaling.u), "y": list(rf.scaling.y)})
+            rf = rotor_failure_model(
+                ctx.vehicle.sim_vehicle,
+                ctx.design.model.failed_rotor,
+                ignore_limits=True,
+                scaling={"u": list(rf.scaling.u), "y": list(rf.scaling.y)},
+            )
         return RotorFailureController(
-            rf, red.K_reduced, rate_hz=ctx.spec.rate_hz, law=il.law, clipping=il.clipping,
+            rf,
+            red.K_reduced,
+            rate_hz=ctx.spec.rate_hz,
+            law=il.law,
+            clipping=il.clipping,
             force_rate_max=il.force_rate_max or None,
-            altitude={"kp": il.altitude_kp, "kd": il.altitude_kd, "ki": il.altitude_ki})
+            altitude={"kp": il.altitude_kp, "kd": il.altitude_kd, "ki": il.altitude_ki},
+        )
     from ...controllers import HoverLoopController
 
-    return HoverLoopController(ctx.vehicle.vehicle, m.linear, red.K_reduced,
-                               rate_hz=ctx.spec.rate_hz,
-                               clipping="naive" if il.clipping == "priority" else il.clipping,
-                               ref_filter=il.ref_filter)
+    return HoverLoopController(
+        ctx.vehicle.vehicle,
+        m.linear,
+        red.K_reduced,
+        rate_hz=ctx.spec.rate_hz,
+        clipping="naive" if il.clipping == "priority" else il.clipping,
+        ref_filter=il.ref_filter,
+    )
 
 
 def describe(ctx, results) -> str:
     il = ctx.spec.inner_loop
     if ctx.model.kind == "rotor_failure":
-        return (f"reduced K (Tustin at {ctx.spec.rate_hz:g} Hz), the '{il.law}' "
-                f"feedback-linearising law, an altitude PID (kp {il.altitude_kp:g}, kd "
-                f"{il.altitude_kd:g}, ki {il.altitude_ki:g}), allocation to the remaining rotors "
-                + (f"with '{il.clipping}' force clipping to [0, F_max]" if il.clipping != "none"
-                   else "with no force clipping below (F ≤ F_max only) and signed speed commands")
-                + (f" and a force-rate limit of {il.force_rate_max:g} N/s"
-                   if il.force_rate_max else "; no force-rate limit"))
-    return (f"reduced K (Tustin at {ctx.spec.rate_hz:g} Hz) on the scaled hover outputs z, φ, θ, "
-            f"ψ, its thrust and torques allocated to the rotors with zero-thrust and speed clipping"
-            + (f"; references through the prefilter poles {list(il.ref_filter)} rad/s"
-               if il.ref_filter else ""))
+        return (
+            f"reduced K (Tustin at {ctx.spec.rate_hz:g} Hz), the '{il.law}' "
+            f"feedback-linearising law, an altitude PID (kp {il.altitude_kp:g}, kd "
+            f"{il.altitude_kd:g}, ki {il.altitude_ki:g}), allocation to the remaining rotors "
+            + (
+                f"with '{il.clipping}' force clipping to [0, F_max]"
+                if il.clipping != "none"
+                else "with no force clipping below (F ≤ F_max only) and signed speed commands"
+            )
+            + (
+                f" and a force-rate limit of {il.force_rate_max:g} N/s"
+                if il.force_rate_max
+                else "; no force-rate limit"
+            )
+        )
+    return (
+        f"reduced K (Tustin at {ctx.spec.rate_hz:g} Hz) on the scaled hover outputs z, φ, θ, "
+        f"ψ, its thrust and torques allocated to the rotors with zero-thrust and speed clipping"
+        + (
+            f"; references through the prefilter poles {list(il.ref_filter)} rad/s"
+            if il.ref_filter
+            else ""
+        )
+    )
 
 
 def _check(design, name, spec) -> list:
     errs = []
     if spec.reduction.method == "fixed" and spec.reduction.order is None:
-        errs.append(("reduction.order", "missing; expected an integer >= 1 when method = "
-                                        "'fixed'"))
+        errs.append(("reduction.order", "missing; expected an integer >= 1 when method = 'fixed'"))
     tg = spec.synthesis.target
     if tg.kind == "integrator" and (tg.gain is not None or tg.tau is not None):
-        errs.append(("synthesis.target", "gain and tau belong to kind = 'lag'; an integrator "
-                                         "target takes crossover only"))
+        errs.append(
+            (
+                "synthesis.target",
+                "gain and tau belong to kind = 'lag'; an integrator target takes crossover only",
+            )
+        )
     if tg.kind == "lag" and tg.crossover is not None:
-        errs.append(("synthesis.target.crossover", "unused for kind = 'lag' (its crossover is "
-                                                   "set by gain and tau); remove it"))
+        errs.append(
+            (
+                "synthesis.target.crossover",
+                "unused for kind = 'lag' (its crossover is set by gain and tau); remove it",
+            )
+        )
     model_kind = design.model.kind if design.model is not None else None
     if tg.kind == "pid" and model_kind not in ("hover", None):
-        errs.append(("synthesis.target.kind", "'pid' is the hover models' double-integrator "
-                                              "target; use 'integrator' or 'lag' here"))
+        errs.append(
+            (
+                "synthesis.target.kind",
+                "'pid' is the hover models' double-integrator "
+                "target; use 'integrator' or 'lag' here",
+            )
+        )
     if tg.kind != "pid" and (tg.corners is not None or tg.rolloff is not None):
         errs.append(("synthesis.target", "corners and rolloff belong to kind = 'pid'"))
     if model_kind == "hover" and spec.synthesis.scaling != ScalingSpec():
@@ -549,18 +766,22 @@ def _check(design, name, spec) -> list:
     return errs
 
 
-register(Kind(
-    name="hinf_loopsyn",
-    config=HinfLoopsynSpec,
-    summary="Glover–McFarlane H∞ loop shaping (loopsyn or ncfsyn), certified order reduction "
-            "and LMI certificates.",
-    plants=("rotor_failure", "hover"),
-    needs="a linear design plant (model.kind = rotor_failure: a quadrotor that can hold the "
-          "spinning hover; hover: any rotor vehicle without flaps), [synthesis]",
-    stages=(VariantStage("synthesis", synthesise, (), "H∞ loop-shaping synthesis"),
+register(
+    Kind(
+        name="hinf_loopsyn",
+        config=HinfLoopsynSpec,
+        summary="Glover–McFarlane H∞ loop shaping (loopsyn or ncfsyn), certified order reduction "
+        "and LMI certificates.",
+        plants=("rotor_failure", "hover"),
+        needs="a linear design plant (model.kind = rotor_failure: a quadrotor that can hold the "
+        "spinning hover; hover: any rotor vehicle without flaps), [synthesis]",
+        stages=(
+            VariantStage("synthesis", synthesise, (), "H∞ loop-shaping synthesis"),
             VariantStage("reduction", reduce_order, ("synthesis",), "order reduction"),
-            VariantStage("certificates", certify, ("synthesis", "reduction"), "certificates")),
-    controller=controller,
-    describe=describe,
-    check=_check,
-))
+            VariantStage("certificates", certify, ("synthesis", "reduction"), "certificates"),
+        ),
+        controller=controller,
+        describe=describe,
+        check=_check,
+    )
+)

@@ -76,8 +76,12 @@ def generic(run: SavedRun, variant: str) -> list:
     from .._blocks import variant_info
 
     kind = variant_info(run, variant)["kind"]
-    out: list = [Para(f"No report section knows controller kind {kind!r}; the scalar results "
-                      f"of its stages follow.")]
+    out: list = [
+        Para(
+            f"No report section knows controller kind {kind!r}; the scalar results "
+            f"of its stages follow."
+        )
+    ]
     stages = variant_stages(run, variant)
     if not stages:
         out.append(Note(f"The run has no stage of variant {variant!r}."))
@@ -88,8 +92,11 @@ def generic(run: SavedRun, variant: str) -> list:
         if res is None:
             continue
         rows = tuple((k, fmt(v)) for k, v in res.items() if _scalar(v))
-        rows += tuple((k, fmt(v)) for k, v in res.items()
-                      if isinstance(v, list) and v and all(_scalar(x) for x in v) and len(v) <= 12)
+        rows += tuple(
+            (k, fmt(v))
+            for k, v in res.items()
+            if isinstance(v, list) and v and all(_scalar(x) for x in v) and len(v) <= 12
+        )
         if rows:
             out.append(Table(("field", "value"), rows))
         else:
@@ -106,8 +113,13 @@ def variant_blocks(run: SavedRun, variant: str) -> list:
     try:
         return list(fn(run, variant))
     except Exception as exc:  # a report shows a broken section rather than no report
-        blocks = [Note(f"The report section of kind {kind!r} could not be built: "
-                       f"{type(exc).__name__}: {exc}", "error")]
+        blocks = [
+            Note(
+                f"The report section of kind {kind!r} could not be built: "
+                f"{type(exc).__name__}: {exc}",
+                "error",
+            )
+        ]
         if fn is not generic:
             try:
                 blocks += generic(run, variant)

@@ -29,30 +29,46 @@ from . import register
 def _loop_shapes(run, v, syn):
     st = f"{v}/synthesis"
     a = run.stage_arrays(st)
-    curves = (("sv_plant", "plant G"), ("sv_shaped", "shaped plant G W1"),
-              ("sv_target", "target G_d"), ("sv_loop", "achieved loop G K"))
+    curves = (
+        ("sv_plant", "plant G"),
+        ("sv_shaped", "shaped plant G W1"),
+        ("sv_target", "target G_d"),
+        ("sv_loop", "achieved loop G K"),
+    )
     needs = tuple(f"{st}/{k}" for k in ("omega", "sv_plant", "sv_shaped", "sv_loop"))
     if "sv_target" in a:  # optional: an ncfsyn design has no target loop
         needs += (f"{st}/sv_target",)
 
     def draw():
         fig, (ax,) = F.new_axes(width=6.4, height=3.4)
-        F.sigma_plot(run.array(f"{st}/omega"),
-                     {label: run.array(f"{st}/{k}") for k, label in curves
-                      if f"{st}/{k}" in needs}, ax=ax,
-                     title="scaled design plant, singular values")
+        F.sigma_plot(
+            run.array(f"{st}/omega"),
+            {label: run.array(f"{st}/{k}") for k, label in curves if f"{st}/{k}" in needs},
+            ax=ax,
+            title="scaled design plant, singular values",
+        )
         return fig
 
     out = [Heading("Loop shapes"), StageState(st)]
     if syn and syn.get("design_plant"):
-        out.append(Para(f"Design plant (synthesis, reduction and certificates): "
-                        f"{syn['design_plant']}"))
-    out.append(Figure(f"{slug(v)}-sigma", "Singular values of the scaled design plant G, the "
-                      "shaped plant G W1, the target loop G_d (dashed) and the achieved loop G K.",
-                      draw, needs, st))
+        out.append(
+            Para(f"Design plant (synthesis, reduction and certificates): {syn['design_plant']}")
+        )
+    out.append(
+        Figure(
+            f"{slug(v)}-sigma",
+            "Singular values of the scaled design plant G, the "
+            "shaped plant G W1, the target loop G_d (dashed) and the achieved loop G K.",
+            draw,
+            needs,
+            st,
+        )
+    )
     if syn and syn.get("fit"):
-        out += [Para("How closely the achieved loop follows the target:"),
-                dict_table(syn["fit"], cls="fit")]
+        out += [
+            Para("How closely the achieved loop follows the target:"),
+            dict_table(syn["fit"], cls="fit"),
+        ]
     return out
 
 
@@ -61,20 +77,40 @@ def _synthesis(run, v, syn):
     out = [Heading("Synthesis: γ and margins"), StageState(st)]
     if not syn:
         return out
-    out.append(Para(Markup("Method <code>{}</code>; target {}; crossover {} rad/s; controller "
-                           "order {}. γ = {} against the optimum γ_min = {}; b(G, K) = {}.").format(
-        syn.get("method", ""), syn.get("target", ""), fmt(syn.get("crossover")),
-        fmt(syn.get("order")), fmt(syn.get("gamma")), fmt(syn.get("gamma_min")),
-        fmt(syn.get("ncfmargin")))))
+    out.append(
+        Para(
+            Markup(
+                "Method <code>{}</code>; target {}; crossover {} rad/s; controller "
+                "order {}. γ = {} against the optimum γ_min = {}; b(G, K) = {}."
+            ).format(
+                syn.get("method", ""),
+                syn.get("target", ""),
+                fmt(syn.get("crossover")),
+                fmt(syn.get("order")),
+                fmt(syn.get("gamma")),
+                fmt(syn.get("gamma_min")),
+                fmt(syn.get("ncfmargin")),
+            )
+        )
+    )
     q = syn.get("quantities") or []
     if q:
-        out.append(Table(("quantity", "value", "unit"),
-                         tuple((x.get("name"), x.get("value"), x.get("unit", "")) for x in q),
-                         numeric=(False, True, False)))
+        out.append(
+            Table(
+                ("quantity", "value", "unit"),
+                tuple((x.get("name"), x.get("value"), x.get("unit", "")) for x in q),
+                numeric=(False, True, False),
+            )
+        )
     key = f"{st}/cl_poles"
     if key in run.arrays:
-        out.append(Para("Closed-loop poles (design plant, continuous controller): "
-                        + ", ".join(complex_list(run.arrays[key])) + "."))
+        out.append(
+            Para(
+                "Closed-loop poles (design plant, continuous controller): "
+                + ", ".join(complex_list(run.arrays[key]))
+                + "."
+            )
+        )
     return out
 
 
@@ -82,16 +118,32 @@ def _reduction(run, v, red):
     st = f"{v}/reduction"
     out = [Heading("Order reduction"), StageState(st)]
     if red:
-        out.append(Para(Markup("Full order {} → chosen order <b>{}</b> ({}). {}").format(
-            red.get("full_order"), red.get("order"), red.get("method", ""), red.get("rule", ""))))
+        out.append(
+            Para(
+                Markup("Full order {} → chosen order <b>{}</b> ({}). {}").format(
+                    red.get("full_order"),
+                    red.get("order"),
+                    red.get("method", ""),
+                    red.get("rule", ""),
+                )
+            )
+        )
 
     def draw_hsv():
         fig, (ax,) = F.new_axes(width=5.0, height=3.0)
         F.hsv_plot(run.array(f"{st}/hsv"), (red or {}).get("order"), ax=ax)
         return fig
 
-    out.append(Figure(f"{slug(v)}-hsv", "Hankel singular values of the full controller; the "
-                      "dashed line marks the chosen order.", draw_hsv, (f"{st}/hsv",), st))
+    out.append(
+        Figure(
+            f"{slug(v)}-hsv",
+            "Hankel singular values of the full controller; the "
+            "dashed line marks the chosen order.",
+            draw_hsv,
+            (f"{st}/hsv",),
+            st,
+        )
+    )
     if red:
         cols = list(red.get("columns") or [])
         rows = red.get("table") or []
@@ -103,13 +155,22 @@ def _reduction(run, v, red):
                 cells = []
                 for c in cols:
                     x = r.get(c)
-                    cells.append(verdict_cell(x) if c in ("verdict", "certified")
-                                 and isinstance(x, bool) else x)
+                    cells.append(
+                        verdict_cell(x)
+                        if c in ("verdict", "certified") and isinstance(x, bool)
+                        else x
+                    )
                 body.append(tuple(cells))
             marked = tuple(i for i, r in enumerate(rows) if r.get("order") == red.get("order"))
-            out.append(Table(tuple(cols), tuple(body), cls="order-table",
-                             numeric=tuple(c not in ("verdict", "certified", "stable")
-                                           for c in cols), marked=marked))
+            out.append(
+                Table(
+                    tuple(cols),
+                    tuple(body),
+                    cls="order-table",
+                    numeric=tuple(c not in ("verdict", "certified", "stable") for c in cols),
+                    marked=marked,
+                )
+            )
     return out
 
 
@@ -117,32 +178,57 @@ def _controller(run, v, red):
     st = f"{v}/reduction"
     out = [Heading("Full and reduced controller")]
     if red:
-        out.append(Para(f"The reduced controller runs discretised at {fmt(red.get('rate_hz'))} Hz "
-                        f"({red.get('discretisation', '')} map)."))
+        out.append(
+            Para(
+                f"The reduced controller runs discretised at {fmt(red.get('rate_hz'))} Hz "
+                f"({red.get('discretisation', '')} map)."
+            )
+        )
 
     def draw_sigma():
         fig, (ax,) = F.new_axes(width=6.4, height=3.2)
         r = red or {}
-        F.sigma_plot(run.array(f"{st}/omega"),
-                     {f"full K ({r.get('full_order', '?')} states)": run.array(f"{st}/sv_full"),
-                      f"reduced K ({r.get('order', '?')} states)": run.array(f"{st}/sv_reduced")},
-                     ax=ax, title="controller singular values")
+        F.sigma_plot(
+            run.array(f"{st}/omega"),
+            {
+                f"full K ({r.get('full_order', '?')} states)": run.array(f"{st}/sv_full"),
+                f"reduced K ({r.get('order', '?')} states)": run.array(f"{st}/sv_reduced"),
+            },
+            ax=ax,
+            title="controller singular values",
+        )
         return fig
 
     def draw_step():
         fig, (ax,) = F.new_axes(width=6.4, height=3.2)
-        F.step_plot(run.array(f"{st}/t_step"), {"full": run.array(f"{st}/step_full"),
-                                                "reduced": run.array(f"{st}/step_reduced")},
-                    ax=ax, title="closed-loop step responses (design plant), diagonal channels",
-                    ylabel="output (scaled)")
+        F.step_plot(
+            run.array(f"{st}/t_step"),
+            {"full": run.array(f"{st}/step_full"), "reduced": run.array(f"{st}/step_reduced")},
+            ax=ax,
+            title="closed-loop step responses (design plant), diagonal channels",
+            ylabel="output (scaled)",
+        )
         return fig
 
-    out.append(Figure(f"{slug(v)}-controller-sigma", "Singular values of the full and the reduced "
-                      "controller.", draw_sigma,
-                      tuple(f"{st}/{k}" for k in ("omega", "sv_full", "sv_reduced")), st))
-    out.append(Figure(f"{slug(v)}-controller-step", "Closed-loop step responses on the linear "
-                      "design plant, full (solid) and reduced (dashed).", draw_step,
-                      tuple(f"{st}/{k}" for k in ("t_step", "step_full", "step_reduced")), st))
+    out.append(
+        Figure(
+            f"{slug(v)}-controller-sigma",
+            "Singular values of the full and the reduced controller.",
+            draw_sigma,
+            tuple(f"{st}/{k}" for k in ("omega", "sv_full", "sv_reduced")),
+            st,
+        )
+    )
+    out.append(
+        Figure(
+            f"{slug(v)}-controller-step",
+            "Closed-loop step responses on the linear "
+            "design plant, full (solid) and reduced (dashed).",
+            draw_step,
+            tuple(f"{st}/{k}" for k in ("t_step", "step_full", "step_reduced")),
+            st,
+        )
+    )
     return out
 
 
@@ -153,30 +239,50 @@ def _certificates(run, v, cert):
         return out
     items = cert.get("items") or []
     if items:
-        out.append(Table(("certificate", "value", "limit", "verdict", "explanation"), tuple(
-            (c.get("name"), c.get("value"),
-             Cell(f"{c.get('relation', '')} {fmt(c.get('limit'))}".strip(), "num"),
-             verdict_cell(c.get("verdict")), c.get("explanation", "")) for c in items),
-            cls="certificates", numeric=(False, True, False, False, False)))
+        out.append(
+            Table(
+                ("certificate", "value", "limit", "verdict", "explanation"),
+                tuple(
+                    (
+                        c.get("name"),
+                        c.get("value"),
+                        Cell(f"{c.get('relation', '')} {fmt(c.get('limit'))}".strip(), "num"),
+                        verdict_cell(c.get("verdict")),
+                        c.get("explanation", ""),
+                    )
+                    for c in items
+                ),
+                cls="certificates",
+                numeric=(False, True, False, False, False),
+            )
+        )
     else:
         out.append(Para("No certificate was asked for."))
     m = cert.get("margins") or {}
     if m:
         rows = []
-        names = {"b_shaped": "b(G_s, K_s) of the shaped design",
-                 "disk_margin_input_loops": "disk margin α per input loop",
-                 "disk_margin_input_multiloop": "multiloop disk margin α at the plant input",
-                 "phase_margin_input_loops": "phase margin per input loop (deg)",
-                 "plant_states": "design-plant states"}
+        names = {
+            "b_shaped": "b(G_s, K_s) of the shaped design",
+            "disk_margin_input_loops": "disk margin α per input loop",
+            "disk_margin_input_multiloop": "multiloop disk margin α at the plant input",
+            "phase_margin_input_loops": "phase margin per input loop (deg)",
+            "plant_states": "design-plant states",
+        }
         for k, x in m.items():
             rows.append((names.get(k, k), fmt(x)))
-        out += [Para("Margins of the reduced loop K_r G (whether or not they are certificates):"),
-                Table(("margin", "value"), tuple(rows), numeric=(False, True))]
+        out += [
+            Para("Margins of the reduced loop K_r G (whether or not they are certificates):"),
+            Table(("margin", "value"), tuple(rows), numeric=(False, True)),
+        ]
     key = f"{st}/cl_poles_discrete"
     if key in run.arrays and run.arrays[key].size:
         rho = float(np.max(np.abs(run.arrays[key])))
-        out.append(Para(f"Spectral radius of the discrete closed loop: {fmt(rho)} "
-                        f"({run.arrays[key].size} eigenvalues)."))
+        out.append(
+            Para(
+                f"Spectral radius of the discrete closed loop: {fmt(rho)} "
+                f"({run.arrays[key].size} eigenvalues)."
+            )
+        )
     return out
 
 
