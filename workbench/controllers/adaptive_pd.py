@@ -24,7 +24,7 @@ import numpy as np
 
 from ..adaptive import AxisLoop, RazinkovaTerms, analyse_gamma
 from ..errors import ModelError, SpecError
-from .pd import CascadedPD
+from .pd import CascadedPD, fill_reference11
 
 __all__ = ["AdaptivePD", "axis_loops"]
 
@@ -162,19 +162,7 @@ class AdaptivePD:
             raise ModelError(
                 f"AdaptivePD.update: reset({r11.shape[0]}) was called, got y for N = {n}"
             )
-        r11[:] = 0.0
-        if ref is not None:
-            ref = np.asarray(ref, dtype=float)
-            if ref.ndim != 2 or ref.shape[0] != n or ref.shape[1] not in (3, 4, 11):
-                raise SpecError(
-                    "ref", f"expected shape (N, 3), (N, 4) or (N, 11) with N = {n}, got {ref.shape}"
-                )
-            if ref.shape[1] == 11:
-                r11[:] = ref
-            else:
-                r11[:, :3] = ref[:, :3]
-                if ref.shape[1] == 4:
-                    r11[:, 9] = ref[:, 3]
+        fill_reference11(ref, r11)
         ax, ay = self._accel_shift(r11[:, 9])
         r11[:, 6] += ax
         r11[:, 7] += ay

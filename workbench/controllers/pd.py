@@ -27,7 +27,35 @@ import numpy as np
 from ..dynamics.allocation import effectiveness
 from ..errors import ModelError, SpecError
 
-__all__ = ["CascadedPD", "allocation_matrix"]
+__all__ = ["CascadedPD", "allocation_matrix", "fill_reference11"]
+
+
+def fill_reference11(ref, out: np.ndarray) -> np.ndarray:
+    """Write a reference as the full (N, 11) [position, velocity, acceleration, ψ, ψ̇] into ``out``.
+
+    ``ref`` is None (all zero), (N, 3) positions, (N, 4) positions and yaw, or (N, 11).
+
+    Raises
+    ------
+    SpecError
+        Another shape.
+    """
+    n = out.shape[0]
+    out[:] = 0.0
+    if ref is None:
+        return out
+    ref = np.asarray(ref, dtype=float)
+    if ref.ndim != 2 or ref.shape[0] != n or ref.shape[1] not in (3, 4, 11):
+        raise SpecError(
+            "ref", f"expected shape (N, 3), (N, 4) or (N, 11) with N = {n}, got {ref.shape}"
+        )
+    if ref.shape[1] == 11:
+        out[:] = ref
+    else:
+        out[:, :3] = ref[:, :3]
+        if ref.shape[1] == 4:
+            out[:, 9] = ref[:, 3]
+    return out
 
 
 def allocation_matrix(vehicle) -> np.ndarray:

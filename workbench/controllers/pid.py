@@ -14,7 +14,7 @@ import copy
 import numpy as np
 
 from ..errors import ModelError, SpecError
-from .pd import CascadedPD
+from .pd import CascadedPD, fill_reference11
 
 __all__ = ["CascadedPID"]
 
@@ -73,19 +73,7 @@ class CascadedPID:
             raise ModelError(
                 f"CascadedPID.update: reset({r11.shape[0]}) was called, got y for N = {n}"
             )
-        r11[:] = 0.0
-        if ref is not None:
-            ref = np.asarray(ref, dtype=float)
-            if ref.ndim != 2 or ref.shape[0] != n or ref.shape[1] not in (3, 4, 11):
-                raise SpecError(
-                    "ref", f"expected shape (N, 3), (N, 4) or (N, 11) with N = {n}, got {ref.shape}"
-                )
-            if ref.shape[1] == 11:
-                r11[:] = ref
-            else:
-                r11[:, :3] = ref[:, :3]
-                if ref.shape[1] == 4:
-                    r11[:, 9] = ref[:, 3]
+        fill_reference11(ref, r11)
         a_i = np.clip(self.ki_pos * self.integral, -self.a_max, self.a_max)
         r11[:, 6:9] += a_i
         u = self.pd.update(t, y, r11)

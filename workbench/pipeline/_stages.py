@@ -136,6 +136,58 @@ def _speed_rows(t, fd):
     return rows
 
 
+def _model_result(
+    kind,
+    description,
+    design,
+    linear,
+    plant,
+    scaled,
+    trim,
+    feas,
+    explanation,
+    trim_rows,
+    actuator,
+    r_bar,
+    failed_rotor=None,
+    opposite_rotor=None,
+):
+    """A ModelResult from a linearisation: its plant's matrices, poles, zeros and the trim."""
+    spec = design.model
+    checks = () if spec.ignore_limits else (_feasibility_check(feas, explanation),)
+    return ModelResult(
+        kind=kind,
+        description=description,
+        failed_rotor=failed_rotor,
+        opposite_rotor=opposite_rotor,
+        feasible=bool(feas.verdict),
+        explanation=explanation,
+        limits_ignored=bool(spec.ignore_limits),
+        trim=tuple(trim_rows),
+        r_bar=float(r_bar),
+        states=tuple(plant.state_labels),
+        inputs=tuple(plant.input_labels),
+        outputs=tuple(plant.output_labels),
+        scalings={
+            "inputs": [float(x) for x in linear.scaling.u],
+            "outputs": [float(x) for x in linear.scaling.y],
+        },
+        actuator=actuator,
+        A=np.asarray(plant.A),
+        B=np.asarray(plant.B),
+        C=np.asarray(plant.C),
+        D=np.asarray(plant.D),
+        poles=np.linalg.eigvals(np.asarray(plant.A)),
+        zeros=np.asarray(plant.zeros() if hasattr(plant, "zeros") else [], complex),
+        trim_speeds=np.asarray(trim.speeds, float),
+        trim_state=np.asarray(trim.state, float),
+        linear=linear,
+        plant=plant,
+        scaled=scaled,
+        check_list=checks,
+    )
+
+
 def _rotor_failure_model(design, v, actuator) -> ModelResult:
     from ..linearize import rotor_failure_model
 
@@ -178,42 +230,25 @@ def _rotor_failure_model(design, v, actuator) -> ModelResult:
     trim_rows.append(
         {"name": "largest feasible mass", "value": float(feas.max_feasible_mass), "unit": "kg"}
     )
-    checks = () if spec.ignore_limits else (_feasibility_check(feas, explanation),)
-    poles = np.linalg.eigvals(np.asarray(plant.A))
-    zeros = np.asarray(plant.zeros() if hasattr(plant, "zeros") else [], complex)
-    return ModelResult(
-        kind="rotor_failure",
-        description=(
-            f"{v.name}, rotor {spec.failed_rotor} lost: reduced spinning-hover model "
-            f"(A_r, B_r, C), {plant.nstates} states"
-        ),
-        failed_rotor=spec.failed_rotor,
-        opposite_rotor=model.opposite_rotor,
-        feasible=bool(feas.verdict),
-        explanation=explanation,
-        limits_ignored=bool(spec.ignore_limits),
-        trim=tuple(trim_rows),
-        r_bar=float(model.r_bar),
-        states=tuple(plant.state_labels),
-        inputs=tuple(plant.input_labels),
-        outputs=tuple(plant.output_labels),
-        scalings={
-            "inputs": [float(x) for x in model.scaling.u],
-            "outputs": [float(x) for x in model.scaling.y],
-        },
-        actuator=actuator,
-        A=np.asarray(plant.A),
-        B=np.asarray(plant.B),
-        C=np.asarray(plant.C),
-        D=np.asarray(plant.D),
-        poles=poles,
-        zeros=zeros,
-        trim_speeds=np.asarray(t.speeds, float),
-        trim_state=np.asarray(t.state, float),
-        linear=model,
-        plant=plant,
-        scaled=model.scaled(),
-        check_list=checks,
+    description = (
+        f"{v.name}, rotor {spec.failed_rotor} lost: reduced spinning-hover model "
+        f"(A_r, B_r, C), {plant.nstates} states"
+    )
+    return _model_result(
+        "rotor_failure",
+        description,
+        design,
+        model,
+        plant,
+        model.scaled(),
+        t,
+        feas,
+        explanation,
+        trim_rows,
+        actuator,
+        model.r_bar,
+        spec.failed_rotor,
+        model.opposite_rotor,
     )
 
 
@@ -234,43 +269,23 @@ def _hover_model(design, v, actuator) -> ModelResult:
     fd = feas.to_dict()
     trim_rows = [{"name": "hover thrust", "value": float(v.mass * v.g), "unit": "N"}]
     trim_rows += _speed_rows(t, fd)
-    checks = () if spec.ignore_limits else (_feasibility_check(feas, explanation),)
-    poles = np.linalg.eigvals(np.asarray(plant.A))
-    zeros = np.asarray(plant.zeros() if hasattr(plant, "zeros") else [], complex)
-    return ModelResult(
-        kind="hover",
-        description=(
-            f"{v.name} at hover: linearisation with inputs "
-            f"{', '.join(plant.input_labels)} and outputs "
-            f"{', '.join(plant.output_labels)}, {plant.nstates} states"
-        ),
-        failed_rotor=None,
-        opposite_rotor=None,
-        feasible=bool(feas.verdict),
-        explanation=explanation,
-        limits_ignored=bool(spec.ignore_limits),
-        trim=tuple(trim_rows),
-        r_bar=0.0,
-        states=tuple(plant.state_labels),
-        inputs=tuple(plant.input_labels),
-        outputs=tuple(plant.output_labels),
-        scalings={
-            "inputs": [float(x) for x in model.scaling.u],
-            "outputs": [float(x) for x in model.scaling.y],
-        },
-        actuator=actuator,
-        A=np.asarray(plant.A),
-        B=np.asarray(plant.B),
-        C=np.asarray(plant.C),
-        D=np.asarray(plant.D),
-        poles=poles,
-        zeros=zeros,
-        trim_speeds=np.asarray(t.speeds, float),
-        trim_state=np.asarray(t.state, float),
-        linear=model,
-        plant=plant,
-        scaled=scaled,
-        check_list=checks,
+    description = (
+        f"{v.name} at hover: linearisation with inputs {', '.join(plant.input_labels)} and "
+        f"outputs {', '.join(plant.output_labels)}, {plant.nstates} states"
+    )
+    return _model_result(
+        "hover",
+        description,
+        design,
+        model,
+        plant,
+        scaled,
+        t,
+        feas,
+        explanation,
+        trim_rows,
+        actuator,
+        0.0,
     )
 
 
