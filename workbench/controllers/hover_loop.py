@@ -39,7 +39,14 @@ import numpy as np
 from ..dynamics import quat_to_euler
 from ..dynamics.allocation import Mixer
 from ..errors import ModelError, SpecError
-from ..linearize import FULL_STATES, Scaling, check_minimal, hover_model, trim as make_trim
+from ..linearize import (
+    FULL_STATES,
+    Scaling,
+    actuator_model,
+    check_minimal,
+    hover_model,
+    trim as make_trim,
+)
 from ..vehicles import Vehicle
 from .rotor_failure import tustin_to_continuous
 
@@ -62,18 +69,6 @@ HOVER_LOOP_INPUTS = ("T", "tau_x", "tau_y", "tau_z")
 
 _WRENCH = {"T": 0, "tau_x": 1, "tau_y": 2, "tau_z": 3}
 _ANGLES = ("phi", "theta", "psi")
-
-
-def _actuator_model(n: int, tau_m: float, delay: float) -> ct.StateSpace:
-    """diag(1/(tau_m s + 1) · Padé₁(delay)) on n inputs: unit DC gain, up to 2 n states."""
-    lag = ct.tf([1.0], [1.0])
-    if tau_m > 0:
-        lag = lag * ct.tf([1.0], [float(tau_m), 1.0])
-    if delay > 0:
-        num, den = ct.pade(float(delay), 1)
-        lag = lag * ct.tf(num, den)
-    one = ct.ss(lag)
-    return ct.append(*([one] * n)) if n > 1 else one
 
 
 @dataclass(frozen=True, eq=False)
@@ -203,7 +198,7 @@ class HoverLoopModel:
         if not tm >= 0:
             raise ModelError(f"design_plant: tau_m = {tau_m!r}: expected a time constant >= 0 s")
         Gs = self.scaled()
-        act = _actuator_model(1, tm, float(delay_samples) / float(rate_hz))
+        act = actuator_model(1, tm, float(delay_samples) / float(rate_hz))
         na, nu = act.nstates, Gs.ninputs
         Aa, Ba, Ca, Da = (np.asarray(M, float) for M in (act.A, act.B, act.C, act.D))
         A, B, C = (np.asarray(M, float) for M in (Gs.A, Gs.B, Gs.C))

@@ -14,11 +14,15 @@ Hover models
 Rotor-failure model (Lanzon, Freddi and Longhi; docs/studies/crazyflie_wind_and_rotor_failure.md)
     :func:`rotor_failure_model` -> :class:`RotorFailureModel` (A_r, B_r, C as a StateSpace,
     r̄, σ, force/speed maps, the α(x)/β(x) laws, :class:`Scaling`).
+Actuators
+    :func:`actuator_model` (motor lag and a first-order Padé delay per input, for design
+    plants that include the actuators).
 Structural checks
     :func:`check_minimal` (ModelError naming any uncontrollable/unobservable mode),
     :func:`pbh_check`.
 """
 
+from ._actuators import actuator_model  # motor lag and sampling delay for design plants
 from ._checks import check_minimal, pbh_check  # controllability / observability
 from ._hover import flap_jacobian, hover_model  # analytic hover models
 from ._jacobian import FULL_STATES, REDUCED_STATES, jacobian, linearize  # numerical Jacobians
@@ -39,6 +43,7 @@ __all__ = [
     "rotor_failure_model",
     "RotorFailureModel",
     "Scaling",
+    "actuator_model",
     "check_minimal",
     "pbh_check",
 ]

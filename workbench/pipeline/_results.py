@@ -78,9 +78,9 @@ class ModelResult(Result):
         """
         if self.actuator is None:
             return self.scaled
-        from .kinds._lti import actuator_dynamics
+        from ..linearize import actuator_model
 
-        A = actuator_dynamics(self.scaled.ninputs, self.actuator["tau_m"], 1.5 / rate_hz)
+        A = actuator_model(self.scaled.ninputs, self.actuator["tau_m"], 1.5 / rate_hz)
         return self.scaled * A
 
     def checks(self) -> tuple:
