@@ -14,7 +14,7 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, Strict
 
-__all__ = ["Spec", "field", "Num", "Int", "Str", "Bool", "NAME_PATTERN", "Name"]
+__all__ = ["Spec", "VariantBase", "field", "Num", "Int", "Str", "Bool", "NAME_PATTERN", "Name"]
 
 Num = Annotated[float, Strict(), Field(allow_inf_nan=False)]
 """A finite number; an integer is taken as a float, a boolean is refused."""
@@ -57,3 +57,18 @@ def field(default: Any = ..., *, unit: str = "", doc: str = "", **kw: Any) -> An
     if isinstance(default, type) and issubclass(default, BaseModel):
         return Field(default_factory=default, description=doc, json_schema_extra=extra, **kw)
     return Field(default, description=doc, json_schema_extra=extra, **kw)
+
+
+class VariantBase(Spec):
+    """What every controller variant's table has: a label and the controller rate.
+
+    A kind's config subclasses it and adds ``kind: Literal["<kind>"]`` and its own keys.
+    """
+
+    label: Str = field("", doc="human name; default: the variant's key")
+    rate_hz: Num = field(
+        500.0,
+        gt=0,
+        unit="Hz",
+        doc="controller rate (realistic fidelity; ideal runs at the physics rate)",
+    )

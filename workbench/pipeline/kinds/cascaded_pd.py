@@ -21,7 +21,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ...results import Result, live
-from .._base import Bool, Num, Spec, Str, field
+from .._base import Bool, Num, Spec, VariantBase, field
 from .._kinds import Kind, VariantStage, register
 
 __all__ = ["CascadedPDSpec", "PIDSpec", "AdaptiveSpec", "GainsResult"]
@@ -44,14 +44,7 @@ class AdaptiveSpec(Spec):
     )
 
 
-class _PDGains(Spec):
-    label: Str = field("", doc="human name; default: the variant's key")
-    rate_hz: Num = field(
-        500.0,
-        gt=0,
-        unit="Hz",
-        doc="controller rate (realistic fidelity; ideal runs at the physics rate)",
-    )
+class _PDGains(VariantBase):
     kp_pos: Vec3 = field((4.0, 4.0, 6.0), unit="1/s²", doc="position P gains (x, y, z)")
     kd_pos: Vec3 = field((3.0, 3.0, 4.0), unit="1/s", doc="position D gains")
     kp_att: Vec3 = field((625.0, 625.0, 64.0), unit="1/s²", doc="attitude P gains (φ, θ, ψ)")

@@ -21,7 +21,7 @@ import numpy as np
 
 from ...errors import ModelError, NumericalError
 from ...results import Check, Result, live
-from .._base import Bool, Int, Num, Spec, Str, field
+from .._base import Bool, Int, Num, Spec, VariantBase, field
 from .._kinds import Kind, VariantStage, register
 from ._lti import diag_tf, frequency_grid, sigma, step
 
@@ -191,17 +191,10 @@ class InnerLoopSpec(Spec):
     )
 
 
-class HinfLoopsynSpec(Spec):
+class HinfLoopsynSpec(VariantBase):
     """An H∞ loop-shaping controller variant."""
 
     kind: Literal["hinf_loopsyn"]
-    label: Str = field("", doc="human name; default: the variant's key")
-    rate_hz: Num = field(
-        500.0,
-        gt=0,
-        unit="Hz",
-        doc="controller rate (realistic fidelity; ideal runs at the physics rate)",
-    )
     synthesis: SynthesisSpec = field(doc="the synthesis")
     reduction: ReductionSpec = field(ReductionSpec, doc="order reduction")
     certificates: CertificatesSpec = field(CertificatesSpec, doc="certificates")
