@@ -476,7 +476,10 @@ def test_a_partial_fault_of_a_scenario_reaches_the_simulator(flagship):
     k = int(np.searchsorted(ra.t, 0.5))
     np.testing.assert_array_equal(ra.x[:, :k], rb.x[:, :k])  # identical before the fault
     assert np.abs(ra.x[:, -1, 13] - rb.x[:, -1, 13]).max() > 1.0  # rotor 1 works harder after
-    assert "partial at 0.5 s" in a.scenarios["recovery"]["setup"]
+    # the report's sentence on the scenario, from the saved design alone, names the fault
+    from workbench.report._prose import scenario_setup
+
+    assert "partial at 0.5 s" in scenario_setup(faulty.to_dict(), "recovery", f.m.to_dict())
 
 
 def test_paper_design_as_in_the_paper_meets_its_requirements_at_ideal_fidelity():
@@ -500,10 +503,16 @@ def test_paper_design_as_in_the_paper_meets_its_requirements_at_ideal_fidelity()
     assert checks["max_yaw_rate_error after 2 s"].value < 5.0
     # realistic fidelity keeps the zero-thrust floor: the opposite rotor only pushes there
     assert vr.results[("hinf", "recovery", "realistic")].x[..., 13 + o].min() >= 0.0
+    # the report says so, from the saved design alone
+    from workbench.report._prose import verification_notes
+
     assert any(
         "rotors that can pull (negative thrust)" in n and "physically impossible" in n
-        for n in vr.notes
+        for n in verification_notes(d.to_dict(), m.to_dict())
     )
+    # and the opposite rotor's time at zero is a number of the flight, not a sentence
+    q = vr.flight("hinf", "recovery", "realistic").quantities
+    assert 0.0 <= q["opposite_rotor_zero_fraction"] <= 1.0
 
 
 # ------------------------------------------------------------------ the wind design

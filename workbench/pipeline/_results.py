@@ -100,7 +100,7 @@ class FlightResult(Result):
     worst_run: int
     seconds: float
     messages: tuple
-    notes: tuple
+    quantities: dict  # flight-specific numbers, e.g. opposite_rotor_zero_fraction
 
 
 @dataclass(frozen=True, eq=False)
@@ -114,7 +114,6 @@ class VerificationResult(Result):
     metrics: dict
     metric_names: tuple
     flights: tuple  # FlightResult, ...
-    notes: tuple
     data: dict = field(default_factory=dict)  # "<V>/<S>/<F>/<name>" -> ndarray
     results: Any = live()  # (V, S, F) -> SimResult
     controllers: Any = live()  # V -> controller

@@ -398,7 +398,6 @@ def verify(
             "duration": float(scen.duration),
             "count": int(scen.initial_states.count),
             "reference": scen.reference.kind,
-            "setup": _setup(design, model, scen),
         }
         for vname, (ctx, vres) in variants.items():
             for fid in sim.fidelity:
@@ -420,26 +419,6 @@ def verify(
                 flights.append(flight)
                 data.update(fdata)
                 checks.extend(fchecks)
-    notes = []
-    if model.opposite_rotor is not None:
-        notes.append(
-            f"The rotor opposite the lost one ({model.opposite_rotor}) carries no "
-            f"thrust at the trim and can only push, so it pulses."
-        )
-    if design.vehicle.reversible_rotors:
-        notes.append(
-            "As in the paper: no speed limits and rotors that can pull (negative "
-            "thrust) — physically impossible for fixed-pitch rotors. At ideal fidelity "
-            "the simulated thrust and reaction torque are k_f Ω|Ω| and k_m Ω|Ω| "
-            "(a negative speed pulls); realistic fidelity keeps the zero-thrust floor, "
-            "so there the rotor opposite the lost one can still only push."
-        )
-    elif design.model.ignore_limits:
-        notes.append(
-            "Rotor-speed limits and the thrust cap are removed in these simulations, "
-            "as in the paper; they do not show what the real vehicle can do. A rotor "
-            "still cannot pull: thrust stays at or above zero."
-        )
     return VerificationResult(
         variants=vinfo,
         scenarios=sinfo,
@@ -448,7 +427,6 @@ def verify(
         metrics={m: {"unit": METRICS[m][0], "meaning": METRICS[m][1]} for m in METRICS},
         metric_names=tuple(metric_names),
         flights=tuple(flights),
-        notes=tuple(notes),
         data=data,
         results=results,
         controllers=controllers,
@@ -599,15 +577,11 @@ def _fly(
     counts: dict = {}
     for o in res.outcome:
         counts[str(o)] = counts.get(str(o), 0) + 1
-    notes = []
-    if model.opposite_rotor is not None:
+    quantities = {}
+    if model.opposite_rotor is not None:  # it can only push: how often it sits at zero
         o = model.opposite_rotor - 1
         at_zero = (res.u_cmd[..., o] <= 0.0) & res.valid
-        frac = float(at_zero.sum() / max(res.valid.sum(), 1))
-        notes.append(
-            f"rotor {model.opposite_rotor} (opposite the lost one) commanded to zero "
-            f"{100 * frac:.0f} % of the time"
-        )
+        quantities["opposite_rotor_zero_fraction"] = float(at_zero.sum() / max(res.valid.sum(), 1))
     flight = FlightResult(
         variant=vname,
         scenario=sname,
@@ -618,58 +592,6 @@ def _fly(
         worst_run=worst,
         seconds=round(seconds, 3),
         messages=tuple(m for m, o in zip(res.messages(), ok) if not o)[:5],
-        notes=tuple(notes),
+        quantities=quantities,
     )
     return flight, data, checks, res
-
-
-def _setup(design: Design, model: ModelResult, scen) -> str:
-    """One sentence on what a scenario flies (initial states, reference, wind, faults)."""
-    sim = design.simulation
-    ic = scen.initial_states
-    pm = "±" if ic.distribution == "uniform" else "σ "
-    drawn = [
-        f"{name} {pm}{a:g} {unit}"
-        for name, a, unit in (
-            ("roll and pitch", ic.attitude, "rad"),
-            ("p and q", ic.rates, "rad/s"),
-            ("r − r̄", ic.yaw_rate, "rad/s"),
-            ("position", ic.position, "m"),
-            ("velocity", ic.velocity, "m/s"),
-        )
-        if a > 0
-    ]
-    ref = scen.reference
-    refs = {
-        "hold": "hold the start",
-        "step": f"position step to {list(ref.__dict__.get('target', []))} m "
-        f"at {ref.__dict__.get('at', 0):g} s",
-        "schedule": "a position schedule",
-        "waypoints": "straight legs between waypoints",
-        "min_jerk": "minimum-jerk legs between waypoints",
-    }[ref.kind]
-    w = scen.wind
-    wind = []
-    if any(w.mean):
-        wind.append(f"mean wind {list(w.mean)} m/s")
-    if w.turbulence:
-        wind.append(f"{w.turbulence:g} m/s Dryden turbulence")
-    if any(w.force):
-        wind.append(f"a constant wind force {list(w.force)} N")
-    faults = []
-    if model.failed_rotor is not None:
-        faults.append(f"rotor {model.failed_rotor} lost at t = 0")
-    faults += [f"{f.kind} at {f.at:g} s" for f in scen.faults]
-    return (
-        f"{ic.count} seeded initial states (seed {sim.seed}; {ic.distribution}: "
-        + (", ".join(drawn) if drawn else "no perturbation")
-        + f"), {scen.duration:g} s; "
-        f"reference: {refs}; "
-        + ("; ".join(wind) if wind else "no wind")
-        + (f"; {len(scen.disturbances)} force/torque disturbance(s)" if scen.disturbances else "")
-        + ("; " + ", ".join(faults) if faults else "")
-        + f". Physics {sim.physics_hz:g} Hz; realistic fidelity adds motor lag, rotor-speed "
-        f"saturation, sampled sensors with noise (attitude σ {sim.noise.attitude:g} rad, "
-        f"rates σ {sim.noise.rates:g} rad/s), the as-built rotor geometry where the vehicle "
-        f"has one and {'a' if sim.delay else 'no'} one-sample computation delay."
-    )

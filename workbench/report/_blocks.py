@@ -333,6 +333,10 @@ def scenario_info(run: SavedRun, scenario: str) -> dict:
     for k in info:
         if ver.get(k) not in (None, ""):
             info[k] = ver[k]
+    if not info["setup"] and table:
+        from ._prose import scenario_setup
+
+        info["setup"] = scenario_setup(_design(run), scenario, run.stage("model"))
     return info
 
 

@@ -37,6 +37,7 @@ from ._blocks import (
     variants,
     verdict_cell,
 )
+from ._prose import flight_notes, verification_notes
 from .kinds import variant_blocks
 
 __all__ = ["SECTIONS", "build_sections", "variant_section_id"]
@@ -778,10 +779,14 @@ def _comparison(run: SavedRun) -> list:
                 cls="metrics",
             )
         )
+    model = run.stage("model")
     for (v, s, f), rec in flights(run).items():
-        for msg in list(rec.get("messages") or []) + list(rec.get("notes") or []):
+        notes = list(rec.get("messages") or []) + list(rec.get("notes") or [])
+        for msg in notes + flight_notes(rec, model):
             out.append(Note(f"{v} / {s} / {f}: {msg}"))
-    for note in ver.get("notes") or []:
+    for note in list(ver.get("notes") or []) + verification_notes(
+        run.results.get("design") or {}, model
+    ):
         out.append(Note(note))
     for s in scenarios(run):
         info = scenario_info(run, s)
