@@ -1,0 +1,223 @@
+"""Report section of a NIMC variant (the Bebop 2 SIL study): gains, sampled attitude loop,
+(13) constraints, the 1-D vertical check, tuning, and every flight's claim check with
+MIL (ideal) beside SIL (realistic).
+
+Stages ``<V>/tuning``, ``<V>/gains``; the ``prediction`` checks of the variant's flights.
+"""
+
+from __future__ import annotations
+
+from .. import _figures as F
+from .._blocks import (
+    Cell,
+    Figure,
+    Heading,
+    Markup,
+    Para,
+    StageState,
+    Table,
+    fmt,
+    slug,
+    verdict_cell,
+)
+from . import register
+
+
+def _yes(ok, yes="yes", no="NO"):
+    return Cell(yes if ok else no, "pass" if ok else "fail")
+
+
+def _gains(res) -> list:
+    rows = tuple(
+        (g["axis"], g["mu"], g["beta"], g["alpha"], ", ".join(fmt(p) for p in g["poles"]))
+        for g in res.get("gains") or []
+    )
+    return [
+        Heading("Law and gains"),
+        Para(res.get("description", "")),
+        Table(
+            ("axis", "μ (s)", "β", "α = 1 − β", "closed-loop poles −1/μ, β/μ (rad/s)"),
+            rows,
+            cls="gains",
+            numeric=(False, True, True, True, False),
+        ),
+    ]
+
+
+def _spectral(res, title) -> list:
+    rows = tuple(
+        (
+            s["axis"],
+            s["mu"],
+            s["beta"],
+            f"{s['rho']:.3f}",
+            _yes(s["stable"]),
+            f"{s['rho_delay']:.3f}",
+            _yes(s["stable_delay"]),
+        )
+        for s in res.get("spectral") or []
+    )
+    return [
+        Heading(title),
+        Para(
+            "Each attitude axis alone: I·angle¨ = torque behind the motor lag, the PD of (10) "
+            "sampled with zero-order hold at the attitude rate; ρ is the spectral radius of the "
+            "closed-loop transition matrix (stable when ρ < 1), without and with a one-sample "
+            "computation delay."
+        ),
+        Table(
+            ("axis", "μ (s)", "β", "ρ", "stable", "ρ with delay", "stable with delay"),
+            rows,
+            cls="spectral",
+            numeric=(False, True, True, True, False, True, False),
+        ),
+    ]
+
+
+def _constraints(res) -> list:
+    cons = res.get("constraints") or []
+    if not cons:
+        return []
+    rows = tuple(
+        (
+            c["name"],
+            c["lhs"],
+            c["relation"],
+            c["rhs"],
+            c["unit"],
+            verdict_cell(c["verdict"]),
+            c["explanation"],
+        )
+        for c in cons
+    )
+    return [
+        Heading("Constraints (13) on the bounds of the nested saturation"),
+        Table(
+            ("inequality", "left", "", "right", "unit", "holds", "numbers"),
+            rows,
+            cls="constraints",
+            numeric=(False, True, False, True, False, False, False),
+        ),
+    ]
+
+
+def _vertical(res) -> list:
+    rows = tuple(
+        (v["zdot0"], v["min_u_z"], v["max_abs_z"], _yes(not v["runaway"], "no", "RUNAWAY"))
+        for v in res.get("vertical") or []
+    )
+    return [
+        Heading("1-D vertical check"),
+        Para(
+            "The z loop alone from an upward velocity ż₀ at z = 0: m z̈ = T − m g, the thrust lag, "
+            "the thrust clip, the law sampled at the position rate with ZOH and the implemented "
+            "inversion u_T = |u_z + m g| (3 s, RK4 at the physics rate). A runaway is max |z| > 100 m."
+        ),
+        Table(
+            ("ż₀ (m/s)", "min u_z (N)", "max |z| (m)", "runaway"),
+            rows,
+            cls="vertical",
+            numeric=(True, True, True, False),
+        ),
+    ]
+
+
+def _tuning(run, v, res) -> list:
+    if not res or not res.get("requested"):
+        return [Para("Gains as given (no tuning stage).")]
+    st = f"{v}/tuning"
+    out = [Heading("Tuning"), StageState(st), Para(res.get("explanation", ""))]
+    rows = []
+    for i, ax in enumerate(("x", "y", "z", "φ", "θ", "ψ")):
+        rows.append((ax, res["mu_start"][i], res["mu"][i], res["beta_start"][i], res["beta"][i]))
+    out.append(
+        Table(
+            ("axis", "μ start (s)", "μ found (s)", "β start", "β found"),
+            tuple(rows),
+            cls="tuning",
+            numeric=(False, True, True, True, True),
+        )
+    )
+    out.append(
+        Table(
+            ("gains", f"cost at {res.get('fidelity')} fidelity", "cost at ideal fidelity"),
+            (
+                ("start", res.get("cost_start"), res.get("cost_ideal_start")),
+                ("found", res.get("cost_found"), res.get("cost_ideal_found")),
+            ),
+            cls="tuning-cost",
+            numeric=(False, True, True),
+        )
+    )
+    out += _spectral(res, "Sampled attitude loop of the gains found")
+    key = f"{st}/history"
+
+    def draw():
+        fig, (ax,) = F.new_axes(width=5.0, height=2.6)
+        h = run.array(key)
+        ax.semilogy(range(1, len(h) + 1), h, marker="o")
+        ax.set_xlabel("generation")
+        ax.set_ylabel("best cost")
+        return fig
+
+    out.append(Figure(f"{slug(v)}-tuning", "Best cost after each generation.", draw, (key,), st))
+    return out
+
+
+def _flights(run, v) -> list:
+    checks = [
+        c
+        for c in run.results.get("checks", [])
+        if c.get("variant") == v and c.get("kind") == "prediction"
+    ]
+    if not checks:
+        return [Para("No flight checks were recorded.")]
+    order = {"ideal": 0, "realistic": 1}
+    checks.sort(
+        key=lambda c: (c.get("scenario", ""), c.get("name", ""), order.get(c.get("fidelity"), 2))
+    )
+    rows = tuple(
+        (
+            c.get("scenario", ""),
+            Cell("MIL (ideal)" if c.get("fidelity") == "ideal" else "SIL (realistic)"),
+            c.get("name", ""),
+            Cell(fmt(c.get("value")), "num"),
+            verdict_cell(c.get("verdict")),
+            c.get("explanation", ""),
+        )
+        for c in checks
+    )
+    return [
+        Heading("MIL beside SIL"),
+        Para(
+            Markup(
+                "Every flight of the variant at ideal fidelity (MIL: both loops every physics "
+                "step, instant motors, no plant saturation, perfect sensors) beside realistic "
+                "fidelity (SIL: 200/100 Hz with ZOH, motor lag, rotor-speed saturation, noisy "
+                "sampled sensors, the as-built rotor geometry). <em>value</em> is the flight's "
+                "min u_z (N) or, for Algorithm 1, the largest torque change (N m)."
+            )
+        ),
+        Table(
+            ("scenario", "fidelity", "claim", "value", "agrees", "numbers"),
+            rows,
+            cls="flights",
+            numeric=(False, False, False, False, False, False),
+        ),
+    ]
+
+
+@register("nimc")
+def section(run, variant: str) -> list:
+    """Gains, spectral radii, (13), 1-D check, tuning and the flights of ``variant``."""
+    st = f"{variant}/gains"
+    res = run.stage(st)
+    out = [StageState(f"{variant}/tuning"), StageState(st)]
+    out += _tuning(run, variant, run.stage(f"{variant}/tuning"))
+    if res:
+        out += _gains(res)
+        out += _spectral(res, "Sampled attitude loop")
+        out += _constraints(res)
+        out += _vertical(res)
+    out += _flights(run, variant)
+    return out
