@@ -1,4 +1,10 @@
-"""The example notebook runs top to bottom on the venv's python and plots inline."""
+"""Every example notebook runs top to bottom on the venv's python and plots inline.
+
+Each notebook in ``examples/`` is picked up by the glob below, so a new study's notebook is
+executed by the suite as soon as it lands. Every one must run without an error output and
+show at least one figure; the notebooks listed in ``EXPECT`` are also checked for what their
+text must (and must not) contain.
+"""
 
 from __future__ import annotations
 
@@ -7,27 +13,58 @@ import sys
 from pathlib import Path
 
 import nbformat
+import pytest
 from nbclient import NotebookClient
 
 ROOT = Path(__file__).resolve().parents[1]
+NOTEBOOKS = sorted((ROOT / "examples").glob("*.ipynb"))
+
+# notebook -> (strings its printed text must contain, strings it must not, least figures)
+EXPECT = {
+    "rotor_failure": (
+        ("flagship", "γ_min", "pass [    ideal]", "pass [realistic]"),
+        ("FAIL",),
+        5,  # pole map, σ plot, HSVs, envelopes, rotor speeds
+    ),
+    "crazyflie_wind": (
+        (
+            "crazyflie_wind_pd",
+            "inside the stable region",
+            "pass [adaptive/hold/realistic] max_position_error",
+            "pass [      pd/hold/realistic] static offset in x",
+            "Table II γ = 0.0157, 0.018, 0.5",
+            "table2_case2     0.0157   False",
+            "table1_case2      0.004   True",
+        ),
+        ("FAIL",),
+        4,  # pole map, γ sweep, error envelopes (step, hold), worst run (x, y)
+    ),
+}
 
 
-def test_rotor_failure_notebook_runs(monkeypatch):
+def test_every_notebook_is_found():
+    assert {nb.stem for nb in NOTEBOOKS} >= set(EXPECT)
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[nb.stem for nb in NOTEBOOKS])
+def test_notebook_runs(path, monkeypatch):
     # the "python3" kernel spec calls `python`: make that the interpreter running the tests
     monkeypatch.setenv("PATH", f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
     monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
-    nb = nbformat.read(ROOT / "examples" / "rotor_failure.ipynb", as_version=4)
+    nb = nbformat.read(path, as_version=4)
     NotebookClient(
         nb,
         kernel_name="python3",
         timeout=600,
-        resources={"metadata": {"path": str(ROOT / "examples")}},
+        resources={"metadata": {"path": str(path.parent)}},
     ).execute()
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
     assert not [o for o in outputs if o.output_type == "error"]
     text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
-    assert "flagship" in text and "γ_min" in text
-    assert "pass [    ideal]" in text and "pass [realistic]" in text
-    assert "FAIL" not in text
     images = [o for o in outputs if o.output_type == "display_data" and "image/png" in o.data]
-    assert len(images) >= 5  # pole map, σ plot, HSVs, envelopes, rotor speeds
+    must, must_not, least_figures = EXPECT.get(path.stem, ((), (), 1))
+    for s in must:
+        assert s in text, s
+    for s in must_not:
+        assert s not in text, s
+    assert len(images) >= least_figures
