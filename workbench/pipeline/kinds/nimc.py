@@ -592,27 +592,15 @@ def analyse(ctx, results, sname, scenario, fidelity, sim, p_ref) -> list:
 
 
 def check(design, name, spec) -> list:
-    """Cross-field checks: a quadrotor, a scenario to tune on, rates that fit the physics."""
+    """Cross-field checks: the tuning scenario exists."""
     out = []
-    if (
-        spec.tuning is not None
-        and spec.tuning.scenario
-        and spec.tuning.scenario not in design.scenarios
-    ):
+    t = spec.tuning
+    if t is not None and t.scenario and t.scenario not in design.scenarios:
         out.append(
             (
-                f"controllers.{name}.tuning.scenario",
-                f"no scenario {spec.tuning.scenario!r}; the design has "
+                "tuning.scenario",
+                f"no scenario {t.scenario!r}; the design has "
                 + ", ".join(sorted(design.scenarios)),
-            )
-        )
-    k = design.simulation.physics_hz / spec.rate_hz
-    if abs(k - round(k)) > 1e-9:
-        out.append(
-            (
-                f"controllers.{name}.rate_hz",
-                f"{spec.rate_hz:g} Hz does not divide the physics rate "
-                f"{design.simulation.physics_hz:g} Hz",
             )
         )
     return out
