@@ -226,14 +226,17 @@ def test_run_json_and_seed(tmp_path, capsys):
     assert not (tmp_path / "neg").exists()
 
 
-def test_report_re_renders_and_returns_the_saved_exit_code(tmp_path, capsys):
+def test_report_re_renders_and_prints_the_saved_verdict(tmp_path, capsys):
     assert main(["run", str(toy_file(tmp_path, TOY_TILT_FAIL)), "--out", str(tmp_path)]) == 1
     run_dir = tmp_path / "toy-seed3"
     html = (run_dir / "report.html").read_text()
     (run_dir / "report.html").unlink()
     capsys.readouterr()
-    assert main(["report", str(run_dir)]) == 1
-    assert f"report: {run_dir / 'report.html'}" in capsys.readouterr().out
+    # the exit code is about the re-render; the run's own verdict is printed
+    assert main(["report", str(run_dir)]) == 0
+    out = capsys.readouterr().out
+    assert f"report: {run_dir / 'report.html'}" in out
+    assert "the run's verdict:" in out and "(exit code 1)" in out
     assert (run_dir / "report.html").read_text() == html
     assert main(["report", str(tmp_path / "nowhere")]) == 2
     assert "RUN_DIR" in capsys.readouterr().err
@@ -260,7 +263,10 @@ def test_list_shows_designs_kinds_and_vehicles(capsys, monkeypatch):
         assert any(line.split()[:1] == [kind] for line in kinds), kind
     assert "stages per variant: synthesis, reduction, certificates" in text
     assert "stages per variant: gains" in text
-    assert text.count("needs: ") == 3 and "plant models: rotor_failure, hover" in text
+    from workbench.pipeline import all_kinds
+
+    assert text.count("needs: ") == len(all_kinds()) >= 3
+    assert "plant models: rotor_failure, hover" in text
     vehicles = [x.strip() for x in lines[lines.index("vehicles:") + 1 :]]
     assert {"bebop2", "crazyflie21"} <= set(vehicles)
 
@@ -269,7 +275,7 @@ def test_list_shows_designs_kinds_and_vehicles(capsys, monkeypatch):
 def test_help_documents_the_exit_codes(args):
     proc = subprocess.run([*WORKBENCH, *args], capture_output=True, text=True, timeout=60, env=ENV)
     assert proc.returncode == 0
-    for code in range(5):
+    for code in (*range(6), 130):
         assert f"  {code}  " in proc.stdout
 
 

@@ -2,25 +2,29 @@
 
 Exit codes
 ----------
-0  every requirement met
-1  a requirement or certificate failed
-2  bad input (a design file, an argument, a run folder)
-3  numerical failure (a stage could not compute its result)
-4  a missing optional dependency (e.g. WeasyPrint for PDF reports)
+0    every requirement met (``report``: the report was re-rendered; the run's verdict is printed)
+1    a requirement or certificate failed
+2    bad input (a design file, an argument, a run folder)
+3    numerical failure (a stage could not compute its result)
+4    a missing optional dependency (e.g. WeasyPrint for PDF reports)
+5    internal error: a bug (the traceback goes to a log file, the message says where)
+130  interrupted (Ctrl-C or SIGTERM); nothing half-written is left behind
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
 
 from .errors import (
     EXIT_BAD_INPUT,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
     EXIT_MISSING_DEPENDENCY,
-    EXIT_NUMERICAL,
     EXIT_OK,
     MissingDependency,
     SpecError,
@@ -30,11 +34,13 @@ from .errors import (
 __all__ = ["main", "build_parser"]
 
 EPILOG = """exit codes:
-  0  every requirement met
-  1  a requirement or certificate failed
-  2  bad input (design file, argument, run folder)
-  3  numerical failure (a stage could not compute its result)
-  4  a missing optional dependency (e.g. weasyprint for --format pdf)
+  0    every requirement met (report: the report was re-rendered)
+  1    a requirement or certificate failed
+  2    bad input (design file, argument, run folder)
+  3    numerical failure (a stage could not compute its result)
+  4    a missing optional dependency (e.g. weasyprint for --format pdf)
+  5    internal error: a bug in the workbench (the traceback is written to a log file)
+  130  interrupted (Ctrl-C or SIGTERM); nothing half-written is left behind
 """
 
 
@@ -114,18 +120,38 @@ def _cmd_check(args) -> int:
             _print_errors(exc)
             code = EXIT_BAD_INPUT
             continue
-        print(f"{path}: ok (design {d.name!r}, sha256 {d.hash[:12]})")
+        from .pipeline import estimate_cost
+
+        c = estimate_cost(d)
+        print(
+            f"{path}: ok (design {d.name!r}, sha256 {d.hash[:12]}); {c['flights']} flights, "
+            f"{c['vehicle_steps']:.3g} vehicle-steps (about {c['seconds']:.0f} s of simulation)"
+            + (" — above the budget: `run` needs --force" if c["over_budget"] else "")
+        )
     return code
 
 
 def _cmd_run(args) -> int:
-    from .pipeline import load_design, run
+    from .pipeline import estimate_cost, load_design, run
     from .report import check_formats, write_reports
 
     t0 = time.perf_counter()
     design = load_design(args.design, seed=args.seed)
     formats = _formats(args.format) or tuple(design.report.formats)
     check_formats(formats)  # before any stage runs: a missing WeasyPrint is exit 4 at once
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise SpecError("--out", f"got {args.out!r}: a file, not a folder")
+    cost = estimate_cost(design)
+    if cost["over_budget"] and not args.force:
+        raise SpecError(
+            "<design>",
+            f"{args.design}: {cost['vehicle_steps']:.3g} vehicle-steps ({cost['flights']} "
+            f"flights, about {cost['seconds'] / 60:.0f} min at "
+            f"{cost['vehicle_steps'] / max(cost['seconds'], 1e-9):.0e} steps/s) is above the "
+            f"budget of {cost['budget']:.3g}; lower counts, durations or physics_hz, or pass "
+            f"--force",
+        )
     progress = (not args.json) and sys.stderr.isatty()
     res = run(
         design, out=args.out, progress=progress, finalize=lambda tmp: write_reports(tmp, formats)
@@ -186,7 +212,8 @@ def _cmd_report(args) -> int:
             formats = formats + ("pdf",)
     for p in write_reports(args.run_dir, formats):
         print(f"report: {p}")
-    return int(run.results.get("exit_code", EXIT_OK))
+    print(f"the run's verdict: {run.results['summary']} (exit code {run.results['exit_code']})")
+    return EXIT_OK
 
 
 def _cmd_list(args) -> int:
@@ -225,13 +252,48 @@ def _cmd_list(args) -> int:
     return EXIT_OK
 
 
+def _on_sigterm(signum, frame):  # a polite kill cleans up like Ctrl-C
+    raise KeyboardInterrupt
+
+
+def _internal_error(exc: BaseException, args) -> int:
+    """A bug: say so, write the traceback to a log file (not the screen), exit 5."""
+    import datetime
+    import tempfile
+    import traceback
+
+    text = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    stamp = datetime.datetime.now().strftime("%Y%m%dT%H%M%S")
+    folder = Path(getattr(args, "out", None) or tempfile.gettempdir())
+    try:
+        if not folder.is_dir():
+            folder = Path(tempfile.gettempdir())
+        log = folder / f"workbench-internal-error-{stamp}-{os.getpid()}.log"
+        log.write_text(f"workbench {' '.join(sys.argv[1:])}\n\n{text}", encoding="utf-8")
+        where = f"the traceback is in {log}"
+    except OSError:
+        where = "the traceback could not be written"
+    _err(
+        f"internal error ({type(exc).__name__}: {exc}); this is a bug in the workbench, not in "
+        f"your input: {where}; please report it with that file and the design"
+    )
+    return EXIT_INTERNAL
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``workbench`` console script; returns the exit code."""
+    import signal
+
     parser = build_parser()
     args = parser.parse_args(argv)
     handler = {"run": _cmd_run, "check": _cmd_check, "report": _cmd_report, "list": _cmd_list}[
         args.command
     ]
+    previous = signal.getsignal(signal.SIGTERM)
+    try:
+        signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread (e.g. called from a worker): leave it alone
+        previous = None
     try:
         return handler(args)
     except SpecError as exc:
@@ -244,15 +306,16 @@ def main(argv: list[str] | None = None) -> int:
         _err(str(exc))
         return exc.exit_code
     except KeyboardInterrupt:
-        _err("interrupted; no run folder was written")
-        return 130
-    except OSError as exc:
+        _err("interrupted; no run folder was written or replaced")
+        return EXIT_INTERRUPTED
+    except (FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError) as exc:
         _err(f"{exc}")
-        return (
-            EXIT_BAD_INPUT
-            if isinstance(exc, (FileNotFoundError, PermissionError))
-            else EXIT_NUMERICAL
-        )
+        return EXIT_BAD_INPUT
+    except Exception as exc:  # anything else is a bug: no raw traceback on screen
+        return _internal_error(exc, args)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

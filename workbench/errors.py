@@ -13,6 +13,9 @@ code  meaning
 3     numerical failure (:class:`InfeasibleTrim`, :class:`SynthesisError`,
       :class:`SimulationDiverged`, :class:`NumericalError`)
 4     a missing optional dependency (:class:`MissingDependency`)
+5     an internal error: a bug in the workbench (the message says where the
+      traceback was written and where to report it)
+130   interrupted (Ctrl-C / SIGINT); nothing half-written is left behind
 ====  ==========================================================
 
 Messages say *what* and *where*: a design-file error names the file, the dotted
@@ -38,6 +41,8 @@ __all__ = [
     "EXIT_BAD_INPUT",
     "EXIT_NUMERICAL",
     "EXIT_MISSING_DEPENDENCY",
+    "EXIT_INTERNAL",
+    "EXIT_INTERRUPTED",
 ]
 
 EXIT_OK = 0
@@ -45,6 +50,8 @@ EXIT_REQUIREMENT = 1
 EXIT_BAD_INPUT = 2
 EXIT_NUMERICAL = 3
 EXIT_MISSING_DEPENDENCY = 4
+EXIT_INTERNAL = 5
+EXIT_INTERRUPTED = 130
 
 
 class WorkbenchError(Exception):

@@ -68,7 +68,8 @@ class VariantBase(Spec):
     label: Str = field("", doc="human name; default: the variant's key")
     rate_hz: Num = field(
         500.0,
-        gt=0,
+        ge=1,
+        le=100000,
         unit="Hz",
         doc="controller rate (realistic fidelity; ideal runs at the physics rate)",
     )

@@ -40,7 +40,14 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import EXIT_NUMERICAL, EXIT_OK, EXIT_REQUIREMENT, NumericalError, WorkbenchError
+from ..errors import (
+    EXIT_NUMERICAL,
+    EXIT_OK,
+    EXIT_REQUIREMENT,
+    NumericalError,
+    SpecError,
+    WorkbenchError,
+)
 from ..results import Check, write_json
 from ..runs import ARRAYS, DESIGN, RESULTS, RESULTS_SCHEMA, atomic_folder
 from ._kinds import get_kind
@@ -409,6 +416,10 @@ def run(
     prov["cpu_count"] = os.cpu_count()
     out = Path(out)
     final = out / _folder_name(design)
+    if final.resolve().parent != out.resolve():  # the name is one safe path component
+        raise SpecError(
+            "name", f"got {design.name!r}: the run folder {final} would not be inside --out {out}"
+        )
     results = {
         "schema": RESULTS_SCHEMA,
         "design": design.to_dict(),

@@ -60,9 +60,17 @@ __all__ = [
     "json_schema",
     "schema_markdown",
     "FIDELITIES",
+    "estimate_cost",
+    "COST_BUDGET",
 ]
 
 SCHEMA_VERSION = 2
+#: A scenario lasts at least this many physics steps.
+MIN_STEPS = 10
+#: Design files larger than this are refused before parsing, bytes.
+MAX_FILE_BYTES = 1 << 20
+#: Arrays and inline tables nested deeper than this are refused before parsing.
+MAX_NESTING = 32
 FIDELITIES = ("ideal", "realistic")
 Fid = Literal["ideal", "realistic"]
 Vec3 = tuple[Num, Num, Num]
@@ -201,8 +209,10 @@ class NoiseSpec(Spec):
 class SimulationSpec(Spec):
     """Settings every flight shares."""
 
-    physics_hz: Num = field(2000.0, gt=0, le=100000, unit="Hz", doc="physics (RK4) rate")
-    log_hz: Num = field(200.0, gt=0, unit="Hz", doc="logging rate (histories in the run folder)")
+    physics_hz: Num = field(2000.0, ge=10, le=100000, unit="Hz", doc="physics (RK4) rate")
+    log_hz: Num = field(
+        200.0, ge=1, le=100000, unit="Hz", doc="logging rate (histories in the run folder)"
+    )
     fidelity: tuple[Fid, ...] = field(
         FIDELITIES, min_length=1, doc="fidelity levels every variant flies"
     )
@@ -508,6 +518,20 @@ def cross_errors(d) -> list[str]:
                 errs.append(
                     f"requirements[{i}].after: got {req.after:g} s; expected less "
                     f"than scenarios.{s_}.duration = {sc.duration:g} s"
+                )
+    if sim is not None:
+        for name, sc in d.scenarios.items():
+            steps = sc.duration * sim.physics_hz
+            if steps < MIN_STEPS - 1e-9:
+                errs.append(
+                    f"scenarios.{name}.duration: got {sc.duration:g} s; expected at least "
+                    f"{MIN_STEPS} physics steps ({MIN_STEPS / sim.physics_hz:g} s at "
+                    f"simulation.physics_hz = {sim.physics_hz:g} Hz)"
+                )
+            elif abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+                errs.append(
+                    f"scenarios.{name}.duration: got {sc.duration:g} s; expected a whole "
+                    f"number of physics steps of {1 / sim.physics_hz:g} s"
                 )
     for name, v in d.controllers.items():
         kind = all_kinds()[v.kind]
@@ -950,6 +974,29 @@ def load_design(path: str | os.PathLike, *, seed: int | None = None) -> Design:
         raise DesignErrors(
             [SpecError("<file>", f"cannot read: {exc.strerror}", file=file)], file
         ) from None
+    if len(text) > MAX_FILE_BYTES:
+        raise DesignErrors(
+            [
+                SpecError(
+                    "<file>",
+                    f"{len(text)} bytes; expected at most {MAX_FILE_BYTES} for a design file",
+                    file=file,
+                )
+            ],
+            file,
+        )
+    depth = _nesting(text)
+    if depth > MAX_NESTING:
+        raise DesignErrors(
+            [
+                SpecError(
+                    "<toml>",
+                    f"arrays or inline tables nested {depth} deep; expected at most {MAX_NESTING}",
+                    file=file,
+                )
+            ],
+            file,
+        )
     try:
         raw = tomllib.loads(text.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
@@ -960,6 +1007,73 @@ def load_design(path: str | os.PathLike, *, seed: int | None = None) -> Design:
         raise DesignErrors([SpecError("<toml>", "nested too deeply", file=file)], file) from None
     design = parse_design(raw, file=file, name=p.stem)
     return with_seed(design, seed) if seed is not None else design
+
+
+#: Above this many simulated vehicle-steps, ``workbench run`` asks for ``--force``.
+COST_BUDGET = 2e9
+#: Measured closed-loop simulator throughput used for the time estimate, vehicle-steps/s.
+STEPS_PER_SECOND = 3e6
+
+
+def estimate_cost(design: Design) -> dict:
+    """What the verification will simulate: flights, vehicle-steps and an estimated time.
+
+    vehicle-steps = Σ over scenarios of runs × duration × physics_hz, times the number of
+    variants and fidelities (every variant flies every scenario at every fidelity).
+
+    Examples
+    --------
+    >>> from workbench.pipeline import load_design
+    >>> c = estimate_cost(load_design("designs/flagship.toml"))
+    >>> c["flights"], c["vehicle_steps"]
+    (2, 1000000.0)
+    """
+    sim = design.simulation
+    per_flight = sum(
+        sc.initial_states.count * sc.duration * sim.physics_hz for sc in design.scenarios.values()
+    )
+    k = len(design.controllers) * len(sim.fidelity)
+    steps = float(per_flight * k)
+    return {
+        "flights": k * len(design.scenarios),
+        "vehicle_steps": steps,
+        "seconds": steps / STEPS_PER_SECOND,
+        "budget": COST_BUDGET,
+        "over_budget": steps > COST_BUDGET,
+    }
+
+
+def _nesting(text: bytes) -> int:
+    """Deepest nesting of ``[``/``{`` in TOML values (outside strings and comments).
+
+    Header brackets (``[table]``, ``[[array]]``) count too, which only adds 2.
+    """
+    depth = best = 0
+    quote = None
+    i, n = 0, len(text)
+    while i < n:
+        c = text[i]
+        if quote is not None:
+            if c == 0x5C and quote == 0x22:  # backslash escape inside "..."
+                i += 2
+                continue
+            if c == quote:
+                quote = None
+        elif c in (0x22, 0x27):  # " or '
+            quote = c
+        elif c == 0x23:  # comment to the end of the line
+            j = text.find(b"\n", i)
+            i = n if j < 0 else j
+            continue
+        elif c in (0x5B, 0x7B):
+            depth += 1
+            best = max(best, depth)
+        elif c in (0x5D, 0x7D):
+            depth = max(depth - 1, 0)
+        elif c == 0x0A and depth == 0:
+            quote = None
+        i += 1
+    return best
 
 
 def with_seed(design: Design, seed: int) -> Design:
