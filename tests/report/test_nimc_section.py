@@ -19,7 +19,7 @@ DESIGN = Path(__file__).resolve().parents[2] / "designs" / "bebop2_sil_study.tom
 def saved(tmp_path_factory):
     raw = load_design(DESIGN).to_dict()
     raw["controllers"] = {
-        k: v for k, v in raw["controllers"].items() if k in ("mil", "nested", "retuned")
+        k: v for k, v in raw["controllers"].items() if k in ("mil", "nested", "retuned", "nested_alg1")
     }
     raw["controllers"]["retuned"]["tuning"].update(iterations=1, population=1, duration=2.0)
     raw["scenarios"] = {"takeoff": raw["scenarios"]["takeoff"]}
@@ -54,6 +54,15 @@ def test_mil_beside_sil_rows_and_the_tuning(saved):
     assert float(ideal[3].value) > -4.905 and float(real[3].value) < -9.81
     tt = _tables(section_for("nimc")(saved, "retuned"))
     assert "tuning" in tt and "tuning-cost" in tt
+
+
+def test_algorithm1_beside_naive_clipping(saved):
+    t = _tables(section_for("nimc")(saved, "nested_alg1"))
+    rows = {(r[0], r[1]): r for r in t["clipping"].rows}
+    assert set(rows) == {("takeoff", "ideal"), ("takeoff", "realistic")}
+    # at ideal fidelity the mixer never clips: the two are the same flight
+    assert rows[("takeoff", "ideal")][2] == rows[("takeoff", "ideal")][4]
+    assert "clipping" not in _tables(section_for("nimc")(saved, "nested"))
 
 
 def test_the_html_report_renders_without_section_errors(saved):

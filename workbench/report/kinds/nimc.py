@@ -7,6 +7,8 @@ Stages ``<V>/tuning``, ``<V>/gains``; the ``prediction`` checks of the variant's
 
 from __future__ import annotations
 
+import re
+
 from .. import _figures as F
 from .._blocks import (
     Cell,
@@ -207,6 +209,64 @@ def _flights(run, v) -> list:
     ]
 
 
+def _flight_numbers(run, variant):
+    """(scenario, fidelity) -> (altitude spike m, runs lost) from the variant's claim checks."""
+    out = {}
+    for c in run.results.get("checks", []):
+        if c.get("variant") != variant or "runaway" not in c.get("name", ""):
+            continue
+        e = c.get("explanation", "")
+        sp = re.search(r"altitude spike ([-+0-9.eE]+|nan|inf) m", e)
+        lost = re.search(r"(\d+) of (\d+) runs did not reach the end", e)
+        out[(c.get("scenario"), c.get("fidelity"))] = (
+            float(sp.group(1)) if sp else float("nan"),
+            f"{lost.group(1)} of {lost.group(2)}" if lost else "—",
+        )
+    return out
+
+
+def _clipping_comparison(run, variant, res) -> list:
+    """Algorithm 1 beside the naive-clipping variant with the same law and gains."""
+    if res.get("clipping") != "compensate":
+        return []
+    from .._blocks import variants
+
+    mine = [(g["mu"], g["beta"]) for g in res.get("gains") or []]
+    twins = []
+    for v in variants(run):
+        other = run.stage(f"{v}/gains")
+        if (
+            v != variant
+            and other
+            and other.get("clipping") == "naive"
+            and other.get("law") == res.get("law")
+            and [(g["mu"], g["beta"]) for g in other.get("gains") or []] == mine
+        ):
+            twins.append(v)
+    if not twins:
+        return [Para("No variant with the same law and gains clips naively to compare with.")]
+    a, b = _flight_numbers(run, twins[0]), _flight_numbers(run, variant)
+    rows = tuple(
+        (k[0], k[1], fmt(a[k][0]), a[k][1], fmt(b[k][0]), b[k][1]) for k in sorted(a) if k in b
+    )
+    return [
+        Heading(f"Algorithm 1 beside naive clipping ({twins[0]})"),
+        Table(
+            (
+                "scenario",
+                "fidelity",
+                "naive: altitude spike (m)",
+                "naive: runs lost",
+                "Algorithm 1: altitude spike (m)",
+                "Algorithm 1: runs lost",
+            ),
+            rows,
+            cls="clipping",
+            numeric=(False, False, True, False, True, False),
+        ),
+    ]
+
+
 @register("nimc")
 def section(run, variant: str) -> list:
     """Gains, spectral radii, (13), 1-D check, tuning and the flights of ``variant``."""
@@ -220,4 +280,6 @@ def section(run, variant: str) -> list:
         out += _constraints(res)
         out += _vertical(res)
     out += _flights(run, variant)
+    if res:
+        out += _clipping_comparison(run, variant, res)
     return out
