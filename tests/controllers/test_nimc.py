@@ -226,3 +226,22 @@ def test_bad_inputs_are_named(bebop):
         NIMCController(bebop, mu=(1, 1, 1, 1, 1, -1))
     with pytest.raises(SpecError, match="law"):
         vertical_check("lqr", 0.3)
+
+
+def test_compiled_attitude_law_equals_the_numpy_reference(bebop):
+    from workbench.controllers.nimc import _attitude_kernel, attitude_torques
+
+    rng = np.random.default_rng(3)
+    n = 40
+    x = Model(bebop).hover_state(n)
+    x[:, 6:10] = euler_to_quat(rng.uniform(-0.6, 0.6, (n, 3)) * [1, 1, 5])
+    x[:, 10:13] = rng.normal(0, 2, (n, 3))
+    ang = rng.uniform(-0.5, 0.5, (n, 3)) * [1, 1, 6]
+    mu = np.tile(TABLE_III["mu"], (n, 1)) * rng.uniform(0.5, 2, (n, 6))
+    beta = np.tile(TABLE_III["beta"], (n, 1)) * rng.uniform(0.5, 2, (n, 6))
+    J = np.array([0.00389, 0.00389, 0.0078])
+    tau, e2 = np.zeros((n, 3)), np.zeros(n)
+    _attitude_kernel(x, ang, mu, beta, J, tau, e2)
+    ref_tau, ref_e2 = attitude_torques(x, ang, mu, beta, J)
+    np.testing.assert_allclose(tau, ref_tau, rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(e2, ref_e2, rtol=1e-10)

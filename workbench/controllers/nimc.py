@@ -25,9 +25,11 @@ import copy
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ..errors import ModelError, SpecError
+from .pd import fill_reference11
 
 __all__ = [
     "TABLE_III",
@@ -43,6 +45,7 @@ __all__ = [
     "vertical_check",
     "VerticalCheck",
     "euler_rates",
+    "attitude_torques",
 ]
 
 #: Table III: μ and β of x, y, z, φ, θ, ψ (μ_x = 1, not the printed 0.08).
@@ -246,6 +249,8 @@ class NIMCController:
         self.beta = _gains(self.beta0, n, "beta")
         self._k = 0
         self._ang_r = np.zeros((n, 3))
+        self._tau = np.zeros((n, 3))
+        self._r = np.zeros((n, 11))
         self._uT = np.full(n, self.m * self.g)
         self.last_uz = np.zeros(n)
         for v in self.probe.values():
@@ -270,13 +275,11 @@ class NIMCController:
         ref : None or (N, 3), (N, 4) or (N, 11) array
             Position (m), and yaw ψ_r (rad) at column 3 or 9.
         """
-        from .pd import fill_reference11
-
         X = np.asarray(y, float)
         n = X.shape[0]
         if n != self._n:
             raise ModelError(f"update: y has {n} rows, the controller was reset for {self._n}")
-        r = fill_reference11(ref, np.zeros((n, 11)))
+        r = fill_reference11(ref, self._r)
         psi_r = r[:, 9]
         m, g = self.m, self.g
         if self._k % self.position_every == 0:
@@ -292,30 +295,21 @@ class NIMCController:
             self.probe["t_pos"].append(float(t))
             self.probe["cap"].append(uT > self.thrust_cap)
             self._uT = np.minimum(uT, self.thrust_cap)
-            self._ang_r = np.column_stack(
-                [
-                    np.clip(phi_r, -self.tilt_max, self.tilt_max),
-                    np.clip(the_r, -self.tilt_max, self.tilt_max),
-                    psi_r,
-                ]
-            )
+            self._ang_r[:, 0] = np.clip(phi_r, -self.tilt_max, self.tilt_max)
+            self._ang_r[:, 1] = np.clip(the_r, -self.tilt_max, self.tilt_max)
+            self._ang_r[:, 2] = psi_r
             self.last_uz = uz
         self._k += 1
-        eta = _euler(X[:, 6:10])
-        e = self._ang_r - eta
-        e[:, 2] = np.angle(np.exp(1j * e[:, 2]))
-        ed = -euler_rates(eta, X[:, 10:13])
-        mu, beta = self.mu[:, 3:], self.beta[:, 3:]
-        tau = pd_law(e, ed, mu, beta, self.J[None, :])
-        Jx, Jy, Jz = self.J
-        tau[:, 0] -= (e[:, 1] * e[:, 2]) / (mu[:, 1] * mu[:, 2]) * (Jy - Jz)
-        tau[:, 1] -= (e[:, 0] * e[:, 2]) / (mu[:, 0] * mu[:, 2]) * (Jz - Jx)
-        tau[:, 2] -= (e[:, 0] * e[:, 1]) / (mu[:, 0] * mu[:, 1]) * (Jx - Jy)
-        W = np.column_stack([self._uT, tau])
+        tau = self._tau
+        e2 = np.empty(n)
+        _attitude_kernel(X, self._ang_r, self.mu, self.beta, self.J, tau, e2)
+        W = np.empty((n, 4))
+        W[:, 0] = self._uT
+        W[:, 1:] = tau
         w = W @ self.mixer.M_pinv.T
         self.probe["clip"].append(np.any((w < 0.0) | (w > self.mixer.omega_max**2), axis=1))
         self.probe["t_att"].append(float(t))
-        self.probe["e_att2"].append(np.sum(e * e, axis=1))
+        self.probe["e_att2"].append(e2)
         self.probe["tau2"].append(np.sum(tau * tau, axis=1))
         self.last_wrench = W
         om = self.mixer.allocate(W, self.clipping)
@@ -324,7 +318,8 @@ class NIMCController:
             # fits between the limits; elsewhere its final clip changes them
             got = (om * om) @ self.mixer.M.T
             fits = np.ptp(w, axis=1) <= self.mixer.omega_max.min() ** 2
-            self.probe["dtau"].append(np.where(fits, np.max(np.abs(got[:, 1:] - tau), axis=1), 0.0))
+            dt = np.max(np.abs(got[:, 1:] - tau), axis=1)
+            self.probe["dtau"].append(np.where(fits, dt, 0.0))
             self.probe["spread"].append(~fits)
         return om
 
@@ -345,6 +340,75 @@ class NIMCController:
         out["t_pos"] = np.array(self.probe["t_pos"])
         out["t_att"] = np.array(self.probe["t_att"])
         return out
+
+
+def attitude_torques(X, ang_r, mu, beta, J):
+    """The attitude law (10) with its cross terms, in numpy (the reference of the kernel).
+
+    Parameters
+    ----------
+    X : (N, nx) array
+        Simulator states (quaternion at 6:10, body rates at 10:13).
+    ang_r : (N, 3) array, rad
+        φ_r, θ_r, ψ_r.
+    mu, beta : (N, 6) arrays
+        Gains of x, y, z, φ, θ, ψ (columns 3:6 are used).
+    J : (3,) array, kg m²
+
+    Returns
+    -------
+    tau : (N, 3) array, N m
+    e2 : (N,) array, rad²
+        ‖e_η‖² (ψ error wrapped to (−π, π]).
+    """
+    eta = _euler(X[:, 6:10])
+    e = ang_r - eta
+    e[:, 2] = np.angle(np.exp(1j * e[:, 2]))
+    ed = -euler_rates(eta, X[:, 10:13])
+    m_, b_ = mu[:, 3:], beta[:, 3:]
+    tau = pd_law(e, ed, m_, b_, J[None, :])
+    Jx, Jy, Jz = J
+    tau[:, 0] -= (e[:, 1] * e[:, 2]) / (m_[:, 1] * m_[:, 2]) * (Jy - Jz)
+    tau[:, 1] -= (e[:, 0] * e[:, 2]) / (m_[:, 0] * m_[:, 2]) * (Jz - Jx)
+    tau[:, 2] -= (e[:, 0] * e[:, 1]) / (m_[:, 0] * m_[:, 1]) * (Jx - Jy)
+    return tau, np.sum(e * e, axis=1)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _attitude_kernel(X, ang_r, mu, beta, J, tau, e2):  # pragma: no cover - compiled
+    """:func:`attitude_torques` row by row, into ``tau`` (N, 3) and ``e2`` (N,)."""
+    e = np.empty(3)
+    ed = np.empty(3)
+    for i in range(X.shape[0]):
+        w, x, y, z = X[i, 6], X[i, 7], X[i, 8], X[i, 9]
+        nq = math.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / nq, x / nq, y / nq, z / nq
+        phi = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        the = math.asin(min(1.0, max(-1.0, 2 * (w * y - z * x))))
+        psi = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        sp, cp = math.sin(phi), math.cos(phi)
+        ct = math.cos(the)
+        if abs(ct) < 1e-6:
+            ct = 1e-6
+        tt = math.sin(the) / ct
+        p, q, r = X[i, 10], X[i, 11], X[i, 12]
+        ed[0] = -(p + sp * tt * q + cp * tt * r)
+        ed[1] = -(cp * q - sp * r)
+        ed[2] = -((sp * q + cp * r) / ct)
+        e[0] = ang_r[i, 0] - phi
+        e[1] = ang_r[i, 1] - the
+        d = ang_r[i, 2] - psi
+        e[2] = math.atan2(math.sin(d), math.cos(d))
+        s2 = 0.0
+        for k in range(3):
+            mk, bk = mu[i, 3 + k], beta[i, 3 + k]
+            tau[i, k] = J[k] * ((1.0 - bk) / mk * ed[k] - bk / (mk * mk) * e[k])
+            s2 += e[k] * e[k]
+        e2[i] = s2
+        mp, mt, ms = mu[i, 3], mu[i, 4], mu[i, 5]
+        tau[i, 0] -= e[1] * e[2] / (mt * ms) * (J[1] - J[2])
+        tau[i, 1] -= e[0] * e[2] / (mp * ms) * (J[2] - J[0])
+        tau[i, 2] -= e[0] * e[1] / (mp * mt) * (J[0] - J[1])
 
 
 # ----------------------------------------------------------------- (13) constraint checker
