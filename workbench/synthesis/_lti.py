@@ -68,6 +68,9 @@ def ss_data(G: Any, name: str = "G"):
     B = np.asarray(S.B, dtype=float).reshape(S.nstates, S.ninputs)
     C = np.asarray(S.C, dtype=float).reshape(S.noutputs, S.nstates)
     D = np.asarray(S.D, dtype=float).reshape(S.noutputs, S.ninputs)
+    for k, M in zip("ABCD", (A, B, C, D)):
+        if not np.all(np.isfinite(M)):
+            raise ModelError(f"{name}: its {k} matrix has NaN or infinite entries")
     dt = S.dt
     if dt is None or dt is False:
         dt = 0.0

@@ -89,6 +89,16 @@ def expand_weight(W, n: int, dt: float, name: str):
         raise ModelError(
             f"{name}: expected a {n}x{n} weight (or a scalar), got {D.shape[0]}x{D.shape[1]}"
         )
+    # a singular weight removes a channel from the shaped plant: K would not act on it
+    w = 1.0 if not dt else complex(np.exp(1j * min(1.0, np.pi / (2 * dt)) * dt))
+    s = 1j if not dt else w
+    Wjw = D + (C @ np.linalg.solve(s * np.eye(A.shape[0]) - A, B) if A.size else 0.0)
+    sv = np.linalg.svd(np.atleast_2d(Wjw), compute_uv=False)
+    if sv.size and sv[-1] <= 1e-12 * max(sv[0], 1e-300):
+        raise ModelError(
+            f"{name}: the weight is singular (smallest singular value {sv[-1]:.3g} of "
+            f"{sv[0]:.3g} at ω = 1 rad/s); a weight must be invertible on every channel"
+        )
     return A, B, C, D
 
 

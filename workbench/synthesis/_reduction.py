@@ -191,7 +191,7 @@ def balred(G, order: int, method: str = "truncate") -> ReducedModel:
         raise ModelError(f"method: expected 'truncate' or 'matchdc', got {method!r}")
     A, B, C, D, dt = _lti.ss_data(G, "G")
     n = A.shape[0]
-    if not isinstance(order, (int, np.integer)) or order < 0 or order > n:
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 0 <= order <= n:
         raise ModelError(f"order: expected an integer in [0, {n}], got {order!r}")
     (As, Bs, Cs), (Au, Bu, Cu) = _lti.stable_unstable_split(A, B, C, dt)
     nu_ = Au.shape[0]
@@ -268,7 +268,7 @@ def ncfmr(K, order: int) -> NcfmrResult:
     """
     A, B, C, D, dt = _lti.ss_data(K, "K")
     n = A.shape[0]
-    if not isinstance(order, (int, np.integer)) or order < 0 or order > n:
+    if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 0 <= order <= n:
         raise ModelError(f"order: expected an integer in [0, {n}], got {order!r}")
     if dt:
         A, B, C, D = _lti.d2c_bilinear(A, B, C, D, 2.0 / dt)

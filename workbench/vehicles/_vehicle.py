@@ -337,6 +337,26 @@ OVERRIDES = {
 }
 
 
+#: An override adjusts a vehicle: a scalar may move this far from the preset's value.
+OVERRIDE_RANGE = 100.0
+
+
+def _check_override(key, value, preset, unit):
+    """Refuse booleans and scalars more than :data:`OVERRIDE_RANGE`× from the preset's value."""
+    if isinstance(value, bool):
+        raise ModelError(f"{key}: got {value!r}; expected a number{f' ({unit})' if unit else ''}")
+    try:
+        v, p = float(value), float(preset)
+    except (TypeError, ValueError):
+        return  # arrays and tables are checked by the Vehicle itself
+    if math.isfinite(v) and math.isfinite(p) and v > 0 and p > 0:
+        if not (p / OVERRIDE_RANGE <= v <= p * OVERRIDE_RANGE):
+            raise ModelError(
+                f"{key}: got {v:g} {unit}, {v / p:.3g}× the preset's {p:g} {unit}; an override adjusts "
+                f"a vehicle by at most {OVERRIDE_RANGE:g}× (define a preset for another vehicle)"
+            )
+
+
 def load(name: str, **overrides) -> Vehicle:
     """Load a vehicle preset, optionally overriding some of its values.
 
@@ -405,6 +425,7 @@ def load(name: str, **overrides) -> Vehicle:
     # overrides
     for key in ("mass", "g", "inertia", "k_r", "drag", "thrust_cap"):
         if key in overrides:
+            _check_override(key, overrides[key], kw[key], src.get(key, {}).get("unit", ""))
             kw[key] = overrides[key]
             src[key] = {
                 "value": overrides[key],
