@@ -19,7 +19,9 @@ DESIGN = Path(__file__).resolve().parents[2] / "designs" / "bebop2_sil_study.tom
 def saved(tmp_path_factory):
     raw = load_design(DESIGN).to_dict()
     raw["controllers"] = {
-        k: v for k, v in raw["controllers"].items() if k in ("mil", "nested", "retuned", "nested_alg1")
+        k: v
+        for k, v in raw["controllers"].items()
+        if k in ("mil", "nested", "retuned", "nested_alg1")
     }
     raw["controllers"]["retuned"]["tuning"].update(iterations=1, population=1, duration=2.0)
     raw["scenarios"] = {"takeoff": raw["scenarios"]["takeoff"]}
@@ -52,6 +54,9 @@ def test_mil_beside_sil_rows_and_the_tuning(saved):
     assert fids == ["MIL (ideal)", "SIL (realistic)"]
     ideal, real = t["flights"].rows
     assert float(ideal[3].value) > -4.905 and float(real[3].value) < -9.81
+    (side,) = t["mil-sil"].rows
+    assert side[0] == "takeoff" and side[1] > -4.905 and side[2] < -9.81
+    assert side[5] == "0 of 1" and side[6].endswith("of 1")
     tt = _tables(section_for("nimc")(saved, "retuned"))
     assert "tuning" in tt and "tuning-cost" in tt
 

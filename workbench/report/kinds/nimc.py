@@ -166,11 +166,11 @@ def _tuning(run, v, res) -> list:
     return out
 
 
-def _flights(run, v) -> list:
+def _flights(run, variant) -> list:
     checks = [
         c
         for c in run.results.get("checks", [])
-        if c.get("variant") == v and c.get("kind") == "prediction"
+        if c.get("variant") == variant and c.get("kind") == "prediction"
     ]
     if not checks:
         return [Para("No flight checks were recorded.")]
@@ -189,8 +189,50 @@ def _flights(run, v) -> list:
         )
         for c in checks
     )
+    nums = _flight_numbers(run, variant)
+    minuz = {
+        (c.get("scenario"), c.get("fidelity")): c.get("value")
+        for c in checks
+        if "runaway" in c.get("name", "")
+    }
+    side = []
+    for sc in sorted({k[0] for k in nums}):
+        i, r = (sc, "ideal"), (sc, "realistic")
+        if i in nums and r in nums:
+            side.append(
+                (
+                    sc,
+                    minuz.get(i),
+                    minuz.get(r),
+                    fmt(nums[i][0]),
+                    fmt(nums[r][0]),
+                    nums[i][1],
+                    nums[r][1],
+                )
+            )
+    summary = []
+    if side:
+        summary.append(
+            Table(
+                (
+                    "scenario",
+                    "MIL min u_z (N)",
+                    "SIL min u_z (N)",
+                    "MIL altitude spike (m)",
+                    "SIL altitude spike (m)",
+                    "MIL runs lost",
+                    "SIL runs lost",
+                ),
+                tuple(side),
+                cls="mil-sil",
+                numeric=(False, True, True, True, True, False, False),
+                caption="−m g = −4.905 N, −2 m g = −9.81 N for the Bebop 2 (m = 0.5 kg).",
+            )
+        )
+        summary += [_altitude_figure(run, variant, sc) for sc, *_ in side]
     return [
         Heading("MIL beside SIL"),
+        *summary,
         Para(
             Markup(
                 "Every flight of the variant at ideal fidelity (MIL: both loops every physics "
@@ -223,6 +265,41 @@ def _flight_numbers(run, variant):
             f"{lost.group(1)} of {lost.group(2)}" if lost else "—",
         )
     return out
+
+
+def _altitude_figure(run, variant, scenario):
+    from .._blocks import flight_key
+
+    keys = {
+        fid: (
+            flight_key(variant, scenario, fid, "t"),
+            flight_key(variant, scenario, fid, "first/position"),
+            flight_key(variant, scenario, fid, "ref_position"),
+        )
+        for fid in ("ideal", "realistic")
+    }
+
+    def draw():
+        fig, (ax,) = F.new_axes(width=6.0, height=2.6)
+        for fid, (kt, kp, _) in keys.items():
+            t, p = run.array(kt), run.array(kp)
+            ax.plot(t, p[:, 2], label="MIL (ideal)" if fid == "ideal" else "SIL (realistic)")
+        t, r = run.array(keys["ideal"][0]), run.array(keys["ideal"][2])
+        ax.plot(t, r[:, 2], "k--", lw=0.8, label="z_r")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("z (m)")
+        ax.set_ylim(-0.5, max(3.0, float(r[:, 2].max()) + 1.0))
+        ax.legend(fontsize=7)
+        return fig
+
+    return Figure(
+        f"{slug(variant)}-{slug(scenario)}-altitude",
+        f"Altitude of the first run of {scenario} at both fidelities (the axis is cut at "
+        f"the top: a runaway leaves it).",
+        draw,
+        tuple(k for ks in keys.values() for k in ks),
+        "verification",
+    )
 
 
 def _clipping_comparison(run, variant, res) -> list:
