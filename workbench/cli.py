@@ -83,6 +83,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--json", action="store_true", help="print a JSON summary on stdout; no progress bars"
     )
     r.add_argument("--seed", type=int, default=None, metavar="S", help="override simulation.seed")
+    r.add_argument(
+        "--force",
+        action="store_true",
+        help="run even when the estimated simulation cost is above the budget",
+    )
 
     c = sub.add_parser("check", help="validate design files; write nothing")
     c.add_argument("designs", nargs="+", metavar="DESIGN")

@@ -585,9 +585,8 @@ def _partial_cross_errors(raw: dict, file: str | None) -> list[SpecError]:
         },
         requirements=tuple(
             r
-            for v in (raw.get("requirements") or [])
-            if isinstance(raw.get("requirements"), list)
-            and (r := one(RequirementSpec, v)) is not None
+            for v in (raw["requirements"] if isinstance(raw.get("requirements"), list) else [])
+            if (r := one(RequirementSpec, v)) is not None
         ),
     )
     out = []
