@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo lint test install bench clean schema
+.PHONY: demo lint test install bench clean schema docs
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -30,6 +30,17 @@ test: $(STAMP) lint
 # designs/schema.json and designs/README.md from the pydantic models (the tests fail when stale)
 schema: $(STAMP)
 	$(PY) -m workbench.pipeline._export designs
+
+# the documentation site in build/docs/html: the gallery's reports first (every design in
+# designs/, docs/_gallery.py), then Sphinx with every example notebook executed; -W: any
+# warning fails the build
+docs: $(STAMP)
+	$(PY) -m pip install --quiet -e ".[docs]"
+	rm -rf build/docs docs/api docs/examples
+	@start=$$(date +%s); \
+	OPENBLAS_NUM_THREADS=1 $(PY) docs/_gallery.py build/docs/extra/gallery && \
+	OPENBLAS_NUM_THREADS=1 $(VENV)/bin/sphinx-build -W --keep-going -q -b html docs build/docs/html && \
+	echo "site: build/docs/html/index.html (built in $$(( $$(date +%s) - start )) s)"
 
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e ".[bench]"

@@ -1,0 +1,205 @@
+"""The public namespace is documented: every public name has a docstring example, and the
+documentation site builds without a warning.
+
+The public namespace is ``workbench.__all__`` and the ``__all__`` of each room
+(``workbench.<room>`` for the rooms of ``workbench._SUBPACKAGES``). A public function, class
+or module must have a numpydoc ``Examples`` section with at least one ``>>>`` line that
+``pytest --doctest-modules`` collects from the module that defines it (so the example is run
+by the suite, not only shown). Two categories are exempt, by rule and not by name:
+
+* exception classes (subclasses of ``BaseException``): what they document is when they are
+  raised, and the functions that raise them show it in their own examples;
+* module constants (anything that is not a module, a class or a callable): a number, tuple
+  or dict carries no docstring of its own; the room's docstring and the API page say what it
+  holds.
+"""
+
+from __future__ import annotations
+
+import doctest
+import importlib
+import inspect
+import os
+import re
+import shutil
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import workbench
+
+ROOT = Path(__file__).resolve().parents[1]
+ROOMS = ["workbench", *(f"workbench.{s}" for s in workbench._SUBPACKAGES)]
+GENERATED = ("api", "examples", "gallery.md", "schema.md", "kinds_table.md", "_build")
+_EXAMPLES = re.compile(r"^Examples\n-{3,}\n(.*)", re.S | re.M)
+
+# Debt, not an exemption: public names that do not have an example yet. This set may only
+# shrink: the test below fails when a public name outside it lacks an example, and when a name
+# in it has gained one (then delete it here).
+PENDING = frozenset(
+    {
+        "workbench.adaptive",
+        "workbench.adaptive.AxisLoop",
+        "workbench.adaptive.GammaAnalysis",
+        "workbench.adaptive.IT2Antecedents",
+        "workbench.adaptive.IT2FNN",
+        "workbench.adaptive.IT2FNNLaw",
+        "workbench.adaptive.NLMIMONNDOB",
+        "workbench.adaptive.NNDOB",
+        "workbench.adaptive.RazinkovaTerms",
+        "workbench.adaptive.TypeReduced",
+        "workbench.adaptive.firing_interval",
+        "workbench.adaptive.it2fnn_lyapunov",
+        "workbench.adaptive.nndob_lyapunov",
+        "workbench.adaptive.nndob_lyapunov_rate",
+        "workbench.adaptive.razinkova_axis_matrix",
+        "workbench.load_design",
+        "workbench.pipeline",
+        "workbench.pipeline.Design",
+        "workbench.pipeline.FlightResult",
+        "workbench.pipeline.InitialStatesSpec",
+        "workbench.pipeline.Kind",
+        "workbench.pipeline.ModelResult",
+        "workbench.pipeline.ModelSpec",
+        "workbench.pipeline.NoiseSpec",
+        "workbench.pipeline.ReportSpec",
+        "workbench.pipeline.RequirementSpec",
+        "workbench.pipeline.RunResult",
+        "workbench.pipeline.ScenarioSpec",
+        "workbench.pipeline.SimulationSpec",
+        "workbench.pipeline.Stage",
+        "workbench.pipeline.StageRecord",
+        "workbench.pipeline.VariantContext",
+        "workbench.pipeline.VariantStage",
+        "workbench.pipeline.VehicleResult",
+        "workbench.pipeline.VehicleSpec",
+        "workbench.pipeline.VerificationResult",
+        "workbench.pipeline.WindSpec",
+        "workbench.pipeline.all_kinds",
+        "workbench.pipeline.build_model",
+        "workbench.pipeline.build_vehicle",
+        "workbench.pipeline.design_hash",
+        "workbench.pipeline.design_stages",
+        "workbench.pipeline.design_to_toml",
+        "workbench.pipeline.get_kind",
+        "workbench.pipeline.json_schema",
+        "workbench.pipeline.load_design",
+        "workbench.pipeline.parse_design",
+        "workbench.pipeline.provenance",
+        "workbench.pipeline.register",
+        "workbench.pipeline.run",
+        "workbench.pipeline.run_stages",
+        "workbench.pipeline.run_variant",
+        "workbench.pipeline.schema_markdown",
+        "workbench.pipeline.variant_context",
+        "workbench.pipeline.verify",
+        "workbench.pipeline.with_seed",
+        "workbench.report",
+        "workbench.report.build_figures",
+        "workbench.report.check_formats",
+        "workbench.report.envelope_plot",
+        "workbench.report.history_plot",
+        "workbench.report.hsv_plot",
+        "workbench.report.new_axes",
+        "workbench.report.overlay_plot",
+        "workbench.report.pzmap_plot",
+        "workbench.report.render_html",
+        "workbench.report.report_figures",
+        "workbench.report.report_sections",
+        "workbench.report.rotor_speed_plot",
+        "workbench.report.sigma_plot",
+        "workbench.report.step_plot",
+        "workbench.report.to_svg",
+        "workbench.report.write_pdf",
+        "workbench.report.write_reports",
+        "workbench.run",
+    }
+)
+
+
+def _exempt(obj) -> bool:
+    if isinstance(obj, type) and issubclass(obj, BaseException):
+        return True  # exception classes
+    return not (isinstance(obj, types.ModuleType) or inspect.isclass(obj) or callable(obj))
+
+
+def public_names():
+    """(qualified public name, object) for every public name of every room."""
+    out = []
+    for room in ROOMS:
+        mod = importlib.import_module(room)
+        for name in mod.__all__:
+            out.append((f"{room}.{name}", getattr(mod, name)))
+    return out
+
+
+def _collected_example(obj) -> bool:
+    """Whether the object's docstring has an Examples section that doctest collects."""
+    doc = inspect.getdoc(obj) or ""
+    m = _EXAMPLES.search(doc)
+    if not (m and ">>>" in m.group(1)):
+        return False
+    module = obj if isinstance(obj, types.ModuleType) else sys.modules[obj.__module__]
+    target = module.__name__ if obj is module else f"{module.__name__}.{obj.__qualname__}"
+    tests = doctest.DocTestFinder().find(module)
+    return any(t.name == target and t.examples for t in tests)
+
+
+def test_public_names_are_found():
+    names = dict(public_names())
+    assert len(names) > 150
+    assert "workbench.pipeline.load_design" in names and "workbench.sim.simulate" in names
+
+
+def test_every_public_name_has_a_docstring_example():
+    missing = sorted(
+        name for name, obj in public_names() if not _exempt(obj) and not _collected_example(obj)
+    )
+    assert not [n for n in missing if n not in PENDING], "public names without an example"
+    assert not sorted(PENDING - set(missing)), "these have an example now: remove from PENDING"
+
+
+def test_the_exemption_rule():
+    assert _exempt(workbench.errors.WorkbenchError)
+    assert _exempt(workbench.vehicles.OVERRIDES)
+    assert not _exempt(workbench.vehicles.load)
+    assert not _exempt(workbench.vehicles)
+    assert _collected_example(workbench.vehicles.load)
+    assert not _collected_example(test_the_exemption_rule)
+
+
+def test_docs_site_builds_without_warnings(tmp_path):
+    """The site (``make docs``) without executing the notebooks and without the gallery:
+    every docstring parses, every page and cross-reference between pages resolves, every
+    public name gets its page. The notebooks themselves run in tests/test_notebook.py."""
+    # a copy of docs/ without its generated files, so the build writes nothing into the tree
+    src = tmp_path / "docs"
+    shutil.copytree(ROOT / "docs", src, ignore=shutil.ignore_patterns(*GENERATED))
+    env = dict(
+        os.environ,
+        WORKBENCH_ROOT=str(ROOT),
+        WORKBENCH_DOCS_EXECUTE="0",
+        WORKBENCH_DOCS_GALLERY=str(tmp_path / "no-gallery"),
+        OPENBLAS_NUM_THREADS="1",
+    )
+    out = tmp_path / "html"
+    cmd = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html"]
+    cmd += ["-d", str(tmp_path / "doctrees"), str(src), str(out)]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    pages = {p.stem for p in (out / "api" / "generated").glob("*.html")}
+    for name, obj in public_names():
+        if name.startswith("workbench.") and name.count(".") == 1:
+            continue  # the top level re-exports: its page links to the rooms' pages
+        first = f"{obj.__name__}" if isinstance(obj, types.ModuleType) else name
+        assert name in pages or first in pages or _documented_elsewhere(name, pages), name
+    for page in ("index", "getting_started", "gallery", "api/index", "user_guide/schema"):
+        assert (out / f"{page}.html").exists(), page
+    assert (out / "examples" / "crazyflie_wind.html").exists()
+
+
+def _documented_elsewhere(name: str, pages: set) -> bool:
+    """A name that is the same object as an earlier public name links to that one's page."""
+    obj = dict(public_names())[name]
+    return any(other in pages for other, o in public_names() if o is obj and other != name)
