@@ -6,6 +6,7 @@ check`` does not pay for the simulator's JIT or the LMI solvers.
 
 Stage by stage
 --------------
+============  ==========================================================================
 vehicles      ``load``, ``list_presets``, ``Vehicle``, ``Rotor`` — presets with units and sources
 dynamics      ``Model``, ``Env``, ``Mixer`` — the batched nonlinear model, allocation,
               disturbances (wind, gusts, Dryden, sensor noise) and faults
@@ -21,10 +22,12 @@ sim           ``simulate``, ``Fidelity``, ``SimResult`` — the multirate engine
 pipeline      design files (variants, scenarios), controller kinds, stages and the runner
               behind ``workbench run``
 report        figures, HTML and PDF reports from a saved run folder
-errors, results, protocols, runs
-              the neutral modules: exceptions and exit codes, the one result base and
-              encoding, the controller protocol, the run-folder layout
+neutral       ``errors``, ``results``, ``protocols``, ``runs``: exceptions and exit codes,
+              the one result base and encoding, the controller protocol, the run-folder layout
+============  ==========================================================================
 
+Examples
+--------
 >>> import workbench as wb
 >>> round(float(wb.vehicles.load("crazyflie21").mass), 3)
 0.03

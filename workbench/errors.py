@@ -21,6 +21,12 @@ code  meaning
 Messages say *what* and *where*: a design-file error names the file, the dotted
 key, the value and what was expected; a numerical failure names the stage and
 the quantity.
+
+Examples
+--------
+>>> from workbench import errors
+>>> issubclass(errors.InfeasibleTrim, errors.WorkbenchError), errors.EXIT_BAD_INPUT
+(True, 2)
 """
 
 from __future__ import annotations

@@ -69,6 +69,17 @@ class Controller(Protocol):
     offer ``at_rate(hz) -> Controller``, a copy for another rate; at ideal
     fidelity the simulator calls it with the physics rate when it exists. It is
     optional and not part of this protocol's ``isinstance`` check.
+
+    Examples
+    --------
+    The protocol is runtime-checkable: a controller is anything with its three members.
+
+    >>> import workbench as wb
+    >>> from workbench.protocols import Controller
+    >>> isinstance(wb.controllers.CascadedPD(wb.vehicles.load("crazyflie21")), Controller)
+    True
+    >>> isinstance(object(), Controller)
+    False
     """
 
     rate_hz: float

@@ -22,6 +22,13 @@ Encoding (one for the whole package)
     * enums -> their value; paths -> strings; tuples -> lists.
 
 :func:`decode` turns the encoded complex numbers and non-finite floats back.
+
+Examples
+--------
+>>> import numpy as np
+>>> from workbench.results import jsonable
+>>> jsonable(float("inf")), jsonable(1 + 2j), jsonable(np.arange(3))
+('inf', {'re': 1.0, 'im': 2.0}, [0, 1, 2])
 """
 
 from __future__ import annotations

@@ -7,13 +7,11 @@ Interval type-2 fuzzy-neural network (octorotor study; docs/studies/octorotor_it
     IT2Antecedents, IT2FNN, it2_gaussian_mf, firing_interval, km_type_reduce, TypeReduced,
     paper_networks, IT2FNNLaw (control law (24) + adaptive law (27)), it2fnn_lyapunov (28)
 
-RBF neural-network disturbance observer (spherical-UAV study, eqs. (10)–(40);
-docs/studies/spherical_uav_nndob.md)
+RBF neural-network disturbance observer (spherical-UAV study, eqs. (10)–(40); docs/studies/spherical_uav_nndob.md)
     RBFLayer, NNDOB, NLMIMONNDOB, right_inverse, nndob_lyapunov (V₂, eq. (21)),
     nndob_lyapunov_rate
 
-Razinkova adaptive terms and the choice of γ (Crazyflie study, eqs. (11)–(14);
-docs/studies/crazyflie_wind_and_rotor_failure.md)
+Razinkova adaptive terms and the choice of γ (Crazyflie study, eqs. (11)–(14); docs/studies/crazyflie_wind_and_rotor_failure.md)
     RazinkovaTerms, AxisLoop, razinkova_axis_matrix, gamma_stability_region, analyse_gamma,
     GammaAnalysis, PAPER_GAMMAS
 """

@@ -2,6 +2,13 @@
 
 Every certificate returns a frozen result with its verdict, the certificate
 matrices or key numbers, and a short human explanation.
+
+Examples
+--------
+>>> import numpy as np
+>>> from workbench import certify
+>>> certify.lyapunov_certificate(np.diag([-1.0, -2.0])).verdict
+True
 """
 
 from . import lmi, trajectory  # submodules

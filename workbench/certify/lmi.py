@@ -9,6 +9,13 @@ References: Boyd, El Ghaoui, Feron & Balakrishnan, *Linear Matrix Inequalities
 in System and Control Theory* (SIAM 1994), §2.2 and §2.7.3 (the bounded-real
 lemma); Boyd, Balakrishnan & Kabamba (1989) and Bruinsma & Steinbuch (1990) for
 the Hamiltonian test of ``‖G‖∞ < γ``.
+
+Examples
+--------
+>>> import numpy as np
+>>> from workbench.certify import lmi
+>>> lmi.lyapunov_certificate(np.array([[-1.0, 10.0], [0.0, -2.0]])).verdict
+True
 """
 
 from __future__ import annotations
@@ -76,6 +83,16 @@ class LyapunovCertificate(Certificate):
         Solver status.
     explanation : str
         One sentence: what was certified, or why not.
+
+    Examples
+    --------
+    A stable matrix has a Lyapunov certificate P ≻ 0, and it agrees with the eigenvalues.
+
+    >>> import numpy as np
+    >>> from workbench.certify import lyapunov_certificate
+    >>> c = lyapunov_certificate(np.array([[-1.0, 10.0], [0.0, -2.0]]))
+    >>> c.verdict, c.eig_stable, c.agrees, bool(c.min_eig_P > 0)
+    (True, True, True, True)
     """
 
     verdict: bool
@@ -124,6 +141,16 @@ class BoundedRealCertificate(Certificate):
     status : str
     explanation : str
         One sentence: what was certified, or why not.
+
+    Examples
+    --------
+    1/(s + 1) has H∞ norm 1: the bounded-real LMI and the Hamiltonian test agree.
+
+    >>> import control
+    >>> from workbench.certify import bounded_real_certificate
+    >>> c = bounded_real_certificate(control.tf(1, [1, 1]))
+    >>> round(c.gamma, 4), round(c.hinf_norm, 4), c.agrees
+    (1.0, 1.0, True)
     """
 
     verdict: bool
@@ -292,7 +319,18 @@ def lyapunov_certificate(A, *, eps: float = 1e-6, dt: float | None = None) -> Ly
 def hamiltonian_norm_below(A, B, C, D, gamma, dt=0.0) -> bool:
     r"""Independent test of ``‖G‖∞ < γ`` for a stable ``G``: ``σ̄(D) < γ`` and the
     Hamiltonian (continuous) or symplectic pencil (discrete, via the bilinear
-    map) has no eigenvalue on the imaginary axis (Boyd, Balakrishnan & Kabamba 1989)."""
+    map) has no eigenvalue on the imaginary axis (Boyd, Balakrishnan & Kabamba 1989).
+
+    Examples
+    --------
+    ‖1/(s + 1)‖∞ = 1: below 1.01, not below 0.99.
+
+    >>> import numpy as np
+    >>> from workbench.certify import hamiltonian_norm_below
+    >>> A, B, C, D = np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.zeros((1, 1))
+    >>> hamiltonian_norm_below(A, B, C, D, 1.01), hamiltonian_norm_below(A, B, C, D, 0.99)
+    (True, False)
+    """
     A, B, C, D = (np.atleast_2d(np.asarray(x, float)) for x in (A, B, C, D))
     n = A.shape[0]
     if n and dt:

@@ -16,6 +16,14 @@ tracking_convergence     Barbalat-type: e bounded, ∫e² finite, ė bounded, e 
 lmi_decay_certificate    P ≻ 0, AᵀP + PA + 2αP ≼ 0 with cvxpy + Clarabel
 pd_integral_lmi          the same for s³ + k_d s² + k_p s + k_i (PD + integral loop per axis)
 max_lmi_decay_rate       largest certified α by bisection on the LMI
+
+Examples
+--------
+>>> import numpy as np
+>>> from workbench.certify import trajectory
+>>> t = np.linspace(0.0, 10.0, 1001)
+>>> trajectory.tracking_convergence(t, np.exp(-t), tol=1e-3).verdict
+True
 """
 
 from __future__ import annotations
@@ -81,6 +89,16 @@ class ProjectionInvariance(Certificate):
     explanation : str
     t, ratio : arrays
         Time and the largest ratio per sample (for plotting).
+
+    Examples
+    --------
+    Weights that stay on or inside the ball ‖w‖ ≤ 1 pass.
+
+    >>> import numpy as np
+    >>> from workbench.certify import projection_invariance
+    >>> r = projection_invariance([0.0, 1.0], np.array([[0.6, 0.8], [1.0, 0.0]]), 1.0)
+    >>> r.verdict, r.max_ratio
+    (True, 1.0)
     """
 
     verdict: bool
@@ -175,6 +193,17 @@ class LyapunovDecrease(Certificate):
         max |V̇_analytic − dV/dt| / max(|V̇|) (None without V̇).
     derivative_rtol : float
     explanation : str
+
+    Examples
+    --------
+    V = e^(−t) decreases, and its analytic derivative matches the numerical one.
+
+    >>> import numpy as np
+    >>> from workbench.certify import lyapunov_decrease
+    >>> t = np.linspace(0, 1, 201)
+    >>> r = lyapunov_decrease(t, np.exp(-t), -np.exp(-t))
+    >>> r.verdict, bool(r.max_increase <= 0), bool(r.derivative_error < 1e-4)
+    (True, True, True)
     """
 
     verdict: bool
@@ -305,6 +334,15 @@ class TrackingConvergence(Certificate):
         max ‖ė‖ from finite differences (bounded ⇒ e uniformly continuous).
     tol : float
     explanation : str
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.certify import tracking_convergence
+    >>> t = np.linspace(0, 10, 1001)
+    >>> r = tracking_convergence(t, np.exp(-t), tol=1e-3)
+    >>> r.verdict, bool(r.tail_error < 1e-3), round(r.peak_error, 6)
+    (True, True, 1.0)
     """
 
     verdict: bool
@@ -426,6 +464,16 @@ class LMIDecayCertificate(Certificate):
     status : str
         Solver status.
     explanation : str
+
+    Examples
+    --------
+    The eigenvalues −1 and −2 allow any decay rate below 1.
+
+    >>> import numpy as np
+    >>> from workbench.certify import lmi_decay_certificate
+    >>> A = np.array([[-1.0, 10.0], [0.0, -2.0]])
+    >>> lmi_decay_certificate(A, 0.5).verdict, lmi_decay_certificate(A, 1.5).verdict
+    (True, False)
     """
 
     verdict: bool
@@ -577,6 +625,15 @@ def max_lmi_decay_rate(A, tol: float = 1e-4, hi: float | None = None) -> float:
     """Largest α (to ``tol``) for which :func:`lmi_decay_certificate` succeeds (bisection).
 
     Returns 0.0 if even α = 0 cannot be certified (with the result's verdict False then).
+
+    Examples
+    --------
+    The largest certified decay rate is the slowest eigenvalue's, 1/s.
+
+    >>> import numpy as np
+    >>> from workbench.certify import max_lmi_decay_rate
+    >>> round(max_lmi_decay_rate(np.array([[-1.0, 10.0], [0.0, -2.0]])), 3)
+    1.0
     """
     A = np.asarray(A, dtype=float)
     if not lmi_decay_certificate(A, 0.0).verdict:

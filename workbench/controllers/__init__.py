@@ -4,6 +4,16 @@ Each implements :class:`workbench.protocols.Controller` (re-exported here as
 ``Controller``): ``rate_hz``, ``reset(n)`` and ``update(t, y, ref) -> u`` on batched
 arrays, y (N, nx) the state layout, u (N, nu) rotor-speed (and flap) commands; plus
 ``at_rate(hz)`` where its discrete dynamics depend on the sample time.
+
+Examples
+--------
+Every controller follows the protocol the simulator calls.
+
+>>> import workbench as wb
+>>> from workbench import controllers
+>>> pd = controllers.CascadedPD(wb.vehicles.load("crazyflie21"))
+>>> isinstance(pd, controllers.Controller), pd.rate_hz
+(True, 500.0)
 """
 
 from ..protocols import Controller  # the controller protocol every class here implements

@@ -34,6 +34,14 @@ def axis_loops(pd: CascadedPD) -> tuple:
 
     x is moved by pitch (inertia I_yy), y by roll (I_xx); drag and rotational damping of
     the vehicle are included.
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> pd = wb.controllers.CascadedPD(wb.vehicles.load("crazyflie21"))
+    >>> x, y = wb.controllers.axis_loops(pd)
+    >>> float(x.kp), float(x.kd), float(x.inertia)  # x is moved by pitch: I_yy
+    (4.0, 3.0, 1.43e-05)
     """
     v = pd.vehicle
     J = np.asarray(v.inertia, dtype=float)
@@ -88,6 +96,17 @@ class AdaptivePD:
     ``update(t, y, ref)`` takes ref as for CascadedPD ((N, 3), (N, 4), (N, 11) or None) and
     returns rotor speeds (N, n_rotors).  The adaptive state advances by 1/rate_hz per
     call (forward Euler); ``at_rate`` returns a copy for another rate.
+
+    Examples
+    --------
+    γ = "auto" takes the largest decay rate inside the exact stability region (Crazyflie:
+    γ = 1.77 1/s³, the region ends at 11.97).
+
+    >>> import workbench as wb
+    >>> ctl = wb.controllers.AdaptivePD(wb.vehicles.load("crazyflie21"), gamma="auto")
+    >>> a = ctl.analysis[0]
+    >>> round(float(a.gamma), 2), round(a.region[0][1], 2), a.contains(a.gamma)
+    (1.77, 11.97, True)
     """
 
     def __init__(self, vehicle, *, gamma="auto", injection: str = "acceleration", **pd_kwargs):

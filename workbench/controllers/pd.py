@@ -180,6 +180,15 @@ class CascadedPD:
     ``ẍ = g θ``, ``θ̈ = −k_p,θ (θ − θ_des) − k_d,θ θ̇`` with
     ``θ_des = −(K_d ẋ + K_p (x − x_T))/g`` (and ``φ`` for −y), and
     ``z̈ = −K_d z ż − K_p z (z − z_T)`` vertically.
+
+    Examples
+    --------
+    The default gains leave a constant force F a static position error F/(m k_p).
+
+    >>> import workbench as wb
+    >>> pd = wb.controllers.CascadedPD(wb.vehicles.load("crazyflie21"))
+    >>> pd.rate_hz, [float(k) for k in pd.kp_pos]
+    (500.0, [4.0, 4.0, 6.0])
     """
 
     def __init__(

@@ -45,6 +45,19 @@ def tustin_to_continuous(Ad, Bd, Cd, Dd, dt: float) -> ct.StateSpace:
     ------
     ModelError
         When Ad has an eigenvalue at −1 (no continuous counterpart).
+
+    Examples
+    --------
+    It undoes a Tustin discretisation exactly.
+
+    >>> import control
+    >>> import numpy as np
+    >>> from workbench.controllers import tustin_to_continuous
+    >>> K = control.ss([[-1.0]], [[1.0]], [[2.0]], [[0.5]])
+    >>> Kd = control.sample_system(K, 0.002, method="tustin")
+    >>> Kc = tustin_to_continuous(Kd.A, Kd.B, Kd.C, Kd.D, 0.002)
+    >>> bool(np.allclose(Kc.A, K.A) and np.allclose(Kc.B @ Kc.C, K.B @ K.C) and np.allclose(Kc.D, K.D))
+    True
     """
     Ad, Bd, Cd, Dd = (np.atleast_2d(np.asarray(M, float)) for M in (Ad, Bd, Cd, Dd))
     n = Ad.shape[0]
@@ -71,6 +84,13 @@ class AltitudeGains:
     kp : float, 1/s²
     kd : float, 1/s
     ki : float, 1/s³
+
+    Examples
+    --------
+    >>> from workbench.controllers import AltitudeGains
+    >>> g = AltitudeGains()
+    >>> g.kp, g.kd, g.ki
+    (4.0, 3.0, 0.0)
     """
 
     kp: float = 4.0

@@ -12,6 +12,18 @@ Allocation (``workbench.dynamics.allocation``)
 Disturbances (``workbench.dynamics.disturbances``) and faults (``workbench.dynamics.faults``)
     wind forces, gusts, Dryden turbulence, sensor noise; timed rotor loss, partial
     effectiveness, inertia change.
+
+Examples
+--------
+The hover state is an equilibrium of the nonlinear model.
+
+>>> import numpy as np
+>>> import workbench as wb
+>>> from workbench import dynamics
+>>> model = dynamics.Model(wb.vehicles.load("crazyflie21"))
+>>> x = model.hover_state(1)
+>>> bool(np.abs(model.rhs(0.0, x, model.hover_input(1))[:, :13]).max() < 1e-9)
+True
 """
 
 from ._model import POS, QUAT, RATE, VEL, Env, Model  # the batched model

@@ -64,6 +64,18 @@ class Env:
     -----
     The three (N, 3) arrays are views into one packed (N, 3, 3) buffer handed to the kernel
     without copying; assign into them (``env.wind_force[:] = f`` or ``env.wind_force = f``).
+
+    Examples
+    --------
+    A batch of two quadrotors; a rotor loss is a zero effectiveness on one rotor of one vehicle.
+
+    >>> from workbench.dynamics import Env
+    >>> env = Env(2, 4)
+    >>> env.rotor_effectiveness.shape
+    (2, 4)
+    >>> env.rotor_effectiveness[1, 3] = 0.0
+    >>> env.rotor_effectiveness.sum(axis=1).tolist()
+    [4.0, 3.0]
     """
 
     def __init__(

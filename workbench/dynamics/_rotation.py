@@ -89,6 +89,18 @@ def euler_to_quat(euler) -> np.ndarray:
     -------
     (..., 4) array
         Unit quaternions [w, x, y, z] (scalar first, w >= 0 for |angles| < pi/2).
+
+    Examples
+    --------
+    A yaw of 90° is a rotation about z by π/2 (scalar first); back to Euler angles unchanged.
+
+    >>> import numpy as np
+    >>> from workbench.dynamics import euler_to_quat, quat_to_euler
+    >>> q = euler_to_quat(np.array([0.0, 0.0, np.pi / 2]))
+    >>> np.round(q, 6).tolist()
+    [0.707107, 0.0, 0.0, 0.707107]
+    >>> np.allclose(quat_to_euler(q), [0.0, 0.0, np.pi / 2])
+    True
     """
     e = np.asarray(euler, dtype=float)
     if e.shape[-1] != 3:
@@ -110,7 +122,20 @@ def euler_to_quat(euler) -> np.ndarray:
 
 
 def quat_multiply(a, b) -> np.ndarray:
-    """Hamilton product ``a (x) b`` of (..., 4) scalar-first quaternions."""
+    """Hamilton product ``a (x) b`` of (..., 4) scalar-first quaternions.
+
+    Examples
+    --------
+    Two yaws of 45° make one of 90°; the identity leaves a quaternion unchanged.
+
+    >>> import numpy as np
+    >>> from workbench.dynamics import euler_to_quat, quat_multiply
+    >>> q45 = euler_to_quat(np.array([0.0, 0.0, np.pi / 4]))
+    >>> np.allclose(quat_multiply(q45, q45), euler_to_quat(np.array([0.0, 0.0, np.pi / 2])))
+    True
+    >>> quat_multiply(np.array([1.0, 0, 0, 0]), np.array([0.0, 1, 0, 0])).tolist()
+    [0.0, 1.0, 0.0, 0.0]
+    """
     a, b = _q(a), _q(b)
     aw, ax, ay, az = np.moveaxis(a, -1, 0)
     bw, bx, by, bz = np.moveaxis(b, -1, 0)

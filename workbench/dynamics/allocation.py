@@ -15,6 +15,14 @@
 * For the flap-vectored spherical UAV, ``Mixer.allocate`` maps [F_z, L, M, N] to
   [Omega_1, Omega_2, alpha_1, alpha_2] by one Newton step (Matassini et al. eq. (46)) from the previous
   input, then clips to the actuator ranges.
+
+Examples
+--------
+>>> import numpy as np
+>>> import workbench as wb
+>>> M = wb.dynamics.effectiveness(wb.vehicles.load("crazyflie21").rotors)
+>>> M.shape, float(M[0, 0])  # thrust row: k_f per squared speed
+((4, 4), 2.3e-08)
 """
 
 from __future__ import annotations
@@ -103,6 +111,19 @@ class Mixer:
     shift : (n_rotors,) array
         Direction of the squared-speed shift of the ``"compensate"`` strategy (all ones when
         the torque rows sum to zero).
+
+    Examples
+    --------
+    Four Crazyflie rotors at the hover speed give the weight and no torque; the mixer inverts it.
+
+    >>> import numpy as np
+    >>> import workbench as wb
+    >>> mixer = wb.dynamics.Mixer(wb.vehicles.load("crazyflie21"))
+    >>> W = mixer.wrench(np.full((1, 4), 1788.6))
+    >>> np.round(W, 4).tolist()
+    [[0.2943, 0.0, 0.0, 0.0]]
+    >>> np.round(mixer.allocate(W), 1).tolist()
+    [[1788.6, 1788.6, 1788.6, 1788.6]]
     """
 
     def __init__(self, vehicle: Vehicle, geometry: str = "nominal"):

@@ -19,6 +19,17 @@ Dryden turbulence follows the MIL-F-8785C forming filters and is discretised *ex
 (the filter state is propagated with ``expm(A dt)`` and the exact
 discrete noise covariance, starting from the stationary distribution), so the output
 standard deviation equals the requested sigma at any step size.
+
+Examples
+--------
+A constant wind force is the same on every vehicle of a batch, at every time.
+
+>>> import numpy as np
+>>> from workbench.dynamics.disturbances import ConstantWind
+>>> wind = ConstantWind([0.02, 0.01, 0.0])
+>>> wind.reset(2, np.random.default_rng(0))
+>>> wind.sample(0.0, 0.001)["wind_force"].tolist()
+[[0.02, 0.01, 0.0], [0.02, 0.01, 0.0]]
 """
 
 from __future__ import annotations

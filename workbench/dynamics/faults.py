@@ -3,6 +3,8 @@
 Rotor numbers are 1-based, as in the papers (rotor 1 .. n); ``vehicles`` selects a subset of
 the batch (indices, a boolean mask or a slice; all vehicles when None).
 
+Examples
+--------
 >>> from workbench.dynamics import Env
 >>> env = Env(2, 4)
 >>> sched = FaultSchedule([RotorLoss(1.0, rotor=2), InertiaChange(12.0, 0.3, vehicles=[1])])

@@ -20,6 +20,14 @@ Actuators
 Structural checks
     :func:`check_minimal` (ModelError naming any uncontrollable/unobservable mode),
     :func:`pbh_check`.
+
+Examples
+--------
+>>> import workbench as wb
+>>> from workbench import linearize
+>>> rf = linearize.rotor_failure_model("bebop2", failed_rotor=4)
+>>> round(rf.r_bar, 2), rf.trim.feasibility.verdict
+(-54.55, True)
 """
 
 from ._actuators import actuator_model  # motor lag and sampling delay for design plants

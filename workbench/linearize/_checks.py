@@ -40,6 +40,16 @@ def pbh_check(A, B, C, *, tol: float = 1e-9) -> dict:
         ``eigenvalues`` (n,), ``ctrb_margin`` and ``obsv_margin`` (n,) (relative smallest
         singular values), ``uncontrollable`` and ``unobservable`` (lists of eigenvalues),
         ``ctrb_rank`` and ``obsv_rank`` (Kalman ranks).
+
+    Examples
+    --------
+    The Crazyflie's reduced rotor-failure model is controllable and observable at every mode.
+
+    >>> import workbench as wb
+    >>> rf = wb.linearize.rotor_failure_model("crazyflie21", failed_rotor=4, ignore_limits=True)
+    >>> r = wb.linearize.pbh_check(rf.A, rf.B, rf.C)
+    >>> r["uncontrollable"], r["unobservable"], len(r["eigenvalues"])
+    ([], [], 5)
     """
     A = np.asarray(A, float)
     B = np.asarray(B, float)

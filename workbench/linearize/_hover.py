@@ -40,6 +40,14 @@ def flap_jacobian(thrust: float, d_V: float) -> np.ndarray:
     -------
     (4, 4) array
         Invertible for F̄ d_V ≠ 0 (det = −F̄² d_V²).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.linearize import flap_jacobian
+    >>> J = flap_jacobian(10.0, 0.01)
+    >>> J.shape, round(float(np.linalg.det(J)), 6)  # det = −F̄² d_V²
+    ((4, 4), -0.01)
     """
     return np.array(
         [

@@ -224,6 +224,16 @@ def linearize(
     -------
     control.StateSpace
         Named states, inputs and outputs.
+
+    Examples
+    --------
+    The Crazyflie at hover: 12 states, the four rotor speeds in, the full state out.
+
+    >>> import workbench as wb
+    >>> t = wb.linearize.trim("crazyflie21")
+    >>> G = wb.linearize.linearize("crazyflie21", t)
+    >>> G.nstates, G.ninputs, G.noutputs
+    (12, 4, 12)
     """
     model = _model_for(vehicle)
     veh = model.vehicle

@@ -42,6 +42,16 @@ class Scaling(Result):
         Scale of [u_f − mg (N), τ_c (N m), τ_r − τ̄_r (N m)]; default (m g, m g L, m g d).
     y : (3,) array
         Scale of [φ (rad), θ (rad), r − r̄ (rad/s)]; default (1, 1, 1).
+
+    Examples
+    --------
+    The default input scales are (m g, m g L, m g d): for the Crazyflie 0.2943 N, ...
+
+    >>> import numpy as np
+    >>> import workbench as wb
+    >>> rf = wb.linearize.rotor_failure_model("crazyflie21", failed_rotor=4, ignore_limits=True)
+    >>> np.round(rf.scaling.u, 6).tolist(), rf.scaling.y.tolist()
+    ([0.2943, 0.013538, 0.000998], [1.0, 1.0, 1.0])
     """
 
     u: np.ndarray
@@ -97,6 +107,16 @@ class RotorFailureModel(Result):
     h_bar : float, N m s
         H̄.
     scaling : Scaling
+
+    Examples
+    --------
+    The Crazyflie after losing rotor 4 (limits ignored, as the paper did): it spins at
+    r̄ = m g d / k_r ≈ 91 rad/s.
+
+    >>> import workbench as wb
+    >>> rf = wb.linearize.rotor_failure_model("crazyflie21", failed_rotor=4, ignore_limits=True)
+    >>> round(rf.r_bar, 2), rf.A.shape, rf.B.shape, rf.C.shape
+    (90.96, (5, 5), (5, 3), (3, 5))
     """
 
     sys: ct.StateSpace

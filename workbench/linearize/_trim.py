@@ -51,6 +51,12 @@ def opposite_rotor(vehicle, failed_rotor: int) -> int:
     """Number (1-based) of the rotor diagonally opposite ``failed_rotor`` on a quadrotor.
 
     The opposite rotor is the one whose arm points most nearly against the failed one's.
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> wb.linearize.opposite_rotor(wb.vehicles.load("bebop2"), 4)
+    2
     """
     n = len(vehicle.rotors)
     if n != 4:
@@ -96,6 +102,16 @@ class Feasibility(Result):
     explanation : str
         A sentence for reports, e.g. "rotors 1 and 3 need 2529 rad/s, limit 2500 rad/s;
         largest feasible mass 29.3 g".
+
+    Examples
+    --------
+    The Crazyflie's spinning hover after a rotor loss needs 2529 rad/s on rotors 1 and 3; the
+    limit is 2500 rad/s, and the largest mass that could hover this way is 29.3 g.
+
+    >>> import workbench as wb
+    >>> f = wb.linearize.trim("crazyflie21", failed_rotor=4, ignore_limits=True).feasibility
+    >>> f.verdict, round(float(f.speed_needed.max()), 1), round(1000 * f.max_feasible_mass, 1)
+    (False, 2529.4, 29.3)
     """
 
     verdict: bool
@@ -163,6 +179,14 @@ class Trim(Result):
         1 for working rotors, 0 for the lost one (for ``Env``).
     feasibility : Feasibility
     limits_ignored : bool
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import workbench as wb
+    >>> t = wb.linearize.trim("crazyflie21")
+    >>> t.kind, np.round(t.speeds, 1).tolist(), t.feasibility.verdict
+    ('hover', [1788.6, 1788.6, 1788.6, 1788.6], True)
     """
 
     vehicle: object

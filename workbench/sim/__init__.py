@@ -17,6 +17,12 @@ Campaigns
     (in-process, process pool, Dask), one ``SeedSequence`` child per task; :class:`Campaign`.
 Helpers
     :func:`tilt_angle` (Euler angles: ``workbench.dynamics.quat_to_euler``).
+
+Examples
+--------
+>>> from workbench import sim
+>>> sim.Fidelity.ideal().saturation, sim.Fidelity.realistic().saturation
+(False, True)
 """
 
 from ..protocols import Controller  # what simulate() calls

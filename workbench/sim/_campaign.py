@@ -41,6 +41,16 @@ class Campaign(Result):
         Root entropy; task i used ``SeedSequence(entropy, spawn_key=spawn_keys[i])``.
     executor : str
         Name of the executor class that ran it.
+
+    Examples
+    --------
+    Each task gets its own random stream; the result is the same on any executor.
+
+    >>> import numpy as np
+    >>> from workbench.sim import run_campaign
+    >>> c = run_campaign(lambda p, seed: p + float(np.random.default_rng(seed).random() < 2), [1, 2, 3])
+    >>> c.results, c.executor
+    ((2.0, 3.0, 4.0), 'in-process')
     """
 
     params: tuple

@@ -63,6 +63,13 @@ class Fidelity(Result):
         ``k_m Ω|Ω|``, speeds in [−ω_max, ω_max] (``Env.reversible``). Physically
         impossible for fixed-pitch rotors; only for reproducing "as in the paper"
         runs without a zero-thrust floor. Left out of :meth:`to_dict` when False.
+
+    Examples
+    --------
+    >>> from workbench.sim import Fidelity
+    >>> f = Fidelity.realistic()
+    >>> f.name, f.motor_lag, f.saturation, Fidelity.ideal().motor_lag
+    ('realistic', True, True, False)
     """
 
     name: str = "custom"
@@ -182,6 +189,13 @@ class Sensors(Result):
     The defaults are an indoor motion-capture Crazyflie setting (order of
     magnitude, not a datasheet): 100 Hz positions to 1 mm, 100 Hz velocities
     to 1 cm/s, 500 Hz attitude to 0.3°, 1 kHz gyro to 0.01 rad/s.
+
+    Examples
+    --------
+    >>> from workbench.sim import Sensors
+    >>> s = Sensors()
+    >>> s.position_hz, s.attitude_hz, s.rate_hz
+    (100.0, 500.0, 1000.0)
     """
 
     position_hz: float = 100.0
@@ -218,6 +232,16 @@ class Bounds(Result):
         ≈ 91 rad/s spinning hover of the Crazyflie after a rotor loss).
     box_lo, box_hi : (3,) tuple of float
         Position box in W, m (default ±100 m on each axis).
+
+    Examples
+    --------
+    A vehicle that tilts past 90° or spins faster than 200 rad/s is flagged as diverged.
+
+    >>> import math
+    >>> from workbench.sim import Bounds
+    >>> b = Bounds()
+    >>> b.max_tilt == math.pi / 2, b.max_rate
+    (True, 200.0)
     """
 
     max_tilt: float = math.pi / 2

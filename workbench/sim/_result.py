@@ -91,6 +91,18 @@ class SimResult(Result):
         The :class:`Fidelity` switches used.
     info : dict
         Provenance: vehicle, controller, seed, rates, physics steps.
+
+    Examples
+    --------
+    Two Crazyflies at hover under the cascaded PD stay there.
+
+    >>> import numpy as np
+    >>> import workbench as wb
+    >>> v = wb.vehicles.load("crazyflie21")
+    >>> x0 = np.repeat(wb.linearize.trim(v).state[None], 2, axis=0)
+    >>> res = wb.sim.simulate(v, wb.controllers.CascadedPD(v), x0, 0.2, seed=1)
+    >>> res.x.shape, bool(res.ok.all()), bool(np.abs(res.x[:, -1, :3] - x0[:, :3]).max() < 1e-6)
+    ((2, 201, 17), True, True)
     """
 
     t: np.ndarray

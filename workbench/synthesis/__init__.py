@@ -26,6 +26,15 @@ Reduction
 
 Every result is a frozen :class:`workbench.results.Result` (``to_dict()``, ``arrays()``);
 results that decide something carry ``verdict`` and ``explanation``.
+
+Examples
+--------
+>>> import control
+>>> from workbench import synthesis
+>>> s = control.tf("s")
+>>> d = synthesis.ncfsyn(200 / ((10*s + 1) * (0.05*s + 1)**2), (s + 2) / s)
+>>> round(d.gamma_min, 2), round(synthesis.ncfmargin(d.Gs, d.Ks), 2) > 0.3
+(2.34, True)
 """
 
 from ._ncf import NcfsynResult, ncfsyn  # H∞ loop shaping

@@ -37,6 +37,16 @@ class HinfsynResult(Result):
     closed_loop : StateSpace
         ``w → z`` closed loop.
     closed_loop_poles : ndarray
+
+    Examples
+    --------
+    >>> import control
+    >>> from workbench import synthesis
+    >>> s = control.tf("s")
+    >>> G = 200 / ((10*s + 1) * (0.05*s + 1)**2)
+    >>> r = synthesis.hinfsyn(synthesis.ncf_plant(G * (s + 2) / s), 1, 1)
+    >>> round(r.gamma, 2), bool(r.hinf_norm <= r.gamma * (1 + 1e-6))
+    (2.34, True)
     """
 
     K: control.StateSpace
@@ -237,6 +247,16 @@ def ncf_plant(G) -> control.StateSpace:
     (performance ``z = [u; y]``, measurement ``y = G u + M̃⁻¹ w``), so that
     ``F_l(P, K) = [K; I](I − G K)⁻¹ M̃⁻¹`` and its optimum is ``γ_min`` of
     :func:`ncfsyn` (McFarlane & Glover 1990).
+
+    Examples
+    --------
+    >>> import control
+    >>> from workbench import synthesis
+    >>> s = control.tf("s")
+    >>> G = 200 / ((10*s + 1) * (0.05*s + 1)**2)
+    >>> P = synthesis.ncf_plant(G)  # inputs [w, u], outputs [z, y]
+    >>> P.ninputs, P.noutputs, P.nstates
+    (2, 3, 3)
     """
     A, B, C, D, dt = _lti.ss_data(G, "G")
     if dt:

@@ -113,6 +113,16 @@ class FitRow(Result):
     mean_dev_db : float
         Mean of ``|20 log10(σ_geo(L)/|gd|)|`` over the band (σ_geo: geometric
         mean of the singular values).
+
+    Examples
+    --------
+    >>> import control
+    >>> from workbench import synthesis
+    >>> s = control.tf("s")
+    >>> G = 200 / ((10*s + 1) * (0.05*s + 1)**2)
+    >>> r = synthesis.loopsyn(G, synthesis.target_loop(40, 10, -20))
+    >>> [row.band for row in r.fit_shaped]
+    ['low', 'below', 'above', 'high']
     """
 
     band: str
@@ -151,6 +161,16 @@ class LoopsynResult(Result):
         Target crossover, rad/s.
     order : int
         Number of states of ``K``.
+
+    Examples
+    --------
+    >>> import control
+    >>> from workbench import synthesis
+    >>> s = control.tf("s")
+    >>> G = 200 / ((10*s + 1) * (0.05*s + 1)**2)
+    >>> r = synthesis.loopsyn(G, synthesis.target_loop(40, 10, -20))
+    >>> bool(r.gamma < 2), r.K.nstates == r.order
+    (True, True)
     """
 
     K: control.StateSpace

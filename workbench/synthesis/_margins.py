@@ -179,6 +179,16 @@ class LoopMargins(Result):
         Gain interval guaranteed by the disk, ``((2 − α)/(2 + α), (2 + α)/(2 − α))``.
     disk_phase_margin : float
         Phase guaranteed by the disk, degrees, ``2 arctan(α/2)``.
+
+    Examples
+    --------
+    An integrator loop: infinite gain margin, 90° of phase at 1 rad/s, disk margin 2.
+
+    >>> import control
+    >>> from workbench import synthesis
+    >>> lm = synthesis.margins(control.tf(1, [1, 0])).loops[0]
+    >>> lm.gain_margin, round(lm.phase_margin, 3), round(lm.pm_frequency, 3), round(lm.disk_margin, 6)
+    (inf, 90.0, 1.0, 2.0)
     """
 
     channel: int
@@ -205,6 +215,14 @@ class Margins(Result):
     stable : bool
         Whether the closed loop ``(I + L)⁻¹`` is stable.
     closed_loop_poles : ndarray
+
+    Examples
+    --------
+    >>> import control
+    >>> from workbench import synthesis
+    >>> m = synthesis.margins(control.tf(1, [1, 0]))
+    >>> len(m.loops), m.stable
+    (1, True)
     """
 
     loops: tuple

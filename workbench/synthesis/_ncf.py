@@ -51,6 +51,16 @@ class NcfsynResult(Result):
         Sample time, 0 for continuous time.
     ks_convention : str
         ``"negative"``.
+
+    Examples
+    --------
+    >>> import control
+    >>> from workbench import synthesis
+    >>> s = control.tf("s")
+    >>> G = 200 / ((10*s + 1) * (0.05*s + 1)**2)
+    >>> d = synthesis.ncfsyn(G, (s + 2) / s)
+    >>> round(d.gamma_min, 2), d.K.nstates, bool(d.b_achieved >= 1 / d.gamma)
+    (2.34, 5, True)
     """
 
     K: control.StateSpace

@@ -67,6 +67,18 @@ def balancing_projections(A, B, C, dt: float = 0.0):
         ``Tl Tr = I`` and ``(Tl A Tr, Tl B, C Tr)`` is balanced (both Gramians
         ``diag(hsv[:k])``), ``k`` the number of numerically nonzero HSVs; ``k = n``
         for a minimal realisation, and then ``Tl = Tr⁻¹`` is a similarity.
+
+    Examples
+    --------
+    >>> import control
+    >>> from workbench import synthesis
+    >>> s = control.tf("s")
+    >>> G = 200 / ((10*s + 1) * (0.05*s + 1)**2)
+    >>> import numpy as np
+    >>> sys = control.ss(G)
+    >>> hsv, Tl, Tr = synthesis.balancing_projections(sys.A, sys.B, sys.C)
+    >>> bool(np.allclose(Tl @ Tr, np.eye(len(hsv)))), np.round(hsv, 4).tolist()
+    (True, [100.9781, 1.0366, 0.0585])
     """
     Lp, Lq = _gramian_factors(A, B, C, dt)
     U, s, Vt = np.linalg.svd(Lq.T @ Lp)
@@ -131,6 +143,16 @@ class ReducedModel(Result):
     bound : float
         ``2 Σ_{i>r} σ_i`` over the stable part: the H∞ error bound.
     method : str
+
+    Examples
+    --------
+    >>> import control
+    >>> from workbench import synthesis
+    >>> s = control.tf("s")
+    >>> G = 200 / ((10*s + 1) * (0.05*s + 1)**2)
+    >>> r = synthesis.balred(control.ss(G), 2)
+    >>> r.order, r.method, r.G.nstates, round(r.bound, 4)  # bound: 2 Σ of the dropped HSVs
+    (2, 'truncate', 2, 0.1171)
     """
 
     G: control.StateSpace
@@ -238,6 +260,17 @@ class NcfmrResult(Result):
         Hankel singular values of ``[Ñ M̃]`` (all < 1).
     bound : float
         ``‖[Ñ − Ñ_r, M̃ − M̃_r]‖∞ ≤ 2 Σ_{i>r} σ_i``.
+
+    Examples
+    --------
+    >>> import control
+    >>> from workbench import synthesis
+    >>> s = control.tf("s")
+    >>> G = 200 / ((10*s + 1) * (0.05*s + 1)**2)
+    >>> K = synthesis.ncfsyn(G, (s + 2) / s).K
+    >>> r = synthesis.ncfmr(K, 2)
+    >>> r.order, r.K.nstates, bool(r.bound >= r.hsv[2])
+    (2, 2, True)
     """
 
     K: control.StateSpace
@@ -314,6 +347,17 @@ class ReductionRow(Result):
         ``b(P, K_r) ≥ min_fraction · b(P, K)``.
     explanation : str
         The comparison behind the verdict, with the numbers.
+
+    Examples
+    --------
+    >>> import control
+    >>> from workbench import synthesis
+    >>> s = control.tf("s")
+    >>> G = 200 / ((10*s + 1) * (0.05*s + 1)**2)
+    >>> table = synthesis.reduce_controller(G, synthesis.ncfsyn(G, (s + 2) / s).K)
+    >>> row = table.rows[0]
+    >>> row.order, row.verdict  # order 0 is not certified
+    (0, False)
     """
 
     order: int
@@ -342,6 +386,17 @@ class ReductionTable(Result):
     min_fraction : float
     hsv : ndarray
         Hankel singular values of ``[Ñ M̃]`` of ``K``.
+
+    Examples
+    --------
+    >>> import control
+    >>> from workbench import synthesis
+    >>> s = control.tf("s")
+    >>> G = 200 / ((10*s + 1) * (0.05*s + 1)**2)
+    >>> K = synthesis.ncfsyn(G, (s + 2) / s).K
+    >>> table = synthesis.reduce_controller(G, K)
+    >>> K.nstates, table.chosen_order, table.K_reduced.nstates, round(table.b_full, 4)
+    (5, 3, 3, 0.3953)
     """
 
     rows: tuple
@@ -401,6 +456,16 @@ def reduce_controller(
     ------
     SynthesisError
         ``K`` does not stabilise ``P``.
+
+    Examples
+    --------
+    >>> import control
+    >>> from workbench import synthesis
+    >>> s = control.tf("s")
+    >>> G = 200 / ((10*s + 1) * (0.05*s + 1)**2)
+    >>> table = synthesis.reduce_controller(G, synthesis.ncfsyn(G, (s + 2) / s).K)
+    >>> next(r.order for r in table.rows if r.verdict) == table.chosen_order
+    True
     """
     Pd = _lti.ss_data(P, "P")
     Kd = _lti.ss_data(K, "K")

@@ -58,6 +58,17 @@ class Rotor:
     inertia : float
         Rotor (propeller + rotor bell) inertia J_r about its axis, kg m^2 (0 = no
         gyroscopic torque).
+
+    Examples
+    --------
+    The Crazyflie's first rotor: thrust k_f Ω² along +z_B, at hover 1788.6 rad/s (m g / 4 each).
+
+    >>> import workbench as wb
+    >>> r = wb.vehicles.load("crazyflie21").rotors[0]
+    >>> r.k_f, r.omega_max, r.position.tolist()
+    (2.3e-08, 2500.0, [0.046, 0.0, 0.0])
+    >>> round(r.k_f * 1788.6**2 * 4, 4)  # N, the Crazyflie's weight
+    0.2943
     """
 
     position: np.ndarray
@@ -114,6 +125,16 @@ class Flaps:
         First-order flap time constant, s (0 = instantaneous).
     d_V : float
         Distance of the point where the vectored force acts below the body origin, m.
+
+    Examples
+    --------
+    The spherical UAV's two flaps tilt the thrust by at most ±45°.
+
+    >>> import math
+    >>> import workbench as wb
+    >>> flaps = wb.vehicles.load("spherical_uav").flaps
+    >>> flaps.count, math.degrees(flaps.angle_max)
+    (2, 45.0)
     """
 
     count: int = 2
@@ -175,6 +196,15 @@ class Vehicle:
     sources : dict
         ``{"dotted.name": {"value", "unit", "source", "guess"}}`` for the report.
     description : str
+
+    Examples
+    --------
+    >>> import workbench as wb
+    >>> v = wb.vehicles.load("crazyflie21")
+    >>> v.mass, v.n_rotors, v.mixer, round(v.weight, 4)
+    (0.03, 4, 'quad_plus', 0.2943)
+    >>> v.sources["mass"]["unit"]
+    'kg'
     """
 
     name: str
@@ -280,6 +310,8 @@ class Vehicle:
 def list_presets() -> list[str]:
     """Names of the vehicle presets shipped with the workbench.
 
+    Examples
+    --------
     >>> list_presets()
     ['bebop2', 'crazyflie21', 'octorotor', 'spherical_uav']
     """
