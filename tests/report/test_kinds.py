@@ -27,7 +27,8 @@ def section(html, sid):
 def test_every_kind_module_is_discovered_and_registers_a_kind():
     folder = Path(kinds.__file__).parent
     modules = sorted(m.name for m in pkgutil.iter_modules([str(folder)]))
-    assert modules == ["cascaded_pd", "hinf_loopsyn"]
+    # each kind with a section has its module; kinds are added by others at any time
+    assert {"cascaded_pd", "hinf_loopsyn", "nimc"} <= set(modules)
     registered = {fn.__module__.rsplit(".", 1)[1] for fn in kinds.KINDS.values()}
     assert registered == set(modules)
     assert kinds.KINDS["pid"] is kinds.KINDS["cascaded_pd"]
