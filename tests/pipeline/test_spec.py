@@ -236,6 +236,10 @@ def test_make_schema_regenerates_both_files(tmp_path):
     assert (tmp_path / "schema.json").read_text(encoding="utf-8") == schema_text()
 
 
+PROFILE_KINDS = ("force", "torque")
+PROFILE = "'force' or 'torque'"
+
+
 def _walk(t, pre=""):
     """Every key a design file writes, in the README's notation."""
     for k, v in t.items():
@@ -249,8 +253,9 @@ def _walk(t, pre=""):
         elif isinstance(v, list) and v and isinstance(v[0], dict):
             for item in v:
                 k2 = key + "[]"
-                if "kind" in item:
-                    k2 += f" (kind = {item['kind']!r})"
+                if "kind" in item:  # one table documents both profile kinds
+                    tag = repr(item["kind"])
+                    k2 += f" (kind = {PROFILE if item['kind'] in PROFILE_KINDS else tag})"
                 yield from _walk(item, k2)
         else:
             yield key

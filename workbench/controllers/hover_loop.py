@@ -229,7 +229,7 @@ class HoverLoopModel:
         )
 
 
-def _as_vehicle(vehicle) -> Vehicle:
+def _as_vehicle(vehicle, allow_flaps: bool = False) -> Vehicle:
     if isinstance(vehicle, str):
         from ..vehicles import load
 
@@ -238,7 +238,7 @@ def _as_vehicle(vehicle) -> Vehicle:
         raise ModelError(
             f"vehicle: expected a Vehicle or a preset name, got {type(vehicle).__name__}"
         )
-    if getattr(vehicle, "flaps", None) is not None:
+    if getattr(vehicle, "flaps", None) is not None and not allow_flaps:
         raise ModelError(
             f"vehicle {vehicle.name!r} has flaps: the hover loop allocates [T, τ] to rotors only"
         )
@@ -275,7 +275,9 @@ def _as_scaling(scaling, vehicle) -> Scaling:
     return Scaling(u=u, y=y)
 
 
-def hover_loop_model(vehicle, *, scaling=None, rotor_gyro: bool = True) -> HoverLoopModel:
+def hover_loop_model(
+    vehicle, *, scaling=None, rotor_gyro: bool = True, allow_flaps: bool = False
+) -> HoverLoopModel:
     """The minimal altitude/attitude hover model of a multirotor.
 
     :func:`workbench.linearize.hover_model` with ``inputs="wrench"`` and outputs
@@ -293,6 +295,10 @@ def hover_loop_model(vehicle, *, scaling=None, rotor_gyro: bool = True) -> Hover
         channel is then g/s² apart from the rotational drag k_r/I (a fraction of a rad/s).
     rotor_gyro : bool, default True
         Keep the rotors' gyroscopic coupling (zero for a balanced hover).
+    allow_flaps : bool, default False
+        Build the model of a flap-vectored vehicle too (τx, τy through the linearised flap
+        allocation of :func:`workbench.linearize.hover_model`); the hover loop controller
+        itself allocates to rotors only.
 
     Returns
     -------
@@ -301,7 +307,8 @@ def hover_loop_model(vehicle, *, scaling=None, rotor_gyro: bool = True) -> Hover
     Raises
     ------
     ModelError
-        A vehicle with flaps, bad scales, or a model that is not minimal.
+        A vehicle with flaps (unless ``allow_flaps``), bad scales, or a model that is not
+        minimal.
 
     Examples
     --------
@@ -309,7 +316,7 @@ def hover_loop_model(vehicle, *, scaling=None, rotor_gyro: bool = True) -> Hover
     >>> m.sys.nstates, m.output_labels, [round(float(v), 3) for v in m.scaling.u]
     (8, ['z', 'phi', 'theta', 'psi'], [4.905, 0.038, 0.038, 0.077])
     """
-    veh = _as_vehicle(vehicle)
+    veh = _as_vehicle(vehicle, allow_flaps)
     G = hover_model(veh, inputs="wrench", outputs=list(HOVER_LOOP_OUTPUTS), rotor_gyro=rotor_gyro)
     if list(G.input_labels) != list(HOVER_LOOP_INPUTS):
         raise ModelError(

@@ -28,6 +28,8 @@ def start_position(scenario) -> np.ndarray | None:
         return np.asarray(ref.start, float)
     if ref.kind == "schedule":
         return np.asarray(ref.positions[0], float)
+    if ref.kind == "attitude":
+        return None
     return np.asarray(ref.points[0], float)
 
 
@@ -74,6 +76,9 @@ def _min_jerk(s):
 def reference_function(scenario, trim_position):
     """``f(t) -> (11,)`` [position, velocity, acceleration, ψ, ψ̇] of the scenario's reference.
 
+    An ``attitude`` reference gives (13,): the start position held, ψ_C at 9, φ_C and θ_C
+    at 11 and 12.
+
     Examples
     --------
     >>> from workbench.pipeline._spec import ScenarioSpec
@@ -118,6 +123,17 @@ def reference_function(scenario, trim_position):
             return r
 
         return sched
+    if ref.kind == "attitude":  # (13,): the start held, ψ_C at 9, then φ_C, θ_C
+        times = np.asarray(ref.times, float)
+        eul = np.column_stack([ref.roll, ref.pitch, ref.yaw]).astype(float)
+
+        def attitude(t):
+            i = max(int(np.searchsorted(times, t, side="right")) - 1, 0)
+            r = np.zeros(13)
+            r[:3], r[9], r[11], r[12] = p0, eul[i, 2], eul[i, 0], eul[i, 1]
+            return r
+
+        return attitude
     pts = np.asarray(ref.points, float)
     dur = np.asarray(ref.durations, float)
     stop = getattr(ref, "stop", 0.0)

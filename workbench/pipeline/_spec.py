@@ -221,6 +221,13 @@ class SimulationSpec(Spec):
         0, ge=0, doc="random seed (`--seed` overrides it); the same for every variant"
     )
     noise: NoiseSpec = field(NoiseSpec, doc="sensor noise at realistic fidelity")
+    box: Num = field(
+        100.0,
+        gt=0,
+        unit="m",
+        doc="half-width of the validity box about the origin: a vehicle that leaves it is "
+        "stopped (an attitude-only loop lets the position drift)",
+    )
 
 
 class InitialStatesSpec(Spec):
@@ -333,8 +340,35 @@ def _check_legs(points, durations):
         raise ValueError(f"durations: got {list(durations)}; expected every leg > 0 s")
 
 
+class AttitudeReference(Spec):
+    """Piecewise-constant Euler-angle commands (φ_C, θ_C, ψ_C), each held from its time on.
+
+    For attitude-only loops (the spherical-UAV study); the position reference holds the
+    start, and the reference vector carries φ_C, θ_C after the 11 usual entries.
+    """
+
+    kind: Literal["attitude"] = "attitude"
+    times: tuple[Num, ...] = field(
+        unit="s", min_length=1, doc="start time of each entry, increasing; the first is 0"
+    )
+    roll: tuple[Num, ...] = field(unit="rad", doc="φ_C of each entry")
+    pitch: tuple[Num, ...] = field(unit="rad", doc="θ_C of each entry")
+    yaw: tuple[Num, ...] = field(unit="rad", doc="ψ_C of each entry")
+
+    @model_validator(mode="after")
+    def _lengths(self):
+        for name in ("roll", "pitch", "yaw"):
+            _check_times(self.times, len(getattr(self, name)), name + "s")
+        return self
+
+
 ReferenceSpec = Annotated[
-    HoldReference | StepReference | ScheduleReference | WaypointsReference | MinJerkReference,
+    HoldReference
+    | StepReference
+    | ScheduleReference
+    | WaypointsReference
+    | MinJerkReference
+    | AttitudeReference,
     Field(discriminator="kind"),
 ]
 
@@ -399,7 +433,8 @@ class ScenarioSpec(Spec):
     duration: Num = field(gt=0, le=3600, unit="s", doc="simulated time")
     initial_states: InitialStatesSpec = field(InitialStatesSpec, doc="random initial states")
     reference: ReferenceSpec = field(
-        HoldReference, doc="the reference (kind: hold, step, schedule, waypoints, min_jerk)"
+        HoldReference,
+        doc="the reference (kind: hold, step, schedule, waypoints, min_jerk, attitude)",
     )
     wind: WindSpec = field(WindSpec, doc="wind")
     disturbances: tuple[DisturbanceSpec, ...] = field((), doc="force/torque profiles and gusts")

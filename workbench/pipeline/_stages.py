@@ -264,7 +264,7 @@ def _hover_model(design, v, actuator) -> ModelResult:
         explanation = str(exc)
         t = trim(v, ignore_limits=True)
     feas = t.feasibility
-    model = hover_loop_model(v)
+    model = hover_loop_model(v, allow_flaps=True)  # a flap vehicle: τx, τy from the flaps
     plant, scaled = model.sys, model.scaled()
     fd = feas.to_dict()
     trim_rows = [{"name": "hover thrust", "value": float(v.mass * v.g), "unit": "N"}]
@@ -461,7 +461,7 @@ def _fly(
 ):
     """One flight: a variant in a scenario at a fidelity; its summary, arrays and checks."""
     from ..dynamics import quat_to_euler
-    from ..sim import simulate
+    from ..sim import Bounds, simulate
 
     sim = design.simulation
     vname = ctx.name
@@ -482,6 +482,7 @@ def _fly(
         sensors=sensors,
         seed=sim.seed,
         decimate=max(1, int(round(sim.physics_hz / sim.log_hz))),
+        bounds=Bounds(box_lo=(-sim.box,) * 3, box_hi=(sim.box,) * 3),
     )
     seconds = time.perf_counter() - t0
     r_log = np.array([ref_f(float(t)) for t in res.t])

@@ -53,6 +53,7 @@ def scenario_setup(design: dict, scenario: str, model: dict | None) -> str:
         "schedule": "a schedule of positions and yaws",
         "waypoints": "straight legs between waypoints",
         "min_jerk": "minimum-jerk legs between waypoints",
+        "attitude": "a schedule of Euler-angle commands (φ, θ, ψ)",
     }.get(kind, kind)
     w = sc.get("wind") or {}
     wind = []
