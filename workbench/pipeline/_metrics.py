@@ -84,6 +84,28 @@ def per_run_metric(
         cmd = u_cmd[..., :nr]
         sat = ((cmd >= hi * (1 - 1e-9)) & np.isfinite(hi)) & working[None, None, :]
         return (sat.any(axis=-1) & mask).sum(axis=1) * dt_log
+    if metric == "max_rotor_command":
+        nr = working.shape[0]
+        cmd = np.where(mask[..., None], u_cmd[..., :nr], -np.inf).max(axis=(1, 2))
+        return np.where(ok, np.where(mask.any(axis=1), cmd, 0.0), np.inf)
+    if metric in ("attitude_settling_time", "attitude_overshoot", "attitude_ise"):
+        from ..dynamics import quat_to_euler
+
+        e = quat_to_euler(x[..., 6:10])
+        ref = 0.0 if yaw_ref is None else np.asarray(yaw_ref, float)[None, :]
+        e[..., 2] = np.angle(np.exp(1j * (e[..., 2] - ref)))
+        if metric == "attitude_overshoot":
+            sign = np.sign(e[:, :1, :])
+            past = np.where(mask[..., None], -sign * e, 0.0).max(axis=(1, 2))
+            return np.where(ok, np.maximum(past, 0.0), np.inf)
+        en = np.linalg.norm(e, axis=-1)
+        if metric == "attitude_ise":
+            dt_log = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+            return np.where(ok, np.where(mask, en**2, 0.0).sum(axis=1) * dt_log, np.inf)
+        out_band = (en > np.radians(2.0)) & mask
+        last = np.where(out_band.any(axis=1), t.size - 1 - np.argmax(out_band[:, ::-1], axis=1), -1)
+        settle = np.where(last >= 0, t[np.minimum(last + 1, t.size - 1)], t[0] if t.size else 0.0)
+        return np.where(ok, settle, np.inf)
     if metric == "max_abs_roll_pitch":
         from ..dynamics import quat_to_euler
 

@@ -36,7 +36,8 @@ def start_position(scenario) -> np.ndarray | None:
 def initial_states(seed: int, scenario, trim_state: np.ndarray, r_bar: float) -> np.ndarray:
     """(N, nx) seeded random initial states about the trim.
 
-    Roll and pitch, p and q, r − r̄, and (when asked) position and velocity are drawn
+    Roll and pitch (added to the fixed ``euler`` angles), p and q, r − r̄, and (when
+    asked) position and velocity are drawn
     (uniform on [−a, a] or normal with standard deviation a) from
     ``scenario.initial_states``; everything else stays at the trim, the position at the
     reference's start.  The draws for position and velocity come after the attitude
@@ -54,7 +55,10 @@ def initial_states(seed: int, scenario, trim_state: np.ndarray, r_bar: float) ->
     p0 = start_position(scenario)
     if p0 is not None:
         x0[:, 0:3] = p0
-    x0[:, 6:10] = euler_to_quat(np.column_stack([att, np.zeros(n)]))
+    eul = np.column_stack([att, np.zeros(n)])
+    if any(spec.euler):  # fixed starting angles (the drawn roll and pitch add to them)
+        eul = eul + np.asarray(spec.euler, float)
+    x0[:, 6:10] = euler_to_quat(eul)
     x0[:, 10:12] = pq
     x0[:, 12] = r_bar + dr
     if spec.position > 0:
@@ -165,7 +169,13 @@ def reference_function(scenario, trim_position):
 
 def disturbances(scenario):
     """Disturbance objects of :mod:`workbench.dynamics.disturbances` for the scenario."""
-    from ..dynamics.disturbances import ConstantWind, DiscreteGust, DrydenTurbulence, SinusoidalWind
+    from ..dynamics.disturbances import (
+        ConstantWind,
+        DiscreteGust,
+        DrydenTurbulence,
+        SensorNoise,
+        SinusoidalWind,
+    )
 
     w = scenario.wind
     out = []
@@ -186,6 +196,23 @@ def disturbances(scenario):
     for d in scenario.disturbances:
         if d.kind == "gusts":
             out.append(DiscreteGust(list(d.amplitude), duration=d.duration, times=list(d.times)))
+            if any(d.torque):
+                out.append(
+                    DiscreteGust(
+                        list(d.torque),
+                        duration=d.duration,
+                        times=list(d.times),
+                        target="ext_torque",
+                    )
+                )
+            continue
+        if d.kind == "sensor_noise":
+            # y[:, :13]: position, velocity, quaternion (a small rotation δ about each body
+            # axis moves the vector part by δ/2), body rates
+            sig = np.zeros(13)
+            sig[7:10] = 0.5 * d.attitude
+            sig[10:13] = d.rates
+            out.append(SensorNoise(13, sigma=sig, bandwidth=d.bandwidth))
             continue
         target = "wind_force" if d.kind == "force" else "ext_torque"
         if any(d.amplitude) and d.frequency > 0:

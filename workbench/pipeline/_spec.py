@@ -98,6 +98,16 @@ METRICS = {
         "longest total time a working rotor is commanded at or above its speed limit",
     ),
     "diverged_fraction": ("-", "fraction of runs that left the simulator's validity bounds"),
+    "attitude_settling_time": (
+        "s",
+        "time after which the attitude error ‖(φ, θ, ψ − ψ_ref)‖ stays within 2° (0.0349 rad)",
+    ),
+    "attitude_overshoot": (
+        "rad",
+        "largest excursion of φ, θ or ψ − ψ_ref past zero, against the sign it started with",
+    ),
+    "attitude_ise": ("rad² s", "∫‖(φ, θ, ψ − ψ_ref)‖² dt over t >= after"),
+    "max_rotor_command": ("rad/s", "largest commanded rotor speed"),
 }
 
 CHANGES_FROM_V1 = (
@@ -242,6 +252,12 @@ class InitialStatesSpec(Spec):
     yaw_rate: Num = field(0.0, ge=0, unit="rad/s", doc="a for r about its trim value r̄")
     position: Num = field(0.0, ge=0, unit="m", doc="a for each position component")
     velocity: Num = field(0.0, ge=0, unit="m/s", doc="a for each velocity component")
+    euler: Vec3 = field(
+        (0.0, 0.0, 0.0),
+        unit="rad",
+        doc="fixed ZYX Euler angles (φ, θ, ψ) every run starts from; the drawn roll and "
+        "pitch are added to φ and θ",
+    )
 
 
 class WindSpec(Spec):
@@ -392,9 +408,28 @@ class GustDisturbance(Spec):
     amplitude: Vec3 = field(unit="N", doc="peak force of each burst, world frame")
     duration: Num = field(gt=0, unit="s", doc="length of each burst")
     times: tuple[Num, ...] = field(unit="s", min_length=1, doc="start time of each burst")
+    torque: Vec3 = field(
+        (0.0, 0.0, 0.0),
+        unit="N m",
+        doc="peak body torque of each burst (a gust whose centre of pressure is off the "
+        "centre of mass), same profile as the force",
+    )
 
 
-DisturbanceSpec = Annotated[ProfileDisturbance | GustDisturbance, Field(discriminator="kind")]
+class SensorNoiseDisturbance(Spec):
+    """Band-limited white noise on the measured attitude and body rates (every fidelity)."""
+
+    kind: Literal["sensor_noise"] = "sensor_noise"
+    attitude: Num = field(0.0, ge=0, unit="rad", doc="σ of the small rotation about each body axis")
+    rates: Num = field(0.0, ge=0, unit="rad/s", doc="σ on each body rate")
+    bandwidth: Num = field(
+        25.0, gt=0, unit="Hz", doc="B: a fresh value every 1/(2B) s, held in between"
+    )
+
+
+DisturbanceSpec = Annotated[
+    ProfileDisturbance | GustDisturbance | SensorNoiseDisturbance, Field(discriminator="kind")
+]
 
 
 class RotorLossFault(Spec):

@@ -456,6 +456,49 @@ def _sensors(sim):
     )
 
 
+class _Recorder:
+    """A controller with ``log()`` (named (N, k) arrays of its state), recorded as it flies.
+
+    It delegates the controller protocol and samples ``log()`` after the first update at
+    or after each log time (every ``period`` s); :meth:`histories` holds each value until
+    the next sample, on the simulator's log grid.
+    """
+
+    def __init__(self, controller, period: float):
+        self.inner, self.period = controller, float(period)
+        self.rate_hz = controller.rate_hz
+        self._t, self._rows, self._next = [], [], 0.0
+
+    def at_rate(self, hz: float):
+        """Fly the controller's copy for rate ``hz`` (ideal fidelity), recorded by this one."""
+        if hasattr(self.inner, "at_rate"):
+            self.inner = self.inner.at_rate(hz)
+            self.rate_hz = self.inner.rate_hz
+        return self
+
+    def reset(self, n: int) -> None:
+        self.inner.reset(n)
+        self._t, self._rows, self._next = [], [], 0.0
+
+    def update(self, t, y, ref):
+        u = self.inner.update(t, y, ref)
+        if t >= self._next - 1e-9 * self.period:
+            self._t.append(float(t))
+            self._rows.append(
+                {k: np.array(v, float, copy=True) for k, v in self.inner.log().items()}
+            )
+            self._next = (math.floor(t / self.period + 1e-9) + 1) * self.period
+        return u
+
+    def histories(self, t_log) -> dict:
+        """{name: (N, T, k) array} on the log times ``t_log`` (zero-order hold)."""
+        if not self._rows:
+            return {}
+        idx = np.searchsorted(np.asarray(self._t), np.asarray(t_log) + 1e-9, side="right") - 1
+        idx = np.clip(idx, 0, len(self._t) - 1)
+        return {k: np.stack([r[k] for r in self._rows], axis=1)[:, idx] for k in self._rows[0]}
+
+
 def _fly(
     design, model, ctx, vres, controller, sname, scen, fid, x0, working, metric_names, sensors
 ):
@@ -468,6 +511,9 @@ def _fly(
     nr = working.shape[0]
     ref, ref_f = _reference(design, model, scen)
     reqs = _requirements_for(design, vname, sname)
+    decimate = max(1, int(round(sim.physics_hz / sim.log_hz)))
+    if callable(getattr(controller, "log", None)):  # its internal state, on the log grid
+        controller = _Recorder(controller, decimate / sim.physics_hz)
     t0 = time.perf_counter()
     res = simulate(
         ctx.vehicle.sim_vehicle,
@@ -481,10 +527,13 @@ def _fly(
         faults=sc.faults(scen, model.failed_rotor),
         sensors=sensors,
         seed=sim.seed,
-        decimate=max(1, int(round(sim.physics_hz / sim.log_hz))),
+        decimate=decimate,
         bounds=Bounds(box_lo=(-sim.box,) * 3, box_hi=(sim.box,) * 3),
     )
     seconds = time.perf_counter() - t0
+    clog = controller.histories(res.t) if isinstance(controller, _Recorder) else {}
+    if clog:
+        res.info["controller_log"] = clog
     r_log = np.array([ref_f(float(t)) for t in res.t])
     p_ref = r_log[:, :3]
     ok = res.ok
@@ -556,6 +605,8 @@ def _fly(
     sat = (res.u_cmd[worst, :, :nr] >= res.u_max[:nr] * (1 - 1e-9)) & working
     perr = np.linalg.norm(res.x[..., :3] - p_ref[None], axis=-1)
     for which, i in (("worst", worst), ("first", 0)):
+        for key, hist in clog.items():
+            data[f"{pre}/{which}/log/{key}"] = hist[i]
         data[f"{pre}/{which}/euler"] = eul[i]
         data[f"{pre}/{which}/rates"] = res.x[i, :, 10:13]
         data[f"{pre}/{which}/position"] = res.x[i, :, 0:3]
