@@ -89,3 +89,28 @@ def test_stages_observer_and_flights():
         cmd[res.t < 6.0, 0] = math.radians(10.0)
         peak, settled = attitude_errors(res.t, eul[None], cmd, [6.0])
         assert np.all(settled < math.radians(8.0)) and np.all(settled <= peak)
+
+
+def test_the_controllers_state_is_recorded_and_the_estimate_checked():
+    """The controller's log() reaches the flight's arrays; the estimate check uses it."""
+    d = _small(duration=8.0)
+    v = build_vehicle(d)
+    m = build_model(d, v)
+    ctx = variant_context(d, "nndob_si", v, m)
+    ver = verify(d, v, m, {"nndob_si": (ctx, run_variant(ctx))})
+    pre = "nndob_si/disturbance/ideal"
+    t = ver.data[f"{pre}/t"]
+    est = ver.data[f"{pre}/first/log/torque_estimate"]
+    cmd = ver.data[f"{pre}/first/log/command"]
+    assert est.shape == (t.size, 3) and cmd.shape == (t.size, 6)
+    np.testing.assert_allclose(cmd[t > 6.5, 0], 0.0)  # φ_C after 6 s
+    np.testing.assert_allclose(cmd[(t > 0.5) & (t < 5.5), 0], math.radians(10.0))
+    # the estimate against the applied torque, independently of the kind's own check
+    Td = applied_torque(d.scenarios["disturbance"], t)
+    tail = t >= 4.0
+    rel = np.sqrt(((est[tail] - Td[tail]) ** 2).mean()) / np.sqrt((Td[tail] ** 2).mean())
+    assert rel < 0.5
+    (chk,) = [c for c in ver.checks() if c.name.startswith("disturbance estimate")]
+    assert chk.verdict and chk.value < 0.5
+    frac = ver.data[f"{pre}/first/log/clipped_fraction"][-1, 0]
+    assert 0.0 <= frac < 0.1
