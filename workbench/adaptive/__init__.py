@@ -14,6 +14,14 @@ RBF neural-network disturbance observer (spherical-UAV study, eqs. (10)–(40); 
 Razinkova adaptive terms and the choice of γ (Crazyflie study, eqs. (11)–(14); docs/studies/crazyflie_wind_and_rotor_failure.md)
     RazinkovaTerms, AxisLoop, razinkova_axis_matrix, gamma_stability_region, analyse_gamma,
     GammaAnalysis, PAPER_GAMMAS
+
+Examples
+--------
+The Razinkova terms' γ with an ideal inner loop: Routh–Hurwitz gives 0 < γ < k_p k_d.
+
+>>> from workbench import adaptive
+>>> adaptive.gamma_stability_region(adaptive.AxisLoop(kp=4.0, kd=3.0))
+[(0.0, 12.0)]
 """
 
 from ._projection import project_ball, projection_step  # projection onto ‖w‖ ≤ M

@@ -50,6 +50,13 @@ class IT2Antecedents:
         Bounds of the uncertain Gaussian mean, ``m_lower <= m_upper`` (input units).
     sigma : (n_in, n_rules) array
         Standard deviations, > 0 (input units).
+
+    Examples
+    --------
+    >>> from workbench.adaptive import paper_networks
+    >>> ante = paper_networks()["theta"].antecedents
+    >>> ante.m_lower.shape, bool((ante.m_lower <= ante.m_upper).all())
+    ((2, 3), True)
     """
 
     m_lower: np.ndarray
@@ -140,6 +147,16 @@ def firing_interval(x, ante: IT2Antecedents, normalise: bool = False):
     Returns
     -------
     f_lower, f_upper : (N, n_rules) arrays
+
+    Examples
+    --------
+    Lower firings never exceed the upper ones.
+
+    >>> import numpy as np
+    >>> from workbench.adaptive import firing_interval, paper_networks
+    >>> f_lo, f_up = firing_interval(np.zeros((1, 2)), paper_networks()["theta"].antecedents)
+    >>> f_lo.shape, bool((f_lo <= f_up).all())
+    ((1, 3), True)
     """
     x = np.atleast_2d(np.asarray(x, dtype=float))
     if x.shape[-1] != ante.n_in:
@@ -169,6 +186,16 @@ class TypeReduced(Result):
         Normalised firing weights, y_L = φ_Lᵀ w_L and y_R = φ_Rᵀ w_R (original rule order).
     regressor : (N, 2 n_rules) array
         Φ = ½[φ_L; φ_R], so y = [w_L; w_R]ᵀ Φ.
+
+    Examples
+    --------
+    The type-reduced output lies between its left and right end points.
+
+    >>> import numpy as np
+    >>> from workbench.adaptive import paper_networks
+    >>> r = paper_networks()["theta"].reduce(np.array([[0.1, -0.2], [0.0, 0.0]]))
+    >>> bool(np.all(r.y_left <= r.y + 1e-12) and np.all(r.y <= r.y_right + 1e-12))
+    True
     """
 
     y: np.ndarray
@@ -266,6 +293,14 @@ class IT2FNN:
     input_scale : float
         Inputs are multiplied by this before the membership functions (e.g. 180/π when the
         table's means and widths are in degrees and the errors in rad).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.adaptive import paper_networks
+    >>> net = paper_networks()["theta"]
+    >>> net(np.zeros((2, 2))).shape  # one output per sample
+    (2,)
     """
 
     antecedents: IT2Antecedents
@@ -378,6 +413,16 @@ def it2fnn_lyapunov(ebar, M_eta, W, W_star, k: float) -> np.ndarray:
     Returns
     -------
     (N,) array
+
+    Examples
+    --------
+    V = ½ ēᵀ M_η ē + (1/(2k)) Σ ‖w* − w‖²: with the ideal weights only the first term is left.
+
+    >>> import numpy as np
+    >>> from workbench.adaptive import it2fnn_lyapunov
+    >>> W = np.zeros((1, 2, 3))
+    >>> it2fnn_lyapunov(np.array([[1.0, 2.0]]), np.eye(2), W, W, k=1.0).tolist()
+    [2.5]
     """
     ebar = np.atleast_2d(np.asarray(ebar, dtype=float))
     Me = np.asarray(M_eta, dtype=float)

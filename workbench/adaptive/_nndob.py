@@ -104,6 +104,15 @@ class NNDOB:
     State: ``W`` (N, m, n_neurons) and ``delta`` (N, m), zero after ``reset(n)``
     (docs/studies/spherical_uav_nndob.md).  ``step`` integrates the laws (27)–(28) over dt with
     the exact solution for a held e (a forward-Euler step, since e is held).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.adaptive import NNDOB
+    >>> dob = NNDOB()
+    >>> dob.reset(3)
+    >>> dob.estimate(np.zeros((3, 1))).shape
+    (3, 1)
     """
 
     k: float | np.ndarray = 1.0
@@ -189,6 +198,16 @@ def nndob_lyapunov(e, W, delta_hat, W_star, delta, eta1, eta2) -> np.ndarray:
     Returns
     -------
     (N,) array
+
+    Examples
+    --------
+    With the ideal weights and residual, V₂ = ½ e².
+
+    >>> import numpy as np
+    >>> from workbench.adaptive import nndob_lyapunov
+    >>> W = np.zeros((1, 1, 7))
+    >>> nndob_lyapunov(np.ones((1, 1)), W, np.zeros((1, 1)), W[0], np.zeros(1), 2.0, 2.0).tolist()
+    [0.5]
     """
     e = np.atleast_2d(np.asarray(e, dtype=float))
     eta1 = np.asarray(eta1, dtype=float)

@@ -73,6 +73,18 @@ class RazinkovaTerms:
     Notes
     -----
     State ``A`` (N, 2) lives inside, zero after ``reset(n)``.
+
+    Examples
+    --------
+    Ȧ = γ (r_T − r): one step of 10 ms at γ = 2 with 0.1 m of error in x.
+
+    >>> import numpy as np
+    >>> from workbench.adaptive import RazinkovaTerms
+    >>> terms = RazinkovaTerms(2.0)
+    >>> terms.reset(1)
+    >>> _ = terms.step(0.01, np.array([[0.1, 0.0]]))
+    >>> np.round(terms.A, 6).tolist()
+    [[0.002, 0.0]]
     """
 
     gamma: float | np.ndarray
@@ -135,6 +147,14 @@ class AxisLoop:
         Translational drag over mass, 1/s (ẍ += −drag ẋ; vehicle ``drag``/``mass``).
     rate_damping : float
         Rotational drag over inertia, 1/s (θ̈ += −rate_damping θ̇; vehicle ``k_r``/I).
+
+    Examples
+    --------
+    With the Crazyflie's attitude gains the region shrinks from (0, k_p k_d) = (0, 12).
+
+    >>> from workbench.adaptive import AxisLoop, gamma_stability_region
+    >>> [(lo, round(hi, 2)) for lo, hi in gamma_stability_region(AxisLoop(4.0, 3.0, 625.0, 35.0))]
+    [(0.0, 11.17)]
     """
 
     kp: float
@@ -181,6 +201,16 @@ def razinkova_axis_matrix(
     Returns
     -------
     (3, 3) or (5, 5) array
+
+    Examples
+    --------
+    Ideal inner loop: states [x, ẋ, A]; the characteristic polynomial is s³ + k_d s² + k_p s + γ.
+
+    >>> import numpy as np
+    >>> from workbench.adaptive import AxisLoop, razinkova_axis_matrix
+    >>> A = razinkova_axis_matrix(AxisLoop(kp=4.0, kd=3.0), 2.0)
+    >>> A.shape, np.round(np.poly(A), 6).tolist()
+    ((3, 3), [1.0, 3.0, 4.0, 2.0])
     """
     _check_injection(injection)
     c_acc = 1.0 if injection == "acceleration" else 0.0
@@ -301,6 +331,16 @@ class GammaAnalysis(Result):
     A : (n, n) array
         Closed-loop matrix at the chosen γ (for an LMI certificate); in :meth:`arrays`, the
         rest in :meth:`to_dict`.
+
+    Examples
+    --------
+    The paper's Table II γ on a torque (0.0157 N m/(m s)) lies outside the stable interval
+    (0, 0.0102) of the default gains: the loop diverges.
+
+    >>> from workbench.adaptive import AxisLoop, analyse_gamma
+    >>> a = analyse_gamma(AxisLoop(4.0, 3.0, 625.0, 35.0), injection="torque", gamma=0.0157)
+    >>> a.contains(0.0157), round(a.region[0][1], 4), bool(a.decay_rate < 0)
+    (False, 0.0102, True)
     """
 
     gamma: float

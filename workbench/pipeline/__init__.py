@@ -14,6 +14,15 @@ Stages (plain functions from values to typed frozen results)
 Runner
     :func:`run` (stages + run folder, with a ``finalize`` hook for the report),
     :func:`run_stages` (no files), :class:`RunResult`, :class:`Stage`, :class:`StageRecord`.
+
+Examples
+--------
+>>> from pathlib import Path
+>>> import workbench as wb
+>>> from workbench import pipeline
+>>> d = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_wind_pd.toml")
+>>> d.name, list(d.controllers), list(d.scenarios)
+('crazyflie_wind_pd', ['pd', 'adaptive'], ['step', 'hold'])
 """
 
 from ._kinds import Kind, VariantContext, VariantStage, all_kinds, get_kind, register  # kinds

@@ -34,6 +34,12 @@ class VariantStage:
     needs : tuple of str
     title : str
         Human name for progress bars and the report.
+
+    Examples
+    --------
+    >>> from workbench.pipeline import get_kind
+    >>> [(st.name, st.needs) for st in get_kind("hinf_loopsyn").stages]
+    [('synthesis', ()), ('reduction', ('synthesis',)), ('certificates', ('synthesis', 'reduction'))]
     """
 
     name: str
@@ -56,6 +62,18 @@ class VariantContext:
         The variant's table, as the kind's config model.
     vehicle : VehicleResult
     model : ModelResult
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> designs = Path(wb.__file__).parents[1] / "designs"
+    >>> design = pipeline.load_design(designs / "crazyflie_rotor_failure.toml")
+    >>> veh = pipeline.build_vehicle(design)
+    >>> ctx = pipeline.variant_context(design, "hinf", veh, pipeline.build_model(design, veh))
+    >>> ctx.name, ctx.spec.kind, ctx.vehicle.preset
+    ('hinf', 'hinf_loopsyn', 'crazyflie21')
     """
 
     design: Any
@@ -94,6 +112,13 @@ class Kind:
     check : callable, optional
         ``check(design, variant_name, spec) -> list[(dotted key, message)]``:
         cross-field checks against the rest of the design (run by ``check``).
+
+    Examples
+    --------
+    >>> from workbench.pipeline import get_kind
+    >>> k = get_kind("cascaded_pd")
+    >>> k.name, k.plants, [st.name for st in k.stages]
+    ('cascaded_pd', ('hover',), ['gains'])
     """
 
     name: str
@@ -113,7 +138,20 @@ _DISCOVERED = False
 
 
 def register(kind: Kind) -> Kind:
-    """Add ``kind`` to the registry (a kind module calls this at import)."""
+    """Add ``kind`` to the registry (a kind module calls this at import).
+
+    Examples
+    --------
+    Registering a name twice is refused, so a kind cannot be replaced by accident.
+
+    >>> import dataclasses
+    >>> from workbench.pipeline import get_kind, register
+    >>> try:
+    ...     register(dataclasses.replace(get_kind("pid")))
+    ... except ValueError as err:
+    ...     print("refused")
+    refused
+    """
     if kind.name in _REGISTRY and _REGISTRY[kind.name] is not kind:
         raise ValueError(f"controller kind {kind.name!r} is registered twice")
     _REGISTRY[kind.name] = kind
@@ -121,7 +159,14 @@ def register(kind: Kind) -> Kind:
 
 
 def all_kinds() -> Mapping[str, Kind]:
-    """Every registered kind, by name (imports the modules of ``pipeline/kinds/`` once)."""
+    """Every registered kind, by name (imports the modules of ``pipeline/kinds/`` once).
+
+    Examples
+    --------
+    >>> from workbench.pipeline import all_kinds
+    >>> {"cascaded_pd", "pid", "hinf_loopsyn"} <= set(all_kinds())
+    True
+    """
     global _DISCOVERED
     if not _DISCOVERED:
         pkg = importlib.import_module(f"{__package__}.kinds")
@@ -134,7 +179,14 @@ def all_kinds() -> Mapping[str, Kind]:
 
 
 def get_kind(name: str) -> Kind:
-    """The kind ``name`` (KeyError naming the known kinds otherwise)."""
+    """The kind ``name`` (KeyError naming the known kinds otherwise).
+
+    Examples
+    --------
+    >>> from workbench.pipeline import get_kind
+    >>> get_kind("hinf_loopsyn").plants
+    ('rotor_failure', 'hover')
+    """
     reg = all_kinds()
     if name not in reg:
         raise KeyError(f"unknown controller kind {name!r}; known: {', '.join(sorted(reg))}")

@@ -20,7 +20,19 @@ __all__ = ["VehicleResult", "ModelResult", "FlightResult", "VerificationResult",
 
 @dataclass(frozen=True, eq=False)
 class VehicleResult(Result):
-    """Stage ``vehicle``: the Vehicle as specified and the one simulated."""
+    """Stage ``vehicle``: the Vehicle as specified and the one simulated.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> designs = Path(wb.__file__).parents[1] / "designs"
+    >>> design = pipeline.load_design(designs / "crazyflie_rotor_failure.toml")
+    >>> veh = pipeline.build_vehicle(design)
+    >>> veh.preset, veh.n_rotors, veh.mass
+    ('crazyflie21', 4, 0.03)
+    """
 
     preset: str
     name: str
@@ -41,6 +53,19 @@ class ModelResult(Result):
     ``plant`` is in physical units; ``scaled`` is ``Dy⁻¹ plant Du`` (the rotor-failure
     model's own scaling, or the hover scaling); :meth:`design_plant` adds the actuator
     model of ``model.actuator`` for a controller rate.
+
+    Examples
+    --------
+    The Crazyflie cannot hold the spinning hover after losing rotor 4: the model stage says so.
+
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> designs = Path(wb.__file__).parents[1] / "designs"
+    >>> design = pipeline.load_design(designs / "crazyflie_rotor_failure.toml")
+    >>> model = pipeline.build_model(design, pipeline.build_vehicle(design))
+    >>> model.kind, model.feasible, "2529" in model.explanation
+    ('rotor_failure', False, True)
     """
 
     kind: str
@@ -89,7 +114,17 @@ class ModelResult(Result):
 
 @dataclass(frozen=True, eq=False)
 class FlightResult(Result):
-    """One variant flying one scenario at one fidelity (summary; arrays are in the stage)."""
+    """One variant flying one scenario at one fidelity (summary; arrays are in the stage).
+
+    Examples
+    --------
+    The flights of a run are in its ``verification`` stage, one per variant, scenario and
+    fidelity (``tests/pipeline`` runs them; here only the type).
+
+    >>> from workbench.pipeline import FlightResult
+    >>> "variant" in FlightResult.__dataclass_fields__ and "fidelity" in FlightResult.__dataclass_fields__
+    True
+    """
 
     variant: str
     scenario: str
@@ -105,7 +140,14 @@ class FlightResult(Result):
 
 @dataclass(frozen=True, eq=False)
 class VerificationResult(Result):
-    """Stage ``verification``: every variant × scenario × fidelity, with the same seeds."""
+    """Stage ``verification``: every variant × scenario × fidelity, with the same seeds.
+
+    Examples
+    --------
+    >>> from workbench.pipeline import VerificationResult
+    >>> {"flights", "data"} <= set(VerificationResult.__dataclass_fields__)
+    True
+    """
 
     variants: dict
     scenarios: dict

@@ -98,6 +98,17 @@ class Stage:
         Human name for progress and the report.
     args : tuple of str, optional
         Keyword names under which the ``needs`` results are passed.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench.pipeline import Stage, load_design, run_stages
+    >>> design = load_design(Path(wb.__file__).parents[1] / "designs" / "flagship.toml")
+    >>> stage = Stage("vehicle", lambda: wb.pipeline.build_vehicle(design), (), "vehicle")
+    >>> records, checks, code = run_stages(design, [stage])
+    >>> records[0].name, records[0].status, records[0].result.preset, code
+    ('vehicle', 'ok', 'bebop2', 0)
     """
 
     name: str
@@ -109,7 +120,19 @@ class Stage:
 
 @dataclass(frozen=True)
 class StageRecord:
-    """What happened to one stage: ``status`` is ``"ok"``, ``"failed"`` or ``"skipped"``."""
+    """What happened to one stage: ``status`` is ``"ok"``, ``"failed"`` or ``"skipped"``.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> designs = Path(wb.__file__).parents[1] / "designs"
+    >>> design = pipeline.load_design(designs / "crazyflie_rotor_failure.toml")
+    >>> records, checks, code = pipeline.run_stages(design, pipeline.design_stages(design)[:2])
+    >>> [(r.name, r.status) for r in records]
+    [('vehicle', 'ok'), ('model', 'ok')]
+    """
 
     name: str
     title: str
@@ -142,6 +165,17 @@ class RunResult:
     reports : tuple of Path
         The report files written.
     provenance : dict
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> import workbench as wb
+    >>> from workbench import pipeline, report
+    >>> from pathlib import Path
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_rotor_failure.toml")
+    >>> res = pipeline.run(design, out=tempfile.mkdtemp(), stages=pipeline.design_stages(design)[:2])
+    >>> res.exit_code, res.run_dir.name, (res.run_dir / "results.json").exists()
+    (1, 'crazyflie_rotor_failure-seed1', True)
     """
 
     design: Design
@@ -172,7 +206,19 @@ def _version(pkg: str) -> str:
 
 
 def provenance(design: Design) -> dict:
-    """Package versions, python, platform, design hash and seed (no timings)."""
+    """Package versions, python, platform, design hash and seed (no timings).
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> designs = Path(wb.__file__).parents[1] / "designs"
+    >>> design = pipeline.load_design(designs / "crazyflie_rotor_failure.toml")
+    >>> p = pipeline.provenance(design)
+    >>> p["design_name"], p["design_hash"] == design.hash, p["seed"]
+    ('crazyflie_rotor_failure', True, 1)
+    """
     return {
         "design_name": design.name,
         "design_hash": design.hash,
@@ -213,7 +259,18 @@ def _summary_line(code: int, checks: Sequence[Check], records: Sequence[StageRec
 
 
 def design_stages(design: Design) -> list[Stage]:
-    """The stages of ``design`` in order: vehicle, model, each variant's own, verification."""
+    """The stages of ``design`` in order: vehicle, model, each variant's own, verification.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> designs = Path(wb.__file__).parents[1] / "designs"
+    >>> design = pipeline.load_design(designs / "crazyflie_rotor_failure.toml")
+    >>> [s.name for s in pipeline.design_stages(design)]
+    ['vehicle', 'model', 'hinf/synthesis', 'hinf/reduction', 'hinf/certificates', 'verification']
+    """
     from ._stages import build_model, build_vehicle, variant_context, verify
 
     stages = [
@@ -295,6 +352,20 @@ def run_stages(
     checks : list of Check
     exit_code : int
         0, 1 or the failed stage's code (3 for a numerical failure).
+
+    Examples
+    --------
+    The Crazyflie rotor-failure design stops at its model: the trim needs 2529 rad/s, the
+    rotors give 2500 (exit code 1, a failed check).
+
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> designs = Path(wb.__file__).parents[1] / "designs"
+    >>> design = pipeline.load_design(designs / "crazyflie_rotor_failure.toml")
+    >>> records, checks, code = pipeline.run_stages(design, pipeline.design_stages(design)[:2])
+    >>> code, [c.name for c in checks if not c.verdict][:1]
+    (1, ['trim within the rotor-speed limits'])
     """
     if stages is None:
         stages = design_stages(design)
@@ -402,6 +473,17 @@ def run(
     Returns
     -------
     RunResult
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> import workbench as wb
+    >>> from workbench import pipeline, report
+    >>> from pathlib import Path
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_rotor_failure.toml")
+    >>> res = pipeline.run(design, out=tempfile.mkdtemp(), stages=pipeline.design_stages(design)[:2])
+    >>> res.exit_code, sorted(p.name for p in res.run_dir.iterdir())
+    (1, ['arrays.npz', 'design.toml', 'results.json'])
     """
     created = _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
     t0, c0 = time.perf_counter(), time.process_time()

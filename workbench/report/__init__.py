@@ -14,6 +14,12 @@ HTML and PDF
 Controller kinds
     :mod:`workbench.report.kinds`: one module per controller kind registers the
     section of its variants with ``@register("kind")``.
+
+Examples
+--------
+>>> from workbench import report
+>>> [key for key, title in report.SECTIONS][:3]
+['summary', 'design', 'vehicle']
 """
 
 from ._figures import (

@@ -49,6 +49,13 @@ def new_axes(
     """A figure with ``nrows`` × ``ncols`` axes (Figure, list of Axes row by row), no pyplot state.
 
     ``sharey`` may be ``"row"`` to share the y axis along each row only.
+
+    Examples
+    --------
+    >>> from workbench.report import new_axes
+    >>> fig, axes = new_axes(2, nrows=2)
+    >>> len(axes), fig.get_size_inches().tolist()  # the whole figure, inches
+    (4, [6.4, 3.0])
     """
     matplotlib, _ = _mpl()
     from matplotlib.figure import Figure
@@ -117,6 +124,16 @@ def sigma_plot(omega, curves: dict, ax=None, *, title: str = ""):
     Returns
     -------
     list of Line2D
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.report import new_axes
+    >>> fig, (ax,) = new_axes()
+    >>> w = np.logspace(-1, 2, 50)
+    >>> lines = sigma_plot(w, {"G": np.abs(1 / (1j * w + 1))[None, :]}, ax=ax)
+    >>> len(lines) >= 1, ax.get_xscale()
+    (True, 'log')
     """
     ax = _ax(ax)
     lines = []
@@ -143,7 +160,17 @@ def sigma_plot(omega, curves: dict, ax=None, *, title: str = ""):
 
 
 def pzmap_plot(poles, zeros, ax=None, *, title: str = ""):
-    """Poles (×) and transmission zeros (○) in the complex plane; returns the artists."""
+    """Poles (×) and transmission zeros (○) in the complex plane; returns the artists.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.report import new_axes
+    >>> fig, (ax,) = new_axes()
+    >>> artists = pzmap_plot(np.array([-1.0, -2.0 + 3.0j, -2.0 - 3.0j]), np.array([-5.0]), ax=ax)
+    >>> bool(artists)
+    True
+    """
     ax = _ax(ax)
     poles = np.asarray(poles, complex).ravel()
     zeros = np.asarray(zeros, complex).ravel()
@@ -171,7 +198,17 @@ def pzmap_plot(poles, zeros, ax=None, *, title: str = ""):
 
 
 def hsv_plot(hsv, order: int | None = None, ax=None, *, bound=None):
-    """Hankel singular values (log scale) with the chosen order marked; returns the artists."""
+    """Hankel singular values (log scale) with the chosen order marked; returns the artists.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.report import new_axes
+    >>> fig, (ax,) = new_axes()
+    >>> artists = hsv_plot(np.array([10.0, 1.0, 0.1, 0.01]), order=2, ax=ax)
+    >>> bool(artists), ax.get_yscale()
+    (True, 'log')
+    """
     ax = _ax(ax)
     hsv = np.asarray(hsv, float)
     idx = np.arange(1, hsv.size + 1)
@@ -221,7 +258,18 @@ def _limit_lines(ax, limits, t_end=None):
 
 
 def step_plot(t, responses: dict, ax=None, *, title: str = "", ylabel: str = "output"):
-    """Step responses: ``responses`` maps label -> (T, ny, nu) array; diagonal channels drawn."""
+    """Step responses: ``responses`` maps label -> (T, ny, nu) array; diagonal channels drawn.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.report import new_axes
+    >>> fig, (ax,) = new_axes()
+    >>> t = np.linspace(0.0, 5.0, 101)
+    >>> lines = step_plot(t, {"first order": 1 - np.exp(-t)}, ax=ax)
+    >>> len(lines)
+    1
+    """
     ax = _ax(ax)
     lines = []
     for i, (label, y) in enumerate(responses.items()):
@@ -245,7 +293,18 @@ def step_plot(t, responses: dict, ax=None, *, title: str = "", ylabel: str = "ou
 def history_plot(
     t, signals: dict, ax=None, *, title: str = "", ylabel: str = "", limits: tuple | None = None
 ):
-    """Time histories: ``signals`` maps label -> (T,) array; optional horizontal limit lines."""
+    """Time histories: ``signals`` maps label -> (T,) array; optional horizontal limit lines.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.report import new_axes
+    >>> fig, (ax,) = new_axes()
+    >>> t = np.linspace(0.0, 5.0, 101)
+    >>> lines = history_plot(t, {"x": np.sin(t), "y": np.cos(t)}, ax=ax, limits=(1.0,))
+    >>> len(lines) >= 2
+    True
+    """
     ax = _ax(ax)
     lines = []
     for i, (label, y) in enumerate(signals.items()):
@@ -283,6 +342,17 @@ def overlay_plot(
     -------
     list of Line2D
         The curves (then the limit lines), in the order drawn.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.report import new_axes
+    >>> fig, (ax,) = new_axes()
+    >>> t = np.linspace(0.0, 5.0, 101)
+    >>> groups = {"PD": {"median": (t, np.exp(-t))}, "adaptive": {"median": (t, np.exp(-2 * t))}}
+    >>> lines = overlay_plot(groups, ax=ax, ylabel="m")
+    >>> sorted(line.get_label() for line in lines)[:2]
+    ['PD: median', 'adaptive: median']
     """
     ax = _ax(ax)
     lines, t_end = [], None
@@ -319,6 +389,17 @@ def envelope_plot(
     """Monte-Carlo envelope: ``quantiles`` is (5, T): min, 5 %, median, 95 %, max.
 
     Returns the artists (two bands and the median line).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.report import new_axes
+    >>> fig, (ax,) = new_axes()
+    >>> t = np.linspace(0.0, 5.0, 101)
+    >>> q = np.exp(-t) * np.array([0.5, 0.8, 1.0, 1.2, 1.5])[:, None]  # min, 5 %, median, 95 %, max
+    >>> artists = envelope_plot(t, q, ax=ax, ylabel="deg")
+    >>> bool(artists)
+    True
     """
     ax = _ax(ax)
     t, q = _thin(t, np.asarray(quantiles, float))
@@ -337,6 +418,16 @@ def rotor_speed_plot(t, speeds, omega_max=None, ax=None, *, title: str = "", sat
     """Rotor speeds (T, n_rotors) rad/s against their limits; saturated samples shaded.
 
     ``saturated`` is an optional (T,) bool array.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from workbench.report import new_axes
+    >>> fig, (ax,) = new_axes()
+    >>> t = np.linspace(0.0, 1.0, 11)
+    >>> artists = rotor_speed_plot(t, np.full((11, 4), 1788.6), omega_max=2500.0, ax=ax)
+    >>> bool(artists)
+    True
     """
     ax = _ax(ax)
     t_all = np.asarray(t)
@@ -377,7 +468,19 @@ _SVG_META = re.compile(r"\s*<metadata>.*?</metadata>", re.S)
 
 
 def to_svg(fig) -> str:
-    """Deterministic SVG text of ``fig`` (no XML header, fixed hash salt, no date)."""
+    """Deterministic SVG text of ``fig`` (no XML header, fixed hash salt, no date).
+
+    Examples
+    --------
+    The same figure gives the same text: reports are reproducible byte for byte.
+
+    >>> from workbench.report import new_axes, to_svg
+    >>> fig, (ax,) = new_axes()
+    >>> _ = ax.plot([0, 1], [0, 1])
+    >>> svg = to_svg(fig)
+    >>> svg.startswith("<svg"), svg == to_svg(fig)
+    (True, True)
+    """
     matplotlib, _ = _mpl()
     buf = io.StringIO()
     with matplotlib.rc_context(

@@ -32,7 +32,19 @@ def _as_run(run) -> SavedRun:
 
 
 def report_sections(run: SavedRun | str | Path) -> list[tuple[str, str]]:
-    """(id, heading) of every section the report of ``run`` has, in order."""
+    """(id, heading) of every section the report of ``run`` has, in order.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> import workbench as wb
+    >>> from workbench import pipeline, report
+    >>> from pathlib import Path
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_rotor_failure.toml")
+    >>> res = pipeline.run(design, out=tempfile.mkdtemp(), stages=pipeline.design_stages(design)[:2])
+    >>> [key for key, title in report.report_sections(res.run_dir)][:4]
+    ['summary', 'design', 'vehicle', 'trim']
+    """
     return [(s.id, s.heading) for s in build_sections(_as_run(run))]
 
 
@@ -47,6 +59,17 @@ def report_figures(run: SavedRun | str | Path) -> dict[str, Figure]:
     """Every figure the report of ``run`` asks for: id -> :class:`Figure` (``draw()`` makes it).
 
     Includes figures whose arrays are missing (the report shows a note for those).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> import workbench as wb
+    >>> from workbench import pipeline, report
+    >>> from pathlib import Path
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_rotor_failure.toml")
+    >>> res = pipeline.run(design, out=tempfile.mkdtemp(), stages=pipeline.design_stages(design)[:2])
+    >>> "pzmap" in report.report_figures(res.run_dir)
+    True
     """
     return {b.id: b for _, b in _figure_blocks(build_sections(_as_run(run)))}
 
@@ -72,7 +95,20 @@ def _draw_all(run: SavedRun, sections: list[Section]) -> tuple[dict, dict]:
 
 
 def build_figures(run: SavedRun | str | Path) -> dict[str, str]:
-    """SVG text of every figure the run's data allows, keyed by figure id."""
+    """SVG text of every figure the run's data allows, keyed by figure id.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> import workbench as wb
+    >>> from workbench import pipeline, report
+    >>> from pathlib import Path
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_rotor_failure.toml")
+    >>> res = pipeline.run(design, out=tempfile.mkdtemp(), stages=pipeline.design_stages(design)[:2])
+    >>> svg = report.build_figures(res.run_dir)["pzmap"]
+    >>> svg.lstrip().startswith("<svg")
+    True
+    """
     run = _as_run(run)
     return _draw_all(run, build_sections(run))[0]
 
@@ -236,6 +272,18 @@ def render_html(run: SavedRun | str | Path, figures: dict[str, str] | None = Non
     -------
     str
         The HTML; depends only on the folder's contents.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> import workbench as wb
+    >>> from workbench import pipeline, report
+    >>> from pathlib import Path
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_rotor_failure.toml")
+    >>> res = pipeline.run(design, out=tempfile.mkdtemp(), stages=pipeline.design_stages(design)[:2])
+    >>> html = report.render_html(res.run_dir)
+    >>> html.lstrip().lower().startswith("<!doctype html>"), "2529" in html
+    (True, True)
     """
     run = _as_run(run)
     sections = build_sections(run)
@@ -255,6 +303,17 @@ def check_formats(formats) -> None:
         An unknown format (exit code 2).
     MissingDependency
         ``"pdf"`` without WeasyPrint (exit code 4).
+
+    Examples
+    --------
+    >>> from workbench.errors import SpecError
+    >>> from workbench.report import check_formats
+    >>> check_formats(["html"])
+    >>> try:
+    ...     check_formats(["docx"])
+    ... except SpecError as err:
+    ...     print("refused")
+    refused
     """
     for f in formats:
         if f not in ("html", "pdf"):
@@ -269,7 +328,17 @@ def check_formats(formats) -> None:
 
 
 def write_pdf(html: str, path: str | Path, base: str | Path | None = None) -> Path:
-    """Render ``html`` to a PDF with WeasyPrint (fonts from the system, no network)."""
+    """Render ``html`` to a PDF with WeasyPrint (fonts from the system, no network).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from workbench.report import write_pdf
+    >>> path = write_pdf("<html><body><p>hover</p></body></html>", Path(tempfile.mkdtemp()) / "x.pdf")
+    >>> path.read_bytes()[:5]
+    b'%PDF-'
+    """
     check_formats(("pdf",))
     import logging
 
@@ -297,6 +366,17 @@ def write_reports(run_dir: str | Path, formats=("html",)) -> list[Path]:
     -------
     list of Path
         The report files written (html first).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> import workbench as wb
+    >>> from workbench import pipeline, report
+    >>> from pathlib import Path
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_rotor_failure.toml")
+    >>> res = pipeline.run(design, out=tempfile.mkdtemp(), stages=pipeline.design_stages(design)[:2])
+    >>> [p.name for p in report.write_reports(res.run_dir, ("html",))]
+    ['report.html']
     """
     check_formats(formats)
     run_dir = Path(run_dir)
