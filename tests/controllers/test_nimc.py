@@ -245,3 +245,27 @@ def test_compiled_attitude_law_equals_the_numpy_reference(bebop):
     ref_tau, ref_e2 = attitude_torques(x, ang, mu, beta, J)
     np.testing.assert_allclose(tau, ref_tau, rtol=1e-10, atol=1e-14)
     np.testing.assert_allclose(e2, ref_e2, rtol=1e-10)
+
+
+def test_vertical_check_matches_an_accurate_ode_solve():
+    """Independent: scipy's adaptive solver between the 100 Hz samples (ZOH)."""
+    from scipy.integrate import solve_ivp
+
+    tau_m, cap = 0.0125, 18.6
+    s = np.array([0.0, 0.6, M * G])
+    zmax = 0.0
+    for _ in range(300):  # 3 s at 100 Hz
+        uz = float(nested_law(-s[0], -s[1], 1.0, -27.2277, 4.667, M))
+        ut = min(abs(uz + M * G), cap)
+        sol = solve_ivp(
+            lambda t, x, u=ut: [x[1], x[2] / M - G, (u - x[2]) / tau_m],
+            (0.0, 0.01),
+            s,
+            rtol=1e-10,
+            atol=1e-12,
+            dense_output=True,
+        )
+        zmax = max(zmax, float(np.max(np.abs(sol.sol(np.linspace(0, 0.01, 11))[0]))))
+        s = sol.y[:, -1]
+    r = vertical_check("nested", 0.6)
+    assert r.max_abs_z == pytest.approx(zmax, rel=1e-4)
