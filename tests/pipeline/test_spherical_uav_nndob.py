@@ -114,3 +114,13 @@ def test_the_controllers_state_is_recorded_and_the_estimate_checked():
     assert chk.verdict and chk.value < 0.5
     frac = ver.data[f"{pre}/first/log/clipped_fraction"][-1, 0]
     assert 0.0 <= frac < 0.1
+
+
+def test_a_vehicle_without_flaps_is_refused_by_name():
+    raw = tomllib.loads(DESIGN.read_text())
+    raw["vehicle"]["preset"] = "bebop2"
+    with pytest.raises(Exception) as exc:
+        parse_design(raw, name="noflaps")
+    msg = str(exc.value)
+    assert "controllers.nndob_si.kind" in msg and "controllers.pi.kind" in msg
+    assert "has no flaps" in msg

@@ -420,6 +420,29 @@ def observer(ctx, gains) -> ObserverResult:
     )
 
 
+def check(design, name, spec) -> list:
+    """The vehicle must have flaps (the allocation (45)-(46) needs them)."""
+    from ...errors import WorkbenchError
+    from ...vehicles import load
+
+    veh = getattr(design, "vehicle", None)  # None: checked without the vehicle section
+    if veh is None:
+        return []
+    try:
+        v = load(veh.preset, **dict(veh.overrides))
+    except (WorkbenchError, TypeError, ValueError, KeyError, AttributeError):
+        return []  # the vehicle's own errors are reported by the vehicle check
+    if getattr(v, "flaps", None) is None:
+        return [
+            (
+                "kind",
+                f"{spec.kind!r} allocates to rotors and flaps; vehicle.preset = "
+                f"{veh.preset!r} has no flaps (use 'spherical_uav')",
+            )
+        ]
+    return []
+
+
 def controller(ctx, results):
     """The controller the simulator flies."""
     from ...controllers.spherical_attitude import SphericalAttitudeController
@@ -560,5 +583,6 @@ for _name, _cfg, _summary, _stages in (
             controller=controller,
             describe=describe,
             analyse=analyse,
+            check=check,
         )
     )
