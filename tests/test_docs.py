@@ -34,40 +34,6 @@ ROOMS = ["workbench", *(f"workbench.{s}" for s in workbench._SUBPACKAGES)]
 GENERATED = ("api", "examples", "gallery.md", "schema.md", "kinds_table.md", "_build")
 _EXAMPLES = re.compile(r"^Examples\n-{3,}\n(.*)", re.S | re.M)
 
-# Debt, not an exemption: public names that do not have an example yet. This set may only
-# shrink: the test below fails when a public name outside it lacks an example, and when a name
-# in it has gained one (then delete it here).
-PENDING = frozenset(
-    {
-        "workbench.adaptive.IT2FNNLaw",
-        "workbench.adaptive.NLMIMONNDOB",
-        "workbench.adaptive.nndob_lyapunov_rate",
-        "workbench.load_design",
-        "workbench.pipeline.Design",
-        "workbench.pipeline.InitialStatesSpec",
-        "workbench.pipeline.ModelSpec",
-        "workbench.pipeline.NoiseSpec",
-        "workbench.pipeline.ReportSpec",
-        "workbench.pipeline.RequirementSpec",
-        "workbench.pipeline.ScenarioSpec",
-        "workbench.pipeline.SimulationSpec",
-        "workbench.pipeline.VehicleSpec",
-        "workbench.pipeline.WindSpec",
-        "workbench.pipeline.build_model",
-        "workbench.pipeline.build_vehicle",
-        "workbench.pipeline.design_hash",
-        "workbench.pipeline.design_to_toml",
-        "workbench.pipeline.json_schema",
-        "workbench.pipeline.load_design",
-        "workbench.pipeline.parse_design",
-        "workbench.pipeline.run_variant",
-        "workbench.pipeline.schema_markdown",
-        "workbench.pipeline.variant_context",
-        "workbench.pipeline.verify",
-        "workbench.pipeline.with_seed",
-    }
-)
-
 
 def _exempt(obj) -> bool:
     if isinstance(obj, type) and issubclass(obj, BaseException):
@@ -107,8 +73,7 @@ def test_every_public_name_has_a_docstring_example():
     missing = sorted(
         name for name, obj in public_names() if not _exempt(obj) and not _collected_example(obj)
     )
-    assert not [n for n in missing if n not in PENDING], "public names without an example"
-    assert not sorted(PENDING - set(missing)), "these have an example now: remove from PENDING"
+    assert not missing, "public names without a docstring example"
 
 
 def test_the_exemption_rule():

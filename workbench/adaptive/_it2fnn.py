@@ -463,6 +463,19 @@ class IT2FNNLaw:
     Notes
     -----
     State lives inside: ``W`` of shape (N, m, 2 n_rules) after ``reset(n)``.
+
+    Examples
+    --------
+    The weights start on the ball's surface ‖w_i‖ = M_i (the paper's Γ_i): the projection keeps
+    them there or inside.
+
+    >>> import numpy as np
+    >>> from workbench.adaptive import IT2FNNLaw, paper_networks
+    >>> nets = paper_networks()
+    >>> law = IT2FNNLaw((nets["phi"], nets["theta"], nets["psi"]), k=1.0, Kd=np.ones(3), Lam=np.ones(3))
+    >>> law.reset(2)
+    >>> law.W.shape, bool(np.allclose(np.linalg.norm(law.W, axis=2), law.M))
+    ((2, 3, 6), True)
     """
 
     networks: tuple

@@ -229,6 +229,15 @@ def nndob_lyapunov_rate(
     Returns
     -------
     (N,) array
+
+    Examples
+    --------
+    In the matched case (constant W*, δ) it is −α e².
+
+    >>> import numpy as np
+    >>> from workbench.adaptive import nndob_lyapunov_rate
+    >>> nndob_lyapunov_rate(np.ones((1, 1)), np.zeros((1, 1)), np.zeros(1), np.zeros(1), 5.0, 2.0).tolist()
+    [-5.0]
     """
     e = np.atleast_2d(np.asarray(e, dtype=float))
     dd = np.asarray(delta, dtype=float) - np.asarray(delta_hat, dtype=float)
@@ -294,6 +303,14 @@ class NLMIMONNDOB:
         State dimension (channels).
     alpha, eta1, eta2 : float or (n,) arrays
     layer : RBFLayer
+
+    Examples
+    --------
+    >>> from workbench.adaptive import NLMIMONNDOB
+    >>> dob = NLMIMONNDOB(2)
+    >>> dob.reset(3)
+    >>> dob.W.shape  # (vehicles, channels, RBF neurons)
+    (3, 2, 9)
     """
 
     n: int

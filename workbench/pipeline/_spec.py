@@ -145,7 +145,14 @@ class DesignErrors(SpecError):
 
 
 class VehicleSpec(Spec):
-    """The vehicle: a preset of :mod:`workbench.vehicles` plus overrides."""
+    """The vehicle: a preset of :mod:`workbench.vehicles` plus overrides.
+
+    Examples
+    --------
+    >>> from workbench.pipeline import VehicleSpec
+    >>> VehicleSpec(preset="crazyflie21", overrides={"mass": 0.029}).overrides["mass"]
+    0.029
+    """
 
     preset: Str = field(doc="preset name (see `workbench list`)")
     overrides: dict[Str, Num | Str | list[Num] | None] = field(
@@ -171,7 +178,15 @@ class VehicleSpec(Spec):
 
 
 class ModelSpec(Spec):
-    """The plant model the controllers are designed on."""
+    """The plant model the controllers are designed on.
+
+    Examples
+    --------
+    >>> from workbench.pipeline import ModelSpec
+    >>> m = ModelSpec(kind="rotor_failure", failed_rotor=4)
+    >>> m.kind, m.failed_rotor, m.ignore_limits, m.actuator
+    ('rotor_failure', 4, False, False)
+    """
 
     kind: Literal["hover", "rotor_failure"] = field(
         doc="`hover`: the hover linearisation (position, velocity, attitude, rates); "
@@ -208,7 +223,17 @@ class ModelSpec(Spec):
 
 
 class NoiseSpec(Spec):
-    """Sensor noise (realistic fidelity only), standard deviations."""
+    """Sensor noise (realistic fidelity only), standard deviations.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_wind_pd.toml")
+    >>> design.simulation.noise.attitude, design.simulation.noise.rates  # rad, rad/s
+    (0.002, 0.01)
+    """
 
     attitude: Num = field(0.0, ge=0, unit="rad", doc="on the attitude")
     rates: Num = field(0.0, ge=0, unit="rad/s", doc="on the body rates")
@@ -217,7 +242,17 @@ class NoiseSpec(Spec):
 
 
 class SimulationSpec(Spec):
-    """Settings every flight shares."""
+    """Settings every flight shares.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_wind_pd.toml")
+    >>> design.simulation.physics_hz, design.simulation.fidelity, design.simulation.seed
+    (1000.0, ('ideal', 'realistic'), 1)
+    """
 
     physics_hz: Num = field(2000.0, ge=10, le=100000, unit="Hz", doc="physics (RK4) rate")
     log_hz: Num = field(
@@ -241,7 +276,15 @@ class SimulationSpec(Spec):
 
 
 class InitialStatesSpec(Spec):
-    """Random initial states about the trim (seeded; the same for every variant)."""
+    """Random initial states about the trim (seeded; the same for every variant).
+
+    Examples
+    --------
+    >>> from workbench.pipeline import InitialStatesSpec
+    >>> s = InitialStatesSpec(count=20, attitude=0.02)
+    >>> s.count, s.distribution, s.attitude, s.position
+    (20, 'uniform', 0.02, 0.0)
+    """
 
     count: Int = field(100, ge=1, le=100000, doc="Monte-Carlo runs per flight")
     distribution: Literal["uniform", "normal"] = field(
@@ -261,7 +304,15 @@ class InitialStatesSpec(Spec):
 
 
 class WindSpec(Spec):
-    """Wind at every fidelity."""
+    """Wind at every fidelity.
+
+    Examples
+    --------
+    >>> from workbench.pipeline import WindSpec
+    >>> w = WindSpec(force=(0.02, 0.01, 0.0), turbulence=0.3)
+    >>> w.force, w.mean, w.turbulence
+    ((0.02, 0.01, 0.0), (0.0, 0.0, 0.0), 0.3)
+    """
 
     mean: Vec3 = field(
         (0.0, 0.0, 0.0),
@@ -461,7 +512,18 @@ FaultSpec = Annotated[RotorLossFault | PartialFault | InertiaFault, Field(discri
 
 
 class ScenarioSpec(Spec):
-    """One scenario every variant flies: initial states, reference, wind, disturbances, faults."""
+    """One scenario every variant flies: initial states, reference, wind, disturbances, faults.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_wind_pd.toml")
+    >>> hold = design.scenarios["hold"]
+    >>> hold.duration, hold.reference.kind, hold.wind.force, hold.initial_states.count
+    (15.0, 'hold', (0.02, 0.01, 0.0), 20)
+    """
 
     label: Str = field("", doc="human name; default: the scenario's key")
     description: Str = field("", doc="one line on what it tests")
@@ -479,7 +541,18 @@ class ScenarioSpec(Spec):
 
 
 class RequirementSpec(Spec):
-    """One pass/fail requirement."""
+    """One pass/fail requirement.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_wind_pd.toml")
+    >>> r = design.requirements[0]
+    >>> r.metric, r.max, r.after, r.variants
+    ('max_position_error', 0.03, 10.0, ('adaptive',))
+    """
 
     metric: Literal[tuple(METRICS)] = field(doc="what is measured (see the table below)")
     max: Num = field(ge=0, unit="metric's unit", doc="largest acceptable value")
@@ -490,7 +563,14 @@ class RequirementSpec(Spec):
 
 
 class ReportSpec(Spec):
-    """The report."""
+    """The report.
+
+    Examples
+    --------
+    >>> from workbench.pipeline import ReportSpec
+    >>> ReportSpec().formats
+    ('html',)
+    """
 
     formats: tuple[Literal["html", "pdf"], ...] = field(
         ("html",), min_length=1, doc="`html`, `pdf` or both (`--format` overrides it)"
@@ -510,7 +590,19 @@ VariantSpec = _variant_union()
 
 
 class Design(Spec):
-    """A whole design file, resolved (defaults filled in)."""
+    """A whole design file, resolved (defaults filled in).
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_wind_pd.toml")
+    >>> design.name, list(design.controllers), list(design.scenarios)
+    ('crazyflie_wind_pd', ['pd', 'adaptive'], ['step', 'hold'])
+    >>> design.controllers["adaptive"].adaptive.gamma, len(design.hash)
+    ('auto', 64)
+    """
 
     schema_version: Literal[2] = field(doc="must be 2")
     name: Name = field(doc="short name (letters, digits, _ and -); default: the file name")
@@ -919,6 +1011,19 @@ def parse_design(
     ------
     DesignErrors
         With every error found (exit code 2).
+
+    Examples
+    --------
+    The smallest design: the rest takes its defaults, and the table is checked like a file.
+
+    >>> from workbench.pipeline import parse_design
+    >>> d = parse_design({
+    ...     "schema_version": 2, "name": "hover", "vehicle": {"preset": "crazyflie21"},
+    ...     "model": {"kind": "hover"}, "controllers": {"pd": {"kind": "cascaded_pd"}},
+    ...     "scenarios": {"hold": {"duration": 5.0}},
+    ... })
+    >>> d.name, d.controllers["pd"].rate_hz, d.simulation.fidelity
+    ('hover', 500.0, ('ideal', 'realistic'))
     """
     if not isinstance(raw, dict):
         raise DesignErrors([SpecError("<toml>", "expected a table", file=file)], file)
@@ -1034,6 +1139,17 @@ def load_design(path: str | os.PathLike, *, seed: int | None = None) -> Design:
     ------
     DesignErrors
         Every problem in the file, each naming the file and the dotted key.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_wind_pd.toml")
+    >>> design.vehicle.preset, design.model.kind, design.simulation.seed
+    ('crazyflie21', 'hover', 1)
+    >>> pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_wind_pd.toml", seed=5).simulation.seed
+    5
     """
     p = Path(path)
     file = str(path)
@@ -1146,7 +1262,18 @@ def _nesting(text: bytes) -> int:
 
 
 def with_seed(design: Design, seed: int) -> Design:
-    """A copy of ``design`` with ``simulation.seed`` replaced."""
+    """A copy of ``design`` with ``simulation.seed`` replaced.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_wind_pd.toml")
+    >>> other = pipeline.with_seed(design, 5)
+    >>> other.simulation.seed, other.hash != design.hash
+    (5, True)
+    """
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise SpecError("simulation.seed", f"got {seed!r}; expected an integer >= 0")
     return design.model_copy(
@@ -1179,13 +1306,38 @@ def with_changes(design: Design, changes: dict) -> Design:
 
 
 def design_hash(design: Design) -> str:
-    """sha256 (hex) of the resolved design's canonical JSON."""
+    """sha256 (hex) of the resolved design's canonical JSON.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_wind_pd.toml")
+    >>> h = pipeline.design_hash(design)
+    >>> h == design.hash, len(h)
+    (True, 64)
+    """
     blob = json.dumps(design.to_dict(), sort_keys=True, separators=(",", ":"), ensure_ascii=True)
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
 def design_to_toml(design: Design) -> str:
-    """The resolved design as TOML text; ``load_design`` of it gives ``design`` back."""
+    """The resolved design as TOML text; ``load_design`` of it gives ``design`` back.
+
+    Examples
+    --------
+    The resolved design (every default filled in) reads back as the same design.
+
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_wind_pd.toml")
+    >>> import tomllib
+    >>> text = pipeline.design_to_toml(design)
+    >>> pipeline.parse_design(tomllib.loads(text)).hash == design.hash
+    True
+    """
     return f"# resolved design {design.name}, sha256 {design.hash}\n" + tomli_w.dumps(
         design.to_dict()
     )
@@ -1195,7 +1347,15 @@ def design_to_toml(design: Design) -> str:
 
 
 def json_schema() -> dict:
-    """The JSON Schema of a design file (what ``designs/schema.json`` holds)."""
+    """The JSON Schema of a design file (what ``designs/schema.json`` holds).
+
+    Examples
+    --------
+    >>> from workbench.pipeline import json_schema
+    >>> s = json_schema()
+    >>> s["title"], "controllers" in s["properties"]
+    ('workbench design file', True)
+    """
     schema = Design.model_json_schema(mode="validation")
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     schema["title"] = "workbench design file"
@@ -1203,6 +1363,10 @@ def json_schema() -> dict:
         "A workbench design (schema_version 2). Generated from the "
         "pydantic models of workbench.pipeline; do not edit by hand."
     )
+    # a model's docstring example is for the API reference, not for an editor's hover text
+    for d in schema.get("$defs", {}).values():
+        if "description" in d:
+            d["description"] = d["description"].split("\n\nExamples\n--------")[0]
     return schema
 
 
@@ -1303,7 +1467,14 @@ def _union_models(ann) -> list:
 
 
 def schema_markdown() -> str:
-    """The design-file reference (``designs/README.md`` body): every key, type, unit, default."""
+    """The design-file reference (``designs/README.md`` body): every key, type, unit, default.
+
+    Examples
+    --------
+    >>> from workbench.pipeline import schema_markdown
+    >>> schema_markdown().splitlines()[0]
+    '| key | type | unit | default | meaning |'
+    """
     out = ["| key | type | unit | default | meaning |", "|---|---|---|---|---|"]
 
     def table(cls, prefix):

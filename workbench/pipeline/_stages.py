@@ -39,7 +39,18 @@ __all__ = ["build_vehicle", "build_model", "variant_context", "run_variant", "ve
 
 
 def build_vehicle(design: Design) -> VehicleResult:
-    """The vehicle of ``design`` with its parameter table (value, unit, source, guess)."""
+    """The vehicle of ``design`` with its parameter table (value, unit, source, guess).
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_wind_pd.toml")
+    >>> veh = pipeline.build_vehicle(design)
+    >>> veh.preset, veh.mass, veh.n_rotors
+    ('crazyflie21', 0.03, 4)
+    """
     from ..vehicles import load
 
     ov = dict(design.vehicle.overrides)
@@ -110,6 +121,16 @@ def build_model(design: Design, vehicle: VehicleResult) -> ModelResult:
     (deviations from the trim) and every state as an output; a kind selects what it
     feeds back.  With ``model.actuator``, :meth:`ModelResult.design_plant` puts the
     motor lag and the sampling delay of a variant's rate on each input.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_wind_pd.toml")
+    >>> model = pipeline.build_model(design, pipeline.build_vehicle(design))
+    >>> model.kind, model.feasible, model.A.shape
+    ('hover', True, (8, 8))
     """
     spec = design.model
     v = vehicle.vehicle
@@ -295,14 +316,41 @@ def _hover_model(design, v, actuator) -> ModelResult:
 def variant_context(
     design: Design, name: str, vehicle: VehicleResult, model: ModelResult
 ) -> VariantContext:
-    """What the stages of variant ``name`` see."""
+    """What the stages of variant ``name`` see.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_wind_pd.toml")
+    >>> veh = pipeline.build_vehicle(design)
+    >>> ctx = pipeline.variant_context(design, "adaptive", veh, pipeline.build_model(design, veh))
+    >>> ctx.name, ctx.spec.kind, ctx.spec.adaptive.injection
+    ('adaptive', 'cascaded_pd', 'acceleration')
+    """
     return VariantContext(
         design=design, name=name, spec=design.controllers[name], vehicle=vehicle, model=model
     )
 
 
 def run_variant(ctx: VariantContext) -> dict:
-    """Run the kind's stages of one variant in order (no records; a notebook's shortcut)."""
+    """Run the kind's stages of one variant in order (no records; a notebook's shortcut).
+
+    Examples
+    --------
+    The PD's predicted static offset per newton of constant force is 1/(m k_p) = 8.33 m/N.
+
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_wind_pd.toml")
+    >>> veh = pipeline.build_vehicle(design)
+    >>> ctx = pipeline.variant_context(design, "pd", veh, pipeline.build_model(design, veh))
+    >>> res = pipeline.run_variant(ctx)
+    >>> list(res), [round(x, 2) for x in res["gains"].static_offset_per_newton]
+    (['gains'], [8.33, 8.33, 5.56])
+    """
     out: dict = {}
     for st in get_kind(ctx.spec.kind).stages:
         out[st.name] = st.func(ctx, **{n: out[n] for n in st.needs})
@@ -366,6 +414,31 @@ def verify(
     for every variant.  ``ideal`` runs the controller at the physics rate, ``realistic``
     at the variant's rate with motor lag, saturation, sampled noisy sensors, the
     vehicle's as-built rotor geometry and (``simulation.delay``) a one-sample delay.
+
+    Examples
+    --------
+    One short flight per variant and scenario at ideal fidelity, without the requirements (the
+    design file flies 20 runs for 15 s at two fidelities).
+
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> design = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "crazyflie_wind_pd.toml")
+    >>> quick = pipeline.with_changes(design, {
+    ...     "simulation.fidelity": ["ideal"],
+    ...     "scenarios.step.initial_states.count": 1, "scenarios.step.duration": 2.0,
+    ...     "scenarios.hold.initial_states.count": 1, "scenarios.hold.duration": 2.0,
+    ...     "requirements": [],
+    ... })
+    >>> veh = pipeline.build_vehicle(quick)
+    >>> model = pipeline.build_model(quick, veh)
+    >>> variants = {}
+    >>> for name in quick.controllers:
+    ...     ctx = pipeline.variant_context(quick, name, veh, model)
+    ...     variants[name] = (ctx, pipeline.run_variant(ctx))
+    >>> ver = pipeline.verify(quick, veh, model, variants)
+    >>> len(ver.flights), all(f.outcomes.get("ok") == 1 for f in ver.flights)
+    (4, True)
     """
     sim = design.simulation
     sensors = _sensors(sim)
