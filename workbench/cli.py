@@ -191,9 +191,10 @@ def _cmd_run(args) -> int:
         where = "/".join(x for x in (c.variant, c.scenario, c.fidelity) if x)
         where = f" [{where}]" if where else ""
         expl = " — " + c.explanation if c.explanation and not c.verdict else ""
+        unit = f" {c.unit}" if c.unit and c.unit != "-" else ""
         print(
-            f"{mark} {c.kind}: {c.name}{where}: {c.value:.4g} {c.unit} "
-            f"({c.relation} {c.limit:.4g}){expl}"
+            f"{mark} {c.kind}: {c.name}{where}: {c.value:.4g}{unit} "
+            f"({c.relation} {c.limit:.4g}{unit}){expl}"
         )
     print(
         f"{design.name}: {res.summary} (exit code {res.exit_code}); "

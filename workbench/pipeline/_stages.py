@@ -645,11 +645,12 @@ def _fly(
             continue
         vals = metric(req.metric, req.after)
         value = worst_value(req.metric, vals)
-        expl = (
-            f"{n_bad} of {res.n} runs did not reach the end"
-            if n_bad
-            else f"worst of {res.n} runs: run {int(np.argmax(vals))}"
-        )
+        if n_bad:
+            expl = f"{n_bad} of {res.n} runs did not reach the end"
+        elif np.all(vals == vals[0]):
+            expl = f"the same value in all {res.n} runs"
+        else:
+            expl = f"worst of {res.n} runs: run {int(np.argmax(vals))}"
         checks.append(
             Check(
                 _label(req),

@@ -77,11 +77,25 @@ def scenario_setup(design: dict, scenario: str, model: dict | None) -> str:
         + (f"; {dist_n} force/torque disturbance(s)" if dist_n else "")
         + ("; " + ", ".join(faults) if faults else "")
         + f". Physics {_g(sim.get('physics_hz', 2000))} Hz; realistic fidelity adds motor lag, "
-        f"rotor-speed saturation, sampled sensors with noise (attitude σ "
-        f"{_g(noise.get('attitude', 0))} rad, rates σ {_g(noise.get('rates', 0))} rad/s), the "
-        f"as-built rotor geometry where the vehicle has one and "
+        f"rotor-speed saturation, sampled sensors ({_noise(noise)}), the as-built rotor "
+        f"geometry where the vehicle has one and "
         f"{'a' if sim.get('delay', True) else 'no'} one-sample computation delay."
     )
+
+
+def _noise(noise: dict) -> str:
+    """The sensor noise that is there, e.g. 'noise σ: attitude 0.003 rad, rates 0.01 rad/s'."""
+    parts = [
+        f"{name} {_g(noise[key])} {unit}"
+        for key, name, unit in (
+            ("attitude", "attitude", "rad"),
+            ("rates", "rates", "rad/s"),
+            ("position", "position", "m"),
+            ("velocity", "velocity", "m/s"),
+        )
+        if float(noise.get(key, 0) or 0) > 0
+    ]
+    return "noise σ: " + ", ".join(parts) if parts else "no noise"
 
 
 def flight_notes(flight: dict, model: dict | None) -> list[str]:
