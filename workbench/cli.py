@@ -130,7 +130,7 @@ def _cmd_check(args) -> int:
         c = estimate_cost(d)
         print(
             f"{path}: ok (design {d.name!r}, sha256 {d.hash[:12]}); {c['flights']} flights, "
-            f"{c['vehicle_steps']:.3g} vehicle-steps (about {c['seconds']:.0f} s of simulation)"
+            f"{c['vehicle_steps']:.3g} vehicle-steps (at least {c['seconds']:.1f} s of simulation; Python controllers and tuning stages take longer)"
             + (" — above the budget: `run` needs --force" if c["over_budget"] else "")
         )
     return code

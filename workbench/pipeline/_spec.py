@@ -1201,7 +1201,10 @@ STEPS_PER_SECOND = 3e6
 
 
 def estimate_cost(design: Design) -> dict:
-    """What the verification will simulate: flights, vehicle-steps and an estimated time.
+    """What the verification will simulate: flights, vehicle-steps and a lower bound on the time.
+
+    The time is at the simulator's closed-loop throughput with a compiled controller
+    (:data:`STEPS_PER_SECOND`); controllers written in Python and tuning stages take longer.
 
     vehicle-steps = Σ over scenarios of runs × duration × physics_hz, times the number of
     variants and fidelities (every variant flies every scenario at every fidelity).
