@@ -87,6 +87,58 @@ def _attitude_variants(run) -> list:
     return [v for v in variants(run) if variant_info(run, v).get("kind") in KINDS]
 
 
+def _limits(run, vs) -> list:
+    """What the actuators and the linear loops allow, against what the scenarios ask."""
+    out = []
+    g = next((run.stage(f"{v}/gains") for v in vs if run.stage(f"{v}/gains")), None)
+    auth = (g or {}).get("authority") or {}
+    if auth:
+        out.append(
+            Para(
+                f"At hover thrust ({fmt(auth.get('thrust'))} N) the flaps give at most "
+                f"{1e3 * float(auth['roll_pitch']):.1f} mN m of roll or pitch torque and the "
+                f"rotors {1e3 * float(auth['yaw']):.1f} mN m of yaw torque (one rotor at its top "
+                f"speed)."
+            )
+        )
+        for s in scenarios(run):
+            dur = float((_design(run).get("scenarios", {}).get(s) or {}).get("duration", 0.0))
+            t = np.linspace(0.0, dur, max(2, int(dur * 200) + 1))
+            Td = np.abs(_torque(run, s, t)).max(axis=0)
+            over = [
+                (name, 1e3 * float(Td[i]), 1e3 * float(lim))
+                for i, (name, lim) in enumerate(
+                    (
+                        ("roll", auth["roll_pitch"]),
+                        ("pitch", auth["roll_pitch"]),
+                        ("yaw", auth["yaw"]),
+                    )
+                )
+                if Td[i] > lim
+            ]
+            for name, x, lim in over:
+                out.append(
+                    Note(
+                        f"Scenario {s}: the applied {name} torque reaches {x:.1f} mN m, more "
+                        f"than the {lim:.1f} mN m the actuators give at hover: no controller and "
+                        f"no allocation can hold {name} there; the allocation clips and the "
+                        f"attitude is lost."
+                    )
+                )
+    for v in vs:
+        res = run.stage(f"{v}/gains") or {}
+        bad = [c["channel"] for c in res.get("channels") or [] if not c.get("stable_lag", True)]
+        if bad:
+            out.append(
+                Note(
+                    f"{variant_info(run, v).get('label') or v}: the linearised "
+                    f"{', '.join(bad)} loop is unstable with the actuator lag (it is stable "
+                    f"without): its realistic-fidelity flights cannot hold attitude."
+                )
+            )
+    return out
+
+
 def _comparison(run) -> list:
     vs = _attitude_variants(run)
     out = [
@@ -100,6 +152,7 @@ def _comparison(run) -> list:
             f"clipped: the fraction of samples with a rotor-speed or flap limit active."
         ),
     ]
+    out += _limits(run, vs)
     rows = []
     for s in scenarios(run):
         for f in fidelities(run):
