@@ -59,6 +59,7 @@ CASES = {
     "300-character name": ("name", "a" * 300),
     # numbers that do not fit, or make no sense to simulate
     "integer too large for any rate": ("simulation.physics_hz", 2**63 - 1),
+    "integer too large for a float": ("controllers.pd.rate_hz", 10**400),
     "a rate of 1e-308 Hz": ("controllers.pd.rate_hz", 1e-308),
     "duration of 1e-4 s": ("scenarios.hold.duration", 1e-4),
     "duration of 1e308 s": ("scenarios.hold.duration", 1e308),
