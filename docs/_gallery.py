@@ -46,10 +46,12 @@ SUMMARIES = {
         "and says why instead of designing a controller for an unreachable operating point."
     ),
     "crazyflie_rotor_failure_paper": (
-        "The same study as the paper did it: rotor limits ignored and rotors that can pull "
-        "(reversible thrust). The report shows the loop-shaping design and its reduction on "
-        "the reduced model, and the flights that hold the spinning hover only under those "
-        "assumptions, which it states next to the results."
+        "The same study as the paper did it: no speed limits and rotors that can pull "
+        "(reversible thrust), which fixed-pitch rotors cannot do; the report says so plainly. "
+        "At ideal fidelity every requirement is met. Realistic fidelity keeps the physical "
+        "zero-thrust floor, so the rotor opposite the lost one cannot pull and those "
+        "requirements fail, and the reduced loop's coprime-factor margin b(G, K_r) = 0.007 "
+        "is below the 0.01 asked: the run exits 1, and the report shows where and by how much."
     ),
     "bebop2_hover_hinf": (
         "H∞ loop shaping of the Bebop 2's altitude and attitude loops on the hover model with "
@@ -123,7 +125,7 @@ def page(out: Path) -> str:
         "",
     ]
     for name, entry in manifest.items():
-        lines += [f"## `{name}`", ""]
+        lines += [f"## {name}", ""]
         summary = SUMMARIES.get(name)
         if summary is None:
             summary = (

@@ -88,7 +88,13 @@ html_theme_options = {
     "footer_start": ["copyright"],
     "footer_end": [],
 }
-html_static_path: list[str] = []
+html_static_path = ["_static"]
+html_css_files = ["workbench.css"]
+# pages outside a section need no section navigation on the left
+html_sidebars = {
+    page: [] for page in ("index", "getting_started", "gallery", "architecture", "interfaces")
+}
+html_sidebars.update({f"{folder}/*": [] for folder in ("examples", "studies", "user_guide")})
 # the gallery's run folders (docs/_gallery.py, run by `make docs` before this build) are copied
 # into the site as they are, under gallery/
 GALLERY = Path(os.environ.get("WORKBENCH_DOCS_GALLERY", ROOT / "build" / "docs" / "extra"))
