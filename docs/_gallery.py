@@ -59,10 +59,39 @@ SUMMARIES = {
         "order reduction, the certificates, and a recovery, a climb and a yaw step flown at "
         "ideal and realistic fidelity."
     ),
+    "bebop2_sil_study": (
+        "The Bebop 2 software-in-the-loop study: a nonlinear internal-model controller tuned "
+        "on the continuous, unsaturated model (model in the loop, ideal fidelity) and flown "
+        "sampled, behind the motor lag, with rotor-speed and thrust clipping, noisy sensors "
+        "and the as-built rotor geometry (realistic fidelity). The report compares the "
+        "paper's gains, the nested saturation, the gains retuned at realistic fidelity, and "
+        "naive against Algorithm 1 clipping, variant by variant at both fidelities."
+    ),
+    "octorotor_nf_vs_pid": (
+        "The eight-rotor MAV with coaxial counter-rotating pairs: the interval type-2 "
+        "fuzzy-neural adaptive attitude law with its projected adaptive law against the "
+        "attitude PID, both with the same altitude hold, at the IMU's 50 Hz. The report shows "
+        "the attitude responses of both, the projection and Lyapunov checks of the adaptive "
+        "law along every flight, and the vehicle table with its placeholder values marked."
+    ),
+    "octorotor_nf_vs_pid_paper_pairs": (
+        "The same comparison with the paper's mixer (co-rotating coaxial pairs), everything "
+        "else as in `octorotor_nf_vs_pid`, so the two reports can be read side by side."
+    ),
+    "spherical_uav_nndob": (
+        "The coaxial, flap-vectored spherical UAV: an outer loop on the Euler angles commands "
+        "the rates and the inner law is the RBF neural-network disturbance observer in the "
+        "paper's two forms (single integrator and NL-MIMO), against a PI baseline on the same "
+        "outer loop; thrust and torques go to rotor speeds and flap angles by linearised "
+        "inversion. The report compares attitude tracking and the observers' estimates."
+    ),
 }
 
 #: design -> dotted changes that keep the gallery build short (Monte-Carlo counts)
-REDUCED: dict[str, dict] = {}
+REDUCED: dict[str, dict] = {
+    "octorotor_nf_vs_pid": {"scenarios.scatter.initial_states.count": 20},
+    "octorotor_nf_vs_pid_paper_pairs": {"scenarios.scatter.initial_states.count": 20},
+}
 
 
 def designs() -> list[Path]:
