@@ -20,7 +20,8 @@ Loops, at every sample (workbench axes: world z up, body x forward, y left, z up
       - ``law="pi"`` (baseline): x as for ``"si"``, ν = K_P e + K_I ∫e, no feed-forward.
 
       The vertical channel v̇_z = cφ cθ F_z/m − g + D takes its known gravity and tilt:
-      F_z = m (g + ν₀)/(cφ cθ). I₀ is the controller's (nominal) inertia.
+      F_z = m (g + ν₀)/(cφ cθ), with cφ cθ held at 0.2 or more (78° of tilt). I₀ is the
+      controller's (nominal) inertia.
     * Allocation (eqs. (45)–(46), :class:`FlapAllocator`): [F_z, L, M, N] → rotor speeds
       and flap angles by Newton steps from the previous command, then the rotor-speed
       and flap limits.
