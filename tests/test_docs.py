@@ -25,6 +25,7 @@ import shutil
 import subprocess
 import sys
 import types
+import warnings
 from pathlib import Path
 
 import workbench
@@ -74,6 +75,38 @@ def test_every_public_name_has_a_docstring_example():
         name for name, obj in public_names() if not _exempt(obj) and not _collected_example(obj)
     )
     assert not missing, "public names without a docstring example"
+
+
+def _numpydoc_problems(doc: str) -> list[str]:
+    """What numpydoc warns about in ``doc``, and prose it would read as a parameter entry."""
+    from numpydoc.docscrape import NumpyDocString
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        parsed = NumpyDocString(doc)
+    out = [str(w.message) for w in caught]
+    for section in ("Parameters", "Other Parameters", "Returns", "Yields", "Raises", "Attributes"):
+        for entry in parsed[section]:
+            # a name is one identifier or a comma-separated list of them; a sentence that
+            # lost its section heading shows up here as a "name" with spaces
+            if " " in entry.name.replace(", ", ",") and not entry.type:
+                out.append(f"{section}: {entry.name[:60]!r} reads as an entry")
+    return out
+
+
+def test_public_docstrings_parse_as_numpydoc():
+    problems = {
+        name: _numpydoc_problems(inspect.getdoc(obj) or "")
+        for name, obj in public_names()
+        if not _exempt(obj) and not isinstance(obj, types.ModuleType)
+    }
+    assert not {name: p for name, p in problems.items() if p}
+
+
+def test_a_stray_paragraph_is_a_problem():
+    doc = "Fly.\n\nParameters\n----------\nx : float\n    m.\n\nEach flight is one call.\n"
+    assert _numpydoc_problems(doc)
+    assert not _numpydoc_problems("Fly.\n\nParameters\n----------\nx, y : float\n    m.\n")
 
 
 def test_the_exemption_rule():

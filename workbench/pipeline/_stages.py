@@ -409,6 +409,8 @@ def verify(
         Variant name -> (VariantContext, {stage name: result}) of the variants whose
         stages succeeded.
 
+    Notes
+    -----
     Each flight is one batched :func:`workbench.sim.simulate` call over the scenario's
     seeded initial states; the same seed gives the same initial states, wind and noise
     for every variant.  ``ideal`` runs the controller at the physics rate, ``realistic``
