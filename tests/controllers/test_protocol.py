@@ -22,6 +22,7 @@ def _controller_classes():
         for _, cls in inspect.getmembers(mod, inspect.isclass):
             if (
                 cls.__module__ == mod.__name__
+                and not cls.__name__.startswith("_")  # private bases are not controllers
                 and callable(getattr(cls, "update", None))
                 and callable(getattr(cls, "reset", None))
             ):
@@ -48,10 +49,26 @@ def _hover_loop(cls):
     return c, Model(v).hover_state(2)
 
 
+def _octorotor(**gains):
+    def make(cls):
+        v = load("octorotor")
+        return cls(v, **gains), Model(v).hover_state(2)
+
+    return make
+
+
+def _spherical(cls):
+    v = load("spherical_uav")
+    return cls(v), Model(v).hover_state(2)
+
+
 # Classes whose constructor needs more than a vehicle; the others get load("crazyflie21").
 FACTORIES = {
     "RotorFailureController": _rotor_failure,
     "HoverLoopController": _hover_loop,
+    "AttitudePID": _octorotor(kp=(1.0, 1.0, 1.0), kd=(0.1, 0.1, 0.1), ki=(0.0, 0.0, 0.0)),
+    "IT2FNNAttitude": _octorotor(k=1.0, Kd=(0.5, 0.5, 0.4), Lam=(5, 5, 2)),
+    "SphericalAttitudeController": _spherical,
 }
 
 

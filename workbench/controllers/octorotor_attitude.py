@@ -273,8 +273,17 @@ class IT2FNNAttitude(_AttitudeBase):
     --------
     >>> from workbench.vehicles import load
     >>> c = IT2FNNAttitude(load("octorotor"), k=1.0, Kd=(0.5, 0.5, 0.4), Lam=(5, 5, 2))
+
+    With ``bound="initial"`` the projection radius of each network is the norm of its
+    initial weights (θ: the paper's group-1 consequents):
+
+    >>> import numpy as np
+    >>> from workbench.adaptive import paper_networks
+    >>> n = paper_networks()["theta"]
     >>> c.reset(3); c.log()["w_theta"].shape, round(float(c.M[1]), 4)
-    ((3, 6), 8.5849)
+    ((3, 6), 8.5724)
+    >>> bool(np.isclose(c.M[1], np.linalg.norm(np.r_[n.w_left0, n.w_right0])))
+    True
     """
 
     def __init__(
