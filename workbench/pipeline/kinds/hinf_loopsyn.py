@@ -537,7 +537,8 @@ def certify(ctx, synthesis: SynthesisResult, reduction: ReductionResult) -> Cert
                 "verdict": float(b_shaped) >= lim,
                 "limit": lim,
                 "relation": ">=",
-                "explanation": f"γ = 1/b = {1.0 / float(b_shaped):.4g}; b ≥ 0.3 (γ ≤ 3.3) "
+                "explanation": f"1/b = {1.0 / float(b_shaped):.4g}, at most the achieved γ = "
+                f"{synthesis.gamma:.4g} (b ≥ 1/γ for the central controller); b ≥ 0.3 (γ ≤ 3.3) "
                 f"is the usual rule for a robust loop-shaping design",
             }
         )
