@@ -20,8 +20,8 @@ demo: $(STAMP)
 # ruff (pyflakes, pycodestyle, isort, bugbear, pyupgrade; and the formatter's check) and the
 # import rules of pyproject.toml's [tool.importlinter]
 lint: $(STAMP)
-	$(VENV)/bin/ruff check workbench tests benchmarks
-	$(VENV)/bin/ruff format --check workbench tests benchmarks
+	$(VENV)/bin/ruff check workbench tests benchmarks tools
+	$(VENV)/bin/ruff format --check workbench tests benchmarks tools
 	$(VENV)/bin/lint-imports
 
 test: $(STAMP) lint
