@@ -48,7 +48,25 @@ def new_axes(
 ):
     """A figure with ``nrows`` × ``ncols`` axes (Figure, list of Axes row by row), no pyplot state.
 
-    ``sharey`` may be ``"row"`` to share the y axis along each row only.
+    Parameters
+    ----------
+    ncols : int, optional
+        Columns of axes.
+    nrows : int, optional
+        Rows of axes.
+    width, height : float, optional
+        Size of the whole figure, inches.
+    sharey : bool or "row", optional
+        Share the y axis between all axes, or along each row only (``"row"``).
+    sharex : bool, optional
+        Share the x axis between all axes.
+
+    Returns
+    -------
+    fig : matplotlib Figure
+        The figure, not registered with pyplot.
+    axes : list of Axes
+        The ``nrows * ncols`` axes, row by row.
 
     Examples
     --------
@@ -120,10 +138,14 @@ def sigma_plot(omega, curves: dict, ax=None, *, title: str = ""):
         Singular values (absolute) of each system; every row is drawn, the
         first with the label.
     ax : matplotlib Axes, optional
+        Where to draw; by default a new figure's single axes.
+    title : str, optional
+        Axes title (none when empty).
 
     Returns
     -------
     list of Line2D
+        One line per singular-value row, in the order drawn.
 
     Examples
     --------
@@ -162,6 +184,22 @@ def sigma_plot(omega, curves: dict, ax=None, *, title: str = ""):
 def pzmap_plot(poles, zeros, ax=None, *, title: str = ""):
     """Poles (×) and transmission zeros (○) in the complex plane; returns the artists.
 
+    Parameters
+    ----------
+    poles : array of complex
+        Poles, 1/s (flattened).
+    zeros : array of complex
+        Transmission zeros, 1/s (flattened); may be empty.
+    ax : matplotlib Axes, optional
+        Where to draw; by default a new figure's single axes.
+    title : str, optional
+        Axes title (none when empty).
+
+    Returns
+    -------
+    list of PathCollection
+        The poles' scatter, then the zeros' scatter when there are zeros.
+
     Examples
     --------
     >>> import numpy as np
@@ -199,6 +237,24 @@ def pzmap_plot(poles, zeros, ax=None, *, title: str = ""):
 
 def hsv_plot(hsv, order: int | None = None, ax=None, *, bound=None):
     """Hankel singular values (log scale) with the chosen order marked; returns the artists.
+
+    Parameters
+    ----------
+    hsv : (n,) array
+        Hankel singular values, largest first.
+    order : int, optional
+        Kept order: the first ``order`` values are drawn filled, the rest hollow, with a
+        dashed line between them; by default all are kept.
+    ax : matplotlib Axes, optional
+        Where to draw; by default a new figure's single axes.
+    bound : float, optional
+        A threshold drawn as a dotted horizontal line.
+
+    Returns
+    -------
+    list of Artist
+        The kept markers, the truncated markers, the order line and the threshold line,
+        each when drawn.
 
     Examples
     --------
@@ -260,6 +316,25 @@ def _limit_lines(ax, limits, t_end=None):
 def step_plot(t, responses: dict, ax=None, *, title: str = "", ylabel: str = "output"):
     """Step responses: ``responses`` maps label -> (T, ny, nu) array; diagonal channels drawn.
 
+    Parameters
+    ----------
+    t : (T,) array
+        Time, s.
+    responses : dict of label -> (T, ny, nu) or (T,) array
+        Step responses; a (T,) array is one channel. The first response is drawn solid,
+        the others dashed.
+    ax : matplotlib Axes, optional
+        Where to draw; by default a new figure's single axes.
+    title : str, optional
+        Axes title (none when empty).
+    ylabel : str, optional
+        Label of the y axis.
+
+    Returns
+    -------
+    list of Line2D
+        One line per response and diagonal channel, in the order drawn.
+
     Examples
     --------
     >>> import numpy as np
@@ -294,6 +369,27 @@ def history_plot(
     t, signals: dict, ax=None, *, title: str = "", ylabel: str = "", limits: tuple | None = None
 ):
     """Time histories: ``signals`` maps label -> (T,) array; optional horizontal limit lines.
+
+    Parameters
+    ----------
+    t : (T,) array
+        Time, s.
+    signals : dict of label -> (T,) array
+        The signals, each drawn in the next palette colour.
+    ax : matplotlib Axes, optional
+        Where to draw; by default a new figure's single axes.
+    title : str, optional
+        Axes title (none when empty).
+    ylabel : str, optional
+        Label of the y axis.
+    limits : tuple, optional
+        Horizontal limit lines (dotted): a number, or ``(value, t_from)`` for a limit
+        that holds from ``t_from`` on.
+
+    Returns
+    -------
+    list of Line2D
+        The signals' lines, then the limit lines.
 
     Examples
     --------
@@ -334,6 +430,12 @@ def overlay_plot(
     colors : dict of group label -> colour, optional
         Fixed colours (so a group keeps its colour across figures); by default the
         groups take the palette in order.
+    ax : matplotlib Axes, optional
+        Where to draw; by default a new figure's single axes.
+    title : str, optional
+        Axes title (none when empty).
+    ylabel : str, optional
+        Label of the y axis.
     limits : tuple, optional
         Horizontal limit lines (dotted): a number, or ``(value, t_from)`` for a limit
         that holds from ``t_from`` on.
@@ -388,7 +490,30 @@ def envelope_plot(
 ):
     """Monte-Carlo envelope: ``quantiles`` is (5, T): min, 5 %, median, 95 %, max.
 
-    Returns the artists (two bands and the median line).
+    Parameters
+    ----------
+    t : (T,) array
+        Time, s.
+    quantiles : (5, T) array
+        Minimum, 5 % quantile, median, 95 % quantile and maximum at each time.
+    ax : matplotlib Axes, optional
+        Where to draw; by default a new figure's single axes.
+    title : str, optional
+        Axes title (none when empty).
+    ylabel : str, optional
+        Label of the y axis.
+    limits : tuple, optional
+        Horizontal limit lines (dotted): a number, or ``(value, t_from)`` for a limit
+        that holds from ``t_from`` on.
+    color : str, optional
+        Colour of the bands and the median; by default the first palette colour.
+    label : str, optional
+        Prefix of the legend entries (``"<label> median"``, ...).
+
+    Returns
+    -------
+    list of Artist
+        The min–max band, the 5–95 % band, the median line, then the limit lines.
 
     Examples
     --------
@@ -417,7 +542,25 @@ def envelope_plot(
 def rotor_speed_plot(t, speeds, omega_max=None, ax=None, *, title: str = "", saturated=None):
     """Rotor speeds (T, n_rotors) rad/s against their limits; saturated samples shaded.
 
-    ``saturated`` is an optional (T,) bool array.
+    Parameters
+    ----------
+    t : (T,) array
+        Time, s.
+    speeds : (T, n_rotors) array
+        Rotor speeds, rad/s.
+    omega_max : float or (n_rotors,) array, optional
+        Speed limits, rad/s, drawn as dotted lines (each distinct finite value once).
+    ax : matplotlib Axes, optional
+        Where to draw; by default a new figure's single axes.
+    title : str, optional
+        Axes title (none when empty).
+    saturated : (T,) bool array, optional
+        Samples at which a rotor saturates, shaded.
+
+    Returns
+    -------
+    list of Artist
+        The rotors' lines, the limit lines, then the shading when drawn.
 
     Examples
     --------
@@ -469,6 +612,16 @@ _SVG_META = re.compile(r"\s*<metadata>.*?</metadata>", re.S)
 
 def to_svg(fig) -> str:
     """Deterministic SVG text of ``fig`` (no XML header, fixed hash salt, no date).
+
+    Parameters
+    ----------
+    fig : matplotlib Figure
+        The figure to render.
+
+    Returns
+    -------
+    str
+        The SVG text, starting at ``<svg`` and without its ``<metadata>`` block.
 
     Examples
     --------

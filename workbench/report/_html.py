@@ -34,6 +34,16 @@ def _as_run(run) -> SavedRun:
 def report_sections(run: SavedRun | str | Path) -> list[tuple[str, str]]:
     """(id, heading) of every section the report of ``run`` has, in order.
 
+    Parameters
+    ----------
+    run : SavedRun or str or Path
+        A loaded run, or the run folder to load.
+
+    Returns
+    -------
+    list of (str, str)
+        ``(section id, heading)`` in report order.
+
     Examples
     --------
     >>> import tempfile
@@ -59,6 +69,16 @@ def report_figures(run: SavedRun | str | Path) -> dict[str, Figure]:
     """Every figure the report of ``run`` asks for: id -> :class:`Figure` (``draw()`` makes it).
 
     Includes figures whose arrays are missing (the report shows a note for those).
+
+    Parameters
+    ----------
+    run : SavedRun or str or Path
+        A loaded run, or the run folder to load.
+
+    Returns
+    -------
+    dict of str -> Figure
+        Figure id -> the figure block, in report order; nothing is drawn.
 
     Examples
     --------
@@ -96,6 +116,17 @@ def _draw_all(run: SavedRun, sections: list[Section]) -> tuple[dict, dict]:
 
 def build_figures(run: SavedRun | str | Path) -> dict[str, str]:
     """SVG text of every figure the run's data allows, keyed by figure id.
+
+    Parameters
+    ----------
+    run : SavedRun or str or Path
+        A loaded run, or the run folder to load.
+
+    Returns
+    -------
+    dict of str -> str
+        Figure id -> SVG text, for the figures that could be drawn (a figure whose
+        arrays are missing is left out).
 
     Examples
     --------
@@ -297,6 +328,11 @@ def render_html(run: SavedRun | str | Path, figures: dict[str, str] | None = Non
 def check_formats(formats) -> None:
     """Raise before a run if a format is unknown or its optional dependency is missing.
 
+    Parameters
+    ----------
+    formats : iterable of str
+        Requested report formats; each must be ``"html"`` or ``"pdf"``.
+
     Raises
     ------
     SpecError
@@ -330,6 +366,20 @@ def check_formats(formats) -> None:
 def write_pdf(html: str, path: str | Path, base: str | Path | None = None) -> Path:
     """Render ``html`` to a PDF with WeasyPrint (fonts from the system, no network).
 
+    Parameters
+    ----------
+    html : str
+        The HTML text; any fetch of an external resource raises.
+    path : str or Path
+        The PDF file to write.
+    base : str or Path, optional
+        Base URL for relative links (the run folder).
+
+    Returns
+    -------
+    Path
+        ``path``, written.
+
     Examples
     --------
     >>> import tempfile
@@ -361,6 +411,13 @@ def write_reports(run_dir: str | Path, formats=("html",)) -> list[Path]:
     """Write ``figures/*.svg``, ``report.html`` and (if asked) ``report.pdf`` into a run folder.
 
     Figures of an earlier rendering that this one does not draw are removed.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        The run folder (as written by :func:`workbench.pipeline.run`).
+    formats : sequence of {"html", "pdf"}, optional
+        Reports to write; ``"pdf"`` writes ``report.html`` too.
 
     Returns
     -------
