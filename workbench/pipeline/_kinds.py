@@ -140,6 +140,17 @@ _DISCOVERED = False
 def register(kind: Kind) -> Kind:
     """Add ``kind`` to the registry (a kind module calls this at import).
 
+    Parameters
+    ----------
+    kind : Kind
+        The kind; another kind of the same name already registered raises ValueError
+        (registering the same object again is allowed).
+
+    Returns
+    -------
+    Kind
+        ``kind`` itself.
+
     Examples
     --------
     Registering a name twice is refused, so a kind cannot be replaced by accident.
@@ -161,6 +172,11 @@ def register(kind: Kind) -> Kind:
 def all_kinds() -> Mapping[str, Kind]:
     """Every registered kind, by name (imports the modules of ``pipeline/kinds/`` once).
 
+    Returns
+    -------
+    dict of str -> Kind
+        A copy of the registry: kind name -> kind.
+
     Examples
     --------
     >>> from workbench.pipeline import all_kinds
@@ -180,6 +196,16 @@ def all_kinds() -> Mapping[str, Kind]:
 
 def get_kind(name: str) -> Kind:
     """The kind ``name`` (KeyError naming the known kinds otherwise).
+
+    Parameters
+    ----------
+    name : str
+        A registered kind's name (``controllers.<variant>.kind``).
+
+    Returns
+    -------
+    Kind
+        The registered kind.
 
     Examples
     --------

@@ -208,6 +208,17 @@ def _version(pkg: str) -> str:
 def provenance(design: Design) -> dict:
     """Package versions, python, platform, design hash and seed (no timings).
 
+    Parameters
+    ----------
+    design : Design
+        The design run.
+
+    Returns
+    -------
+    dict
+        ``design_name``, ``design_hash``, ``seed``, ``python``, ``platform`` and
+        ``packages`` (package name -> version).
+
     Examples
     --------
     >>> from pathlib import Path
@@ -260,6 +271,16 @@ def _summary_line(code: int, checks: Sequence[Check], records: Sequence[StageRec
 
 def design_stages(design: Design) -> list[Stage]:
     """The stages of ``design`` in order: vehicle, model, each variant's own, verification.
+
+    Parameters
+    ----------
+    design : Design
+        The design; each variant's kind gives its stages, named ``"<variant>/<stage>"``.
+
+    Returns
+    -------
+    list of Stage
+        The stages, each after the stages it needs.
 
     Examples
     --------

@@ -1007,6 +1007,11 @@ def parse_design(
     check_vehicle : bool
         Check the preset and overrides against :mod:`workbench.vehicles`.
 
+    Returns
+    -------
+    Design
+        The checked design, every default filled in.
+
     Raises
     ------
     DesignErrors
@@ -1135,6 +1140,11 @@ def load_design(path: str | os.PathLike, *, seed: int | None = None) -> Design:
     seed : int, optional
         Overrides ``simulation.seed``.
 
+    Returns
+    -------
+    Design
+        The checked design, every default filled in.
+
     Raises
     ------
     DesignErrors
@@ -1209,6 +1219,18 @@ def estimate_cost(design: Design) -> dict:
     vehicle-steps = Σ over scenarios of runs × duration × physics_hz, times the number of
     variants and fidelities (every variant flies every scenario at every fidelity).
 
+    Parameters
+    ----------
+    design : Design
+        The design whose verification is estimated.
+
+    Returns
+    -------
+    dict
+        ``flights`` (int, variants × fidelities × scenarios), ``vehicle_steps`` (float),
+        ``seconds`` (float, s, lower bound), ``budget`` (float, vehicle-steps allowed) and
+        ``over_budget`` (bool).
+
     Examples
     --------
     >>> from workbench.pipeline import load_design
@@ -1267,6 +1289,18 @@ def _nesting(text: bytes) -> int:
 def with_seed(design: Design, seed: int) -> Design:
     """A copy of ``design`` with ``simulation.seed`` replaced.
 
+    Parameters
+    ----------
+    design : Design
+        The design to copy (left unchanged).
+    seed : int
+        The new seed, >= 0; anything else raises :class:`SpecError`.
+
+    Returns
+    -------
+    Design
+        The copy.
+
     Examples
     --------
     >>> from pathlib import Path
@@ -1286,6 +1320,20 @@ def with_seed(design: Design, seed: int) -> Design:
 
 def with_changes(design: Design, changes: dict) -> Design:
     """A copy of ``design`` with values replaced by dotted key, checked like a file.
+
+    Parameters
+    ----------
+    design : Design
+        The design to copy (left unchanged).
+    changes : dict of str -> value
+        Dotted key (``"simulation.physics_hz"``) -> new value; a missing table is created,
+        a tuple is written as a list.
+
+    Returns
+    -------
+    Design
+        The changed copy, checked by :func:`parse_design` (which raises
+        :class:`DesignErrors` on a bad value).
 
     Examples
     --------
@@ -1311,6 +1359,16 @@ def with_changes(design: Design, changes: dict) -> Design:
 def design_hash(design: Design) -> str:
     """sha256 (hex) of the resolved design's canonical JSON.
 
+    Parameters
+    ----------
+    design : Design
+        The design to hash.
+
+    Returns
+    -------
+    str
+        64 hex digits.
+
     Examples
     --------
     >>> from pathlib import Path
@@ -1327,6 +1385,16 @@ def design_hash(design: Design) -> str:
 
 def design_to_toml(design: Design) -> str:
     """The resolved design as TOML text; ``load_design`` of it gives ``design`` back.
+
+    Parameters
+    ----------
+    design : Design
+        The design to write.
+
+    Returns
+    -------
+    str
+        TOML text, headed by a comment with the design's name and sha256.
 
     Examples
     --------
@@ -1351,6 +1419,11 @@ def design_to_toml(design: Design) -> str:
 
 def json_schema() -> dict:
     """The JSON Schema of a design file (what ``designs/schema.json`` holds).
+
+    Returns
+    -------
+    dict
+        A JSON Schema (draft 2020-12) document.
 
     Examples
     --------
@@ -1471,6 +1544,12 @@ def _union_models(ann) -> list:
 
 def schema_markdown() -> str:
     """The design-file reference (``designs/README.md`` body): every key, type, unit, default.
+
+    Returns
+    -------
+    str
+        Markdown: the design's key table, one table per controller kind, then the
+        requirement metrics.
 
     Examples
     --------

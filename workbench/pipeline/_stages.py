@@ -41,6 +41,17 @@ __all__ = ["build_vehicle", "build_model", "variant_context", "run_variant", "ve
 def build_vehicle(design: Design) -> VehicleResult:
     """The vehicle of ``design`` with its parameter table (value, unit, source, guess).
 
+    Parameters
+    ----------
+    design : Design
+        Its ``vehicle`` (preset and overrides) and ``model.ignore_limits`` are read.
+
+    Returns
+    -------
+    VehicleResult
+        The vehicle, the one flown in simulation (without speed and thrust limits when
+        ``model.ignore_limits``) and the parameter table.
+
     Examples
     --------
     >>> from pathlib import Path
@@ -121,6 +132,19 @@ def build_model(design: Design, vehicle: VehicleResult) -> ModelResult:
     (deviations from the trim) and every state as an output; a kind selects what it
     feeds back.  With ``model.actuator``, :meth:`ModelResult.design_plant` puts the
     motor lag and the sampling delay of a variant's rate on each input.
+
+    Parameters
+    ----------
+    design : Design
+        Its ``model`` section selects the plant.
+    vehicle : VehicleResult
+        The vehicle stage's result.
+
+    Returns
+    -------
+    ModelResult
+        The trim, feasibility verdict and linear plant (state-space matrices, poles,
+        zeros, scalings).
 
     Examples
     --------
@@ -318,6 +342,22 @@ def variant_context(
 ) -> VariantContext:
     """What the stages of variant ``name`` see.
 
+    Parameters
+    ----------
+    design : Design
+        The design.
+    name : str
+        A key of ``design.controllers``.
+    vehicle : VehicleResult
+        The vehicle stage's result.
+    model : ModelResult
+        The model stage's result.
+
+    Returns
+    -------
+    VariantContext
+        The design, the variant's name and spec, the vehicle and the model.
+
     Examples
     --------
     >>> from pathlib import Path
@@ -336,6 +376,16 @@ def variant_context(
 
 def run_variant(ctx: VariantContext) -> dict:
     """Run the kind's stages of one variant in order (no records; a notebook's shortcut).
+
+    Parameters
+    ----------
+    ctx : VariantContext
+        The variant, as :func:`variant_context` builds it.
+
+    Returns
+    -------
+    dict
+        Stage name -> that stage's result, in order; an exception of a stage propagates.
 
     Examples
     --------
@@ -408,6 +458,12 @@ def verify(
     variants : dict
         Variant name -> (VariantContext, {stage name: result}) of the variants whose
         stages succeeded.
+
+    Returns
+    -------
+    VerificationResult
+        The flights (per variant, scenario and fidelity), their metrics and the
+        requirement checks.
 
     Notes
     -----
