@@ -230,6 +230,13 @@ def lyapunov_certificate(A, *, eps: float = 1e-6, dt: float | None = None) -> Ly
     dt : float, optional
         Sample time for a discrete ``A`` given as an array (0: continuous).
 
+    Returns
+    -------
+    LyapunovCertificate
+        The verdict, ``P`` in the original coordinates, its smallest eigenvalue, the
+        LMI's largest eigenvalue and whether the verdict agrees with the eigenvalues of
+        ``A``.
+
     Examples
     --------
     >>> import numpy as np
@@ -321,6 +328,26 @@ def hamiltonian_norm_below(A, B, C, D, gamma, dt=0.0) -> bool:
     Hamiltonian (continuous) or symplectic pencil (discrete, via the bilinear
     map) has no eigenvalue on the imaginary axis (Boyd, Balakrishnan & Kabamba 1989).
 
+    Parameters
+    ----------
+    A : (n, n) array
+        State matrix.
+    B : (n, nu) array
+        Input matrix.
+    C : (ny, n) array
+        Output matrix.
+    D : (ny, nu) array
+        Feedthrough matrix.
+    gamma : float
+        The level γ > 0.
+    dt : float, optional
+        Sample time, s (0: continuous).
+
+    Returns
+    -------
+    bool
+        Whether ``‖G‖∞ < γ``; False as well when ``G`` is unstable.
+
     Examples
     --------
     ‖1/(s + 1)‖∞ = 1: below 1.01, not below 0.99.
@@ -376,10 +403,17 @@ def bounded_real_certificate(
     Parameters
     ----------
     G : StateSpace or TransferFunction
+        The system, continuous or discrete.
     gamma : float, optional
         Level to certify; default: minimise.
     rtol : float
         Agreement tolerance between the LMI γ and the Hamiltonian norm.
+
+    Returns
+    -------
+    BoundedRealCertificate
+        The verdict, γ (certified or smallest found), ``P``, the LMI's largest
+        eigenvalue, the Hamiltonian H∞ norm and whether the two agree within ``rtol``.
 
     Examples
     --------

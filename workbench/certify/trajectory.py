@@ -146,6 +146,12 @@ def projection_invariance(t, w, M, tol: float = 1e-6) -> ProjectionInvariance:
     tol : float
         Accepted relative excess.
 
+    Returns
+    -------
+    ProjectionInvariance
+        The verdict (max ‖w‖/M ≤ 1 + tol), the largest ratio with its time and vector
+        index, and the per-sample largest ratio ``ratio`` (T,).
+
     Examples
     --------
     >>> import numpy as np
@@ -257,6 +263,14 @@ def lyapunov_decrease(
     rtol, atol : float
         The accepted step increase is atol + rtol·max|V| (integration tolerance).
     derivative_rtol : float
+        Accepted error of the analytic V̇ against dV/dt, relative to max |V̇|.
+
+    Returns
+    -------
+    LyapunovDecrease
+        The verdict (non-increasing, and V̇ matching when given), the largest step
+        increase and its time, the derivative error (None without ``Vdot``) and the
+        samples.
 
     Examples
     --------
@@ -403,6 +417,12 @@ def tracking_convergence(
         Fraction of the horizon taken as "final".
     bound : float
         Divergence threshold on ‖e‖ and ‖ė‖.
+
+    Returns
+    -------
+    TrackingConvergence
+        The verdict, the tail and peak error norms, ∫‖e‖² dt, the tail's share of it,
+        max ‖ė‖, the tail's start time (s) and ‖e‖ per sample.
 
     Examples
     --------
@@ -557,6 +577,13 @@ def lmi_decay_certificate(
         badly scaled loops (e.g. torque paths with 1/I ≈ 7e4).  The eigenvalue re-check is
         done on the balanced problem.
 
+    Returns
+    -------
+    LMIDecayCertificate
+        The verdict, α, ``P`` (None when the solver finds none), λ_min(P), the largest
+        eigenvalue of AᵀP + PA + 2αP, the exact decay rate −max Re λ(A) (1/s), the
+        solver status and the eigenvalues of ``A``.
+
     Examples
     --------
     >>> import numpy as np
@@ -612,6 +639,22 @@ def pd_integral_lmi(kp: float, kd: float, ki: float, alpha: float = 0.0) -> LMID
     With an ideal inner loop and acceleration injection, k_i is Razinkova's γ; with torque
     injection k_i = γ g/(I k_p,att).  Routh–Hurwitz: stable iff k_p, k_d, k_i > 0 and k_i < k_p k_d.
 
+    Parameters
+    ----------
+    kp : float
+        Coefficient of ė, 1/s².
+    kd : float
+        Coefficient of ë, 1/s.
+    ki : float
+        Coefficient of e, 1/s³.
+    alpha : float, optional
+        Required decay rate ≥ 0, 1/s.
+
+    Returns
+    -------
+    LMIDecayCertificate
+        :func:`lmi_decay_certificate` of the 3 × 3 companion matrix.
+
     Examples
     --------
     >>> pd_integral_lmi(4.0, 3.0, 2.0).verdict, pd_integral_lmi(4.0, 3.0, 13.0).verdict
@@ -624,7 +667,19 @@ def pd_integral_lmi(kp: float, kd: float, ki: float, alpha: float = 0.0) -> LMID
 def max_lmi_decay_rate(A, tol: float = 1e-4, hi: float | None = None) -> float:
     """Largest α (to ``tol``) for which :func:`lmi_decay_certificate` succeeds (bisection).
 
-    Returns 0.0 if even α = 0 cannot be certified (with the result's verdict False then).
+    Parameters
+    ----------
+    A : (n, n) array
+        Error-dynamics matrix.
+    tol : float, optional
+        Bisection tolerance, relative to max(1, α).
+    hi : float, optional
+        Upper end of the bisection, 1/s; by default max |λ(A)| + 1.
+
+    Returns
+    -------
+    float
+        The largest certified decay rate α, 1/s; 0.0 if even α = 0 cannot be certified.
 
     Examples
     --------
