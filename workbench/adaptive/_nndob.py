@@ -226,9 +226,34 @@ def nndob_lyapunov_rate(
     V̇₂ = Σ_i [−α_i e_i² + (W*_i − W_i)ᵀ Ẇ*_i/η₁ + (δ_i − δ̂_i) δ̇_i/η₂];
     it equals −αe² in the matched case (constant W*, δ) that (30) assumes.
 
+    Parameters
+    ----------
+    e : (N, m) array
+        Tracking errors e = x_C − x of N runs on m channels.
+    delta_hat : (N, m) array
+        Estimated residuals δ̂.
+    delta : (m,) or (N, m) array
+        Ideal residuals δ.
+    delta_dot : (m,) or (N, m) array
+        Their time derivative δ̇ (per second).
+    alpha : float or (m,) array
+        Error gains α, 1/s.
+    eta2 : float or (m,) array
+        Residual adaptation gains η₂.
+    W : (N, m, n) array, optional
+        Weights; needed with ``W_star_dot``.
+    W_star : (m, n) or (N, m, n) array, optional
+        Ideal weights W*; needed with ``W_star_dot``.
+    W_star_dot : (m, n) or (N, m, n) array, optional
+        Their time derivative Ẇ*; without it the ideal weights are constant and their
+        term is left out.
+    eta1 : float or (m,) array, optional
+        Weight adaptation gains η₁; needed with ``W_star_dot``.
+
     Returns
     -------
     (N,) array
+        V̇₂ of each run, summed over channels.
 
     Examples
     --------

@@ -96,6 +96,9 @@ def projection_step(w, y, M, dt: float, clamp: bool = True, eps: float = 1e-9) -
         Apply w ← w M/‖w‖ when ‖w‖ > M after the step (default).  Without it the
         tangential Euler step raises the norm by O(dt²) each step and the bound is
         lost (kept only as a regression guard).
+    eps : float
+        Relative boundary tolerance of :func:`project_ball`: the boundary test is
+        ‖w‖ ≥ M(1 − eps).
 
     Returns
     -------

@@ -198,9 +198,19 @@ def razinkova_axis_matrix(
     States [x, ẋ, A] (ideal inner loop) or [x, ẋ, θ, θ̇, A]; x is the position error
     r − r_des (regulation), F enters as ẍ += F/m.
 
+    Parameters
+    ----------
+    loop : AxisLoop
+        The axis's PD gains and plant (ideal inner loop when ``kp_att`` is None).
+    gamma : float
+        Adaptation gain γ ≥ 0 (1/s³ for acceleration injection, N m per m s for torque).
+    injection : {"acceleration", "torque"}, optional
+        Where the adaptive term enters; torque injection needs the attitude gains.
+
     Returns
     -------
     (3, 3) or (5, 5) array
+        The state matrix: 3 × 3 with an ideal inner loop, 5 × 5 with the attitude loop.
 
     Examples
     --------
@@ -249,6 +259,13 @@ def gamma_stability_region(loop: AxisLoop, injection: str = "acceleration"):
 
     det(sI − A(γ)) = p₀(s) + γ q(s); the region's end points are γ = 0 and the γ at which
     a root crosses the imaginary axis, i.e. real solutions of p₀(jω) + γ q(jω) = 0.
+
+    Parameters
+    ----------
+    loop : AxisLoop
+        The axis's PD gains and plant (ideal inner loop when ``kp_att`` is None).
+    injection : {"acceleration", "torque"}, optional
+        Where the adaptive term enters (γ in 1/s³, or N m per m s).
 
     Returns
     -------
