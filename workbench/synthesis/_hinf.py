@@ -248,6 +248,17 @@ def ncf_plant(G) -> control.StateSpace:
     ``F_l(P, K) = [K; I](I − G K)⁻¹ M̃⁻¹`` and its optimum is ``γ_min`` of
     :func:`ncfsyn` (McFarlane & Glover 1990).
 
+    Parameters
+    ----------
+    G : LTI
+        The plant (ny outputs, nu inputs), continuous time.
+
+    Returns
+    -------
+    control.StateSpace
+        The generalised plant, inputs ``[w (ny); u (nu)]``, outputs
+        ``[z = (u; y) (nu + ny); y (ny)]``, with the states of ``G``.
+
     Examples
     --------
     >>> import control

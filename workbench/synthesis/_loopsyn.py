@@ -47,6 +47,11 @@ def target_loop(
     rolloff_corner : float, optional
         Corner of the extra roll-off, rad/s (default ``10·crossover``).
 
+    Returns
+    -------
+    control.TransferFunction
+        The SISO target ``gd(s)``, continuous time, with ``|gd(j·crossover)| = 1``.
+
     Examples
     --------
     The Crazyflie study's target (60 dB, 100 rad/s, −20 dB/dec) is ``1000/(10 s + 1)``:

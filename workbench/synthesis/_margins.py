@@ -101,6 +101,16 @@ def nugap(P1, P2) -> float:
     ``σ̄(G̃2 G1)`` on a dense grid refined around its peak; discrete systems
     are handled on the unit circle through the bilinear transform.
 
+    Parameters
+    ----------
+    P1, P2 : LTI
+        The two plants, of the same input/output shape.
+
+    Returns
+    -------
+    float
+        δν(P1, P2) in [0, 1]; 1 when the winding-number condition fails.
+
     Examples
     --------
     >>> import control
@@ -286,6 +296,13 @@ def margins(L) -> Margins:
     ----------
     L : LTI (n × n)
         Loop transfer function, e.g. ``G K`` (output) or ``K G`` (input).
+
+    Returns
+    -------
+    Margins
+        Per channel the gain margin (absolute), phase margin (deg), their frequencies
+        (rad/s) and disk margins; the multiloop disk margin, whether the closed loop is
+        stable, and its poles.
 
     Examples
     --------

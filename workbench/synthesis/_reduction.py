@@ -192,9 +192,17 @@ def balred(G, order: int, method: str = "truncate") -> ReducedModel:
     Parameters
     ----------
     G : LTI
+        The model, continuous or discrete.
     order : int
         States of the reduced model, ``n_unstable ≤ order ≤ n``.
     method : {"truncate", "matchdc"}
+        Balanced truncation, or residualisation with the exact DC gain.
+
+    Returns
+    -------
+    ReducedModel
+        The reduced model ``G_r``, its order, the number of unstable modes kept, the
+        Hankel singular values of the stable part and the error bound.
 
     Raises
     ------
@@ -290,6 +298,19 @@ def ncfmr(K, order: int) -> NcfmrResult:
     the reduced controller still stabilises ``P``.  Discrete systems are
     handled through the bilinear transform (which preserves both the HSVs and
     the H∞ error).
+
+    Parameters
+    ----------
+    K : LTI
+        The controller (stable or not), continuous or discrete.
+    order : int
+        States of the reduced controller, ``0 ≤ order ≤ n``.
+
+    Returns
+    -------
+    NcfmrResult
+        The reduced controller ``K_r`` (same sample time as ``K``), its order, the
+        Hankel singular values of ``[Ñ M̃]`` ((n,) array) and the factor error bound.
 
     Examples
     --------
