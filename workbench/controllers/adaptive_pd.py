@@ -35,6 +35,17 @@ def axis_loops(pd: CascadedPD) -> tuple:
     x is moved by pitch (inertia I_yy), y by roll (I_xx); drag and rotational damping of
     the vehicle are included.
 
+    Parameters
+    ----------
+    pd : CascadedPD
+        The controller; its position and attitude gains and its vehicle are read.
+
+    Returns
+    -------
+    (AxisLoop, AxisLoop)
+        The x loop (pitch, I_yy) and the y loop (roll, I_xx); drag per unit mass, 1/s,
+        and rate damping k_r/I, 1/s.
+
     Examples
     --------
     >>> import workbench as wb

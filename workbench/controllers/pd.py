@@ -64,6 +64,16 @@ def allocation_matrix(vehicle) -> np.ndarray:
     The dynamics room's :func:`workbench.dynamics.allocation.effectiveness` of the
     vehicle's nominal rotors (the matrix its :class:`~workbench.dynamics.Mixer` inverts).
 
+    Parameters
+    ----------
+    vehicle : Vehicle
+        Its ``rotors`` (positions, spin directions, k_f, k_m) are read.
+
+    Returns
+    -------
+    (4, n_rotors) array
+        Row 0: thrust per ω², N s²; rows 1–3: body torques per ω², N m s².
+
     Examples
     --------
     >>> from workbench.vehicles import load

@@ -41,6 +41,24 @@ def tustin_to_continuous(Ad, Bd, Cd, Dd, dt: float) -> ct.StateSpace:
     A = (2/dt)(Ad − I)(Ad + I)⁻¹, B = (I − dt A/2) Bd / dt, C = Cd (I − dt A/2),
     D = Dd − C Bd / 2.
 
+    Parameters
+    ----------
+    Ad : (n, n) array
+        Discrete state matrix.
+    Bd : (n, nu) array
+        Discrete input matrix.
+    Cd : (ny, n) array
+        Discrete output matrix.
+    Dd : (ny, nu) array
+        Discrete feedthrough.
+    dt : float
+        Sample time of the discretisation, s.
+
+    Returns
+    -------
+    control.StateSpace
+        The continuous-time system (A, B, C, D).
+
     Raises
     ------
     ModelError

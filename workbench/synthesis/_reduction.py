@@ -202,7 +202,8 @@ def balred(G, order: int, method: str = "truncate") -> ReducedModel:
     -------
     ReducedModel
         The reduced model ``G_r``, its order, the number of unstable modes kept, the
-        Hankel singular values of the stable part and the error bound.
+        Hankel singular values of ``G`` (``inf`` for the unstable modes) and the error
+        bound ``2 Σ_{i>r} σ_i``.
 
     Raises
     ------
