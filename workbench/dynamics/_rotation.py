@@ -124,6 +124,16 @@ def euler_to_quat(euler) -> np.ndarray:
 def quat_multiply(a, b) -> np.ndarray:
     """Hamilton product ``a (x) b`` of (..., 4) scalar-first quaternions.
 
+    Parameters
+    ----------
+    a, b : (..., 4) array
+        Quaternions ``[w, x, y, z]``, broadcast against each other (not normalised).
+
+    Returns
+    -------
+    (..., 4) array
+        The product ``a (x) b``, scalar first.
+
     Examples
     --------
     Two yaws of 45° make one of 90°; the identity leaves a quaternion unchanged.

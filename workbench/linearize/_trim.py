@@ -52,6 +52,18 @@ def opposite_rotor(vehicle, failed_rotor: int) -> int:
 
     The opposite rotor is the one whose arm points most nearly against the failed one's.
 
+    Parameters
+    ----------
+    vehicle : Vehicle
+        A quadrotor (another rotor count raises :class:`ModelError`).
+    failed_rotor : int
+        The failed rotor's number, 1..4.
+
+    Returns
+    -------
+    int
+        The opposite rotor's number, 1..4.
+
     Examples
     --------
     >>> import workbench as wb

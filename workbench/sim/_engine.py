@@ -504,6 +504,18 @@ def vehicle_seed(seed, i):
     """The SeedSequence vehicle ``i`` of a batch run with ``seed`` uses; pass
     ``seed=[vehicle_seed(seed, i)]`` to rerun that vehicle alone.
 
+    Parameters
+    ----------
+    seed : int or SeedSequence
+        The batch run's seed (an int ≥ 0, or the root SeedSequence, not consumed).
+    i : int
+        The vehicle's index in the batch, from 0.
+
+    Returns
+    -------
+    numpy.random.SeedSequence
+        Child ``i`` of the root: its entropy and pool size, spawn key extended by ``i``.
+
     Examples
     --------
     >>> import numpy as np

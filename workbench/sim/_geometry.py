@@ -15,6 +15,16 @@ def tilt_angle(q: np.ndarray) -> np.ndarray:
     ``cos(tilt) = R[2, 2] = 1 − 2 (x² + y²)`` for a unit quaternion; the
     quaternion is normalised first.
 
+    Parameters
+    ----------
+    q : (..., 4) array
+        Attitude quaternions, scalar first (need not be unit).
+
+    Returns
+    -------
+    (...,) array
+        Tilt angles, rad, in [0, π].
+
     Examples
     --------
     >>> import numpy as np

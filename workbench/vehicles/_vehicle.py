@@ -310,6 +310,12 @@ class Vehicle:
 def list_presets() -> list[str]:
     """Names of the vehicle presets shipped with the workbench.
 
+    Returns
+    -------
+    list of str
+        The preset names (file names of ``vehicles/presets/*.toml`` without the suffix),
+        sorted.
+
     Examples
     --------
     >>> list_presets()
