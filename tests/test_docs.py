@@ -152,3 +152,104 @@ def _documented_elsewhere(name: str, pages: set) -> bool:
     """A name that is the same object as an earlier public name links to that one's page."""
     obj = dict(public_names())[name]
     return any(other in pages for other, o in public_names() if o is obj and other != name)
+
+
+# Every public function documents its arguments and its result. The rule, checked on the
+# functions of ``public_names()`` (each object once):
+#
+# * every argument other than ``self``/``cls`` appears by name in ``Parameters``; a ``*args``
+#   or ``**kwargs`` argument may be written with or without its stars;
+# * a function that returns something has a ``Returns`` (or ``Yields``) section. It returns
+#   something unless it is annotated ``-> None`` or, unannotated, its body has no
+#   ``return <value>``. A generator function (or a context manager, whose wrapped function is
+#   a generator) yields rather than returns: ``Yields`` or ``Returns`` is accepted for it.
+# * classes are not checked here (only ``inspect.isfunction`` objects are): most public
+#   classes are records (dataclasses, pydantic models, result types) whose constructor
+#   arguments are their fields, and the codebase documents those under ``Attributes``, not
+#   ``Parameters``; a class's ``__init__`` is not a public name of its own.
+def _returns_something(func) -> bool:
+    import ast
+    import textwrap
+
+    ann = inspect.signature(func).return_annotation
+    if ann in (None, "None"):
+        return False
+    if ann is not inspect.Signature.empty:
+        return True
+    tree = ast.parse(textwrap.dedent(inspect.getsource(inspect.unwrap(func))))
+    body = tree.body[0]
+    nested = {
+        id(n)
+        for node in ast.walk(body)
+        if node is not body and isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+        for n in ast.walk(node)
+    }
+    return any(
+        isinstance(n, ast.Return) and n.value is not None and id(n) not in nested
+        for n in ast.walk(body)
+    )
+
+
+def _signature_problems(func) -> list[str]:
+    from numpydoc.docscrape import NumpyDocString
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        parsed = NumpyDocString(inspect.getdoc(func) or "")
+    documented = {
+        n.strip().lstrip("*") for entry in parsed["Parameters"] for n in entry.name.split(",")
+    }
+    out = [
+        f"parameter {p!r} not in Parameters"
+        for p in inspect.signature(func).parameters
+        if p not in ("self", "cls") and p not in documented
+    ]
+    yields = inspect.isgeneratorfunction(inspect.unwrap(func))
+    if (yields or _returns_something(func)) and not (parsed["Returns"] or parsed["Yields"]):
+        out.append("no Returns section")
+    return out
+
+
+def _public_functions():
+    seen, out = set(), []
+    for name, obj in public_names():
+        if inspect.isfunction(obj) and id(obj) not in seen:
+            seen.add(id(obj))
+            out.append((name, obj))
+    return out
+
+
+def test_public_functions_document_parameters_and_returns():
+    problems = {name: _signature_problems(f) for name, f in _public_functions()}
+    assert not {name: p for name, p in problems.items() if p}
+
+
+def test_the_signature_rule():
+    def f(x, *args, **kwargs):
+        """F.
+
+        Parameters
+        ----------
+        x : float
+            m.
+        *args, **kwargs
+            Passed on.
+
+        Returns
+        -------
+        float
+            m.
+        """
+        return x
+
+    def g(x) -> None:
+        """G."""
+
+    def h():
+        """H."""
+        return 1
+
+    assert not _signature_problems(f)
+    assert _signature_problems(g) == ["parameter 'x' not in Parameters"]
+    assert _signature_problems(h) == ["no Returns section"]
+    assert len(_public_functions()) > 50
