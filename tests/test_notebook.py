@@ -39,6 +39,28 @@ EXPECT = {
         ("FAIL",),
         4,  # pole map, γ sweep, error envelopes (step, hold), worst run (x, y)
     ),
+    "bebop2_sil": (
+        (
+            "bebop2_sil_study",
+            "pass [        mil/takeoff/realistic] u_z < −2 m g runaway, as the paper reports",
+            "pass [     nested/takeoff/realistic] no u_z < −2 m g runaway",
+            "min u_z -2818 N, |z| 123 m",
+            "Algorithm 1 gives acceptable flights",
+        ),
+        ("FAIL",),
+        4,  # pole map, spectral radii, altitude (ideal, realistic), rotor speeds
+    ),
+    "octorotor_it2fnn": (
+        (
+            "octorotor_nf_vs_pid",
+            "pass [ nf/stabilise/    ideal] Lyapunov (28): V(t) ≤ V(0)",
+            "FAIL [ nf/gusts    /realistic] Lyapunov (28): V(t) ≤ V(0)",  # the study's finding
+            "IT2-FNN 1.26 s, PID 2.34 s",
+            "≤ 0.12 rad, IT2-FNN better",
+        ),
+        ("FAIL [pid", "max_abs_roll_pitch: 0.1"),
+        4,  # pole map, Euler angles, weights and V(t), gust tilt
+    ),
 }
 
 
