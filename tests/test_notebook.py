@@ -61,6 +61,18 @@ EXPECT = {
         ("FAIL [pid", "max_abs_roll_pitch: 0.1"),
         4,  # pole map, Euler angles, weights and V(t), gust tilt
     ),
+    "spherical_uav_nndob": (
+        (
+            "spherical_uav_nndob",
+            "pass [nndob_si/disturbance /    ideal] disturbance estimate follows the applied torque",
+            "V is non-increasing",
+            "±0.4°      4.22, 2.16, 3.55°",
+            "±2°        5.23, 4.42, 4.94°",
+            "authority at hover 0.0188 N m < 0.02 N m",
+        ),
+        ("FAIL", "nndob_si/fault_within/realistic: did NOT"),
+        5,  # pole map, V₂ and Fig. 4, roll errors, torque estimate, yaw error after the fault
+    ),
 }
 
 
