@@ -133,7 +133,7 @@ class ProjectionInvariance(Certificate):
 
 
 def projection_invariance(t, w, M, tol: float = 1e-6) -> ProjectionInvariance:
-    """Check that weights stay in the ball ‖w‖ ≤ M along a trajectory (Theorem 1 of seed 000).
+    """Check that weights stay in the ball ‖w‖ ≤ M along a trajectory (Theorem 1 of the octorotor study).
 
     Parameters
     ----------
