@@ -111,14 +111,18 @@ def test_deep_nesting_and_huge_files_are_refused_before_parsing(tmp_path, capsys
     assert code == 2 and "expected at most 1048576" in capsys.readouterr().err
 
 
-def test_out_naming_a_file_fails_at_once_and_writes_nothing(tmp_path, capsys):
+def test_out_naming_a_file_fails_at_once_and_writes_nothing(tmp_path, capsys, monkeypatch):
     design = tmp_path / "toy.toml"
     design.write_text(toy_text(), encoding="utf-8")
     out = tmp_path / "a_file"
     out.write_text("not a folder")
-    t0 = time.perf_counter()
+    import workbench.pipeline as pl
+
+    def no_stage(*args, **kwargs):  # refused before any stage runs, not after the pipeline
+        raise AssertionError("the pipeline ran")
+
+    monkeypatch.setattr(pl, "run", no_stage)
     assert main(["run", str(design), "--out", str(out)]) == 2
-    assert time.perf_counter() - t0 < 30  # not after the whole pipeline: before any stage
     assert "--out" in capsys.readouterr().err
     assert listing(tmp_path) == {"toy.toml", "a_file"}
 
@@ -332,14 +336,16 @@ def test_sigkill_at_random_points_leaves_nothing_the_next_run_does_not_tidy(tmp_
         p.wait(timeout=60)
         # the previous good run is intact whatever the moment of the kill
         load_run(out / "toy-seed3")
-        assert (out / "toy-seed3" / "results.json").read_text().count('"schema": 2') == 1
+        # (or replaced by a complete rerun that finished before the kill: same design and
+        # seed, so the same checks; only the provenance times differ)
+        now = json.loads((out / "toy-seed3" / "results.json").read_text())
+        assert now["checks"] == json.loads(good)["checks"] and now["exit_code"] == 0
     # the next run tidies every leftover and writes a complete folder
     assert (
         subprocess.run([*WORKBENCH, "run", str(design), "--out", str(out)], env=ENV).returncode == 0
     )
     assert sorted(p.name for p in out.iterdir()) == ["toy-seed3"]
     assert json.loads((out / "toy-seed3" / "results.json").read_text())["exit_code"] == 0
-    assert json.loads(good)["exit_code"] == 0
 
 
 def test_runs_finishing_together_into_one_out_lose_nothing(tmp_path):

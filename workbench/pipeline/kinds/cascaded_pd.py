@@ -235,7 +235,8 @@ def analyse(ctx, results, sname, scenario, fidelity, sim, p_ref) -> list:
 
 
 def controller(ctx, results):
-    return build(ctx)
+    """The controller the gains stage built (its γ analysis is not run again)."""
+    return results["gains"].controller
 
 
 def describe(ctx, results) -> str:
