@@ -236,3 +236,76 @@ def test_none_clipping_sends_a_signed_speed_without_a_force_floor(rf):
     assert F_none.sum() < (np.sign(u["naive"]) * k_f * u["naive"] ** 2).sum()
     with pytest.raises(ModelError, match="'none'"):
         RotorFailureController(rf, ct.ss([], [], [], gain), rate_hz=100.0, clipping="floor")
+
+
+class _Twin:
+    """Closed loop on the compiled update; the NumPy reference path is fed the same samples
+    and must give the same rotor forces, K state and altitude integral at every sample."""
+
+    def __init__(self, fast, ref_ctrl):
+        self.fast, self.slow = fast, ref_ctrl
+        self.slow._compiled = False
+        self.rate_hz = fast.rate_hz
+        self.worst = 0.0
+        self.opposite_floored = 0
+        self.updates = 0
+
+    def reset(self, n):
+        self.fast.reset(n)
+        self.slow.reset(n)
+
+    def update(self, t, y, ref):
+        u = self.fast.update(t, y, ref)
+        u_ref = self.slow.update(t, y.copy(), ref)
+        k_f = self.fast._k_f
+        F, F_ref = (
+            np.sign(u[:, :4]) * k_f * u[:, :4] ** 2,
+            np.sign(u_ref[:, :4]) * k_f * u_ref[:, :4] ** 2,
+        )
+        scale = float(np.max(self.fast._f_max[np.isfinite(self.fast._f_max)], initial=1.0))
+        self.worst = max(self.worst, float(np.abs(F - F_ref).max()) / scale)
+        np.testing.assert_allclose(F, F_ref, rtol=0, atol=1e-12 * scale)
+        np.testing.assert_allclose(self.fast._xk, self.slow._xk, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(self.fast._zint, self.slow._zint, rtol=1e-12, atol=1e-15)
+        o = self.fast._o
+        self.opposite_floored += int(np.sum(F[:, o] == 0.0))
+        self.updates += 1
+        return u
+
+
+@pytest.mark.parametrize("law", ["rates", "exact"])
+@pytest.mark.parametrize("clipping", ["priority", "naive", "none"])
+@pytest.mark.parametrize("force_rate_max", [None, 200.0])
+@pytest.mark.parametrize("altitude", [None, AltitudeGains(kp=4.0, kd=4.0, ki=1.0)])
+def test_compiled_update_matches_the_numpy_reference(rf, law, clipping, force_rate_max, altitude):
+    K = lqg(rf)
+    kw = dict(
+        rate_hz=500.0,
+        z_ref=Z_REF,
+        law=law,
+        clipping=clipping,
+        force_rate_max=force_rate_max,
+        altitude=altitude,
+    )
+    twin = _Twin(RotorFailureController(rf, K, **kw), RotorFailureController(rf, K, **kw))
+    fid = Fidelity.resolve("realistic")
+    if clipping == "none":
+        fid = Fidelity(**{**fid.to_dict(), "reversible_rotors": True})
+    x0 = initial_states(rf)
+    # a 1 rad/s spin deficit on top: the opposite rotor is asked to push down at first
+    x0[:, 12] -= 1.0
+    ref = np.array([0.02, -0.02, 0.5, Z_REF + 0.1])  # 4 columns: attitude, yaw rate and z
+    res = simulate(
+        load("bebop2"),
+        twin,
+        x0,
+        1.0,
+        dt=1e-3,
+        fidelity=fid,
+        ref=ref,
+        faults=[RotorLoss(0.0, rotor=1)],
+        seed=3,
+    )
+    assert twin.updates == 500 and all(o.value == "ok" for o in res.outcome)
+    if clipping != "none":  # the floor on the opposite rotor was exercised
+        assert twin.opposite_floored > 0

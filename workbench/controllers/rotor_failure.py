@@ -30,8 +30,19 @@ import numpy as np
 
 from ..dynamics import quat_to_euler
 from ..errors import ModelError
+from ._rotor_failure_kernel import (
+    CLIP_NAIVE,
+    CLIP_NONE,
+    CLIP_PRIORITY,
+    LAW_EXACT,
+    LAW_RATES,
+    gyro_linearisation,
+    rotor_failure_kernel,
+)
 
 __all__ = ["AltitudeGains", "RotorFailureController", "tustin_to_continuous"]
+
+_CLIP_CODES = {"priority": CLIP_PRIORITY, "naive": CLIP_NAIVE, "none": CLIP_NONE}
 
 
 def tustin_to_continuous(Ad, Bd, Cd, Dd, dt: float) -> ct.StateSpace:
@@ -179,6 +190,9 @@ class RotorFailureController:
     (True, 0.0)
     """
 
+    #: run :meth:`update` through the compiled kernel (False: the NumPy reference path)
+    _compiled = True
+
     def __init__(
         self,
         model,
@@ -222,6 +236,7 @@ class RotorFailureController:
         self._pair_idx = [i - 1 for i in model.pair]
         rem = [i - 1 for i in model.remaining]
         self._G_pair = model.G[:2][:, [rem.index(i) for i in self._pair_idx]]
+        self._Gp_inv = np.ascontiguousarray(np.linalg.inv(self._G_pair))
         continuous = K.dt == 0 or K.dt is None
         is_static = K.nstates == 0
         if continuous:
@@ -320,25 +335,13 @@ class RotorFailureController:
         eul = quat_to_euler(q / np.linalg.norm(q, axis=-1, keepdims=True))
         return np.column_stack([eul[:, 0], eul[:, 1], x[:, 12] - self.model.r_bar])
 
-    def update(self, t: float, y, ref) -> np.ndarray:
-        """Rotor speed commands (N, nu) from the measured state.
-
-        Parameters
-        ----------
-        t : float, s
-        y : (N, nx) array
-            Simulator state (possibly noisy).
-        ref : None or (N, nref) array
-            None: regulate to [0, 0, 0] and the altitude set point. nref = 1: [z_ref];
-            3: [φ_ref, θ_ref, (r − r̄)_ref]; 4: those and z_ref.
-        """
+    def _inputs(self, y, ref):
+        """(X, r3, z_ref) of one update: validated state rows, attitude/yaw-rate reference
+        and altitude set point (the first update's altitude when none is set)."""
         X = np.atleast_2d(np.asarray(y, float))
         n = X.shape[0]
         if n != self._n:
             raise ModelError(f"update: y has {n} rows, the controller was reset for {self._n}")
-        rf = self.model
-        x5 = rf.state_from_full(X)
-        ymeas = x5[:, [0, 1, 4]]
         r3 = np.zeros((n, 3))
         z_ref = self._zref
         if ref is not None:
@@ -351,6 +354,127 @@ class RotorFailureController:
                 raise ModelError(f"ref: expected 1, 3 or 4 columns, got shape {R.shape}")
         if z_ref is None:
             self._zref = z_ref = X[:, 2].copy()
+        return X, r3, z_ref
+
+    def _kernel_constants(self):
+        """Arrays the compiled update reads, from the model (built once per model)."""
+        rf = self.model
+        cached = getattr(self, "_kconst", None)
+        if cached is not None and cached[0] is rf:
+            return cached[1]
+        veh = rf.vehicle
+        T = rf.T
+        Ti = np.linalg.inv(rf.T_u)
+        inertia = np.array(rf.inertia, dtype=float, order="C")  # a copy
+        rem = np.array([i - 1 for i in rf.remaining], dtype=np.int64)
+        const = dict(
+            r_bar=float(rf.r_bar),
+            ys=np.ascontiguousarray(np.asarray(rf.scaling.y, float)),
+            us=np.ascontiguousarray(np.asarray(rf.scaling.u, float)),
+            Ti=np.ascontiguousarray(Ti),
+            Iner=inertia,
+            Jlin=np.ascontiguousarray(gyro_linearisation(inertia, float(rf.r_bar))),
+            Axi=np.ascontiguousarray((T @ rf.A @ np.linalg.inv(T))[2:]),
+            Bxi=np.ascontiguousarray((T @ rf.B)[2:]),
+            tau_bar=np.ascontiguousarray(np.asarray(rf.trim.wrench[1:4], float)),
+            k_r=np.ascontiguousarray(np.broadcast_to(np.asarray(rf.k_r, float), (3,))),
+            h_gyro=float(rf.h_bar) if rf.rotor_gyro else 0.0,
+            m=float(veh.mass),
+            g=float(veh.g),
+            u_bar=np.ascontiguousarray(np.asarray(rf.u_bar, float)),
+            Ginv=np.ascontiguousarray(np.linalg.inv(rf.G)),
+            rem=rem,
+        )
+        self._kconst = (rf, const)
+        return const
+
+    def update(self, t: float, y, ref) -> np.ndarray:
+        """Rotor speed commands (N, nu) from the measured state.
+
+        Parameters
+        ----------
+        t : float, s
+        y : (N, nx) array
+            Simulator state (possibly noisy).
+        ref : None or (N, nref) array
+            None: regulate to [0, 0, 0] and the altitude set point. nref = 1: [z_ref];
+            3: [φ_ref, θ_ref, (r − r̄)_ref]; 4: those and z_ref.
+
+        Returns
+        -------
+        (N, nu) array
+            Rotor speed commands, rad/s (the failed rotor's 0; flaps, if any, 0).
+        """
+        if not self._compiled:
+            return self._update_reference(t, y, ref)
+        X, r3, z_ref = self._inputs(y, ref)
+        n = X.shape[0]
+        X = np.ascontiguousarray(X)
+        r3 = np.ascontiguousarray(r3)
+        zr = np.zeros(n) if z_ref is None else np.ascontiguousarray(z_ref, dtype=float)
+        kc = self._kernel_constants()
+        alt = self.altitude
+        has_prev = self.force_rate_max is not None and self._F_prev is not None
+        if self._F_prev is None or not self._F_prev.flags.writeable:
+            self._F_prev = np.zeros((n, 4))
+        step = self.force_rate_max / self.rate_hz if self.force_rate_max is not None else 0.0
+        out = np.empty((n, self._nu))
+        rotor_failure_kernel(
+            X,
+            r3,
+            zr,
+            self._xk,
+            self._zint,
+            self._F_prev,
+            has_prev,
+            out,
+            kc["r_bar"],
+            kc["ys"],
+            kc["us"],
+            self.scaled,
+            self._Ad,
+            self._Bd,
+            self._Cd,
+            self._Dd,
+            LAW_RATES if self.law == "rates" else LAW_EXACT,
+            kc["Ti"],
+            kc["Iner"],
+            kc["Jlin"],
+            kc["Axi"],
+            kc["Bxi"],
+            kc["tau_bar"],
+            kc["k_r"],
+            kc["h_gyro"],
+            alt is not None,
+            0.0 if alt is None else float(alt.kp),
+            0.0 if alt is None else float(alt.kd),
+            0.0 if alt is None else float(alt.ki),
+            kc["m"],
+            kc["g"],
+            self.rate_hz,
+            self._alt_dir,
+            kc["u_bar"],
+            kc["Ginv"],
+            kc["rem"],
+            _CLIP_CODES[self.clipping],
+            self._o,
+            self._pair_idx[0],
+            self._pair_idx[1],
+            self._Gp_inv,
+            self._f_max,
+            step,
+            self.model.failed_rotor - 1,
+            self._k_f,
+        )
+        return out
+
+    def _update_reference(self, t: float, y, ref) -> np.ndarray:
+        """The NumPy implementation of :meth:`update` (the compiled kernel's reference)."""
+        X, r3, z_ref = self._inputs(y, ref)
+        n = X.shape[0]
+        rf = self.model
+        x5 = rf.state_from_full(X)
+        ymeas = x5[:, [0, 1, 4]]
         # K in negative feedback on the (scaled) error
         e = r3 - ymeas
         if self.scaled:
