@@ -13,6 +13,7 @@ or :class:`~workbench.controllers.HoverLoopController` on a hover model.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -25,7 +26,14 @@ from .._base import Bool, Int, Num, Spec, VariantBase, field
 from .._kinds import Kind, VariantStage, register
 from ._lti import diag_tf, frequency_grid, sigma, step
 
-__all__ = ["HinfLoopsynSpec", "SynthesisResult", "ReductionResult", "CertificatesResult"]
+__all__ = [
+    "HinfLoopsynSpec",
+    "SynthesisResult",
+    "ReductionResult",
+    "CertificatesResult",
+    "loop_functions",
+    "disturbance_steps",
+]
 
 
 # ------------------------------------------------------------------ the design-file table
@@ -265,6 +273,8 @@ class CertificatesResult(Result):
     items: tuple
     margins: dict
     cl_poles_discrete: np.ndarray
+    loops: dict = dataclasses.field(default_factory=dict)
+    loops_summary: dict = dataclasses.field(default_factory=dict)
     sensitivity: Any = live()
     closed_loop_discrete: Any = live()
     check_list: tuple = live(())
@@ -483,6 +493,163 @@ def reduce_order(ctx, synthesis: SynthesisResult) -> ReductionResult:
     )
 
 
+def _response(sys, omega: np.ndarray) -> np.ndarray:
+    """(W, ny, nu) frequency response of a continuous system at ``omega`` (rad/s)."""
+    import control as ct
+
+    r = np.asarray(ct.ss(sys)(1j * np.asarray(omega, float), squeeze=False))
+    return np.moveaxis(r, -1, 0)
+
+
+def _sv(M: np.ndarray) -> np.ndarray:
+    """(k, W) singular values of a (W, p, q) response, largest first."""
+    return np.linalg.svd(M, compute_uv=False).T
+
+
+def loop_functions(G, K, omega) -> dict:
+    """Singular values of the closed-loop functions of the loop G K (negative feedback).
+
+    Each function is formed at every frequency from the responses G(jω) and K(jω):
+    S_o = (I + G K)⁻¹ and T_o = G K S_o at the plant output, S_i = (I + K G)⁻¹ and
+    T_i = K G S_i at the plant input, K S_o (output disturbance or sensor noise to the
+    plant input: the control effort) and S_o G (input disturbance to the output).
+
+    Parameters
+    ----------
+    G : LTI system
+        Continuous plant, ny outputs and nu inputs.
+    K : LTI system
+        Continuous controller, nu outputs and ny inputs.
+    omega : (W,) array
+        Frequencies, rad/s.
+
+    Returns
+    -------
+    dict of str -> (k, W) array
+        ``S_out``, ``T_out`` (k = ny), ``S_in``, ``T_in`` (k = nu), ``KS``, ``SG``
+        (k = min(ny, nu)): singular values, largest first.
+
+    Examples
+    --------
+    G = 1/(s + 1) with K = 2: S = (s + 1)/(s + 3), 1/3 at low frequency.
+
+    >>> import control, numpy as np
+    >>> f = loop_functions(control.tf([1], [1, 1]), control.tf([2], [1]), np.array([1e-4, 1e4]))
+    >>> [round(float(x), 4) for x in f["S_out"][0]], round(float(f["KS"][0, -1]), 4)
+    ([0.3333, 1.0], 2.0)
+    """
+    w = np.asarray(omega, float)
+    Gw, Kw = _response(G, w), _response(K, w)
+    ny, nu = Gw.shape[1], Gw.shape[2]
+    So = np.linalg.inv(np.eye(ny) + Gw @ Kw)
+    Si = np.linalg.inv(np.eye(nu) + Kw @ Gw)
+    return {
+        "S_out": _sv(So),
+        "T_out": _sv(Gw @ Kw @ So),
+        "S_in": _sv(Si),
+        "T_in": _sv(Kw @ Gw @ Si),
+        "KS": _sv(Kw @ So),
+        "SG": _sv(So @ Gw),
+    }
+
+
+def disturbance_steps(G, K, t) -> dict:
+    """Responses of the plant output to unit disturbance steps, loop G K closed.
+
+    Parameters
+    ----------
+    G : LTI system
+        Continuous plant.
+    K : LTI system
+        Continuous controller (negative feedback).
+    t : (T,) array
+        Times, s, from 0.
+
+    Returns
+    -------
+    dict of str -> (T, ny, n) array
+        ``output``: y = S_o d for a step d added to the output (n = ny); ``input``:
+        y = S_o G d for a step d added to the plant input (n = nu).
+
+    Examples
+    --------
+    G = 1/(s + 1) with K = 2: an output step is first seen whole, then 1/3 of it stays;
+    an input step settles at G S (0) = 1/3.
+
+    >>> import control, numpy as np
+    >>> r = disturbance_steps(control.tf([1], [1, 1]), control.tf([2], [1]), np.linspace(0, 8, 81))
+    >>> round(float(r["output"][0, 0, 0]), 3), round(float(r["output"][-1, 0, 0]), 3)
+    (1.0, 0.333)
+    >>> round(float(r["input"][-1, 0, 0]), 3)
+    0.333
+    """
+    import control as ct
+
+    G, K = ct.ss(G), ct.ss(K)
+    n = G.noutputs
+    S = ct.feedback(ct.ss([], [], [], np.eye(n)), G * K)
+    return {"output": step(S, t), "input": step(ct.feedback(G, K), t)}
+
+
+def _peak(G, K, omega, which: str) -> tuple[float, float]:
+    """Largest σ of a loop function and its frequency, refined around the grid's peak."""
+    sv = loop_functions(G, K, omega)[which][0]
+    i = int(np.argmax(sv))
+    lo, hi = omega[max(i - 1, 0)], omega[min(i + 1, len(omega) - 1)]
+    fine = np.geomspace(lo, hi, 201)
+    svf = loop_functions(G, K, fine)[which][0]
+    j = int(np.argmax(svf))
+    if svf[j] > sv[i]:
+        return float(svf[j]), float(fine[j])
+    return float(sv[i]), float(omega[i])
+
+
+def _loops(synthesis, reduction, rate_hz: float) -> tuple[dict, dict]:
+    """The loop functions and disturbance steps of the full and the reduced loop."""
+    import control as ct
+
+    G = synthesis.G
+    K, Kr = reduction.K_full, reduction.K_reduced
+    w0 = np.asarray(synthesis.omega, float)
+    nyquist = math.pi * rate_hz
+    omega = np.geomspace(w0[0], max(w0[-1], 2.0 * nyquist), 400)
+    wc = max(float(synthesis.crossover), 1e-3)
+    # long enough for the slowest closed-loop mode of either loop to settle (5 time
+    # constants), at least 15/ω_c, at most 400/ω_c
+    slow = min(
+        float(np.min(np.abs(np.linalg.eigvals(np.asarray(ct.feedback(ct.ss(G), ct.ss(C)).A)).real)))
+        for C in (K, Kr)
+    )
+    t_end = min(max(15.0 / wc, 5.0 / max(slow, 1e-12)), 400.0 / wc)
+    t = np.linspace(0.0, t_end, 1200)
+    arrays: dict = {"omega": omega, "t": t}
+    summary: dict = {"nyquist": nyquist, "crossover": wc}
+    for tag, C in (("full", K), ("reduced", Kr)):
+        f = loop_functions(G, C, omega)
+        for k, v in f.items():
+            arrays[f"{k}_{tag}"] = v
+        d = disturbance_steps(G, C, t)
+        arrays[f"dist_output_{tag}"] = d["output"]
+        arrays[f"dist_input_{tag}"] = d["input"]
+        for which in ("S_out", "T_out", "S_in", "T_in", "KS", "SG"):
+            peak, wpk = _peak(G, C, omega, which)
+            summary[f"peak_{which}_{tag}"] = peak
+            summary[f"peak_{which}_{tag}_frequency"] = wpk
+        summary[f"KS_nyquist_{tag}"] = float(loop_functions(G, C, np.array([nyquist]))["KS"][0, 0])
+        Dk = np.asarray(ct.ss(C).D, float)
+        summary[f"K_D_{tag}"] = float(np.linalg.norm(Dk, 2)) if Dk.size else 0.0
+        summary[f"dist_output_final_{tag}"] = float(np.max(np.abs(d["output"][-1])))
+        summary[f"dist_input_peak_{tag}"] = float(np.max(np.abs(d["input"])))
+        summary[f"dist_input_final_{tag}"] = float(np.max(np.abs(d["input"][-1])))
+    scale = max(float(np.max(arrays["S_out_full"])), 1e-12)
+    summary["input_output_differ"] = bool(
+        arrays["S_out_full"].shape != arrays["S_in_full"].shape
+        or np.max(np.abs(arrays["S_out_full"] - arrays["S_in_full"])) > 1e-6 * scale
+        or np.max(np.abs(arrays["S_out_reduced"] - arrays["S_in_reduced"])) > 1e-6 * scale
+    )
+    return arrays, summary
+
+
 def closed_loops(G, K, rate_hz: float):
     """The loops the certificates are about.
 
@@ -645,10 +812,13 @@ def certify(ctx, synthesis: SynthesisResult, reduction: ReductionResult) -> Cert
         "phase_margin_input_loops": [float(lm.phase_margin) for lm in m_in.loops],
         "plant_states": int(G.nstates),
     }
+    loops, loops_summary = _loops(synthesis, reduction, rate)
     return CertificatesResult(
         items=tuple(items),
         margins=margins,
         cl_poles_discrete=np.linalg.eigvals(np.asarray(disc.A)),
+        loops=loops,
+        loops_summary=loops_summary,
         sensitivity=S,
         closed_loop_discrete=disc,
         check_list=checks,

@@ -18,7 +18,6 @@ from .._blocks import (
     StageState,
     Table,
     complex_list,
-    dict_table,
     fmt,
     slug,
     verdict_cell,
@@ -66,8 +65,36 @@ def _loop_shapes(run, v, syn):
     )
     if syn and syn.get("fit"):
         out += [
-            Para("How closely the achieved loop follows the target:"),
-            dict_table(syn["fit"], cls="fit"),
+            Para(
+                "How closely the achieved loop G K follows the target G_d, band by band "
+                "(ω_c the crossover): below the crossover the shortfall is the most σ_min(G K) "
+                "falls short of |G_d|, above it the excess is the most σ_max(G K) rises above "
+                "|G_d| (≤ 0 dB: met); the mean deviation is the band's mean |dB| distance of "
+                "the singular values' geometric mean from |G_d|."
+            ),
+            Table(
+                (
+                    "band",
+                    "from (rad/s)",
+                    "to (rad/s)",
+                    "shortfall (dB)",
+                    "excess (dB)",
+                    "mean deviation (dB)",
+                ),
+                tuple(
+                    (
+                        r.get("band"),
+                        r.get("w_lo"),
+                        r.get("w_hi"),
+                        r.get("shortfall_db"),
+                        r.get("excess_db"),
+                        r.get("mean_dev_db"),
+                    )
+                    for r in syn["fit"]
+                ),
+                cls="fit",
+                numeric=(False, True, True, True, True, True),
+            ),
         ]
     return out
 
@@ -232,6 +259,226 @@ def _controller(run, v, red):
     return out
 
 
+# the closed-loop functions the certificates stage saves (``loops/<name>_<full|reduced>``)
+_LOOP_NAMES = {
+    "S_out": "S_o = (I + G K)⁻¹",
+    "T_out": "T_o = G K (I + G K)⁻¹",
+    "S_in": "S_i = (I + K G)⁻¹",
+    "T_in": "T_i = K G (I + K G)⁻¹",
+    "KS": "K S_o",
+    "SG": "S_o G",
+}
+
+
+def _db(x) -> str:
+    x = float(x)
+    return fmt(20.0 * np.log10(x)) + " dB" if x > 0 else "−∞ dB"
+
+
+def _sigma_figure(run, v, fid, caption, curves, title, *, nyquist=None):
+    """A σ plot of ``curves`` (label -> loops array name) from the certificates stage."""
+    st = f"{v}/certificates"
+    keys = {label: f"{st}/loops/{k}" for label, k in curves.items()}
+
+    def draw():
+        fig, (ax,) = F.new_axes(width=6.4, height=3.4)
+        F.sigma_plot(
+            run.array(f"{st}/loops/omega"),
+            {label: run.array(k) for label, k in keys.items()},
+            ax=ax,
+            title=title,
+        )
+        if nyquist:
+            ax.axvline(nyquist, color="0.3", lw=0.8, ls=":")
+            ax.annotate(
+                "Nyquist",
+                (nyquist, 0.02),
+                xycoords=("data", "axes fraction"),
+                fontsize=7,
+                ha="right",
+                rotation=90,
+            )
+        return fig
+
+    return Figure(f"{slug(v)}-{fid}", caption, draw, (f"{st}/loops/omega", *keys.values()), st)
+
+
+def _disturbance_figure(run, v, which, caption, title):
+    st = f"{v}/certificates"
+    keys = {tag: f"{st}/loops/dist_{which}_{tag}" for tag in ("full", "reduced")}
+
+    def draw():
+        fig, (ax,) = F.new_axes(width=6.4, height=3.2)
+        F.step_plot(
+            run.array(f"{st}/loops/t"),
+            {tag: run.array(k) for tag, k in keys.items()},
+            ax=ax,
+            title=title,
+            ylabel="output (scaled)",
+        )
+        return fig
+
+    return Figure(f"{slug(v)}-dist-{which}", caption, draw, (f"{st}/loops/t", *keys.values()), st)
+
+
+def _closed_loops(run, v, cert):
+    """σ(S), σ(T), σ(KS), σ(SG) of the full and reduced loops; disturbance steps."""
+    st = f"{v}/certificates"
+    out = [Heading("Closed-loop functions and disturbance responses"), StageState(st)]
+    sm = (cert or {}).get("loops_summary") or {}
+    if not sm:
+        return out
+    differ = bool(sm.get("input_output_differ"))
+    out.append(
+        Para(
+            "The loop functions of the design plant G (scaled, continuous) closed with the full "
+            "controller K and with the reduced controller K_r, negative feedback. "
+            + (
+                "S and T differ at the plant output and at the plant input (a multivariable "
+                "loop: G K ≠ K G), so both are shown. "
+                if differ
+                else "S and T at the plant input equal those at the plant output here, so only "
+                "the output ones are shown. "
+            )
+            + "K S_o maps sensor noise and output disturbances to the plant input (the control "
+            "effort); S_o G maps an input disturbance to the output."
+        )
+    )
+    both = ("full", "reduced")
+    out.append(
+        _sigma_figure(
+            run,
+            v,
+            "loops-out",
+            "Singular values of the sensitivity S_o and the complementary sensitivity T_o at the "
+            "plant output (S_o + T_o = I), full and reduced controller.",
+            {
+                f"{n} {tag}": f"{k}_{tag}"
+                for k, n in (("S_out", "S"), ("T_out", "T"))
+                for tag in both
+            },
+            "at the plant output: S_o and T_o",
+        )
+    )
+    if differ:
+        out.append(
+            _sigma_figure(
+                run,
+                v,
+                "loops-in",
+                "Singular values of S_i and T_i at the plant input (the loop broken at the "
+                "actuators), full and reduced controller.",
+                {
+                    f"{n} {tag}": f"{k}_{tag}"
+                    for k, n in (("S_in", "S"), ("T_in", "T"))
+                    for tag in both
+                },
+                "at the plant input: S_i and T_i",
+            )
+        )
+    out.append(
+        _sigma_figure(
+            run,
+            v,
+            "loops-ks",
+            "Singular values of K S_o (noise and output disturbance to control effort) and "
+            "S_o G (input disturbance to output); the dotted line is the controller's Nyquist "
+            "frequency.",
+            {f"{n} {tag}": f"{k}_{tag}" for k, n in (("KS", "KS"), ("SG", "SG")) for tag in both},
+            "K S_o and S_o G",
+            nyquist=sm.get("nyquist"),
+        )
+    )
+    ms = next(
+        (
+            c.get("value")
+            for c in (cert.get("items") or [])
+            if str(c.get("name", "")).startswith("bounded-real")
+        ),
+        None,
+    )
+    rows = []
+    for k in ("S_out", "T_out", "S_in", "T_in", "KS", "SG"):
+        if not differ and k in ("S_in", "T_in"):
+            continue
+        pf, pr = sm.get(f"peak_{k}_full"), sm.get(f"peak_{k}_reduced")
+        if pf is None or pr is None:
+            continue
+        rows.append(
+            (
+                f"peak σ̄({_LOOP_NAMES[k]})",
+                f"{fmt(pf)} ({_db(pf)})",
+                f"{fmt(pr)} ({_db(pr)})",
+                fmt(sm.get(f"peak_{k}_reduced_frequency")),
+            )
+        )
+    if ms is not None:
+        rows.append(("certified bound on M_s (bounded-real LMI, reduced loop)", "", fmt(ms), ""))
+    if "KS_nyquist_full" in sm:
+        rows.append(
+            (
+                f"σ̄(K S_o) at the Nyquist frequency {fmt(sm['nyquist'])} rad/s",
+                f"{fmt(sm['KS_nyquist_full'])} ({_db(sm['KS_nyquist_full'])})",
+                f"{fmt(sm['KS_nyquist_reduced'])} ({_db(sm['KS_nyquist_reduced'])})",
+                "",
+            )
+        )
+        rows.append(
+            (
+                "σ̄(D_K): the controller's direct feedthrough (the level of K S_o as ω → ∞)",
+                fmt(sm.get("K_D_full")),
+                fmt(sm.get("K_D_reduced")),
+                "",
+            )
+        )
+    for key, name in (
+        ("dist_output_final", "largest output left by a unit output-disturbance step, at the end"),
+        ("dist_input_peak", "largest output excursion after a unit input-disturbance step"),
+        ("dist_input_final", "largest output left by a unit input-disturbance step, at the end"),
+    ):
+        if f"{key}_full" in sm:
+            rows.append((name, fmt(sm[f"{key}_full"]), fmt(sm[f"{key}_reduced"]), ""))
+    out.append(
+        Table(
+            ("quantity", "full K", "reduced K_r", "at (rad/s, reduced)"),
+            tuple(rows),
+            cls="loops",
+            numeric=(False, True, True, True),
+        )
+    )
+    t_end = None
+    key = f"{st}/loops/t"
+    if key in run.arrays and run.arrays[key].size:
+        t_end = float(run.arrays[key][-1])
+    span = (
+        f" over {fmt(t_end)} s (five time constants of the slowest closed-loop mode)"
+        if t_end
+        else ""
+    )
+    out += [
+        _disturbance_figure(
+            run,
+            v,
+            "output",
+            "Output-disturbance step: a unit step (scaled units) added to each output channel, "
+            f"the same channel's response y = S_o d{span}; full (solid) and reduced (dashed) "
+            "controller.",
+            "output disturbance: y = S_o d, diagonal channels",
+        ),
+        _disturbance_figure(
+            run,
+            v,
+            "input",
+            "Input-disturbance step: a unit step (scaled units) added to each plant input, the "
+            f"matching output channel's response y = S_o G d{span}; full (solid) and reduced "
+            "(dashed) controller. What is left at the end is S_o G at ω = 0 (zero only "
+            "with integral action in the loop).",
+            "input disturbance: y = S_o G d, diagonal channels",
+        ),
+    ]
+    return out
+
+
 def _certificates(run, v, cert):
     st = f"{v}/certificates"
     out = [Heading("Certificates"), StageState(st)]
@@ -297,5 +544,6 @@ def section(run, variant: str) -> list:
     out += _synthesis(run, variant, syn)
     out += _reduction(run, variant, red)
     out += _controller(run, variant, red)
+    out += _closed_loops(run, variant, cert)
     out += _certificates(run, variant, cert)
     return out
