@@ -523,6 +523,10 @@ def test_reversible_rotors_pull_with_signed_thrust_and_torque():
     s = w * np.abs(w)
     assert math.isclose(xd[5], kf * s.sum() / v.mass - v.g, rel_tol=1e-12)
     tau_z = sum(r.spin * r.k_m * si for r, si in zip(v.rotors, s))
+    # plus the reaction to the rotors' acceleration toward the hover command, s_i J_r dΩ_i/dt
+    dw = (m.hover_input(1)[0] - w) / v.rotors[0].tau_m
+    np.testing.assert_allclose(xd[m.ROTOR], dw, rtol=1e-12)
+    tau_z += sum(r.spin * r.inertia * di for r, di in zip(v.rotors, dw))
     assert math.isclose(xd[12], tau_z / v.inertia[2, 2], rel_tol=1e-12)
     tau_x = sum(r.position[1] * r.k_f * si for r, si in zip(v.rotors, s))
     assert math.isclose(xd[10], tau_x / v.inertia[0, 0], rel_tol=1e-12, abs_tol=1e-9)

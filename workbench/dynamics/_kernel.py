@@ -21,7 +21,9 @@ Packed arguments (built once by :class:`~workbench.dynamics.Model`):
 * ``flags``: bit 1 instant motors, bit 2 saturate, bit 4 rotor gyroscopic torque, bit 8
   reversible rotors (thrust ``k_f Ω|Ω|``, reaction torque ``k_m Ω|Ω|``, speeds clipped to
   ``[-omega_max, omega_max]``; physically impossible for fixed-pitch rotors, "as in the paper"
-  runs only)
+  runs only), bit 16 the body's reaction to rotor acceleration ``s_i J_r dΩ_i/dt`` about z_B
+  (the motor torque that spins rotor i up acts on the body too; lagged motors only, an
+  instantaneous motor has no finite dΩ/dt)
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ __all__ = [
     "SATURATE",
     "GYRO",
     "REVERSIBLE",
+    "ROTOR_ACCEL",
     "LANES",
 ]
 
@@ -50,7 +53,7 @@ NP = 6
 _RX, _RY, _RZ, _SPIN, _KF, _KM, _OMIN, _OMAX, _TAU, _RMAX, _JR = range(11)
 NR = 11
 # bits of ``flags``
-INSTANT, SATURATE, GYRO, REVERSIBLE = 1, 2, 4, 8
+INSTANT, SATURATE, GYRO, REVERSIBLE, ROTOR_ACCEL = 1, 2, 4, 8, 16
 
 
 #: vehicles per chunk. Chunks are stored lane-minor ((rows, LANES), a "structure of arrays")
@@ -77,6 +80,7 @@ def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, flags, acc):
     saturate = (flags & 2) != 0
     gyro = (flags & 4) != 0
     rev = (flags & 8) != 0
+    racc = (flags & 16) != 0
     nr = rot.shape[0]
     mass = sp[_MASS]
     g = sp[_G]
@@ -107,6 +111,9 @@ def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, flags, acc):
         ry = rot[i, _RY]
         sjr = spin * rot[i, _JR]
         lag = not (instant or tau == 0.0)
+        # reaction to the rotor's acceleration: the rotor spins about -s_i z_B, the motor
+        # torque J_r dΩ/dt that speeds it up pushes the body the other way, +s_i J_r dΩ/dt
+        react = racc and lag and sjr != 0.0
         xi = x[13 + i]
         ui = u[i]
         ei = eff[i]
@@ -123,6 +130,8 @@ def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, flags, acc):
                 if saturate:
                     d = _clip(d, -rm, rm)
                 oi[l] = d
+                if react:
+                    tz[l] += sjr * d
             else:
                 w = c
                 oi[l] = 0.0

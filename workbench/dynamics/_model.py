@@ -41,6 +41,11 @@ class Env:
         range. False reproduces "as in the paper" runs without input limits.
     rotor_gyro : bool, default True
         Include the rotor gyroscopic torque ``-omega x sum h_i`` (zero when J_r = 0).
+    rotor_accel : bool, default True
+        Include the body's reaction to rotor acceleration, ``sum_i s_i J_r dOmega_i/dt`` about
+        z_B (the motor torque that changes a rotor's speed acts on the body too; zero when
+        J_r = 0 and with instantaneous motors). False gives the common simplified model that
+        keeps only the aerodynamic reaction torque ``s_i k_m Omega_i^2``.
     reversible : bool, default False
         Rotors that can pull: thrust ``k_f Ω|Ω|`` and reaction torque ``k_m Ω|Ω|`` (a negative
         speed gives negative thrust), speed limits ``[-omega_max, omega_max]`` when
@@ -87,6 +92,7 @@ class Env:
         saturate: bool = True,
         rotor_gyro: bool = True,
         reversible: bool = False,
+        rotor_accel: bool = True,
     ):
         if not (isinstance(n, (int, np.integer)) and n >= 1):
             raise ModelError(f"Env: n: expected an integer >= 1, got {n!r}")
@@ -101,6 +107,7 @@ class Env:
         self.saturate = bool(saturate)
         self.rotor_gyro = bool(rotor_gyro)
         self.reversible = bool(reversible)
+        self.rotor_accel = bool(rotor_accel)
 
     def _set(self, which, value, name):
         try:
@@ -155,12 +162,14 @@ class Env:
 
     @property
     def flags(self) -> int:
-        """Kernel flag bits (instant motors, saturate, rotor gyro, reversible rotors)."""
+        """Kernel flag bits (instant motors, saturate, rotor gyro, reversible rotors, rotor
+        acceleration reaction)."""
         return (
             (K.INSTANT if self.instant_motors else 0)
             | (K.SATURATE if self.saturate else 0)
             | (K.GYRO if self.rotor_gyro else 0)
             | (K.REVERSIBLE if self.reversible else 0)
+            | (K.ROTOR_ACCEL if self.rotor_accel else 0)
         )
 
     def copy(self) -> Env:
@@ -172,6 +181,7 @@ class Env:
             saturate=self.saturate,
             rotor_gyro=self.rotor_gyro,
             reversible=self.reversible,
+            rotor_accel=self.rotor_accel,
         )
         e._e3[...] = self._e3
         e._eff[...] = self._eff
@@ -188,7 +198,7 @@ class Env:
         return (
             f"Env(n={self.n}, n_rotors={self.n_rotors}, instant_motors={self.instant_motors}, "
             f"saturate={self.saturate}, rotor_gyro={self.rotor_gyro}, "
-            f"reversible={self.reversible})"
+            f"reversible={self.reversible}, rotor_accel={self.rotor_accel})"
         )
 
 
@@ -204,7 +214,8 @@ class Model:
     eq. (4); docs/studies/spherical_uav_nndob.md)
     and reaction torque ``e_i s_i k_m Omega_i^2`` about +z_B; first-order motor lag
     ``tau_m dOmega/dt + Omega = Omega_cmd`` with optional rate limit and speed limits; rotor
-    gyroscopic torque ``-omega x sum_i (-s_i J_r Omega_i e_z)``; rotational drag ``-k_r omega``;
+    gyroscopic torque ``-omega x sum_i (-s_i J_r Omega_i e_z)`` and the reaction to rotor
+    acceleration ``sum_i s_i J_r dOmega_i/dt e_z``; rotational drag ``-k_r omega``;
     translational drag ``-c (R^T (v - v_wind))`` in body axes; external force and torque.
 
     Parameters

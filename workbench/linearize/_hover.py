@@ -85,7 +85,8 @@ def hover_model(
         Append rotor speeds (and flap angles) as states with their first-order lags;
         inputs are then the commands (``inputs="rotors"`` only).
     rotor_gyro : bool
-        Include the rotor gyroscopic coupling (zero for balanced hover spins).
+        Include the rotor inertia terms: the gyroscopic coupling (zero for balanced hover
+        spins) and, with ``actuators``, the reaction to rotor acceleration on the yaw rate.
     method : {"analytic", "numerical"}
         ``"numerical"`` returns :func:`linearize` of the simulator at the hover trim.
     geometry : {"nominal", "sil"}
@@ -177,6 +178,13 @@ def hover_model(
         Af[12:, 12:] = -np.diag(1.0 / np.array(taus))
         B = np.zeros((n, nr + nf))
         B[12:, :] = np.diag(1.0 / np.array(taus))
+        if rotor_gyro:
+            # reaction to rotor acceleration: s_i J_r dOmega_i/dt about z_B, dOmega_i/dt =
+            # (Omega_cmd,i - Omega_i) / tau_i
+            for i, r in enumerate(rotors):
+                react = Iinv[:, 2] * (r.spin * r.inertia / r.tau_m)
+                Af[9:12, 12 + i] -= react
+                B[9:12, i] += react
         A = Af
         st_names += names_act
         in_names = names_act

@@ -120,6 +120,7 @@ class _Evaluator:
             instant_motors=not self.actuators,
             saturate=False,
             rotor_gyro=self.rotor_gyro,
+            rotor_accel=self.rotor_gyro,
         )
         e.rotor_effectiveness = np.broadcast_to(self.trim.rotor_effectiveness, (n, self.nr))
         return e
@@ -214,7 +215,8 @@ def linearize(
         Keep the rotor-speed (and flap) lags as states, inputs are then commands
         (``inputs="rotors"`` only).
     rotor_gyro : bool
-        Simulator's rotor gyroscopic torque on or off.
+        Simulator's rotor inertia terms on or off: the gyroscopic torque and the reaction to
+        rotor acceleration (the latter only with ``actuators``).
     steps : float or array, optional
         Relative step (default eps^(1/3)).
     failure_model : RotorFailureModel, optional
