@@ -131,6 +131,30 @@ def test_numerical_jacobian_in_rotor_thrusts():
     np.testing.assert_allclose(num.B, rf.B @ rf.G, rtol=1e-6, atol=1e-8 * np.abs(rf.B @ rf.G).max())
 
 
+@pytest.mark.parametrize("failed", [1, 2, 3, 4])
+def test_pair_moment_sign_from_the_numerical_jacobian(failed):
+    """τ_c = L (F_b − F_a) for rotor 2 or 4 lost (pair (1, 3), τ_c = τ_q) and L (F_a − F_b) for
+    rotor 1 or 3 lost (pair (2, 4), τ_c = τ_p), as the docstring of ``pair`` says: the moment
+    per newton of each pair rotor, from the simulator's finite-difference Jacobian in the
+    thrusts, projected on ``control_axis``, and the model's own map G."""
+    v = load("crazyflie21")
+    rf = rotor_failure_model(v, failed, ignore_limits=True)
+    num = linearize(v, rf.trim, inputs="thrusts")
+    moment = rf.inertia @ num.B[2:5]  # body moment per newton of each remaining rotor
+    labels = list(num.input_labels)
+    a, b = rf.pair
+    tc_a = float(rf.control_axis @ moment[:, labels.index(f"F{a}")])
+    tc_b = float(rf.control_axis @ moment[:, labels.index(f"F{b}")])
+    sign = 1.0 if failed in (2, 4) else -1.0  # τ_c = sign · L (F_b − F_a)
+    L = 0.046
+    np.testing.assert_allclose([tc_a, tc_b], [-sign * L, sign * L], rtol=1e-6)
+    rem = [i + 1 for i in range(4) if i != failed - 1]
+    np.testing.assert_allclose(
+        rf.G[1, [rem.index(a), rem.index(b)]], [-sign * L, sign * L], rtol=1e-12
+    )
+    assert rf.pair == ((1, 3) if failed in (2, 4) else (2, 4))
+
+
 def test_bebop_model_is_feasible_and_crazyflie_is_not():
     rf = rotor_failure_model("bebop2", 1)
     assert rf.feasibility.verdict and not rf.limits_ignored

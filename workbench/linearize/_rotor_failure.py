@@ -83,8 +83,10 @@ class RotorFailureModel(Result):
     failed_rotor, opposite_rotor : int
         Rotor numbers (1-based).
     pair : tuple of int
-        The two remaining rotors that carry m g / 2 each, (a, b), with τ_c = L (F_b − F_a)
-        on a symmetric vehicle.
+        The two remaining rotors that carry m g / 2 each, (a, b), a < b. In general
+        τ_c = ``control_axis`` · Σ r_i × F_i over the pair; on the symmetric "+" Crazyflie that
+        is τ_c = τ_q = L (F_b − F_a) with rotor 2 or 4 lost (pair (1, 3)) and
+        τ_c = τ_p = L (F_a − F_b) with rotor 1 or 3 lost (pair (2, 4)).
     control_axis, dependent_axis : (3,) arrays
         Unit body vectors of the free moment τ_c and of the dependent one.
     arm : float, m
