@@ -4,6 +4,7 @@ import math
 
 import control
 import numpy as np
+import pytest
 from hypothesis import given, settings, strategies as st
 from syn_systems import stable_ss
 
@@ -154,3 +155,32 @@ def test_nugap_discrete_equals_chordal_distance_on_the_unit_circle():
     p1, p2 = 0.5 / (zz - 0.5), 0.55 / (zz - 0.45)
     kappa = np.abs(p1 - p2) / np.sqrt((1 + abs(p1) ** 2) * (1 + abs(p2) ** 2))
     assert abs(nugap(P1, P2) - kappa.max()) < 1e-6
+
+
+def test_nugap_closed_form_interior_peak():
+    """k1/(s+1) against k2/(s+1): with u = 1 + ω², κ² = (k1 − k2)² u / ((u + k1²)(u + k2²)),
+    largest at u = |k1 k2| (when ≥ 1), so δν = |k1 − k2| / (|k1| + |k2|): 1/5 for gains 2 and 3
+    at ω = √5, and 5/11 for 1.5 and 4 at ω = √5 too (peaks between grid points)."""
+    assert abs(nugap(2 / (s + 1), 3 / (s + 1)) - 0.2) < 1e-6
+    assert abs(nugap(1.5 / (s + 1), 4 / (s + 1)) - 2.5 / 5.5) < 1e-6
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_batched_frequency_response_and_nugap_match_the_loop(seed):
+    from workbench.synthesis import _lti
+    from workbench.synthesis._margins import _evals, _evals_loop, _nugap, _resp_batched
+
+    n, m, p = 6, 2, 3
+    P1 = stable_ss(seed, n=n, m=m, p=p, with_d=True)
+    P2 = stable_ss(seed + 100, n=n + 2, m=m, p=p, with_d=True, unstable=seed % 2)
+    w = np.concatenate([[0.0], np.geomspace(1e-3, 1e4, 997)])
+    for P in (P1, P2):
+        data = _lti.ss_data(P, "P")[:4]
+        g_loop = _lti.freqresp(*data, w)
+        g = _resp_batched(data, w)
+        np.testing.assert_allclose(g, g_loop, rtol=1e-9, atol=1e-12 * np.abs(g_loop).max())
+    # a defective A (Jordan block): the eigenvector matrix is singular, the stacked solve is used
+    J = np.array([[-1.0, 1.0, 0.0], [0.0, -1.0, 1.0], [0.0, 0.0, -1.0]])
+    data = (J, np.ones((3, 1)), np.ones((1, 3)), np.zeros((1, 1)))
+    np.testing.assert_allclose(_resp_batched(data, w), _lti.freqresp(*data, w), rtol=1e-10)
+    assert abs(_nugap(P1, P2, _evals) - _nugap(P1, P2, _evals_loop)) < 1e-9

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import control
 import numpy as np
+import scipy.linalg as sla
 
 from ..errors import ModelError
 from ..results import Result
@@ -79,6 +80,68 @@ def _resp(data, w, dt):
     return _lti.freqresp(A, B, C, D, w, dt)
 
 
+#: largest condition number of A's eigenvector matrix for the modal frequency response
+_MODAL_COND_MAX = 1e6
+
+
+def _resp_batched(data, w):
+    """Continuous frequency response (len(w), ny, nu) at s = jω, all frequencies at once.
+
+    Modal form when A is diagonalisable with well-conditioned eigenvectors,
+    ``G(jω) = (C V) diag(1/(jω − λ)) (V⁻¹ B) + D``; otherwise the Hessenberg form solved
+    as one stacked ``numpy.linalg.solve`` per block of frequencies (the same algebra as
+    the per-frequency loop of :func:`workbench.synthesis._lti.freqresp`).
+    """
+    A, B, C, D = data
+    w = np.atleast_1d(np.asarray(w, dtype=float))
+    n = A.shape[0]
+    s = 1j * w
+    if n == 0:
+        return np.broadcast_to(D.astype(complex), (w.size,) + D.shape).copy()
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) < _MODAL_COND_MAX:
+        CV = C @ V
+        VB = np.linalg.solve(V, B)
+        den = 1.0 / (s[:, None] - lam[None, :])  # (nw, n)
+        return np.einsum("ik,wk,kj->wij", CV, den, VB, optimize=True) + D
+    H, Q = sla.hessenberg(A, calc_q=True)
+    Bq = (Q.T @ B).astype(complex)
+    Cq = C @ Q
+    out = np.empty((w.size,) + D.shape, dtype=complex)
+    eye = np.eye(n)
+    block = max(1, 2**20 // (n * n))
+    for a in range(0, w.size, block):
+        sb = s[a : a + block]
+        M = sb[:, None, None] * eye - H
+        out[a : a + block] = Cq @ np.linalg.solve(M, np.broadcast_to(Bq, (sb.size,) + Bq.shape)) + D
+    return out
+
+
+def _evals_loop(G1, G2, wv):
+    """det(G2ᴴ G1) and the chordal distance per frequency, one frequency at a time (the
+    reference of the batched :func:`_evals`)."""
+    g1 = _resp(G1, wv, 0.0)
+    g2 = _resp(G2, wv, 0.0)
+    det = np.array([np.linalg.det(g2[k].conj().T @ g1[k]) for k in range(wv.size)])
+    # κ(P1, P2) = σ̄(G̃2 G1) = sqrt(1 − σ_min(G2ᴴ G1)²)
+    smin = np.array(
+        [np.linalg.svd(g2[k].conj().T @ g1[k], compute_uv=False)[-1] for k in range(wv.size)]
+    )
+    kap = np.sqrt(np.clip(1.0 - smin**2, 0.0, 1.0))
+    return det, kap
+
+
+def _evals(G1, G2, wv):
+    """:func:`_evals_loop` over the whole grid at once (stacked products, det and SVD)."""
+    g1 = _resp_batched(G1, wv)
+    g2 = _resp_batched(G2, wv)
+    X = np.conj(np.swapaxes(g2, 1, 2)) @ g1
+    det = np.linalg.det(X)
+    smin = np.linalg.svd(X, compute_uv=False)[:, -1]
+    kap = np.sqrt(np.clip(1.0 - smin**2, 0.0, 1.0))
+    return det, kap
+
+
 def _factors(P, dt):
     """Normalised right coprime factors of ``P`` (continuous-time data;
     discrete systems are mapped by the bilinear transform first)."""
@@ -120,6 +183,11 @@ def nugap(P1, P2) -> float:
     >>> nugap(1 / (s + 1), 1 / (s - 1)) > 0.99
     True
     """
+    return _nugap(P1, P2, _evals)
+
+
+def _nugap(P1, P2, evaluate):
+    """ν-gap with the per-grid evaluation ``evaluate(G1, G2, w) -> (det, κ)``."""
     d1 = _lti.ss_data(P1, "P1")
     d2 = _lti.ss_data(P2, "P2")
     if d1[3].shape != d2[3].shape:
@@ -132,15 +200,7 @@ def nugap(P1, P2) -> float:
     w = np.concatenate([w, [1e8]])
 
     def evals(wv):
-        g1 = _resp(G1, wv, 0.0)
-        g2 = _resp(G2, wv, 0.0)
-        det = np.array([np.linalg.det(g2[k].conj().T @ g1[k]) for k in range(wv.size)])
-        # κ(P1, P2) = σ̄(G̃2 G1) = sqrt(1 − σ_min(G2ᴴ G1)²)
-        smin = np.array(
-            [np.linalg.svd(g2[k].conj().T @ g1[k], compute_uv=False)[-1] for k in range(wv.size)]
-        )
-        kap = np.sqrt(np.clip(1.0 - smin**2, 0.0, 1.0))
-        return det, kap
+        return evaluate(G1, G2, wv)
 
     det, kap = evals(w)
     if np.min(np.abs(det)) < 1e-10:
@@ -161,11 +221,18 @@ def nugap(P1, P2) -> float:
     wno = 2.0 * (ph[-1] - ph[0]) / (2 * math.pi)
     if abs(wno) > 0.5:
         return 1.0
+    # refine around the peak: the two grid intervals beside it, then the interval beside the
+    # refined maximum again (the maximum of a smooth κ is then located to ~1e-8 relative in ω)
     k = int(np.argmax(kap))
+    best = float(kap.max())
     lo, hi = w[max(k - 1, 0)], w[min(k + 1, w.size - 1)]
-    wf = np.linspace(lo, hi, 201)
-    _, kf = evals(wf)
-    return float(min(1.0, max(kap.max(), kf.max())))
+    for _ in range(2):
+        wf = np.linspace(lo, hi, 201)
+        _, kf = evals(wf)
+        j = int(np.argmax(kf))
+        best = max(best, float(kf.max()))
+        lo, hi = wf[max(j - 1, 0)], wf[min(j + 1, wf.size - 1)]
+    return float(min(1.0, best))
 
 
 @dataclass(frozen=True)
