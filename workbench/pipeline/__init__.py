@@ -11,6 +11,9 @@ Controller kinds (one module each in ``pipeline/kinds/``)
 Stages (plain functions from values to typed frozen results)
     :func:`build_vehicle`, :func:`build_model`, :func:`variant_context`,
     :func:`run_variant`, :func:`verify`; :func:`design_stages` lists them for a design.
+Campaigns
+    :class:`CampaignSpec` (``[campaign]``), :func:`run_design_campaign` (the ``campaign``
+    stage), :func:`failure_interval` (Wilson and Clopper–Pearson intervals).
 Runner
     :func:`run` (stages + run folder, with a ``finalize`` hook for the report),
     :func:`run_stages` (no files), :class:`RunResult`, :class:`Stage`, :class:`StageRecord`.
@@ -25,6 +28,15 @@ Examples
 ('crazyflie_wind_pd', ['pd', 'adaptive'], ['step', 'hold'])
 """
 
+from ._campaign import (  # campaigns
+    CampaignParameters,
+    CampaignResult,
+    CampaignSpec,
+    Distribution,
+    draw_parameters,
+    failure_interval,
+    run_design_campaign,
+)
 from ._kinds import Kind, VariantContext, VariantStage, all_kinds, get_kind, register  # kinds
 from ._results import FlightResult, ModelResult, VehicleResult, VerificationResult  # results
 from ._runner import (
@@ -109,4 +121,11 @@ __all__ = [
     "RunResult",
     "Stage",
     "StageRecord",
+    "CampaignSpec",
+    "CampaignParameters",
+    "Distribution",
+    "CampaignResult",
+    "run_design_campaign",
+    "draw_parameters",
+    "failure_interval",
 ]

@@ -269,13 +269,23 @@ def _summary_line(code: int, checks: Sequence[Check], records: Sequence[StageRec
     return "failed"
 
 
-def design_stages(design: Design) -> list[Stage]:
-    """The stages of ``design`` in order: vehicle, model, each variant's own, verification.
+def design_stages(
+    design: Design, *, executor=None, workers: int | None = None, chunk_dir: Path | None = None
+) -> list[Stage]:
+    """The stages of ``design`` in order: vehicle, model, each variant's own, verification
+    (and ``campaign`` when the design has a ``[campaign]``).
 
     Parameters
     ----------
     design : Design
         The design; each variant's kind gives its stages, named ``"<variant>/<stage>"``.
+    executor : concurrent.futures.Executor, optional
+        Where the campaign's chunks run (default: in this process), e.g. a Dask
+        ``Client(address).get_executor()``.
+    workers : int, optional
+        The campaign's chunks on a process pool of this many workers instead.
+    chunk_dir : Path, optional
+        Where the campaign saves its chunks as they finish (and resumes from).
 
     Returns
     -------
@@ -346,6 +356,39 @@ def design_stages(design: Design) -> list[Stage]:
             ("vehicle", "model", "_done"),
         )
     )
+    if design.campaign is not None:
+        from ._campaign import run_design_campaign
+
+        def campaign(vehicle, model, _done):
+            variants = {
+                vname: (
+                    variant_context(design, vname, vehicle, model),
+                    {n: _done[sid] for n, sid in ids},
+                )
+                for vname, ids in variant_ids.items()
+                if all(sid in _done for _, sid in ids)
+            }
+            if not variants:
+                raise NumericalError("no controller variant has a result to fly")
+            return run_design_campaign(
+                design,
+                vehicle,
+                model,
+                variants,
+                executor=executor,
+                workers=workers,
+                chunk_dir=chunk_dir,
+            )
+
+        stages.append(
+            Stage(
+                "campaign",
+                campaign,
+                ("vehicle", "model"),
+                f"campaign of {design.campaign.flights} flights",
+                ("vehicle", "model", "_done"),
+            )
+        )
     return stages
 
 
@@ -471,6 +514,8 @@ def run(
     stages: Sequence[Stage] | None = None,
     progress: bool = False,
     finalize: Callable[[Path], Sequence[Path]] | None = None,
+    executor=None,
+    workers: int | None = None,
 ) -> RunResult:
     """Run every stage of ``design`` and write its run folder.
 
@@ -484,12 +529,17 @@ def run(
         Parent folder; the run folder is ``out/<name>-seed<seed>`` (replaced if it exists).
     stages : sequence of Stage, optional
         Default :func:`design_stages`.
-    progress : bool
-        tqdm bars on stderr.
+    progress : bool or callable
+        tqdm bars on stderr, or a callable told of each stage (see :func:`run_stages`).
     finalize : callable, optional
         ``finalize(tmp_run_dir) -> [paths]``, called once the folder's results are
         written and before it is moved into place (the CLI renders the report here);
         the returned paths are reported relative to the final folder.
+    executor, workers : optional
+        Where a ``[campaign]``'s chunks run (see :func:`design_stages`).  Its chunks are
+        saved as they finish beside the run folder (``out/.<name>-seed<seed>.chunks``); a
+        run interrupted half-way resumes from them when run again, and they are removed
+        once the run folder is in place.
 
     Returns
     -------
@@ -508,12 +558,17 @@ def run(
     """
     created = _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
     t0, c0 = time.perf_counter(), time.process_time()
+    chunk_dir = None
+    if stages is None and design.campaign is not None:
+        chunk_dir = Path(out) / f".{_folder_name(design)}.chunks"
+        stages = design_stages(design, executor=executor, workers=workers, chunk_dir=chunk_dir)
     records, checks, code = run_stages(design, stages, progress=progress)
     stage_seconds = time.perf_counter() - t0
     cpu_seconds = time.process_time() - c0
     prov = provenance(design)
     prov["created"] = created
     prov["stage_seconds"] = {r.name: round(r.seconds, 3) for r in records}
+    prov["stage_cpu_seconds"] = {r.name: round(r.cpu_seconds, 3) for r in records}
     prov["pipeline_seconds"] = round(stage_seconds, 3)
     prov["pipeline_cpu_seconds"] = round(cpu_seconds, 3)
     prov["cpu_count"] = os.cpu_count()
@@ -543,6 +598,10 @@ def run(
         write_json(tmp / RESULTS, results)
         np.savez_compressed(tmp / ARRAYS, **arrays)
         written = list(finalize(tmp)) if finalize is not None else []
+    if chunk_dir is not None:  # the campaign is in the run folder now
+        import shutil
+
+        shutil.rmtree(chunk_dir, ignore_errors=True)
     reports = tuple(final / Path(p).relative_to(tmp) for p in written)
     return RunResult(
         design, tuple(records), tuple(checks), code, run_dir=final, reports=reports, provenance=prov

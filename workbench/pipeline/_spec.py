@@ -32,6 +32,7 @@ from pydantic import Field, ValidationError, field_serializer, model_validator
 
 from ..errors import SpecError
 from ._base import Bool, Int, Name, Num, Spec, Str, field
+from ._campaign import CampaignSpec, campaign_cross_errors, campaign_steps
 from ._kinds import all_kinds
 
 __all__ = [
@@ -617,6 +618,11 @@ class Design(Spec):
     scenarios: dict[Name, ScenarioSpec] = field(min_length=1, doc="the scenarios, by name")
     requirements: tuple[RequirementSpec, ...] = field((), doc="pass/fail requirements")
     report: ReportSpec = field(ReportSpec, doc="the report")
+    campaign: CampaignSpec | None = field(
+        None,
+        doc="a Monte-Carlo campaign of one scenario with sampled parameters and failure "
+        "probabilities (`--flights` adds one)",
+    )
 
     @field_serializer("controllers", "scenarios", mode="wrap")
     def _tables(self, v, handler):  # frozen mappings serialise as the dicts they hold
@@ -717,6 +723,7 @@ def cross_errors(d) -> list[str]:
                 )
         if kind.check is not None:
             errs.extend(f"controllers.{name}.{key}: {msg}" for key, msg in kind.check(d, name, v))
+    errs += campaign_cross_errors(d)
     return errs
 
 
@@ -1217,7 +1224,8 @@ def estimate_cost(design: Design) -> dict:
     (:data:`STEPS_PER_SECOND`); controllers written in Python and tuning stages take longer.
 
     vehicle-steps = Σ over scenarios of runs × duration × physics_hz, times the number of
-    variants and fidelities (every variant flies every scenario at every fidelity).
+    variants and fidelities (every variant flies every scenario at every fidelity), plus a
+    ``[campaign]``'s flights × duration × physics_hz × its variants and fidelities.
 
     Parameters
     ----------
@@ -1243,7 +1251,7 @@ def estimate_cost(design: Design) -> dict:
         sc.initial_states.count * sc.duration * sim.physics_hz for sc in design.scenarios.values()
     )
     k = len(design.controllers) * len(sim.fidelity)
-    steps = float(per_flight * k)
+    steps = float(per_flight * k) + campaign_steps(design)
     return {
         "flights": k * len(design.scenarios),
         "vehicle_steps": steps,

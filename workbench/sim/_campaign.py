@@ -1,4 +1,10 @@
-"""Campaigns: many independent runs over any ``concurrent.futures.Executor``."""
+"""Campaigns: many independent runs over any ``concurrent.futures.Executor``.
+
+A task whose worker dies (a broken process pool, a Dask worker lost) is submitted again,
+with the same seed, so the campaign returns every result and the same results as a run
+in this process.  Results already computed (``done``) are not run again: a campaign
+interrupted half-way resumes from what it saved through ``on_result``.
+"""
 
 from __future__ import annotations
 
@@ -11,18 +17,6 @@ from ..errors import SpecError
 from ..results import Result, jsonable
 
 __all__ = ["run_campaign", "Campaign"]
-
-
-class _InProcess(cf.Executor):
-    """Runs each task at submit time, in this process (the default executor)."""
-
-    def submit(self, fn, /, *args, **kwargs):
-        f = cf.Future()
-        try:
-            f.set_result(fn(*args, **kwargs))
-        except BaseException as exc:  # noqa: BLE001 - handed back through the future
-            f.set_exception(exc)
-        return f
 
 
 @dataclass(frozen=True)
@@ -77,7 +71,36 @@ class Campaign(Result):
         )
 
 
-def run_campaign(fn, params, executor: cf.Executor | None = None, seed=0) -> Campaign:
+def _lost_worker(exc: BaseException) -> bool:
+    """Whether ``exc`` says the task's worker died (not that the task itself raised)."""
+    from concurrent.futures.process import BrokenProcessPool
+
+    if isinstance(exc, BrokenProcessPool):
+        return True
+    name = type(exc).__name__
+    # distributed: KilledWorker (the scheduler gave up on it), CommClosedError, FutureCancelledError
+    return name in ("KilledWorker", "CommClosedError", "FutureCancelledError", "CancelledError")
+
+
+def _own_pool(workers: int) -> cf.Executor:
+    import multiprocessing
+    import sys
+
+    method = "fork" if sys.platform.startswith("linux") else "spawn"
+    return cf.ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context(method))
+
+
+def run_campaign(
+    fn,
+    params,
+    executor: cf.Executor | None = None,
+    seed=0,
+    *,
+    workers: int | None = None,
+    retries: int = 2,
+    done: dict | None = None,
+    on_result=None,
+) -> Campaign:
     """Run ``fn(param, seed)`` for every parameter, one seed per task.
 
     Parameters
@@ -95,6 +118,19 @@ def run_campaign(fn, params, executor: cf.Executor | None = None, seed=0) -> Cam
     seed : int or numpy.random.SeedSequence
         Task i gets child i of ``SeedSequence(seed)`` (``.spawn``), so a task's
         result does not depend on the executor or on the other tasks.
+    workers : int, optional
+        Instead of ``executor``: a process pool of this many workers that the campaign
+        owns; when a worker dies (the pool breaks) a new pool is started and the
+        unfinished tasks are submitted again.
+    retries : int, default 2
+        How many times a task whose worker died is submitted again (a task that raises
+        an exception of its own is not retried: the exception propagates).  A Dask
+        cluster also reschedules a task whose worker died by itself.
+    done : dict, optional
+        Task index -> result already computed (e.g. read back from disk): not run again.
+    on_result : callable, optional
+        ``on_result(i, result)`` as each task finishes, in completion order (e.g. to
+        save it); not called for ``done`` tasks.
 
     Returns
     -------
@@ -111,6 +147,8 @@ def run_campaign(fn, params, executor: cf.Executor | None = None, seed=0) -> Cam
     ...     b = run_campaign(draw, [{"scale": 1.0}, {"scale": 2.0}], executor=ex, seed=3)
     >>> a.results == b.results
     True
+    >>> run_campaign(draw, [{"scale": 1.0}, {"scale": 2.0}], seed=3, done={1: -1.0}).results[1]
+    -1.0
     """
     if not callable(fn):
         raise SpecError("run_campaign.fn", f"expected a callable fn(param, seed), got {fn!r}")
@@ -125,18 +163,71 @@ def run_campaign(fn, params, executor: cf.Executor | None = None, seed=0) -> Cam
         raise SpecError(
             "run_campaign.seed", f"expected a non-negative int or a SeedSequence, got {seed!r}"
         )
+    if workers is not None and (
+        executor is not None or not isinstance(workers, (int, np.integer)) or workers < 1
+    ):
+        raise SpecError(
+            "run_campaign.workers",
+            f"got {workers!r} with executor {executor!r}; expected an int >= 1 and no executor",
+        )
+    if not isinstance(retries, (int, np.integer)) or retries < 0:
+        raise SpecError("run_campaign.retries", f"got {retries!r}; expected an int >= 0")
     seeds = root.spawn(len(params))
-    ex = _InProcess() if executor is None else executor
-    if not isinstance(ex, cf.Executor) and not hasattr(ex, "submit"):
+    if (
+        executor is not None
+        and not isinstance(executor, cf.Executor)
+        and not hasattr(executor, "submit")
+    ):
         raise SpecError(
             "run_campaign.executor", f"expected a concurrent.futures.Executor, got {executor!r}"
         )
-    futures = [ex.submit(fn, p, s) for p, s in zip(params, seeds)]
-    results = tuple(f.result() for f in futures)
+    results: dict = dict(done or {})
+    todo = [i for i in range(len(params)) if i not in results]
+    info = {"resumed": len(params) - len(todo), "resubmitted": 0}
+
+    def finish(i, value):
+        results[i] = value
+        if on_result is not None:
+            on_result(i, value)
+
+    if executor is None and workers is None:  # in this process, one task after the other
+        for i in todo:
+            finish(i, fn(params[i], seeds[i]))
+        name = "in-process"
+    else:
+        own = workers is not None
+        ex = _own_pool(int(workers)) if own else executor
+        name = f"ProcessPoolExecutor({int(workers)})" if own else type(executor).__name__
+        attempts = dict.fromkeys(todo, 0)
+        try:
+            pending = {ex.submit(fn, params[i], seeds[i]): i for i in todo}
+            while pending:
+                lost = []
+                for f in cf.as_completed(list(pending)):
+                    i = pending.pop(f)
+                    exc = f.exception()
+                    if exc is None:
+                        finish(i, f.result())
+                    elif _lost_worker(exc) and attempts[i] < retries:
+                        lost.append(i)
+                    else:
+                        raise exc
+                if lost:
+                    if own:  # the pool is broken: a new one for what is left
+                        ex.shutdown(wait=False, cancel_futures=True)
+                        ex = _own_pool(int(workers))
+                    for i in lost:
+                        attempts[i] += 1
+                        info["resubmitted"] += 1
+                        pending[ex.submit(fn, params[i], seeds[i])] = i
+        finally:
+            if own:
+                ex.shutdown(wait=True, cancel_futures=True)
     return Campaign(
         params=params,
-        results=results,
+        results=tuple(results[i] for i in range(len(params))),
         spawn_keys=tuple(tuple(s.spawn_key) for s in seeds),
         entropy=root.entropy,
-        executor="in-process" if executor is None else type(executor).__name__,
+        executor=name,
+        info=info,
     )
