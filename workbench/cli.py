@@ -88,6 +88,28 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="run even when the estimated simulation cost is above the budget",
     )
+    r.add_argument(
+        "--flights",
+        type=int,
+        default=None,
+        metavar="N",
+        help="fly a campaign of N flights (overrides campaign.flights; adds a [campaign] of "
+        "the first scenario when the design has none)",
+    )
+    where = r.add_mutually_exclusive_group()
+    where.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="the campaign's chunks on a pool of N processes (default: in this process)",
+    )
+    where.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDR",
+        help="the campaign's chunks on a Dask cluster, e.g. tcp://host:8786 (the dask extra)",
+    )
 
     c = sub.add_parser("check", help="validate design files; write nothing")
     c.add_argument("designs", nargs="+", metavar="DESIGN")
@@ -136,12 +158,53 @@ def _cmd_check(args) -> int:
     return code
 
 
+def _with_flights(design, flights):
+    """``design`` with a campaign of ``flights`` flights (``--flights``)."""
+    if flights is None:
+        return design
+    from .pipeline import with_changes
+
+    if flights < 1:
+        raise SpecError("--flights", f"got {flights}; expected a whole number >= 1")
+    if design.campaign is not None:
+        return with_changes(design, {"campaign.flights": flights})
+    fid = (
+        "realistic" if "realistic" in design.simulation.fidelity else design.simulation.fidelity[0]
+    )
+    return with_changes(design, {"campaign": {"flights": flights, "fidelity": [fid]}})
+
+
+def _campaign_executor(args, design):
+    """(executor, workers, close) for ``--workers`` / ``--scheduler``."""
+    workers, scheduler = getattr(args, "workers", None), getattr(args, "scheduler", None)
+    if (workers is not None or scheduler is not None) and design.campaign is None:
+        raise SpecError(
+            "--workers" if workers is not None else "--scheduler",
+            f"{args.design} has no [campaign]; add one or pass --flights N",
+        )
+    if workers is not None and workers < 1:
+        raise SpecError("--workers", f"got {workers}; expected a whole number >= 1")
+    if scheduler is None:
+        return None, workers, lambda: None
+    try:
+        from distributed import Client
+    except ImportError:
+        raise MissingDependency(
+            "--scheduler needs dask.distributed: pip install 'workbench[dask]'"
+        ) from None
+    try:
+        client = Client(scheduler, timeout=30)
+    except (OSError, TimeoutError) as exc:
+        raise SpecError("--scheduler", f"got {scheduler!r}: cannot connect ({exc})") from None
+    return client.get_executor(retries=2), None, client.close
+
+
 def _cmd_run(args) -> int:
     from .pipeline import estimate_cost, load_design, run
     from .report import check_formats, write_reports
 
     t0 = time.perf_counter()
-    design = load_design(args.design, seed=args.seed)
+    design = _with_flights(load_design(args.design, seed=args.seed), args.flights)
     formats = _formats(args.format) or tuple(design.report.formats)
     check_formats(formats)  # before any stage runs: a missing WeasyPrint is exit 4 at once
     out = Path(args.out)
@@ -158,9 +221,18 @@ def _cmd_run(args) -> int:
             f"--force",
         )
     progress = (not args.json) and sys.stderr.isatty()
-    res = run(
-        design, out=args.out, progress=progress, finalize=lambda tmp: write_reports(tmp, formats)
-    )
+    executor, workers, close = _campaign_executor(args, design)
+    try:
+        res = run(
+            design,
+            out=args.out,
+            progress=progress,
+            finalize=lambda tmp: write_reports(tmp, formats),
+            executor=executor,
+            workers=workers,
+        )
+    finally:
+        close()
     total = time.perf_counter() - t0
     if args.json:
         print(
