@@ -235,3 +235,32 @@ def test_balred_truncation_matches_python_control_for_stable_continuous():
     a = np.asarray(control.frequency_response(ours, w).complex)
     b = np.asarray(control.frequency_response(theirs, w).complex)
     assert np.allclose(a, b, rtol=1e-7, atol=1e-9)
+
+
+def test_reduce_controller_runs_with_the_configured_blas_threads(monkeypatch):
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    from workbench.synthesis import _reduction
+
+    seen = []
+    inner = _reduction._reduce_controller
+
+    def spy(*args):
+        seen.append({d["num_threads"] for d in threadpool_info() if d["user_api"] == "blas"})
+        return inner(*args)
+
+    monkeypatch.setattr(_reduction, "_reduce_controller", spy)
+    s = control.tf("s")
+    G = 200 / ((10 * s + 1) * (0.05 * s + 1) ** 2)
+    K = ncfsyn(G, (s + 2) / s).K
+    with threadpool_limits(limits=2, user_api="blas"):
+        outer = {d["num_threads"] for d in threadpool_info() if d["user_api"] == "blas"}
+        monkeypatch.delenv("WORKBENCH_BLAS_THREADS", raising=False)
+        reduce_controller(G, K, use_nugap=False)
+        monkeypatch.setenv("WORKBENCH_BLAS_THREADS", "auto")
+        reduce_controller(G, K, use_nugap=False)
+        monkeypatch.setenv("WORKBENCH_BLAS_THREADS", "two")
+        with pytest.raises(ModelError, match="WORKBENCH_BLAS_THREADS"):
+            reduce_controller(G, K, use_nugap=False)
+    assert seen[0] == {1}  # the default: one thread inside
+    assert seen[1] == outer  # "auto": the caller's setting (2 where the BLAS allows) is left

@@ -26,6 +26,7 @@ half-written either.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import importlib.metadata
 import os
@@ -196,6 +197,22 @@ class RunResult:
     @property
     def summary(self) -> str:
         return _summary_line(self.exit_code, self.checks, self.records)
+
+
+def _blas_limit():
+    """BLAS threads for a stage: ``$WORKBENCH_BLAS_THREADS`` (default 1, ``auto``: the BLAS
+    library's own). The stages' dense work is small (tens of states), where a second thread
+    costs more than it saves; the simulator's kernels do not use BLAS."""
+    value = os.environ.get("WORKBENCH_BLAS_THREADS", "1").strip().lower()
+    if value in ("", "auto"):
+        return contextlib.nullcontext()
+    if not (value.isdigit() and int(value) >= 1):
+        raise SpecError(
+            "WORKBENCH_BLAS_THREADS", f"expected a thread count >= 1 or 'auto', got {value!r}"
+        )
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=int(value), user_api="blas")
 
 
 def _version(pkg: str) -> str:
@@ -473,7 +490,8 @@ def run_stages(
                 kwargs["_done"] = done
             t0 = time.perf_counter()
             try:
-                result = stage.func(**kwargs)
+                with _blas_limit():
+                    result = stage.func(**kwargs)
             except (KeyboardInterrupt, SystemExit):
                 raise
             except Exception as exc:  # every failure of a stage is reported, none is hidden

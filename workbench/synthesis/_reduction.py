@@ -4,7 +4,9 @@ certified controller-order selection (private)."""
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 from dataclasses import dataclass, field
 
 import control
@@ -445,6 +447,32 @@ def _row_explanation(r, cert, stable, bound, ng, crit, b0, br, min_fraction, kee
     return f"order {r} {'certified' if cert else 'not certified'}: " + "; ".join(parts)
 
 
+#: Environment variable: BLAS threads for the small dense LTI work (Riccati and Lyapunov
+#: solves, frequency responses of systems with tens of states). Default 1: on these sizes
+#: a second BLAS thread costs more in synchronisation than it saves (and oversubscribes a
+#: machine running several processes); ``auto`` leaves the BLAS library's own setting.
+BLAS_THREADS_ENV = "WORKBENCH_BLAS_THREADS"
+
+
+def blas_threads():
+    """A context manager limiting the BLAS threads to ``$WORKBENCH_BLAS_THREADS`` (default 1;
+    ``auto``: no limit), through threadpoolctl."""
+    value = os.environ.get(BLAS_THREADS_ENV, "1").strip().lower()
+    if value in ("", "auto"):
+        return contextlib.nullcontext()
+    try:
+        n = int(value)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ModelError(
+            f"environment {BLAS_THREADS_ENV} = {value!r}: expected a thread count >= 1 or 'auto'"
+        )
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=n, user_api="blas")
+
+
 def reduce_controller(
     P, K, *, min_fraction: float = 2.0 / 3.0, use_nugap: bool = True, orders=None
 ) -> ReductionTable:
@@ -479,6 +507,11 @@ def reduce_controller(
     SynthesisError
         ``K`` does not stabilise ``P``.
 
+    Notes
+    -----
+    Runs with the BLAS threads limited to ``$WORKBENCH_BLAS_THREADS`` (default 1; ``auto``
+    leaves the library's setting).
+
     Examples
     --------
     >>> import control
@@ -489,6 +522,11 @@ def reduce_controller(
     >>> next(r.order for r in table.rows if r.verdict) == table.chosen_order
     True
     """
+    with blas_threads():
+        return _reduce_controller(P, K, min_fraction, use_nugap, orders)
+
+
+def _reduce_controller(P, K, min_fraction, use_nugap, orders) -> ReductionTable:
     Pd = _lti.ss_data(P, "P")
     Kd = _lti.ss_data(K, "K")
     if not (0 < min_fraction <= 1):
