@@ -1,0 +1,224 @@
+"""Campaigns from the design file: known failure rates, interval coverage, executors, resilience."""
+
+import os
+import sys
+
+import numpy as np
+import pytest
+
+from workbench import pipeline
+from workbench.errors import SpecError
+from workbench.pipeline import _campaign, failure_interval
+from workbench.vehicles import load
+
+_ORIGINAL = _campaign.fly_chunk
+
+
+def _design(flights=600, chunk=300, low=0.4, high=0.7, duration=4.0, seed=3, **extra):
+    """The Crazyflie PD holding hover with every rotor's k_f, k_m scaled by a uniform factor.
+
+    At ideal fidelity (no speed limit) the PD settles where the plant's thrust f k_f Ω²
+    balances the weight: each rotor at Ω_h / √f.  It exceeds ω_max = 2500 rad/s exactly
+    when f < f* = (Ω_h / ω_max)², so the failure rate of "max_rotor_command after 3 s <=
+    2500 rad/s" is (f* − low) / (high − low).
+    """
+    camp = {
+        "flights": flights,
+        "chunk": chunk,
+        "fidelity": ["ideal"],
+        "parameters": {"thrust_factor": {"distribution": "uniform", "low": low, "high": high}},
+    }
+    camp.update(extra)
+    return pipeline.parse_design(
+        {
+            "schema_version": 2,
+            "name": "known_rate",
+            "vehicle": {"preset": "crazyflie21"},
+            "model": {"kind": "hover"},
+            "controllers": {"pd": {"kind": "cascaded_pd"}},
+            "simulation": {"physics_hz": 1000.0, "fidelity": ["ideal"], "seed": seed},
+            "scenarios": {"hold": {"duration": duration, "initial_states": {"count": 1}}},
+            "requirements": [
+                {"metric": "max_rotor_command", "after": 3.0, "max": 2500.0, "fidelity": ["ideal"]}
+            ],
+            "campaign": camp,
+        }
+    )
+
+
+def _stages(d):
+    v = pipeline.build_vehicle(d)
+    m = pipeline.build_model(d, v)
+    ctx = pipeline.variant_context(d, "pd", v, m)
+    return v, m, {"pd": (ctx, pipeline.run_variant(ctx))}
+
+
+def _fly(d, **kw):
+    v, m, variants = _stages(d)
+    return pipeline.run_design_campaign(d, v, m, variants, **kw)
+
+
+def test_known_failure_rate_is_inside_both_intervals():
+    cf = load("crazyflie21")
+    rotor = cf.rotors[0]
+    omega_h = np.sqrt(cf.mass * cf.g / (len(cf.rotors) * rotor.k_f))
+    f_star = (omega_h / rotor.omega_max) ** 2  # 0.5118
+    true_rate = (f_star - 0.4) / (0.7 - 0.4)  # 0.373
+    c = _fly(_design())
+    row = c.summary("pd", "ideal")["requirements"][0]
+    assert row["n"] == 600
+    assert row["wilson"][0] <= true_rate <= row["wilson"][1]
+    assert row["clopper_pearson"][0] <= true_rate <= row["clopper_pearson"][1]
+    # each flight fails exactly when its factor is below f* (the steady state, within 0.5 %)
+    f = c.data["param/thrust_factor"]
+    failed = ~(c.data["pd/ideal/metric/0"] <= 2500.0)
+    clear = np.abs(f - f_star) > 0.005
+    assert np.array_equal(failed[clear], (f < f_star)[clear])
+    # the worst flight, flown again alone with its own seed and draw, gives the same metric
+    assert row["worst"]["reflown_value"] == row["worst"]["value"]
+    assert row["worst"]["parameters"]["thrust_factor"] == pytest.approx(f.min())
+    assert c.chunks == 2 and c.executor == "in-process"
+
+
+@pytest.mark.parametrize("p, n", [(0.1, 200), (0.3, 100), (0.05, 400)])
+def test_intervals_cover_at_the_nominal_rate(p, n):
+    rng = np.random.default_rng(7)
+    k = rng.binomial(n, p, size=20000)
+    table = {j: failure_interval(int(j), n) for j in np.unique(k)}
+    wilson = np.mean([table[j]["wilson"][0] <= p <= table[j]["wilson"][1] for j in k])
+    cp = np.mean([table[j]["clopper_pearson"][0] <= p <= table[j]["clopper_pearson"][1] for j in k])
+    # Clopper–Pearson is conservative by construction; Wilson is close to nominal on average
+    assert cp >= 0.95 - 0.005
+    assert abs(wilson - 0.95) <= 0.02
+    r = failure_interval(0, 50)
+    assert r["clopper_pearson"][0] == 0.0 and r["clopper_pearson"][1] == pytest.approx(
+        1 - 0.025 ** (1 / 50)
+    )  # the exact upper bound with no failure: 1 − (α/2)^(1/n)
+
+
+def _crash_once(task, seed):
+    """Chunk 1's first attempt kills its worker process (os._exit); every other call flies."""
+    import workbench.pipeline._campaign as m
+
+    marker = os.environ.get("CAMPAIGN_CRASH_MARKER")
+    if marker and seed.spawn_key[-1] == 1 and not os.path.exists(marker):
+        open(marker, "w").close()
+        os._exit(1)
+    # a forked worker holds the patched module (and the original beside it); a fresh one
+    # (a Dask worker) imports the module as it is
+    return getattr(m, "_unpatched_fly_chunk", m.fly_chunk)(task, seed)
+
+
+def _counts(c):
+    return [
+        (
+            s["variant"],
+            s["fidelity"],
+            [r["failed"] for r in s["requirements"]],
+            s["overall"]["failed"],
+        )
+        for s in c.summaries
+    ]
+
+
+def test_pool_and_dask_give_the_in_process_campaign_even_with_a_worker_killed(
+    tmp_path, monkeypatch
+):
+    import cloudpickle
+    from distributed import Client, LocalCluster
+
+    d = _design(flights=60, chunk=15, duration=3.5, low=0.45, high=0.6, seed=5)
+    ref = _fly(d)
+    assert 0 < ref.summary("pd", "ideal")["overall"]["failed"] < 60
+
+    monkeypatch.setattr(_campaign, "_unpatched_fly_chunk", _ORIGINAL, raising=False)
+    monkeypatch.setattr(_campaign, "fly_chunk", _crash_once)
+    monkeypatch.setenv("CAMPAIGN_CRASH_MARKER", str(tmp_path / "pool-killed"))
+    pool = _fly(d, workers=2)
+    assert (tmp_path / "pool-killed").exists()  # a worker really died
+    assert pool.resubmitted >= 1
+    assert _counts(pool) == _counts(ref)
+    for k, v in ref.data.items():
+        assert np.array_equal(pool.data[k], v, equal_nan=True), k
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    monkeypatch.setenv("CAMPAIGN_CRASH_MARKER", str(tmp_path / "dask-killed"))
+    try:
+        with (
+            LocalCluster(
+                n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+            ) as cluster,
+            Client(cluster) as client,
+        ):
+            dask = _fly(d, executor=client.get_executor(retries=2))
+    finally:
+        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+    assert (tmp_path / "dask-killed").exists()
+    assert _counts(dask) == _counts(ref)
+    for k, v in ref.data.items():
+        assert np.array_equal(dask.data[k], v, equal_nan=True), k
+
+
+def test_an_interrupted_campaign_resumes_from_its_saved_chunks(tmp_path, monkeypatch):
+    d = _design(flights=40, chunk=10, duration=3.5, seed=9)
+    ref = _fly(d)
+    calls = []
+
+    def stop_at_third(task, seed):
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        calls.append(seed.spawn_key)
+        return _ORIGINAL(task, seed)
+
+    monkeypatch.setattr(_campaign, "fly_chunk", stop_at_third)
+    with pytest.raises(KeyboardInterrupt):
+        _fly(d, chunk_dir=tmp_path / "chunks")
+    assert len(list((tmp_path / "chunks").glob("chunk-*.npz"))) == 2
+    monkeypatch.setattr(_campaign, "fly_chunk", _ORIGINAL)
+    again = _fly(d, chunk_dir=tmp_path / "chunks")
+    assert again.resumed == 2
+    assert _counts(again) == _counts(ref)
+    for k, v in ref.data.items():
+        assert np.array_equal(again.data[k], v, equal_nan=True), k
+    # another design's chunks are not reused
+    other = _fly(
+        _design(flights=40, chunk=10, duration=3.5, seed=10), chunk_dir=tmp_path / "chunks"
+    )
+    assert other.resumed == 0
+
+
+def test_campaign_errors_name_the_key_and_what_is_expected():
+    good = _design().to_dict()
+    for change, key, words in (
+        ({"mass": {"distribution": "uniform", "low": 0.02, "high": 0.04}}, "mass", "choice"),
+        (
+            {"thrust_factor": {"distribution": "uniform", "low": 0.9, "high": 1.2}},
+            "thrust_factor",
+            "within",
+        ),
+        (
+            {"inertia_factor": {"distribution": "normal", "mean": 1.0, "std": 0.1}},
+            "inertia_factor",
+            "low and high",
+        ),
+        (
+            {"fault_time": {"distribution": "uniform", "low": 0, "high": 1}},
+            "fault_time",
+            "fault_rotor",
+        ),
+    ):
+        raw = {**good, "campaign": {**good["campaign"], "parameters": change}}
+        with pytest.raises(SpecError) as e:
+            pipeline.parse_design(raw, file="x.toml")
+        text = str(e.value)
+        assert "x.toml" in text and "campaign.parameters" in text and key in text and words in text
+    raw = {**good, "campaign": {**good["campaign"], "scenario": "hover"}}
+    with pytest.raises(SpecError, match="campaign.scenario: got 'hover'; expected one of 'hold'"):
+        pipeline.parse_design(raw, file="x.toml")
+
+
+def test_the_cost_estimate_counts_the_campaign():
+    d = _design(flights=600)
+    c = pipeline.estimate_cost(d)
+    # verification: 1 run × 4 s × 1000 Hz; campaign: 600 flights × 4 s × 1000 Hz
+    assert c["vehicle_steps"] == pytest.approx(4000 + 600 * 4000)
