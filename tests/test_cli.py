@@ -286,3 +286,32 @@ def test_run_help_names_the_design_keys_it_overrides():
     text = " ".join(proc.stdout.split())
     assert "simulation.seed" in text  # --seed overrides simulation.seed
     assert "verification.seed" not in text  # a key of schema 1
+
+
+# ------------------------------------------------------------------ campaigns
+
+
+def test_run_flights_adds_a_campaign_on_a_process_pool(tmp_path, capsys):
+    # the toy's initial tilt is within ±0.05 rad: a limit of 0.03 rad fails some flights
+    toy = toy_file(tmp_path, 0.03)
+    code = main(
+        ["run", str(toy), "--out", str(tmp_path), "--json", "--flights", "30", "--workers", "2"]
+    )
+    data = json.loads(capsys.readouterr().out)
+    assert code == 1 and data["failed_stages"] == []
+    saved = json.loads((tmp_path / "toy-seed3" / "results.json").read_text())
+    camp = saved["stages"]["campaign"]["result"]
+    assert saved["design"]["campaign"]["flights"] == 30 and camp["chunks"] == 1
+    assert camp["executor"] == "ProcessPoolExecutor(2)"
+    for s in camp["summaries"]:  # both variants at realistic fidelity
+        tilt = s["requirements"][0]
+        assert s["fidelity"] == "realistic" and tilt["n"] == 30 and 0 < tilt["failed"] < 30
+        lo, hi = tilt["clopper_pearson"]
+        assert lo < tilt["fraction"] < hi
+    html = (tmp_path / "toy-seed3" / "report.html").read_text()
+    assert 'id="campaign"' in html and "Clopper–Pearson 95 %" in html
+    assert not (tmp_path / ".toy-seed3.chunks").exists()  # removed once the run is in place
+    # the cost estimate counts the campaign's flights
+    assert main(["check", str(toy)]) == 0
+    assert main(["run", str(toy), "--out", str(tmp_path / "x"), "--workers", "2", "--json"]) == 2
+    assert "has no [campaign]; add one or pass --flights N" in capsys.readouterr().err

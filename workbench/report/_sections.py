@@ -37,6 +37,7 @@ from ._blocks import (
     variants,
     verdict_cell,
 )
+from ._campaign import campaign_sections
 from ._prose import flight_notes, verification_notes
 from .kinds import variant_blocks
 
@@ -936,5 +937,7 @@ def build_sections(run: SavedRun) -> list[Section]:
                 out.append(
                     Section(variant_section_id(v), _variant_heading(run, v), variant_blocks(run, v))
                 )
+        if sid == "provenance":  # a design's [campaign], before the provenance
+            out += campaign_sections(run)
         out.append(Section(sid, heading, builders[sid](run)))
     return out
