@@ -10,7 +10,15 @@ import math
 
 import numpy as np
 
-__all__ = ["initial_states", "reference_function", "disturbances", "faults", "start_position"]
+__all__ = [
+    "initial_states",
+    "reference_function",
+    "disturbances",
+    "faults",
+    "start_position",
+    "goal_position",
+    "trajectory",
+]
 
 
 def _draw(rng: np.random.Generator, dist: str, a: float, size) -> np.ndarray:
@@ -30,7 +38,42 @@ def start_position(scenario) -> np.ndarray | None:
         return np.asarray(ref.positions[0], float)
     if ref.kind == "attitude":
         return None
+    if ref.kind in ("bang_bang", "circle"):
+        return trajectory(ref, 0.0)[0]
     return np.asarray(ref.points[0], float)
+
+
+def goal_position(scenario) -> np.ndarray | None:
+    """Where the reference ends (None: the trim position, or an attitude reference).
+
+    Parameters
+    ----------
+    scenario : ScenarioSpec
+
+    Returns
+    -------
+    (3,) array or None
+        The final position of the reference, m.
+
+    Examples
+    --------
+    >>> from workbench.pipeline._spec import ScenarioSpec
+    >>> sc = ScenarioSpec.model_validate({"duration": 30.0, "reference": {"kind": "bang_bang"}})
+    >>> goal_position(sc).tolist()
+    [5.0, 5.0, 0.0]
+    """
+    ref = scenario.reference
+    if ref.kind == "hold":
+        return None if ref.position is None else np.asarray(ref.position, float)
+    if ref.kind in ("step", "bang_bang"):
+        return np.asarray(ref.target, float)
+    if ref.kind == "schedule":
+        return np.asarray(ref.positions[-1], float)
+    if ref.kind == "attitude":
+        return None
+    if ref.kind == "circle":
+        return trajectory(ref, math.inf)[0]
+    return np.asarray(ref.points[-1], float)
 
 
 def initial_states(seed: int, scenario, trim_state: np.ndarray, r_bar: float) -> np.ndarray:
@@ -75,6 +118,103 @@ def _min_jerk(s):
         30 * s**2 - 60 * s**3 + 30 * s**4,
         60 * s - 180 * s**2 + 120 * s**3,
     )
+
+
+def _bang_bang(ref):
+    """(a, T, start, unit direction, distance) of a bang-bang reference."""
+    p0, p1 = np.asarray(ref.start, float), np.asarray(ref.target, float)
+    dist = float(np.linalg.norm(p1 - p0))
+    if ref.duration is not None:
+        T = float(ref.duration)
+        acc = 4.0 * dist / T**2
+    else:
+        acc = 1.0 if ref.acceleration is None else float(ref.acceleration)
+        T = 2.0 * math.sqrt(dist / acc)
+    return acc, T, p0, (p1 - p0) / dist, dist
+
+
+def _circle_legs(ref):
+    """(start times, durations, waypoint angles in rad) of a circle reference."""
+    ang = np.radians(np.asarray(ref.angles, float))
+    nleg = ang.size - 1
+    dur = np.broadcast_to(np.asarray(ref.durations, float), (nleg,)).astype(float)
+    starts = np.concatenate([[0.0], np.cumsum(dur + ref.dwell)[:-1]])
+    return starts, dur, ang
+
+
+def trajectory(ref, t: float) -> np.ndarray:
+    """(4, 3) position, velocity, acceleration and jerk of a ``bang_bang`` or ``circle``
+    reference at time ``t``, from their closed forms.
+
+    Bang-bang (distance D along the unit vector u, acceleration a, T = 2 √(D/a)): the
+    path length is a τ²/2 for τ = t − at ≤ T/2 and D − a (T − τ)²/2 after, so the
+    acceleration is +a u then −a u; the jerk is zero except for the impulses at the start,
+    the midpoint and the end (returned as 0).  Circle (centre c, radius R): the angle
+    θ(t) follows a rest-to-rest minimum-jerk profile between consecutive waypoint angles,
+    θ = θ_k + Δθ (10 s³ − 15 s⁴ + 6 s⁵), s = τ/T_k; with e_r = (cos θ, sin θ, 0) and
+    e_t = (−sin θ, cos θ, 0): p = c + R e_r, v = R θ̇ e_t, a = R θ̈ e_t − R θ̇² e_r,
+    j = R (θ⃛ − θ̇³) e_t − 3 R θ̇ θ̈ e_r.
+
+    Parameters
+    ----------
+    ref : BangBangReference or CircleReference
+    t : float, s
+
+    Returns
+    -------
+    (4, 3) array
+        Rows: position (m), velocity (m/s), acceleration (m/s²), jerk (m/s³).
+
+    Examples
+    --------
+    The default bang-bang (to [5, 5, 0] at 1 m/s²) takes 2 √(√50) = 5.32 s; halfway in
+    time it is halfway in space at its top speed √(a D) = 2.66 m/s:
+
+    >>> from workbench.pipeline._spec import BangBangReference
+    >>> ref = BangBangReference()
+    >>> T = 2 * 50 ** 0.25
+    >>> pvaj = trajectory(ref, T / 2)
+    >>> pvaj[0].round(3).tolist(), round(float((pvaj[1] ** 2).sum() ** 0.5), 3)
+    ([2.5, 2.5, 0.0], 2.659)
+    >>> trajectory(ref, T)[:2].round(9).tolist()
+    [[5.0, 5.0, 0.0], [0.0, 0.0, 0.0]]
+    """
+    out = np.zeros((4, 3))
+    if ref.kind == "bang_bang":
+        acc, T, p0, u, dist = _bang_bang(ref)
+        tau = min(max(t - ref.at, 0.0), T)
+        if tau <= T / 2:
+            s, sd, sdd = 0.5 * acc * tau**2, acc * tau, acc
+        else:
+            r = T - tau
+            s, sd, sdd = dist - 0.5 * acc * r**2, acc * r, -acc
+        if tau <= 0.0 or tau >= T:
+            sdd = 0.0
+        out[0], out[1], out[2] = p0 + s * u, sd * u, sdd * u
+        return out
+    if ref.kind != "circle":
+        raise ValueError(f"trajectory: kind {ref.kind!r} has no closed form here")
+    starts, dur, ang = _circle_legs(ref)
+    k = int(np.searchsorted(starts, t, side="right")) - 1
+    k = min(max(k, 0), dur.size - 1)
+    tau = min(max(t - starts[k], 0.0), dur[k])
+    s = tau / dur[k]
+    d = ang[k + 1] - ang[k]
+    T = dur[k]
+    th = ang[k] + d * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    w = d * (30 * s**2 - 60 * s**3 + 30 * s**4) / T
+    al = d * (60 * s - 180 * s**2 + 120 * s**3) / T**2
+    je = d * (60 - 360 * s + 360 * s**2) / T**3
+    if tau <= 0.0 or tau >= T:  # at rest, before a leg or after it
+        je = 0.0
+    R = float(ref.radius)
+    er = np.array([math.cos(th), math.sin(th), 0.0])
+    et = np.array([-math.sin(th), math.cos(th), 0.0])
+    out[0] = np.asarray(ref.centre, float) + R * er
+    out[1] = R * w * et
+    out[2] = R * al * et - R * w**2 * er
+    out[3] = R * (je - w**3) * et - 3 * R * w * al * er
+    return out
 
 
 def reference_function(scenario, trim_position):
@@ -138,6 +278,15 @@ def reference_function(scenario, trim_position):
             return r
 
         return attitude
+    if ref.kind in ("bang_bang", "circle"):
+
+        def closed_form(t):
+            r = np.zeros(11)
+            r[:9] = trajectory(ref, float(t))[:3].ravel()
+            r[9] = ref.yaw
+            return r
+
+        return closed_form
     pts = np.asarray(ref.points, float)
     dur = np.asarray(ref.durations, float)
     stop = getattr(ref, "stop", 0.0)

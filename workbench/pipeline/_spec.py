@@ -274,6 +274,12 @@ class SimulationSpec(Spec):
         doc="half-width of the validity box about the origin: a vehicle that leaves it is "
         "stopped (an attitude-only loop lets the position drift)",
     )
+    box_centre: Literal["origin", "goal"] = field(
+        "origin",
+        doc="centre of the validity box: the origin, or each scenario's goal (where its "
+        "reference ends), so that `box = 20` aborts a run more than 20 m (per axis) from "
+        "the goal and counts it as lost control",
+    )
 
 
 class InitialStatesSpec(Spec):
@@ -391,6 +397,78 @@ class MinJerkReference(Spec):
         return self
 
 
+class BangBangReference(Spec):
+    """A straight rest-to-rest line: full acceleration to halfway, then full deceleration.
+
+    The "linear bang-bang trajectory" of "Adaptive Control of Quadrotor Susceptible to
+    Disturbance and Rotor Failure" (the Crazyflie wind study): from ``start`` to
+    ``target`` (default the line y = x to [5, 5, 0]) with a constant acceleration
+    ``acceleration`` along the line for the first half of the distance and the same
+    deceleration for the second, at rest at both ends, then held.  Give the
+    acceleration or the duration (T = 2 √(D/a) for a distance D); neither: 1 m/s².
+    """
+
+    kind: Literal["bang_bang"] = "bang_bang"
+    start: Vec3 = field((0.0, 0.0, 0.0), unit="m", doc="position at rest before the move")
+    target: Vec3 = field((5.0, 5.0, 0.0), unit="m", doc="position at rest after the move")
+    acceleration: Num | None = field(
+        None, gt=0, unit="m/s²", doc="acceleration along the line (default 1 m/s²)"
+    )
+    duration: Num | None = field(
+        None, gt=0, unit="s", doc="time of the move (instead of the acceleration)"
+    )
+    at: Num = field(0.0, ge=0, unit="s", doc="start time of the move")
+    yaw: Num = field(0.0, unit="rad", doc="yaw held throughout")
+
+    @model_validator(mode="after")
+    def _one_of(self):
+        if self.acceleration is not None and self.duration is not None:
+            raise ValueError(
+                f"acceleration and duration: got both ({self.acceleration}, {self.duration}); "
+                "expected one of them (the other follows from the distance)"
+            )
+        if all(a == b for a, b in zip(self.start, self.target)):
+            raise ValueError(f"target: got {list(self.target)}; expected a point != start")
+        return self
+
+
+class CircleReference(Spec):
+    """Minimum-jerk legs along a circle, at rest at each waypoint, with dwell times.
+
+    The "circular minimum-jerk trajectory with stops at waypoints" of the Crazyflie wind
+    study.  The angle on the circle follows a rest-to-rest minimum-jerk profile between
+    consecutive waypoint angles, so the path stays on the circle and the vehicle stops at
+    each waypoint for ``dwell`` s.  The study gives no radius, waypoints or timing; the
+    defaults (radius 2 m about the origin in the plane z = 0, waypoints every 90° starting
+    and ending at angle 0, 5 s legs, 2 s dwell: 26 s in a 30 s window) are the
+    workbench's choice.
+    """
+
+    kind: Literal["circle"] = "circle"
+    centre: Vec3 = field((0.0, 0.0, 0.0), unit="m", doc="centre of the circle")
+    radius: Num = field(2.0, gt=0, unit="m", doc="radius, in the horizontal plane")
+    angles: tuple[Num, ...] = field(
+        (0.0, 90.0, 180.0, 270.0, 360.0),
+        unit="deg",
+        min_length=2,
+        doc="waypoint angles from +x towards +y, the first the start",
+    )
+    durations: tuple[Num, ...] | Num = field(
+        5.0, unit="s", doc="time of each leg (one for all, or one per leg)"
+    )
+    dwell: Num = field(2.0, ge=0, unit="s", doc="rest at each intermediate waypoint")
+    yaw: Num = field(0.0, unit="rad", doc="yaw held throughout")
+
+    @model_validator(mode="after")
+    def _legs(self):
+        if not isinstance(self.durations, tuple):
+            if self.durations <= 0:
+                raise ValueError(f"durations: got {self.durations}; expected > 0 s")
+            return self
+        _check_legs(self.angles, self.durations)
+        return self
+
+
 def _check_times(times, n, what):
     if len(times) != n:
         raise ValueError(f"times: got {len(times)} values; expected {n} (one per {what[:-1]})")
@@ -436,6 +514,8 @@ ReferenceSpec = Annotated[
     | ScheduleReference
     | WaypointsReference
     | MinJerkReference
+    | BangBangReference
+    | CircleReference
     | AttitudeReference,
     Field(discriminator="kind"),
 ]
@@ -532,7 +612,8 @@ class ScenarioSpec(Spec):
     initial_states: InitialStatesSpec = field(InitialStatesSpec, doc="random initial states")
     reference: ReferenceSpec = field(
         HoldReference,
-        doc="the reference (kind: hold, step, schedule, waypoints, min_jerk, attitude)",
+        doc="the reference (kind: hold, step, schedule, waypoints, min_jerk, bang_bang, "
+        "circle, attitude)",
     )
     wind: WindSpec = field(WindSpec, doc="wind")
     disturbances: tuple[DisturbanceSpec, ...] = field((), doc="force/torque profiles and gusts")

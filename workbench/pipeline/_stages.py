@@ -630,12 +630,23 @@ class _Recorder:
         return {k: np.stack([r[k] for r in self._rows], axis=1)[:, idx] for k in self._rows[0]}
 
 
+def _bounds(sim, scen):
+    """The validity box of a flight: ±``box`` about the origin or the scenario's goal."""
+    from ..sim import Bounds
+
+    c = np.zeros(3)
+    if sim.box_centre == "goal":
+        goal = sc.goal_position(scen)
+        c = np.zeros(3) if goal is None else goal
+    return Bounds(box_lo=tuple(c - sim.box), box_hi=tuple(c + sim.box))
+
+
 def _fly(
     design, model, ctx, vres, controller, sname, scen, fid, x0, working, metric_names, sensors
 ):
     """One flight: a variant in a scenario at a fidelity; its summary, arrays and checks."""
     from ..dynamics import quat_to_euler
-    from ..sim import Bounds, simulate
+    from ..sim import simulate
 
     sim = design.simulation
     vname = ctx.name
@@ -659,7 +670,7 @@ def _fly(
         sensors=sensors,
         seed=sim.seed,
         decimate=decimate,
-        bounds=Bounds(box_lo=(-sim.box,) * 3, box_hi=(sim.box,) * 3),
+        bounds=_bounds(sim, scen),
     )
     seconds = time.perf_counter() - t0
     clog = controller.histories(res.t) if isinstance(controller, _Recorder) else {}
