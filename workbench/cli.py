@@ -82,6 +82,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--json", action="store_true", help="print a JSON summary on stdout; no progress bars"
     )
+    r.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress on stderr (by default a bar on a terminal, a line per stage otherwise)",
+    )
     r.add_argument("--seed", type=int, default=None, metavar="S", help="override simulation.seed")
     r.add_argument(
         "--force",
@@ -122,9 +127,119 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="default: the formats the run was made with",
     )
+    rep.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
     sub.add_parser("list", help="list design files, controller kinds and vehicle presets")
     return p
+
+
+class _Progress:
+    """Progress of a run on stderr: a bar on a terminal, otherwise a line per step.
+
+    The runner calls :meth:`stage` when each stage starts and ends; the report steps
+    (HTML, PDF) follow as :meth:`step` blocks, numbered after the stages.  Off a
+    terminal every step prints a line when it starts and one when it ends (with its
+    status and wall time), so piped output shows a slow step while it runs.
+    """
+
+    def __init__(self, stream, *, tty: bool, report_steps: int = 0, enabled: bool = True):
+        self.stream, self.tty, self.enabled = stream, tty, enabled
+        self.report_steps, self.total, self.index = report_steps, None, 0
+        self.bar, self._ticker, self._stop = None, None, None
+
+    def _line(self, text: str) -> None:
+        print(f"workbench: {text}", file=self.stream, flush=True)
+
+    def _begin(self, i: int, total: int, title: str) -> None:
+        self.index, self.total = i, total
+        if not self.enabled:
+            return
+        if not self.tty:
+            self._line(f"[{i}/{total}] {title} ...")
+            return
+        if self.bar is None:
+            import threading
+
+            from tqdm import tqdm
+
+            try:  # a terminal that reports no size (0 × 0) would hide the bar
+                size = os.get_terminal_size(self.stream.fileno())
+                cols, rows = size.columns or 80, size.lines or 24
+            except (OSError, AttributeError, ValueError):
+                cols, rows = 80, 24
+            self.bar = tqdm(
+                total=total,
+                file=self.stream,
+                unit="step",
+                leave=False,
+                ncols=cols,
+                nrows=rows,
+                bar_format="{desc:<40.40}{bar:20}| {n_fmt}/{total_fmt} [{elapsed}]",
+            )
+            self._stop = threading.Event()
+
+            def tick(bar=self.bar, stop=self._stop):  # the elapsed time moves in a long step
+                while not stop.wait(0.5):
+                    bar.refresh()
+
+            self._ticker = threading.Thread(target=tick, daemon=True)
+            self._ticker.start()
+        self.bar.set_description_str(title)
+
+    def _end(self, i: int, total: int, title: str, status: str, seconds: float) -> None:
+        if not self.enabled:
+            return
+        if not self.tty:
+            self._line(f"[{i}/{total}] {title}: {status} ({seconds:.2f} s)")
+        elif self.bar is not None:
+            self.bar.update()
+
+    def stage(self, i: int, n: int, title: str, record) -> None:
+        """The runner's progress hook (``progress(i, n, title, record)``)."""
+        total = n + self.report_steps
+        if record is None:
+            self._begin(i, total, title)
+        else:
+            self._end(i, total, title, record.status, record.seconds)
+
+    def step(self, title: str):
+        """A context manager: one report step after the stages."""
+        import contextlib
+
+        @contextlib.contextmanager
+        def block():
+            i = self.index + 1
+            total = self.total if self.total is not None else self.report_steps
+            self._begin(i, total, title)
+            t0, status = time.perf_counter(), "failed"
+            try:
+                yield
+                status = "ok"
+            finally:
+                self._end(i, total, title, status, time.perf_counter() - t0)
+
+        return block()
+
+    def close(self) -> None:
+        if self._stop is not None:
+            self._stop.set()
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+def _write_with_progress(run_dir, formats, prog: _Progress) -> list:
+    """``write_reports(run_dir, formats)``, the HTML and the PDF each a progress step."""
+    from .report import write_pdf, write_reports
+
+    with prog.step("report: HTML and figures"):
+        paths = list(write_reports(run_dir, ("html",)))
+    if "pdf" in formats:
+        run_dir = Path(run_dir)
+        with prog.step("report: PDF (laying out the pages)"):
+            html = (run_dir / "report.html").read_text(encoding="utf-8")
+            paths.append(write_pdf(html, run_dir / "report.pdf", base=run_dir))
+    return paths
 
 
 def _err(msg: str) -> None:
@@ -201,7 +316,7 @@ def _campaign_executor(args, design):
 
 def _cmd_run(args) -> int:
     from .pipeline import estimate_cost, load_design, run
-    from .report import check_formats, write_reports
+    from .report import check_formats
 
     t0 = time.perf_counter()
     design = _with_flights(load_design(args.design, seed=args.seed), args.flights)
@@ -220,18 +335,24 @@ def _cmd_run(args) -> int:
             f"budget of {cost['budget']:.3g}; lower counts, durations or physics_hz, or pass "
             f"--force",
         )
-    progress = (not args.json) and sys.stderr.isatty()
+    prog = _Progress(
+        sys.stderr,
+        tty=sys.stderr.isatty(),
+        report_steps=1 + ("pdf" in formats),
+        enabled=not (args.json or args.quiet),
+    )
     executor, workers, close = _campaign_executor(args, design)
     try:
         res = run(
             design,
             out=args.out,
-            progress=progress,
-            finalize=lambda tmp: write_reports(tmp, formats),
+            progress=prog.stage,
+            finalize=lambda tmp: _write_with_progress(tmp, formats, prog),
             executor=executor,
             workers=workers,
         )
     finally:
+        prog.close()
         close()
     total = time.perf_counter() - t0
     if args.json:
@@ -279,7 +400,6 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    from .report import write_reports
     from .runs import load_run
 
     run = load_run(args.run_dir)
@@ -288,7 +408,17 @@ def _cmd_report(args) -> int:
         formats = tuple(run.results.get("design", {}).get("report", {}).get("formats", ["html"]))
         if (Path(args.run_dir) / "report.pdf").exists() and "pdf" not in formats:
             formats = formats + ("pdf",)
-    for p in write_reports(args.run_dir, formats):
+    prog = _Progress(
+        sys.stderr,
+        tty=sys.stderr.isatty(),
+        report_steps=1 + ("pdf" in formats),
+        enabled=not args.quiet,
+    )
+    try:
+        written = _write_with_progress(args.run_dir, formats, prog)
+    finally:
+        prog.close()
+    for p in written:
         print(f"report: {p}")
     print(f"the run's verdict: {run.results['summary']} (exit code {run.results['exit_code']})")
     return EXIT_OK

@@ -141,9 +141,11 @@ class StageRecord:
     seconds: float
     result: Any = None
     error: dict | None = None
+    cpu_seconds: float = 0.0
 
     def to_dict(self) -> dict:
         out = {"title": self.title, "status": self.status, "seconds": round(self.seconds, 3)}
+        out["cpu_seconds"] = round(self.cpu_seconds, 3)
         if self.result is not None:
             out["result"] = self.result.to_dict()
         if self.error is not None:
@@ -222,8 +224,63 @@ def _version(pkg: str) -> str:
         return "not installed"
 
 
+def _git_state(root: Path | None = None) -> dict:
+    """The git commit of the workbench's source tree and whether it has local changes.
+
+    ``root`` defaults to the folder holding the ``workbench`` package; it counts as a
+    checkout only when it is the top of a git work tree (a package installed into
+    another repository's folder is not that repository's code).
+    """
+    import subprocess
+
+    root = Path(root) if root is not None else Path(__file__).resolve().parents[2]
+
+    def git(*args):
+        return subprocess.run(
+            ["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10
+        )
+
+    try:
+        top = git("rev-parse", "--show-toplevel")
+        if top.returncode != 0 or Path(top.stdout.strip()).resolve() != root.resolve():
+            return {"commit": None, "dirty": None, "text": "not a git checkout"}
+        head = git("rev-parse", "HEAD")
+        if head.returncode != 0:
+            return {"commit": None, "dirty": None, "text": "a git checkout with no commit"}
+        changed = git("status", "--porcelain", "--untracked-files=all", "--", "workbench")
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None, "text": "not a git checkout (git not available)"}
+    sha = head.stdout.strip()
+    files = [ln for ln in changed.stdout.splitlines() if ln.strip()]
+    dirty = bool(files) or changed.returncode != 0
+    text = sha + (
+        f" with uncommitted changes to {len(files)} file(s) of the workbench package"
+        if dirty
+        else " (clean)"
+    )
+    return {"commit": sha, "dirty": dirty, "text": text}
+
+
+def _machine() -> dict:
+    """CPU model, logical cores and architecture of this machine."""
+    cpu = ""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.lower().startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {
+        "cpu": cpu or platform.processor() or "unknown",
+        "cores": os.cpu_count(),
+        "arch": platform.machine(),
+    }
+
+
 def provenance(design: Design) -> dict:
-    """Package versions, python, platform, design hash and seed (no timings).
+    """Package versions, python, platform, machine, git commit, design hash and seed.
 
     Parameters
     ----------
@@ -233,8 +290,10 @@ def provenance(design: Design) -> dict:
     Returns
     -------
     dict
-        ``design_name``, ``design_hash``, ``seed``, ``python``, ``platform`` and
-        ``packages`` (package name -> version).
+        ``design_name``, ``design_hash``, ``seed``, ``python``, ``platform``,
+        ``packages`` (package name -> version), ``machine`` (``cpu`` model, ``cores``,
+        ``arch``) and ``git`` (``commit``, ``dirty``, and ``text``: the commit and
+        whether the package has uncommitted changes, or "not a git checkout").
 
     Examples
     --------
@@ -254,6 +313,8 @@ def provenance(design: Design) -> dict:
         "python": platform.python_version(),
         "platform": platform.platform(terse=True),
         "packages": {p: _version(p) for p in _PACKAGES},
+        "machine": _machine(),
+        "git": _git_state(),
     }
 
 
@@ -422,8 +483,10 @@ def run_stages(
     ----------
     design : Design
     stages : sequence of Stage, optional
-    progress : bool
-        Show a tqdm bar over the stages on stderr.
+    progress : bool or callable
+        ``True``: a tqdm bar over the stages on stderr.  A callable is called as
+        ``progress(i, n, title, None)`` when stage ``i`` of ``n`` (from 1) starts and
+        ``progress(i, n, title, record)`` with its :class:`StageRecord` when it ends.
     inputs : dict, optional
         Results given in advance, by stage id (they are not re-run).
 
@@ -455,7 +518,8 @@ def run_stages(
     checks: list[Check] = []
     code = EXIT_OK
     bar = None
-    if progress:
+    hook = progress if callable(progress) else None
+    if progress and hook is None:
         from tqdm import tqdm
 
         bar = tqdm(
@@ -466,9 +530,11 @@ def run_stages(
             bar_format="{desc:<32}{bar:20}| {n_fmt}/{total_fmt} [{elapsed}]",
         )
     try:
-        for stage in stages:
+        for i, stage in enumerate(stages, 1):
             if bar is not None:
                 bar.set_description_str(stage.title or stage.name)
+            if hook is not None:
+                hook(i, len(stages), stage.title or stage.name, None)
             missing = [n for n in stage.needs if n not in done]
             if missing:
                 records.append(
@@ -482,13 +548,15 @@ def run_stages(
                 )
                 if bar is not None:
                     bar.update()
+                if hook is not None:
+                    hook(i, len(stages), stage.title or stage.name, records[-1])
                 continue
             # "_done" in args: the stage also sees every earlier result (verification
             # flies whichever variants succeeded)
             kwargs = {a: done[n] for a, n in zip(stage.args or stage.needs, stage.needs)}
             if "_done" in stage.args:
                 kwargs["_done"] = done
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), _cpu()
             try:
                 with _blas_limit():
                     result = stage.func(**kwargs)
@@ -498,27 +566,44 @@ def run_stages(
                 err = _error_record(exc, stage)
                 records.append(
                     StageRecord(
-                        stage.name, stage.title, "failed", time.perf_counter() - t0, error=err
+                        stage.name,
+                        stage.title,
+                        "failed",
+                        time.perf_counter() - t0,
+                        error=err,
+                        cpu_seconds=_cpu() - c0,
                     )
                 )
                 if code == EXIT_OK or code == EXIT_REQUIREMENT:
                     code = err["exit_code"] if err["exit_code"] != EXIT_OK else EXIT_NUMERICAL
                 if bar is not None:
                     bar.update()
+                if hook is not None:
+                    hook(i, len(stages), stage.title or stage.name, records[-1])
                 continue
-            seconds = time.perf_counter() - t0
+            seconds, cpu = time.perf_counter() - t0, _cpu() - c0
             done[stage.name] = result
-            records.append(StageRecord(stage.name, stage.title, "ok", seconds, result=result))
+            records.append(
+                StageRecord(stage.name, stage.title, "ok", seconds, result=result, cpu_seconds=cpu)
+            )
             for c in result.checks():
                 checks.append(c)
                 if not c.verdict and code == EXIT_OK:
                     code = EXIT_REQUIREMENT
             if bar is not None:
                 bar.update()
+            if hook is not None:
+                hook(i, len(stages), stage.title or stage.name, records[-1])
     finally:
         if bar is not None:
             bar.close()
     return records, checks, code
+
+
+def _cpu() -> float:
+    """CPU seconds of this process and of its finished child processes (worker pools)."""
+    t = os.times()
+    return time.process_time() + t.children_user + t.children_system
 
 
 def _folder_name(design: Design) -> str:

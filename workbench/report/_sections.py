@@ -896,19 +896,65 @@ def _provenance(run: SavedRun) -> list:
         f"{prov.get('cpu_count', '?')} cores ({st}); stages only, the report is "
         f"rendered after"
     )
+    git = prov.get("git")
+    machine = prov.get("machine") or {}
     rows = (
         ("design", prov.get("design_name") or design.get("name", "")),
         ("design sha256", Markup("<code>{}</code>").format(prov.get("design_hash", ""))),
         ("seed", prov.get("seed", "")),
+        (
+            "workbench code (git)",
+            Markup("<code>{}</code>").format(git.get("text", ""))
+            if isinstance(git, dict)
+            else "not recorded (a run made before the commit was recorded)",
+        ),
         ("python", f"{prov.get('python', '')} on {prov.get('platform', '')}"),
+        (
+            "machine",
+            f"{machine.get('cpu', '?')}, {machine.get('cores', '?')} logical cores, "
+            f"{machine.get('arch', '')}"
+            if machine
+            else f"{prov.get('cpu_count', '?')} cores (CPU model not recorded)",
+        ),
         ("packages", pk),
         ("pipeline wall time", wall),
         ("created", _volatile(str(prov.get("created", "")))),
     )
     out = [Table(("", ""), tuple((Cell(k, header=True), x) for k, x in rows), cls="provenance")]
+    out += _stage_times(run, prov)
     if run.design_toml:
         out += [Para("Resolved design:"), Pre(run.design_toml)]
     return out
+
+
+def _stage_times(run: SavedRun, prov: dict) -> list:
+    """Wall and CPU seconds of each stage, as the runner measured them."""
+    wall = prov.get("stage_seconds") or {}
+    cpu = prov.get("stage_cpu_seconds") or {}
+    if not wall:
+        return []
+    stages = run.results.get("stages", {}) or {}
+    rows = tuple(
+        (
+            name,
+            (stages.get(name) or {}).get("status", ""),
+            _volatile(_seconds(w)),
+            _volatile(_seconds(cpu[name])) if name in cpu else "not recorded",
+        )
+        for name, w in wall.items()
+    )
+    return [
+        Para(
+            "Time per stage (CPU: this process and its finished worker processes; a CPU time "
+            "above the wall time means several cores were busy):"
+        ),
+        Table(
+            ("stage", "status", "wall (s)", "CPU (s)"),
+            rows,
+            cls="stage-times",
+            numeric=(False, False, True, True),
+        ),
+    ]
 
 
 # ------------------------------------------------------------------ all

@@ -1,0 +1,111 @@
+"""Progress of ``workbench run`` and ``workbench report`` on stderr, in real processes.
+
+Off a terminal (a pipe) every stage and report step prints a line when it starts and when it
+ends; ``--quiet`` prints none; on a terminal (a pseudo-terminal here) a bar is drawn instead.
+"""
+
+from __future__ import annotations
+
+import os
+import pty
+import re
+import select
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests" / "pipeline"))
+from pipeline_toys import toy_file  # noqa: E402
+
+WORKBENCH = [sys.executable, "-m", "workbench.cli"]
+ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+#: the toy design's stages, in order, as the runner titles them
+TOY_STAGES = (
+    "vehicle",
+    "trim and linearisation",
+    "pd: gains and linear predictions",
+    "pid: gains and linear predictions",
+    "nonlinear verification",
+)
+
+
+def _run(args, **kw):
+    return subprocess.run(
+        [*WORKBENCH, *args], capture_output=True, text=True, timeout=300, env=ENV, **kw
+    )
+
+
+@pytest.fixture(scope="module")
+def piped(tmp_path_factory):
+    """``workbench run`` of the toy design with stderr a pipe."""
+    tmp = tmp_path_factory.mktemp("progress")
+    proc = _run(["run", str(toy_file(tmp)), "--out", str(tmp / "out")])
+    assert proc.returncode == 0, proc.stderr
+    return proc, tmp / "out" / "toy-seed3"
+
+
+def test_piped_run_prints_a_line_per_stage_and_report_step(piped):
+    proc, _ = piped
+    lines = proc.stderr.splitlines()
+    steps = (*TOY_STAGES, "report: HTML and figures")
+    n = len(steps)
+    for i, title in enumerate(steps, 1):
+        assert f"workbench: [{i}/{n}] {title} ..." in lines
+        ends = [ln for ln in lines if ln.startswith(f"workbench: [{i}/{n}] {title}: ok (")]
+        assert len(ends) == 1, lines
+        assert re.fullmatch(r".*: ok \(\d+\.\d\d s\)", ends[0])
+    # each step starts before it ends, and the steps come in order
+    order = [lines.index(f"workbench: [{i}/{n}] {t} ...") for i, t in enumerate(steps, 1)]
+    assert order == sorted(order)
+    assert "\r" not in proc.stderr  # no bar off a terminal
+    assert "run folder:" in proc.stdout and "workbench: [" not in proc.stdout
+
+
+def test_quiet_prints_no_progress(piped, tmp_path):
+    _, run_dir = piped
+    proc = _run(["run", str(toy_file(tmp_path)), "--out", str(tmp_path / "out"), "--quiet"])
+    assert proc.returncode == 0
+    assert proc.stderr == ""
+    assert "run folder:" in proc.stdout
+    rep = _run(["report", str(run_dir), "--quiet"])
+    assert rep.returncode == 0 and rep.stderr == ""
+    rep = _run(["report", str(run_dir)])
+    assert rep.returncode == 0
+    assert "workbench: [1/1] report: HTML and figures ..." in rep.stderr.splitlines()
+
+
+def test_terminal_shows_a_bar_not_lines(tmp_path):
+    master, slave = pty.openpty()
+    proc = subprocess.Popen(
+        [*WORKBENCH, "run", str(toy_file(tmp_path)), "--out", str(tmp_path / "out")],
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=slave,
+        env=ENV,
+    )
+    os.close(slave)
+    chunks = []
+    while True:
+        ready, _, _ = select.select([master], [], [], 300)
+        if not ready:
+            proc.kill()
+            pytest.fail("no output on the terminal for 300 s")
+        try:
+            data = os.read(master, 4096)
+        except OSError:  # the child closed the terminal
+            break
+        if not data:
+            break
+        chunks.append(data)
+    os.close(master)
+    proc.stdout.read()
+    assert proc.wait(timeout=60) == 0
+    err = b"".join(chunks).decode("utf-8", "replace")
+    assert "\r" in err  # a bar redrawn in place
+    assert re.search(r"\| \d/6 \[\d\d:\d\d\]", err), err[-500:]
+    for title in ("nonlinear verification", "report: HTML and figures"):
+        assert title in err
+    assert "workbench: [" not in err  # no per-stage lines on a terminal
