@@ -9,18 +9,18 @@ import math
 import numpy as np
 import pytest
 
+from workbench.pipeline._scenarios import (
+    goal_position,
+    reference_function,
+    start_position,
+    trajectory,
+)
 from workbench.pipeline._spec import (
     BangBangReference,
     CircleReference,
     DesignErrors,
     ScenarioSpec,
     parse_design,
-)
-from workbench.pipeline._scenarios import (
-    goal_position,
-    reference_function,
-    start_position,
-    trajectory,
 )
 
 

@@ -15,6 +15,7 @@ the γ analysis with its stability region.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -24,7 +25,14 @@ from ...results import Result, live
 from .._base import Bool, Num, Spec, VariantBase, field
 from .._kinds import Kind, VariantStage, register
 
-__all__ = ["CascadedPDSpec", "PIDSpec", "AdaptiveSpec", "GainsResult"]
+__all__ = [
+    "CascadedPDSpec",
+    "PIDSpec",
+    "AdaptiveSpec",
+    "GainsResult",
+    "thrust_needed",
+    "waypoint_times",
+]
 
 Vec3 = tuple[Num, Num, Num]
 
@@ -77,6 +85,7 @@ class GainsResult(Result):
     gains: tuple  # ({name, value, unit}, ...)
     static_offset_per_newton: tuple  # m per N of constant force, (x, y, z); 0 with integral
     adaptive: dict | None
+    scenarios: tuple = ()  # per scenario: waypoint arrivals and the thrust the flight needs
     controller: Any = live()
 
 
@@ -89,6 +98,142 @@ def _pd_kwargs(spec) -> dict:
         rate_hz=spec.rate_hz,
         gyro_compensation=spec.gyro_compensation,
     )
+
+
+def waypoint_times(reference) -> tuple:
+    """Times at which a reference arrives at rest at a waypoint (its goal included).
+
+    Parameters
+    ----------
+    reference : a reference model of the design (``bang_bang``, ``circle``,
+        ``min_jerk`` or ``waypoints``; other kinds have none)
+
+    Returns
+    -------
+    tuple of float, s
+
+    Examples
+    --------
+    >>> from workbench.pipeline._spec import CircleReference
+    >>> waypoint_times(CircleReference())  # 5 s legs, 2 s dwell
+    (5.0, 12.0, 19.0, 26.0)
+    """
+    from .. import _scenarios as sc
+
+    if reference.kind == "bang_bang":
+        return (float(reference.at + sc._bang_bang(reference)[1]),)
+    if reference.kind == "circle":
+        starts, dur, _ = sc._circle_legs(reference)
+        return tuple(float(a + d) for a, d in zip(starts, dur))
+    if reference.kind in ("min_jerk", "waypoints"):
+        dur = np.asarray(reference.durations, float)
+        stop = getattr(reference, "stop", 0.0)
+        starts = np.concatenate([[0.0], np.cumsum(dur + stop)[:-1]])
+        return tuple(float(a + d) for a, d in zip(starts, dur))
+    return ()
+
+
+def _force(scenario, t: np.ndarray) -> np.ndarray:
+    """(T, 3) world-frame force on the body, N: the constant wind force and the force
+    profiles (gusts and drag from the wind velocity are not included)."""
+    f = np.tile(np.asarray(scenario.wind.force, float), (t.size, 1))
+    for d in scenario.disturbances:
+        if d.kind != "force":
+            continue
+        on = (t >= d.start)[:, None]
+        wave = np.sin(2.0 * np.pi * d.frequency * (t - d.start))[:, None]
+        f += on * (np.asarray(d.offset, float) + np.asarray(d.amplitude, float) * wave)
+    return f
+
+
+def thrust_needed(ctx, scenario) -> dict:
+    """The thrust a flight of ``scenario`` needs against what the rotors give.
+
+    To follow the reference acceleration a(t) against the force F(t) the thrust vector
+    must be m (a + g e_z) − F; its largest norm over the flight (on a 5 ms grid) is set
+    against Σ k_F ω_max² of the rotors.  The wind alone (the vehicle holding still) needs
+    m √(g² + (|F_xy|/m)²) for the largest horizontal force.
+
+    Parameters
+    ----------
+    ctx : VariantContext
+    scenario : ScenarioSpec
+
+    Returns
+    -------
+    dict
+        ``needed`` and ``wind_only`` (N), ``available`` (N), ``fraction`` (needed /
+        available), ``tilt_deg`` (tilt of the thrust at the worst time), ``t_worst`` (s),
+        ``feasible`` and an ``explanation``.
+
+    Examples
+    --------
+    Table II case 4 of the Crazyflie wind study, 0.5 sin t N: 101 % of the rotors' thrust
+    from the wind alone.
+
+    >>> from pathlib import Path
+    >>> import workbench as wb
+    >>> from workbench import pipeline
+    >>> design = pipeline.load_design(
+    ...     Path(wb.__file__).parents[1] / "designs" / "crazyflie_table2.toml")
+    >>> veh = pipeline.build_vehicle(design)
+    >>> ctx = pipeline.variant_context(design, "pd", veh, pipeline.build_model(design, veh))
+    >>> th = thrust_needed(ctx, design.scenarios["case4"])
+    >>> round(th["wind_only"], 4), round(th["available"], 4), th["feasible"]
+    (0.5802, 0.575, False)
+    """
+    from .. import _scenarios as sc
+
+    v = ctx.vehicle.vehicle
+    m, g = float(v.mass), float(v.g)
+    avail = float(sum(r.k_f * r.omega_max**2 for r in v.rotors))
+    if v.thrust_cap is not None:
+        avail = min(avail, float(v.thrust_cap))
+    t = np.arange(0.0, float(scenario.duration) + 1e-9, 0.005)
+    f_ref = sc.reference_function(scenario, np.zeros(3))
+    acc = np.array([f_ref(float(tt))[6:9] for tt in t])
+    force = _force(scenario, t)
+    vec = m * (acc + np.array([0.0, 0.0, g])) - force
+    norm = np.linalg.norm(vec, axis=1)
+    i = int(np.argmax(norm))
+    fxy = float(np.linalg.norm(force[:, :2], axis=1).max())
+    wind_only = m * math.sqrt(g**2 + (fxy / m) ** 2)
+    tilt = math.degrees(math.atan2(float(np.linalg.norm(vec[i, :2])), float(vec[i, 2])))
+    needed = float(norm[i])
+    ok = needed <= avail
+    expl = (
+        f"needs up to {needed:.4g} N of thrust (t = {t[i]:.2f} s, tilt {tilt:.1f}°) of the "
+        f"{avail:.4g} N the rotors give: {100 * needed / avail:.0f} %"
+        + ("" if ok else ", physically impossible to follow")
+        + f"; the wind alone needs {wind_only:.4g} N ({100 * wind_only / avail:.0f} %)"
+    )
+    return {
+        "needed": needed,
+        "wind_only": float(wind_only),
+        "available": avail,
+        "fraction": needed / avail,
+        "tilt_deg": tilt,
+        "t_worst": float(t[i]),
+        "feasible": bool(ok),
+        "explanation": expl,
+    }
+
+
+def _scenario_facts(ctx) -> tuple:
+    out = []
+    for sname, scen in ctx.design.scenarios.items():
+        if scen.reference.kind == "attitude":
+            continue
+        th = thrust_needed(ctx, scen)
+        out.append(
+            {
+                "scenario": sname,
+                "reference": scen.reference.kind,
+                "waypoint_times": list(waypoint_times(scen.reference)),
+                "thrust": th,
+            }
+        )
+    return tuple(out)
 
 
 def build(ctx):
@@ -173,6 +318,7 @@ def gains(ctx) -> GainsResult:
         gains=tuple(rows),
         static_offset_per_newton=offset,
         adaptive=adaptive,
+        scenarios=_scenario_facts(ctx),
         controller=ctl,
     )
 
