@@ -734,7 +734,8 @@ class CampaignResult(Result):
     summaries : tuple of dict
         One per variant and fidelity: ``variant``, ``fidelity``, ``requirements``
         (each: metric, after, max, unit, failed, n, fraction, wilson, clopper_pearson,
-        worst: {value, flight, parameters, reflown_value}) and ``overall``.
+        worst: {value, flight, parameters, reflown_value}; flight None when every flight
+        gave the same value) and ``overall``.
     data : dict
         Per-flight arrays (``<variant>/<fidelity>/metric/<i>``, ``param/<name>``,
         ``outcome``) and the worst flights' histories.
@@ -921,6 +922,7 @@ def run_design_campaign(
                 any_failed |= bad
                 score = np.where(np.isfinite(vals), vals, np.inf)
                 w = int(np.argmax(score))
+                same = bool(np.all(score == score[0]))  # no worst flight to show
                 rows.append(
                     {
                         "metric": r.metric,
@@ -930,8 +932,11 @@ def run_design_campaign(
                         **failure_interval(int(bad.sum()), int(vals.size)),
                         "worst": {
                             "value": float(vals[w]),
-                            "flight": w,
-                            "parameters": {
+                            "flight": None if same else w,
+                            "same_in_every_flight": same,
+                            "parameters": {}
+                            if same
+                            else {
                                 k[6:]: float(v[w])
                                 for k, v in data.items()
                                 if k.startswith("param/")
@@ -1010,6 +1015,8 @@ def _refly_worst(design, vehicle, model, variants, sname, scen, sizes, root, sum
         flown = {}
         for i, row in enumerate(s["requirements"]):
             w = row["worst"]["flight"]
+            if w is None:  # every flight gave the same value
+                continue
             if w not in flown:
                 flown[w] = refly(design, vehicle, model, controller, vname, fid, w, sizes, root)
             res, r_log, vals = flown[w]

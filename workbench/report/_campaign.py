@@ -36,7 +36,9 @@ def _table(s: dict) -> Table:
                 fmt(r["fraction"], 3),
                 _interval(r, "wilson"),
                 _interval(r, "clopper_pearson"),
-                f"{fmt(r['worst']['value'])} (flight {r['worst']['flight']})",
+                f"{fmt(r['worst']['value'])} (every flight)"
+                if r["worst"]["flight"] is None
+                else f"{fmt(r['worst']['value'])} (flight {r['worst']['flight']})",
             )
         )
     o = s["overall"]
@@ -149,6 +151,10 @@ def _worst(run: SavedRun, s: dict, pre: str) -> Figure | None:
     if not keys:
         return None
 
+    # a spinning vehicle does not hold its position (the rotor-failure loops hold attitude,
+    # yaw rate and altitude): its altitude error instead
+    spins = (run.stage("model") or {}).get("kind") == "rotor_failure"
+
     def draw():
         fig, axes = F.new_axes(2, width=9.6, height=2.8)
         for i in keys:
@@ -159,9 +165,10 @@ def _worst(run: SavedRun, s: dict, pre: str) -> Figure | None:
             pr = np.asarray(run.array(f"{pre}/worst/{i}/ref_position"), float)
             lab = f"flight {r['worst']['flight']} ({r['metric']})"
             axes[0].plot(t, np.rad2deg(np.max(np.abs(e[:, :2]), axis=1)), lw=0.9, label=lab)
-            axes[1].plot(t, np.linalg.norm(p - pr, axis=1), lw=0.9, label=lab)
+            err = np.abs(p[:, 2] - pr[:, 2]) if spins else np.linalg.norm(p - pr, axis=1)
+            axes[1].plot(t, err, lw=0.9, label=lab)
         axes[0].set_ylabel("max(|φ|, |θ|) (deg)", fontsize=8)
-        axes[1].set_ylabel("|p − p_ref| (m)", fontsize=8)
+        axes[1].set_ylabel("|z − z_ref| (m)" if spins else "|p − p_ref| (m)", fontsize=8)
         for ax in axes:
             ax.set_xlabel("t (s)", fontsize=8)
         axes[0].legend(fontsize=6)
