@@ -12,6 +12,7 @@ from ..protocols import Controller
 from . import _plant
 from ._fidelity import Bounds, Fidelity, Sensors, _period_steps
 from ._kernels import check_bounds, clip_compensate, clip_naive, measure
+from ._noise import NoiseStream, keys_from_seeds
 from ._result import Outcome, SimResult
 
 __all__ = ["simulate", "vehicle_seed", "MAX_LOG_BYTES"]
@@ -30,9 +31,15 @@ def _positive(value, name):
     return v
 
 
+#: draw the sensor noise from one numpy Generator per vehicle into an (N, 1024, 3) buffer
+#: (the former implementation, kept as the benchmarks' baseline) instead of the
+#: counter-based :class:`~workbench.sim._noise.NoiseStream`
+_LEGACY_NOISE = False
+
+
 class _NoiseBuffer:
     """Per-vehicle standard normals drawn in blocks: row k of vehicle i is the
-    same whatever N is (one generator per vehicle)."""
+    same whatever N is (one generator per vehicle). Its memory grows as N × 1024 × 3."""
 
     def __init__(self, rngs, width, block):
         self.rngs = rngs
@@ -41,6 +48,11 @@ class _NoiseBuffer:
         # vehicle-major, so each generator fills its own contiguous block in place
         self.buf = np.empty((len(rngs), block, width))
         self.k = block
+
+    def take(self, m):
+        """The next ``m`` rows (views; a refill in between would overwrite the earlier
+        ones, as the former engine's successive calls did)."""
+        return [self.next() for _ in range(m)]
 
     def next(self):
         """The next (N, width) row (a view, valid until the next refill)."""
@@ -249,11 +261,14 @@ def simulate(
     # -- seeds: child i of the root belongs to vehicle i
     root, per_vehicle = _vehicle_seeds(seed, n)
     # per vehicle: child 0 feeds the sensors, child 1 + j disturbance j
-    sensor_rngs = (
-        [np.random.default_rng(_child(s, 0)) for s in per_vehicle] if fid.sensor_noise else []
-    )
     dist_seeds = [[_child(s, 1 + j) for s in per_vehicle] for j in range(len(disturbances))]
-    noise = _NoiseBuffer(sensor_rngs, 3, 1024) if fid.sensor_noise else None
+    noise = None
+    if fid.sensor_noise:
+        sensor_seeds = [_child(s, 0) for s in per_vehicle]
+        if _LEGACY_NOISE:
+            noise = _NoiseBuffer([np.random.default_rng(s) for s in sensor_seeds], 3, 1024)
+        else:
+            noise = NoiseStream(keys_from_seeds(sensor_seeds), 3)
     zeros3 = np.zeros((n, 3))
 
     # -- disturbance grid (independent of the fidelity and of the logging)
@@ -370,7 +385,8 @@ def simulate(
                     measure(x, y, zeros3, zeros3, zeros3, zeros3, std, groups)
                 else:
                     # one (N, 3) row of each vehicle's stream per sampled group, in group order
-                    nz = [noise.next() if groups[g] else zeros3 for g in range(4)]
+                    drawn = iter(noise.take(int(groups.sum())))
+                    nz = [next(drawn) if groups[g] else zeros3 for g in range(4)]
                     measure(x, y, nz[0], nz[1], nz[2], nz[3], std, groups)
             else:
                 y[:, 13:] = x[:, 13:]
