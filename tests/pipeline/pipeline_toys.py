@@ -64,6 +64,12 @@ def shortened(
         ch["simulation.fidelity"] = list(fidelity)
         for r in reqs:
             r["fidelity"] = list(fidelity)
+    if d.campaign is not None:  # a [campaign]: a few chunks of `count` flights
+        if count is not None:
+            ch["campaign.flights"], ch["campaign.chunk"] = 4 * count, 2 * count
+        if fidelity is not None:
+            keep = [f for f in d.campaign.fidelity if f in fidelity]
+            ch["campaign.fidelity"] = keep or list(fidelity)
     ch["requirements"] = reqs
     ch.update(changes)
     return with_changes(d, ch)
