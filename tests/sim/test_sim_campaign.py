@@ -71,3 +71,49 @@ def test_dask_executor_gives_the_in_process_summaries():
     ):
         b = run_campaign(wind_task, params, executor=client.get_executor(), seed=5)
     assert a.results == b.results
+
+
+def noisy_sum(param, seed):
+    """A task whose result depends on its seed only; task 2's first attempt kills its worker."""
+    import os
+
+    marker = param.get("marker")
+    if marker and param["i"] == 2 and not os.path.exists(marker):
+        open(marker, "w").close()
+        os._exit(3)  # the worker process dies: the pool breaks
+    return float(np.random.default_rng(seed).standard_normal(1000).sum())
+
+
+def test_a_pool_whose_worker_dies_is_rebuilt_and_every_task_returns(tmp_path):
+    marker = tmp_path / "killed"
+    params = [{"i": i, "marker": str(marker)} for i in range(6)]
+    a = run_campaign(noisy_sum, [{"i": i} for i in range(6)], seed=4)
+    b = run_campaign(noisy_sum, params, workers=2, seed=4)
+    assert marker.exists()  # the worker really died
+    assert b.results == a.results
+    assert b.info["resubmitted"] >= 1 and b.executor == "ProcessPoolExecutor(2)"
+    # a pool the caller owns is not rebuilt: its breakage is reported once retries are spent
+    marker.unlink()
+    from concurrent.futures.process import BrokenProcessPool
+
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("fork")) as ex:
+        with pytest.raises(BrokenProcessPool):
+            run_campaign(noisy_sum, params, executor=ex, seed=4, retries=0)
+
+
+def test_done_tasks_are_not_run_and_results_arrive_as_they_finish():
+    seen = []
+    a = run_campaign(noisy_sum, [{"i": i} for i in range(4)], seed=8)
+    b = run_campaign(
+        noisy_sum,
+        [{"i": i} for i in range(4)],
+        seed=8,
+        done={0: a.results[0], 3: a.results[3]},
+        on_result=lambda i, r: seen.append(i),
+    )
+    assert b.results == a.results and sorted(seen) == [1, 2]
+    assert b.info == {"resumed": 2, "resubmitted": 0}
+    with pytest.raises(SpecError):
+        run_campaign(noisy_sum, [{"i": 0}], workers=0)
+    with pytest.raises(SpecError):
+        run_campaign(noisy_sum, [{"i": 0}], retries=-1)
