@@ -59,13 +59,25 @@ def field(default: Any = ..., *, unit: str = "", doc: str = "", **kw: Any) -> An
     return Field(default, description=doc, json_schema_extra=extra, **kw)
 
 
+#: The ``rationale`` key every design-file section may carry.
+RATIONALE_DOC = (
+    "why the section is set as it is, in prose; the report prints it beside the numbers it explains"
+)
+
+
+def rationale_field() -> Any:
+    """The optional ``rationale`` string of a design-file section (omitted: none)."""
+    return field(None, doc=RATIONALE_DOC)
+
+
 class VariantBase(Spec):
-    """What every controller variant's table has: a label and the controller rate.
+    """What every controller variant's table has: a label, the controller rate, a rationale.
 
     A kind's config subclasses it and adds ``kind: Literal["<kind>"]`` and its own keys.
     """
 
     label: Str = field("", doc="human name; default: the variant's key")
+    rationale: Str | None = rationale_field()
     rate_hz: Num = field(
         500.0,
         ge=1,

@@ -31,7 +31,7 @@ import tomli_w
 from pydantic import Field, ValidationError, field_serializer, model_validator
 
 from ..errors import SpecError
-from ._base import Bool, Int, Name, Num, Spec, Str, field
+from ._base import Bool, Int, Name, Num, Spec, Str, field, rationale_field
 from ._campaign import CampaignSpec, campaign_cross_errors, campaign_steps
 from ._kinds import all_kinds
 
@@ -155,6 +155,7 @@ class VehicleSpec(Spec):
     0.029
     """
 
+    rationale: Str | None = rationale_field()
     preset: Str = field(doc="preset name (see `workbench list`)")
     overrides: dict[Str, Num | Str | list[Num] | None] = field(
         {},
@@ -189,6 +190,7 @@ class ModelSpec(Spec):
     ('rotor_failure', 4, False, False)
     """
 
+    rationale: Str | None = rationale_field()
     kind: Literal["hover", "rotor_failure"] = field(
         doc="`hover`: the hover linearisation (position, velocity, attitude, rates); "
         "`rotor_failure`: the reduced spinning-hover model (A_r, B_r) after a rotor loss"
@@ -255,6 +257,7 @@ class SimulationSpec(Spec):
     (1000.0, ('ideal', 'realistic'), 1)
     """
 
+    rationale: Str | None = rationale_field()
     physics_hz: Num = field(2000.0, ge=10, le=100000, unit="Hz", doc="physics (RK4) rate")
     log_hz: Num = field(
         200.0, ge=1, le=100000, unit="Hz", doc="logging rate (histories in the run folder)"
@@ -321,6 +324,7 @@ class WindSpec(Spec):
     ((0.02, 0.01, 0.0), (0.0, 0.0, 0.0), 0.3)
     """
 
+    rationale: Str | None = rationale_field()
     mean: Vec3 = field(
         (0.0, 0.0, 0.0),
         unit="m/s",
@@ -606,6 +610,7 @@ class ScenarioSpec(Spec):
     (15.0, 'hold', (0.02, 0.01, 0.0), 20)
     """
 
+    rationale: Str | None = rationale_field()
     label: Str = field("", doc="human name; default: the scenario's key")
     description: Str = field("", doc="one line on what it tests")
     duration: Num = field(gt=0, le=3600, unit="s", doc="simulated time")
@@ -636,6 +641,7 @@ class RequirementSpec(Spec):
     ('max_position_error', 0.03, 10.0, ('adaptive',))
     """
 
+    rationale: Str | None = rationale_field()
     metric: Literal[tuple(METRICS)] = field(doc="what is measured (see the table below)")
     max: Num = field(ge=0, unit="metric's unit", doc="largest acceptable value")
     after: Num = field(0.0, ge=0, unit="s", doc="evaluate for t >= after")
@@ -654,6 +660,7 @@ class ReportSpec(Spec):
     ('html',)
     """
 
+    rationale: Str | None = rationale_field()
     formats: tuple[Literal["html", "pdf"], ...] = field(
         ("html",), min_length=1, doc="`html`, `pdf` or both (`--format` overrides it)"
     )
@@ -689,6 +696,7 @@ class Design(Spec):
     schema_version: Literal[2] = field(doc="must be 2")
     name: Name = field(doc="short name (letters, digits, _ and -); default: the file name")
     description: Str = field("", doc="one line on what the design is")
+    rationale: Str | None = rationale_field()
     vehicle: VehicleSpec = field(doc="the vehicle")
     model: ModelSpec = field(doc="the plant model used for design")
     controllers: dict[Name, VariantSpec] = field(

@@ -39,6 +39,7 @@ from ._blocks import (
 )
 from ._campaign import campaign_sections
 from ._prose import flight_notes, verification_notes
+from ._rationale import all_rationales, rationale_para
 from .kinds import variant_blocks
 
 __all__ = ["SECTIONS", "build_sections", "variant_section_id"]
@@ -251,6 +252,7 @@ def _design(run: SavedRun) -> list:
             )
         )
     ]
+    out += rationale_para(run)
     vs = variants(run)
     if vs:
         rows = []
@@ -289,6 +291,9 @@ def _design(run: SavedRun) -> list:
                 numeric=(False, False, False, True, True),
             ),
         ]
+        for sc in ss:
+            out += rationale_para(run, "scenarios", sc, label=f"Rationale ({sc})")
+            out += rationale_para(run, "scenarios", sc, "wind", label=f"Rationale ({sc}, wind)")
     fs = fidelities(run)
     settings = (run.stage("verification") or {}).get("fidelity_settings") or {}
     if fs:
@@ -300,10 +305,16 @@ def _design(run: SavedRun) -> list:
                 cls="fidelities",
             ),
         ]
+    out += rationale_para(run, "simulation", label="Rationale (simulation)")
     reqs = design.get("requirements") or []
     if reqs and all(isinstance(r, dict) for r in reqs):
         shown = [
-            {k: ("all" if isinstance(x, list) and not x else x) for k, x in r.items()} for r in reqs
+            {
+                k: ("all" if isinstance(x, list) and not x else x)
+                for k, x in r.items()
+                if k != "rationale"
+            }
+            for r in reqs
         ]
         out += [
             Heading("Requirements"),
@@ -313,6 +324,24 @@ def _design(run: SavedRun) -> list:
             ),
             dict_table(shown, cls="requirements"),
         ]
+        for i, r in enumerate(reqs):
+            out += rationale_para(
+                run, "requirements", i, label=f"Rationale (requirement {i + 1}, {r.get('metric')})"
+            )
+    every = all_rationales(run)
+    if every:
+        out += [
+            Heading("Design rationale"),
+            Para(
+                "The reasoning the design file gives for its settings, by section (each is "
+                "also printed beside the numbers it explains):"
+            ),
+            Table(
+                ("section", "rationale"),
+                tuple((Markup("<code>{}</code>").format(k or "(the design)"), t) for k, t in every),
+                cls="rationale",
+            ),
+        ]
     return out
 
 
@@ -320,7 +349,7 @@ def _design(run: SavedRun) -> list:
 
 
 def _vehicle(run: SavedRun) -> list:
-    out = [StageState("vehicle")]
+    out = [StageState("vehicle"), *rationale_para(run, "vehicle")]
     veh = run.stage("vehicle")
     if not veh:
         return out
@@ -362,7 +391,7 @@ def _vehicle(run: SavedRun) -> list:
 
 
 def _trim(run: SavedRun) -> list:
-    out = [StageState("model")]
+    out = [StageState("model"), *rationale_para(run, "model")]
     model = run.stage("model")
     if not model:
         return out
@@ -980,9 +1009,8 @@ def build_sections(run: SavedRun) -> list[Section]:
     for sid, heading in SECTIONS:
         if sid == "comparison":
             for v in variants(run):
-                out.append(
-                    Section(variant_section_id(v), _variant_heading(run, v), variant_blocks(run, v))
-                )
+                blocks = rationale_para(run, "controllers", v) + variant_blocks(run, v)
+                out.append(Section(variant_section_id(v), _variant_heading(run, v), blocks))
         if sid == "provenance":  # a design's [campaign], before the provenance
             out += campaign_sections(run)
         out.append(Section(sid, heading, builders[sid](run)))

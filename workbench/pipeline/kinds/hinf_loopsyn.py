@@ -22,7 +22,7 @@ import numpy as np
 
 from ...errors import ModelError, NumericalError
 from ...results import Check, Result, live
-from .._base import Bool, Int, Num, Spec, VariantBase, field
+from .._base import Bool, Int, Num, Spec, Str, VariantBase, field, rationale_field
 from .._kinds import Kind, VariantStage, register
 from ._lti import diag_tf, frequency_grid, sigma, step
 
@@ -42,6 +42,7 @@ __all__ = [
 class TargetSpec(Spec):
     """Target loop shape G_d(s), the same on every channel."""
 
+    rationale: Str | None = rationale_field()
     kind: Literal["integrator", "lag", "pid"] = field(
         "integrator",
         doc="`integrator`: G_d = ω_c/s; `lag`: G_d = gain/(tau s + 1); `pid` "
@@ -97,6 +98,7 @@ class ScalingSpec(Spec):
 class SynthesisSpec(Spec):
     """H∞ loop-shaping synthesis."""
 
+    rationale: Str | None = rationale_field()
     method: Literal["loopsyn", "ncfsyn"] = field(
         doc="`loopsyn`: shape to a target loop; `ncfsyn`: Glover–McFarlane with the weight W1"
     )
@@ -109,6 +111,7 @@ class SynthesisSpec(Spec):
 class ReductionSpec(Spec):
     """Controller order reduction."""
 
+    rationale: Str | None = rationale_field()
     method: Literal["certified", "fixed", "none"] = field(
         "certified",
         doc="`certified`: smallest order whose closed loop is stable and keeps "
@@ -128,6 +131,7 @@ class ReductionSpec(Spec):
 class CertificatesSpec(Spec):
     """Certificates computed on the reduced, discretised loop."""
 
+    rationale: Str | None = rationale_field()
     lyapunov: Bool = field(True, doc="Lyapunov LMI: the discrete closed loop is stable")
     bounded_real: Bool = field(
         True,
@@ -172,6 +176,7 @@ class CertificatesSpec(Spec):
 class InnerLoopSpec(Spec):
     """The loop that runs in the simulator around the reduced K."""
 
+    rationale: Str | None = rationale_field()
     law: Literal["rates", "exact"] = field(
         "rates",
         doc="rotor_failure: feedback-linearising law u = α(x) + β(x) v; `rates` "

@@ -22,6 +22,7 @@ from .._blocks import (
     slug,
     verdict_cell,
 )
+from .._rationale import rationale_para
 from . import register
 
 
@@ -49,6 +50,10 @@ def _loop_shapes(run, v, syn):
         return fig
 
     out = [Heading("Loop shapes"), StageState(st)]
+    out += rationale_para(run, "controllers", v, "synthesis", label="Rationale (synthesis)")
+    out += rationale_para(
+        run, "controllers", v, "synthesis", "target", label="Rationale (target loop)"
+    )
     if syn and syn.get("design_plant"):
         out.append(
             Para(f"Design plant (synthesis, reduction and certificates): {syn['design_plant']}")
@@ -144,6 +149,7 @@ def _synthesis(run, v, syn):
 def _reduction(run, v, red):
     st = f"{v}/reduction"
     out = [Heading("Order reduction"), StageState(st)]
+    out += rationale_para(run, "controllers", v, "reduction", label="Rationale (reduction)")
     if red:
         out.append(
             Para(
@@ -204,6 +210,7 @@ def _reduction(run, v, red):
 def _controller(run, v, red):
     st = f"{v}/reduction"
     out = [Heading("Full and reduced controller")]
+    out += rationale_para(run, "controllers", v, "inner_loop", label="Rationale (inner loop)")
     if red:
         out.append(
             Para(
@@ -482,6 +489,7 @@ def _closed_loops(run, v, cert):
 def _certificates(run, v, cert):
     st = f"{v}/certificates"
     out = [Heading("Certificates"), StageState(st)]
+    out += rationale_para(run, "controllers", v, "certificates", label="Rationale (certificates)")
     if not cert:
         return out
     items = cert.get("items") or []
