@@ -480,10 +480,10 @@ def _fly_group(
     design, veh, model, controller, ctx_name, sname, scen, fid, idx, p, x0, sim_seed, keep=False
 ):
     """Fly the flights ``idx`` of a chunk that share one vehicle model and lost rotor."""
-    from ..sim import Bounds, simulate, vehicle_seed
+    from ..sim import simulate, vehicle_seed
     from . import _scenarios as sc
     from ._metrics import per_run_metric
-    from ._stages import _fidelity, _reference, _sensors
+    from ._stages import _bounds, _fidelity, _reference, _sensors
 
     sim = design.simulation
     n = len(idx)
@@ -532,7 +532,7 @@ def _fly_group(
         sensors=_sensors(sim),
         seed=[vehicle_seed(sim_seed, int(i)) for i in idx],
         decimate=decimate,
-        bounds=Bounds(box_lo=(-sim.box,) * 3, box_hi=(sim.box,) * 3),
+        bounds=_bounds(sim, scen),
     )
     r_log = np.array([ref_f(float(t)) for t in res.t])
     common = dict(
