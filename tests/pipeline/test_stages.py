@@ -27,7 +27,7 @@ from workbench.pipeline import (
     verify,
     with_changes,
 )
-from workbench.pipeline._metrics import envelope, per_run_metric
+from workbench.pipeline._metrics import envelope, per_run_metric, saturated_samples
 from workbench.pipeline._spec import ScenarioSpec
 from workbench.pipeline.kinds.hinf_loopsyn import certify, reduce_order, synthesise
 
@@ -57,7 +57,11 @@ def euler_by_hand(q):
 
 @pytest.fixture(scope="module")
 def flagship():
-    d = shortened("flagship", count=4, duration=2.5)
+    d = shortened("flagship", count=4, duration=3.5)
+    # the full design's requirement windows (times in the recovery, not fractions of the
+    # flight), without the trend metrics, which need the 30 s flight's last third
+    reqs = [r.to_plain() for r in real("flagship").requirements if not r.metric.endswith("_trend")]
+    d = with_changes(d, {"requirements": reqs})
     v = build_vehicle(d)
     m = build_model(d, v)
     ctx = variant_context(d, "hinf", v, m)
@@ -84,7 +88,9 @@ def flagship_flown(flagship):
 
 
 def test_spinning_hover_trim_matches_the_closed_form(flagship):
-    veh, m = flagship.v.vehicle, flagship.m
+    # the nominal (symmetric) rotors: Lanzon's closed form, the opposite rotor at zero
+    veh = flagship.v.vehicle
+    m = build_model(with_changes(flagship.d, {"model.geometry": "nominal"}), flagship.v)
     k_f, k_m = veh.rotors[0].k_f, veh.rotors[0].k_m
     r_bar = veh.mass * veh.g * (k_m / k_f) / veh.k_r[2]  # r̄ = m g d / k_r
     assert abs(m.r_bar) == pytest.approx(r_bar, rel=1e-9)
@@ -99,6 +105,13 @@ def test_spinning_hover_trim_matches_the_closed_form(flagship):
     assert c.kind == "feasibility" and c.verdict
     assert c.value == pytest.approx(pair_speed / 1475.0, rel=1e-9)
     assert m.feasible and not m.limits_ignored
+    # the as-built rotors the flagship is designed on: r̄ from their positions alone, and the
+    # opposite rotor carries thrust (about 173 rad/s) because the pair is off the roll axis
+    sil = flagship.m
+    assert sil.r_bar == pytest.approx(_spin_rate_by_hand(flagship.v.sim_vehicle, True), rel=1e-9)
+    assert sil.r_bar == pytest.approx(-48.89, abs=0.01) and m.r_bar < sil.r_bar
+    assert sil.trim_speeds[1] == pytest.approx(172.5, abs=0.1) and sil.trim_speeds[3] == 0.0
+    assert sil.feasible
 
 
 def test_crazyflie_trim_is_infeasible_with_the_study_numbers():
@@ -139,8 +152,13 @@ def test_synthesis_loop_is_stable_and_gamma_is_the_asked_factor(flagship):
         )
         L = resp(G, w) @ resp(s.K, w)
         np.testing.assert_allclose(s.sv_loop[:, i], np.linalg.svd(L, compute_uv=False), rtol=1e-7)
-    # the lag target G_d = 5/(0.3 s + 1) of the design file
-    np.testing.assert_allclose(s.sv_target[0], 5.0 / np.abs(0.3j * s.omega + 1), rtol=1e-9)
+    # the lag target G_d = 5/(0.3 s + 1) · 1/(s/50 + 1)² of the design file
+    tg = spec.synthesis.target
+    assert (tg.gain, tg.tau, tg.rolloff) == (5.0, 0.3, 50.0)
+    jw = 1j * s.omega
+    np.testing.assert_allclose(
+        s.sv_target[0], 5.0 / np.abs((0.3 * jw + 1) * (jw / 50.0 + 1) ** 2), rtol=1e-9
+    )
 
 
 def ncfmargin_by_hand(G, K, w):
@@ -322,7 +340,9 @@ def test_the_small_flagship_meets_every_check(flagship, flagship_flown):
     failed = [c for c in checks if not c.verdict]
     assert failed == []
     n_req = sum(len(q.fidelity) for q in f.d.requirements)
-    assert len(flagship_flown.checks()) == n_req == 10
+    # six requirements (the saturation time twice: the whole flight and after the recovery)
+    # at two fidelities
+    assert len(flagship_flown.checks()) == n_req == 12
 
 
 # ------------------------------------------------------------------ initial states
@@ -387,15 +407,31 @@ def test_normal_initial_states_have_the_asked_standard_deviation():
 # ------------------------------------------------------------------ verification
 
 
+def _spin_rate_by_hand(vehicle, sil, failed=4):
+    """r̄ of the spinning hover after losing rotor ``failed``, from the rotor positions alone:
+    the three remaining thrusts give u_f = m g and no roll or pitch moment, their reaction
+    torques sum to τ_r, and k_r r̄ = τ_r."""
+    rotors = vehicle.sil_rotors if sil else vehicle.rotors
+    rem = [i for i in range(4) if i != failed - 1]
+    P = np.array([rotors[i].position for i in rem])
+    A = np.vstack([np.ones(3), P[:, 1], -P[:, 0]])
+    F = np.linalg.solve(A, [vehicle.mass * vehicle.g, 0.0, 0.0])
+    tau_r = sum(rotors[i].spin * rotors[i].k_m / rotors[i].k_f * f for i, f in zip(rem, F))
+    return tau_r / vehicle.k_r[2]
+
+
 def test_verification_metrics_cross_checked_against_the_sim_results(flagship, flagship_flown):
     d, m = flagship.d, flagship.m
     ver = flagship_flown
     assert set(ver.results) == {("hinf", "recovery", f) for f in ("ideal", "realistic")}
-    reqs = {q.metric: q for q in d.requirements}
+    reqs = {}
+    for q in d.requirements:  # the first requirement on a metric sets its stored window
+        reqs.setdefault(q.metric, q)
     for (vn, sn, fid), res in ver.results.items():
         pre = f"{vn}/{sn}/{fid}"
         roll, pitch = euler_by_hand(res.x[..., 6:10])
         tilt = np.maximum(np.abs(roll), np.abs(pitch))
+        sil = fid == "realistic" or d.model.geometry == "sil"
 
         def worst(sig, after, _res=res):
             mask = _res.valid & (_res.t >= after)[None]
@@ -403,8 +439,11 @@ def test_verification_metrics_cross_checked_against_the_sim_results(flagship, fl
 
         expect = {
             "max_abs_roll_pitch": worst(tilt, reqs["max_abs_roll_pitch"].after),
+            # against the spin rate of the plant flown (the as-built rotors at realistic
+            # fidelity, and at ideal fidelity too when the design is on them)
             "max_yaw_rate_error": worst(
-                np.abs(res.x[..., 12] - m.r_bar), reqs["max_yaw_rate_error"].after
+                np.abs(res.x[..., 12] - _spin_rate_by_hand(flagship.v.sim_vehicle, sil)),
+                reqs["max_yaw_rate_error"].after,
             ),
             # the hold reference of a rotor-failure model: the trim altitude
             "max_altitude_error": worst(np.abs(res.x[..., 2] - m.trim_state[2]), 0.0),
@@ -413,7 +452,9 @@ def test_verification_metrics_cross_checked_against_the_sim_results(flagship, fl
         dt_log = res.t[1] - res.t[0]
         nr = 4
         working = np.array([True, True, True, False])
-        sat = ((res.u_cmd[..., :nr] >= res.u_max[:nr] * (1 - 1e-9)) & working).any(axis=-1)
+        cmd = res.u_cmd[..., :nr]
+        at_limit = (cmd >= res.u_max[:nr] * (1 - 1e-9)) | (cmd <= 0.0)  # top speed or zero
+        sat = (at_limit & working).any(axis=-1)
         expect["max_saturation_time"] = (sat & res.valid).sum(axis=1) * dt_log
         assert res.ok.all()
         for name, e in expect.items():
@@ -425,6 +466,7 @@ def test_verification_metrics_cross_checked_against_the_sim_results(flagship, fl
                 for c in ver.checks()
                 if (c.variant, c.scenario, c.fidelity) == (vn, sn, fid)
                 and c.name.split(" after")[0] == name
+                and c.after == reqs[name].after
             ]
             value = e.mean() if name == "diverged_fraction" else e.max()
             assert c.value == pytest.approx(value, rel=1e-12, abs=1e-15)
@@ -816,11 +858,87 @@ def _metric(name, mutate=None, after=0.0):
 
 def test_saturation_time_counts_samples_of_working_rotors_at_their_limit():
     def sat(a):
+        a["u_cmd"][:] = 50.0  # inside (0, 100)
         a["u_cmd"][0, 1:4, 0] = 100.0  # 3 samples of rotor 1 at the limit
         a["u_cmd"][1, :, 3] = 150.0  # the lost rotor does not count
 
     np.testing.assert_allclose(_metric("max_saturation_time", sat), [0.3, 0.0])
     np.testing.assert_allclose(_metric("max_saturation_time", sat, after=0.25), [0.1, 0.0])
+
+
+def test_saturation_time_counts_the_zero_floor_and_the_top_speed():
+    """A synthetic history with a known time at each limit: 1 kHz log over 1 s, rotor 1 at
+    its top speed on [0.1, 0.3), rotor 2 at zero on [0.2, 0.6) (overlapping rotor 1 on
+    [0.2, 0.3)), the lost rotor 4 at zero all the time; run 2 only at the zero floor, with
+    commands below it (clipped by the plant) counted too."""
+    t = np.arange(1000) * 1e-3
+    n = 2
+    x = np.zeros((n, t.size, 17))
+    x[..., 6] = 1.0
+    u = np.full((n, t.size, 4), 500.0)
+    u[..., 3] = 0.0  # lost
+    u[0, (t >= 0.1 - 1e-9) & (t < 0.3 - 1e-9), 0] = 1000.0
+    u[0, (t >= 0.2 - 1e-9) & (t < 0.6 - 1e-9), 1] = 0.0
+    u[1, (t >= 0.5 - 1e-9) & (t < 0.75 - 1e-9), 2] = -3.0
+    args = dict(
+        t=t,
+        x=x,
+        u_cmd=u,
+        valid=np.ones((n, t.size), bool),
+        ok=np.ones(n, bool),
+        u_max=np.full(4, 1000.0),
+        u_min=np.zeros(4),
+        r_trim=0.0,
+        working=np.array([True, True, True, False]),
+    )
+    # time during which some working rotor is at a limit: [0.1, 0.6) and [0.5, 0.75)
+    np.testing.assert_allclose(per_run_metric("max_saturation_time", **args), [0.5, 0.25])
+    np.testing.assert_allclose(
+        per_run_metric("max_saturation_time", after=0.25, **args), [0.35, 0.25]
+    )
+    # only the top speed counted (the old definition) would give [0.2, 0]
+    sat = saturated_samples(u, args["u_min"], args["u_max"], args["working"])
+    assert sat.shape == (n, t.size, 4) and not sat[..., 3].any()
+    np.testing.assert_allclose(sat.sum(axis=1) * 1e-3, [[0.2, 0.4, 0, 0], [0, 0, 0.25, 0]])
+    # a lower limit above zero (a rotor with an idle speed) counts at that limit
+    args["u_min"] = np.full(4, 500.0)
+    assert per_run_metric("max_saturation_time", **args)[0] == pytest.approx(1.0)
+
+
+def test_trend_metrics_fail_while_the_error_still_grows():
+    """|r − r̄| growing by 0.05 rad/s per s to the end gives a slope of 0.05 rad/s²; one that
+    settled (exponential, time constant 2 s, over 30 s) gives about 0; noise on top of a
+    constant error stays small."""
+    t = np.arange(3001) * 0.01
+    n = 3
+    x = np.zeros((n, t.size, 17))
+    x[..., 6] = 1.0
+    rng = np.random.default_rng(0)
+    r_bar = -48.9
+    x[0, :, 12] = r_bar + 0.5 + 0.05 * t
+    x[1, :, 12] = r_bar + 3.0 * np.exp(-t / 2.0)
+    x[2, :, 12] = r_bar - 1.0 + 0.2 * rng.standard_normal(t.size)
+    x[0, :, 2] = 0.01 * t  # altitude drifting at 1 cm/s
+    args = dict(
+        t=t,
+        x=x,
+        u_cmd=np.full((n, t.size, 4), 500.0),
+        valid=np.ones((n, t.size), bool),
+        ok=np.array([True, True, True]),
+        u_max=np.full(4, 1000.0),
+        r_trim=r_bar,
+        working=np.ones(4, bool),
+    )
+    yaw = per_run_metric("yaw_rate_error_trend", **args)
+    assert yaw[0] == pytest.approx(0.05, rel=0.02)
+    assert abs(yaw[1]) < 1e-3
+    # the peaks of white noise (σ 0.2 rad/s) per 1 s window scatter by about 0.1 rad/s:
+    # over the last 10 s that leaves slopes of order 0.01 rad/s², well below the growth
+    assert abs(yaw[2]) < 0.03
+    alt = per_run_metric("altitude_error_trend", **args)
+    assert alt[0] == pytest.approx(0.01, rel=0.05) and abs(alt[1]) < 1e-12
+    args["ok"] = np.array([True, False, True])
+    assert np.isinf(per_run_metric("yaw_rate_error_trend", **args)[1])
 
 
 def test_max_metrics_respect_after_and_count_unfinished_runs_as_inf():

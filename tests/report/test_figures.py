@@ -29,7 +29,8 @@ def test_every_plot_draws_on_a_new_axes_and_returns_its_artists():
     assert len(history_plot(t, {"a": t, "b": -t}, limits=(0.5,))) == 3
     assert len(envelope_plot(t, np.vstack([t] * 5), limits=(1.0,))) == 4
     arts = rotor_speed_plot(t, np.ones((900, 4)), omega_max=[2.0] * 4, saturated=t > 0.5)
-    assert [a.get_label() for a in arts][-1] == "saturated"
+    # 450 of 900 samples past 0.5 s, 1/899 s apart: the legend gives their total time
+    assert [a.get_label() for a in arts][-1] == "saturated (0.50 s at 0 or the limit)"
 
 
 def test_overlay_gives_one_colour_per_group_solid_then_dashed():
@@ -56,3 +57,17 @@ def test_grid_axes_and_deterministic_svg():
     assert len(axes) == 6
     a, b = to_svg(fig), to_svg(draw()[0])
     assert a == b and a.startswith("<svg") and "<metadata>" not in a
+
+
+def test_rotor_speed_shading_keeps_short_saturations_when_thinned():
+    # 3000 samples thinned to at most MAX_POINTS: one saturated sample between two kept
+    # ones is still shaded, and the legend's total is that of the full-resolution mask
+    tt = np.arange(3000) * 1e-3
+    sat = np.zeros(3000, bool)
+    sat[1001] = True
+    sat[2000:2100] = True
+    arts = rotor_speed_plot(tt, np.ones((3000, 4)), omega_max=2.0, saturated=sat)
+    shade = arts[-1]
+    assert shade.get_label() == "saturated (0.10 s at 0 or the limit)"
+    xs = np.concatenate([p.vertices[:, 0] for p in shade.get_paths()])
+    assert xs.min() <= 1.001 <= xs.max() and np.any(np.abs(xs - 1.0) < 0.01)

@@ -10,10 +10,83 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["per_run_metric", "envelope", "QUANTILES"]
+__all__ = ["per_run_metric", "envelope", "saturated_samples", "QUANTILES", "TREND_WINDOW"]
 
 #: Quantiles of a Monte-Carlo envelope: min, 5 %, median, 95 %, max.
 QUANTILES = (0.0, 0.05, 0.5, 0.95, 1.0)
+
+#: Window of the running maximum whose slope the trend metrics fit, s.
+TREND_WINDOW = 1.0
+
+
+def saturated_samples(u_cmd, u_min, u_max, working) -> np.ndarray:
+    """Samples at which a working rotor is commanded at one of its speed limits.
+
+    Both limits count: the zero floor (``u_min``, a fixed-pitch rotor cannot push down) and
+    the top speed (``u_max``). A lost rotor does not count (its speed is zero by the fault).
+
+    Parameters
+    ----------
+    u_cmd : (..., nu) array
+        Commanded inputs, rotor speeds first (rad/s).
+    u_min, u_max : (nu,) arrays
+        Input limits, rad/s for rotors (non-finite limits never count).
+    working : (n_rotors,) bool array
+        Rotors that are not lost.
+
+    Returns
+    -------
+    (..., n_rotors) bool array
+        True where that rotor's command is at or beyond a limit (to 1e-9 of its range).
+
+    Examples
+    --------
+    Rotor 1 at its top speed, rotor 2 at zero, rotor 4 lost (zero, not counted):
+
+    >>> import numpy as np
+    >>> from workbench.pipeline._metrics import saturated_samples
+    >>> cmd = np.array([[100.0, 0.0, 50.0, 0.0]])
+    >>> working = np.array([True, True, True, False])
+    >>> saturated_samples(cmd, np.zeros(4), np.full(4, 100.0), working).tolist()
+    [[True, True, False, False]]
+    """
+    working = np.asarray(working, bool)
+    nr = working.shape[0]
+    lo = np.asarray(u_min, float)[:nr]
+    hi = np.asarray(u_max, float)[:nr]
+    span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
+    tol = 1e-9 * np.maximum(span, 1.0)
+    cmd = np.asarray(u_cmd, float)[..., :nr]
+    at_hi = np.isfinite(hi) & (cmd >= hi - tol)
+    at_lo = np.isfinite(lo) & (cmd <= lo + tol)
+    return (at_hi | at_lo) & working
+
+
+def _trend(sig, t, mask, window=TREND_WINDOW):
+    """Slope (unit/s) of the running maximum of ``sig`` over the last third of each run's
+    samples in ``mask``: a least-squares line through the peak of each window of ``window``
+    s, placed at the time of that peak."""
+    n = sig.shape[0]
+    out = np.zeros(n)
+    for i in range(n):
+        ti = t[mask[i]]
+        si = sig[i, mask[i]]
+        if ti.size < 2:
+            continue
+        last = ti >= ti[0] + 2.0 * (ti[-1] - ti[0]) / 3.0
+        ti, si = ti[last], si[last]
+        edges = np.arange(ti[0], ti[-1] + window, window)
+        k = np.clip(np.searchsorted(edges, ti, side="right") - 1, 0, None)
+        centres, peaks = [], []
+        for j in np.unique(k):
+            sel = np.flatnonzero(k == j)
+            top = sel[np.argmax(si[sel])]
+            centres.append(ti[top])
+            peaks.append(si[top])
+        if len(peaks) < 2:
+            continue
+        out[i] = float(np.polyfit(np.asarray(centres), np.asarray(peaks), 1)[0])
+    return out
 
 
 def per_run_metric(
@@ -30,6 +103,7 @@ def per_run_metric(
     after: float = 0.0,
     p_ref: np.ndarray | None = None,
     yaw_ref: np.ndarray | None = None,
+    u_min: np.ndarray | None = None,
 ) -> np.ndarray:
     """One requirement metric per run.
 
@@ -48,7 +122,7 @@ def per_run_metric(
     u_max : (nu,) array
         Upper input limits, rad/s.
     r_trim : float, rad/s
-        Trim yaw rate r̄.
+        Trim yaw rate r̄ of the plant flown (its own spinning equilibrium).
     working : (n_rotors,) bool array
         Rotors that are not lost.
     after : float, s
@@ -56,6 +130,8 @@ def per_run_metric(
         The reference position at the log times (default: each run's start position).
     yaw_ref : (T,) array, rad, optional
         The reference yaw at the log times (default 0).
+    u_min : (nu,) array, optional
+        Lower input limits, rad/s (default 0: the zero floor of a fixed-pitch rotor).
 
     Returns
     -------
@@ -79,11 +155,15 @@ def per_run_metric(
             dt_log = float(np.median(np.diff(t)))
         else:
             dt_log = 0.0
-        nr = working.shape[0]
-        hi = np.asarray(u_max, float)[:nr]
-        cmd = u_cmd[..., :nr]
-        sat = ((cmd >= hi * (1 - 1e-9)) & np.isfinite(hi)) & working[None, None, :]
+        lo = np.zeros_like(np.asarray(u_max, float)) if u_min is None else u_min
+        sat = saturated_samples(u_cmd, lo, u_max, working)
         return (sat.any(axis=-1) & mask).sum(axis=1) * dt_log
+    if metric in ("yaw_rate_error_trend", "altitude_error_trend"):
+        if metric == "yaw_rate_error_trend":
+            sig = np.abs(x[..., 12] - r_trim)
+        else:
+            sig = np.abs(x[..., 2] - p_ref[..., 2])
+        return np.where(ok, _trend(sig, t, mask), np.inf)
     if metric == "max_rotor_command":
         nr = working.shape[0]
         cmd = np.where(mask[..., None], u_cmd[..., :nr], -np.inf).max(axis=(1, 2))

@@ -83,7 +83,8 @@ METRICS = {
     "max_abs_roll_pitch": ("rad", "largest |φ| or |θ| (ZYX Euler angles)"),
     "max_yaw_rate_error": (
         "rad/s",
-        "largest |r − r̄| (body yaw rate minus its trim value; r̄ = 0 at hover)",
+        "largest |r − r̄| (body yaw rate minus the spin rate of the plant flown, its own "
+        "spinning equilibrium; r̄ = 0 at hover)",
     ),
     "max_yaw_error": ("rad", "largest |ψ − ψ_ref| (wrapped to [0, π])"),
     "max_altitude_error": (
@@ -96,7 +97,18 @@ METRICS = {
     "rms_position_error": ("m", "root mean square of ‖p − p_ref‖ over t >= after"),
     "max_saturation_time": (
         "s",
-        "longest total time a working rotor is commanded at or above its speed limit",
+        "total time during which a working rotor is commanded at one of its speed limits: "
+        "the zero floor or the top speed (a lost rotor does not count)",
+    ),
+    "yaw_rate_error_trend": (
+        "rad/s²",
+        "slope of the running 1 s maximum of |r − r̄| over the last third of the flight "
+        "(least squares): > 0 while the error still grows",
+    ),
+    "altitude_error_trend": (
+        "m/s",
+        "slope of the running 1 s maximum of |z − z_ref| over the last third of the flight "
+        "(least squares): > 0 while the altitude still drifts away",
     ),
     "diverged_fraction": ("-", "fraction of runs that left the simulator's validity bounds"),
     "attitude_settling_time": (
@@ -209,6 +221,12 @@ class ModelSpec(Spec):
         "approximation of 1.5 controller samples of delay (ZOH "
         "plus one sample of computation delay)",
     )
+    geometry: Literal["nominal", "sil"] = field(
+        "nominal",
+        doc="rotor set of the design plant (rotor_failure only): `nominal`, or `sil`, the "
+        "vehicle's as-built rotors (its `sil_rotors`), which the realistic fidelity flies; "
+        "their spinning hover has its own trim and spin rate r̄",
+    )
 
     @model_validator(mode="after")
     def _rotor(self):
@@ -221,6 +239,11 @@ class ModelSpec(Spec):
             raise ValueError(
                 f"failed_rotor: got {self.failed_rotor}; a hover model has no "
                 f"lost rotor (use a scenario fault for a rotor loss in flight)"
+            )
+        if self.kind == "hover" and self.geometry != "nominal":
+            raise ValueError(
+                f"geometry: got {self.geometry!r}; only a rotor_failure model is designed "
+                f"on the as-built rotors"
             )
         return self
 

@@ -28,7 +28,7 @@ from ..errors import InfeasibleTrim, ModelError
 from ..results import Check
 from . import _scenarios as sc
 from ._kinds import VariantContext, get_kind
-from ._metrics import envelope, per_run_metric
+from ._metrics import envelope, per_run_metric, saturated_samples
 from ._results import FlightResult, ModelResult, VehicleResult, VerificationResult
 from ._spec import METRICS, Design
 
@@ -256,12 +256,18 @@ def _rotor_failure_model(design, v, actuator) -> ModelResult:
         scaling = out or None
     try:
         model = rotor_failure_model(
-            v, spec.failed_rotor, ignore_limits=spec.ignore_limits, scaling=scaling
+            v,
+            spec.failed_rotor,
+            ignore_limits=spec.ignore_limits,
+            scaling=scaling,
+            geometry=spec.geometry,
         )
         explanation = model.feasibility.explanation
     except InfeasibleTrim as exc:  # reported as a failed check; the design goes on
         explanation = str(exc)
-        model = rotor_failure_model(v, spec.failed_rotor, ignore_limits=True, scaling=scaling)
+        model = rotor_failure_model(
+            v, spec.failed_rotor, ignore_limits=True, scaling=scaling, geometry=spec.geometry
+        )
     feas = model.feasibility
     plant = model.sys
     t = model.trim
@@ -418,12 +424,29 @@ def _fidelity(design: Design, fid: str):
     from ..sim import Fidelity
 
     if fid == "ideal":  # rotors that can pull only at ideal fidelity, when asked
-        return (
-            Fidelity.ideal(reversible_rotors=True)
-            if design.vehicle.reversible_rotors
-            else Fidelity.ideal()
-        )
+        # the ideal plant is the design plant: its as-built rotors when designed on them
+        sil = design.model is not None and getattr(design.model, "geometry", "nominal") == "sil"
+        over = {"asymmetric_geometry": True} if sil else {}
+        if design.vehicle.reversible_rotors:
+            over["reversible_rotors"] = True
+        return Fidelity.ideal(**over)
     return Fidelity.realistic(controller_delay=design.simulation.delay)
+
+
+def _plant_r_bar(design, model, vehicle, fid) -> float:
+    """The spin rate r̄ of the plant a flight flies: its own spinning equilibrium (the
+    realistic plant's as-built rotors spin at another rate than the nominal ones), or the
+    model's r̄ (0 at hover)."""
+    if model.kind != "rotor_failure" or model.failed_rotor is None:
+        return float(model.r_bar)
+    from ..linearize import rotor_failure_model
+
+    geometry = "sil" if _fidelity(design, fid).asymmetric_geometry else "nominal"
+    return float(
+        rotor_failure_model(
+            vehicle, model.failed_rotor, ignore_limits=True, geometry=geometry
+        ).r_bar
+    )
 
 
 def _requirements_for(design: Design, variant: str, scenario: str):
@@ -679,6 +702,7 @@ def _fly(
     r_log = np.array([ref_f(float(t)) for t in res.t])
     p_ref = r_log[:, :3]
     ok = res.ok
+    r_plant = _plant_r_bar(design, model, ctx.vehicle.sim_vehicle, fid)
     common = dict(
         t=res.t,
         x=res.x,
@@ -686,7 +710,8 @@ def _fly(
         valid=res.valid,
         ok=ok,
         u_max=res.u_max,
-        r_trim=model.r_bar,
+        u_min=res.u_min,
+        r_trim=r_plant,
         working=working,
         p_ref=p_ref,
         yaw_ref=r_log[:, 9],
@@ -745,7 +770,9 @@ def _fly(
     rp = next((r for r in reqs if r.metric == "max_abs_roll_pitch"), None)
     score = metric("max_abs_roll_pitch", rp.after if rp is not None else 0.0)
     worst = int(np.argmax(np.where(np.isfinite(score), score, np.inf)))
-    sat = (res.u_cmd[worst, :, :nr] >= res.u_max[:nr] * (1 - 1e-9)) & working
+    # the samples max_saturation_time counts: a working rotor at its zero floor or top speed
+    sat_all = saturated_samples(res.u_cmd, res.u_min, res.u_max, working)
+    sat = sat_all[worst]
     perr = np.linalg.norm(res.x[..., :3] - p_ref[None], axis=-1)
     for which, i in (("worst", worst), ("first", 0)):
         for key, hist in clog.items():
@@ -761,9 +788,9 @@ def _fly(
             f"{pre}/ref_position": p_ref,
             f"{pre}/ref_yaw": r_log[:, 9],
             f"{pre}/omega_max": res.u_max[:nr],
-            f"{pre}/r_trim": np.array(model.r_bar),
+            f"{pre}/r_trim": np.array(r_plant),
             f"{pre}/env/tilt": envelope(tilt, res.valid),
-            f"{pre}/env/yaw_rate_error": envelope(res.x[..., 12] - model.r_bar, res.valid),
+            f"{pre}/env/yaw_rate_error": envelope(res.x[..., 12] - r_plant, res.valid),
             f"{pre}/env/position_error": envelope(perr, res.valid),
             f"{pre}/env/altitude_error": envelope(res.x[..., 2] - p_ref[None, :, 2], res.valid),
             f"{pre}/outcome": np.array([o.code for o in res.outcome], np.int8),
@@ -773,6 +800,11 @@ def _fly(
     for o in res.outcome:
         counts[str(o)] = counts.get(str(o), 0) + 1
     quantities = {}
+    dt_log = float(np.median(np.diff(res.t))) if res.t.size > 1 else 0.0
+    per_rotor = (sat_all & res.valid[..., None]).sum(axis=1).max(axis=0) * dt_log
+    for i in np.flatnonzero(working):  # longest time at a limit of each working rotor
+        quantities[f"rotor_{i + 1}_saturation_time"] = float(per_rotor[i])
+    quantities["plant_r_bar"] = r_plant
     if model.opposite_rotor is not None:  # it can only push: how often it sits at zero
         o = model.opposite_rotor - 1
         at_zero = (res.u_cmd[..., o] <= 0.0) & res.valid

@@ -59,7 +59,11 @@ class TargetSpec(Spec):
         doc="pid: corner frequencies ω_j, each below the crossover (default ω_c/3, ω_c/5)",
     )
     rolloff: Num | None = field(
-        None, gt=0, unit="rad/s", doc="pid: roll-off corner ω_r above the crossover (default 8 ω_c)"
+        None,
+        gt=0,
+        unit="rad/s",
+        doc="pid: roll-off corner ω_r above the crossover (default 8 ω_c); lag: when given, "
+        "G_d gains the same second-order roll-off 1/(s/ω_r + 1)²",
     )
     gain: Num | None = field(None, gt=0, unit="-", doc="DC gain of the lag target (lag only)")
     tau: Num | None = field(None, gt=0, unit="s", doc="time constant of the lag target (lag only)")
@@ -346,6 +350,10 @@ def synthesise(ctx) -> SynthesisResult:
         else:
             gain, tau = tg.resolved()
             Gd, tdesc = ct.tf([gain], [tau, 1.0]), f"G_d = {gain:g}/({tau:g} s + 1) per loop"
+            if tg.rolloff is not None:  # second-order roll-off: less noise through K
+                wr = float(tg.rolloff)
+                Gd = Gd * ct.tf([1.0], [1.0 / wr, 1.0]) ** 2
+                tdesc = f"G_d = {gain:g}/({tau:g} s + 1) · 1/(s/{wr:g} + 1)² per loop"
         res = syn.loopsyn(G, Gd, factor=spec.gamma_factor)
         Gs, Ks, wc = res.design.Gs, res.design.Ks, float(res.crossover)
         m_out, m_in = res.margins_output, res.margins_input
@@ -849,6 +857,7 @@ def controller(ctx, results):
                 ctx.design.model.failed_rotor,
                 ignore_limits=True,
                 scaling={"u": list(rf.scaling.u), "y": list(rf.scaling.y)},
+                geometry=ctx.design.model.geometry,
             )
         return RotorFailureController(
             rf,
@@ -928,8 +937,10 @@ def _check(design, name, spec) -> list:
                 "target; use 'integrator' or 'lag' here",
             )
         )
-    if tg.kind != "pid" and (tg.corners is not None or tg.rolloff is not None):
-        errs.append(("synthesis.target", "corners and rolloff belong to kind = 'pid'"))
+    if tg.kind != "pid" and tg.corners is not None:
+        errs.append(("synthesis.target", "corners belong to kind = 'pid'"))
+    if tg.kind == "integrator" and tg.rolloff is not None:
+        errs.append(("synthesis.target", "rolloff belongs to kind = 'pid' or 'lag'"))
     if model_kind == "hover" and spec.synthesis.scaling != ScalingSpec():
         errs.append(("synthesis.scaling", "hover models use their own scaling; remove it"))
     return errs
