@@ -125,7 +125,12 @@ def test_check_bad_designs_in_a_real_process_no_traceback(tmp_path):
 
 def test_real_flagship_exits_0_at_both_fidelities(tmp_path, capsys):
     p = tmp_path / "flagship.toml"
-    p.write_text(design_to_toml(shortened("flagship", count=4, duration=2.5)))
+    full = shortened("flagship")
+    # the requirement windows are times in the recovery (not scaled with the flight); the
+    # trend metrics need the full flight's last third
+    reqs = [r.to_plain() for r in full.requirements if not r.metric.endswith("_trend")]
+    short = shortened("flagship", count=4, duration=3.5, requirements=reqs)
+    p.write_text(design_to_toml(short))
     assert main(["run", str(p), "--out", str(tmp_path / "out")]) == 0
     out = capsys.readouterr().out
     assert "[hinf/recovery/ideal]" in out and "[hinf/recovery/realistic]" in out
