@@ -114,6 +114,8 @@ def _case_errors(run, variant: str, scenario: str, fidelity: str, times) -> tupl
     top = env[-1]
     flight = float(np.nanmax(top)) if top.size else float("nan")
     idx = [int(np.argmin(np.abs(t - w))) for w in times if t.size and t[0] <= w <= t[-1]]
+    # an instant after every run was lost has an all-zero envelope: no waypoint reached
+    idx = [i for i in idx if np.any(env[:, i] != 0.0)]
     at_wp = float(np.nanmax(top[idx])) if idx else float("nan")
     return flight, at_wp
 
@@ -159,7 +161,12 @@ def _cases(run, variant: str, facts: tuple, adaptive: dict | None) -> list:
                         "fail" if box + div else "pass",
                     ),
                     Cell(fmt(e_fl, 3) + (" before the loss" if box + div else ""), "num"),
-                    Cell(fmt(e_wp, 3) if times else "—", "num"),
+                    Cell(
+                        fmt(e_wp, 3)
+                        if times and math.isfinite(e_wp)
+                        else ("lost before" if times else "—"),
+                        "num",
+                    ),
                     Cell("—" if paper is None else f"{paper[0]:g} / {paper[1]:g}", "num"),
                 )
             )
