@@ -615,8 +615,8 @@ def to_svg(fig) -> str:
 
     Parameters
     ----------
-    fig : matplotlib Figure
-        The figure to render.
+    fig : matplotlib Figure or str
+        The figure to render; SVG text (starting at ``<svg``) is returned as it is.
 
     Returns
     -------
@@ -634,6 +634,8 @@ def to_svg(fig) -> str:
     >>> svg.startswith("<svg"), svg == to_svg(fig)
     (True, True)
     """
+    if isinstance(fig, str):  # SVG text already (the block diagrams draw no matplotlib figure)
+        return fig
     matplotlib, _ = _mpl()
     buf = io.StringIO()
     with matplotlib.rc_context(

@@ -38,6 +38,7 @@ from ._blocks import (
     verdict_cell,
 )
 from ._campaign import campaign_sections
+from ._diagram import diagram_figure
 from ._prose import flight_notes, verification_notes
 from ._rationale import all_rationales, rationale_para
 from .kinds import variant_blocks
@@ -1009,7 +1010,11 @@ def build_sections(run: SavedRun) -> list[Section]:
     for sid, heading in SECTIONS:
         if sid == "comparison":
             for v in variants(run):
-                blocks = rationale_para(run, "controllers", v) + variant_blocks(run, v)
+                blocks = (
+                    rationale_para(run, "controllers", v)
+                    + diagram_figure(run, v)
+                    + variant_blocks(run, v)
+                )
                 out.append(Section(variant_section_id(v), _variant_heading(run, v), blocks))
         if sid == "provenance":  # a design's [campaign], before the provenance
             out += campaign_sections(run)
