@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo lint test install bench clean schema docs
+.PHONY: demo lint test install bench clean schema docs browser
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -24,7 +24,22 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check workbench tests benchmarks tools
 	$(VENV)/bin/lint-imports
 
-test: $(STAMP) lint
+# what the report tests look through: headless Chromium and its driver (tests/report/
+# test_browser.py) and poppler's pdftoppm (test_pdf_layout.py), Debian's packages, installed
+# when missing (as root, or with sudo); Selenium comes with the test extra
+browser: $(STAMP)
+	@missing=""; \
+	command -v chromium >/dev/null || missing="$$missing chromium"; \
+	command -v chromedriver >/dev/null || missing="$$missing chromium-driver"; \
+	command -v pdftoppm >/dev/null || missing="$$missing poppler-utils"; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing$$missing"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq --no-install-recommends $$missing; \
+	fi
+	$(PY) -c "import selenium" 2>/dev/null || $(PY) -m pip install --quiet "selenium>=4.20"
+
+test: $(STAMP) lint browser
 	$(PY) -m pytest -q -n 2 --durations=15
 
 # designs/schema.json and designs/README.md from the pydantic models (the tests fail when stale)

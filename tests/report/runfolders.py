@@ -525,5 +525,11 @@ def build_run(
 
 
 def fmt4(x: float) -> str:
-    """The report's 4-significant-digit format of a finite, non-zero number in [1e-3, 1e5)."""
-    return "0" if x == 0 else f"{x:.4g}"
+    """The report's 4-significant-digit format of a finite, non-zero number in [1e-3, 1e5).
+
+    Trailing zeros stay when rounding made them (0.017296875 is "0.01730", not "0.0173").
+    """
+    if x == 0:
+        return "0"
+    short = f"{x:.4g}"
+    return short if abs(float(short) - x) <= 1e-9 * abs(x) else f"{x:#.4g}".rstrip(".")

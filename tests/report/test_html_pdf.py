@@ -257,7 +257,8 @@ def test_comparison_table_has_one_row_per_scenario_fidelity_variant(two_run):
     metrics = list(runfolders.METRICS)
     assert header[:5] == ["scenario", "fidelity", "variant", "runs", "outcomes"]
     assert [h.replace("(", " (") for h in header[5:-1]] == [
-        f"{m} ({u})" for m, (u, _) in runfolders.METRICS.items()
+        f"{m} ({u})" if u != "-" else m  # a dimensionless metric has no unit shown
+        for m, (u, _) in runfolders.METRICS.items()
     ]
     labels = {"hinf": "H∞ loop shapinghinf", "pd": "cascaded PDpd"}  # label<br><small>name
     want = [(s, f, v) for s, _, _ in SCENARIOS for f in FIDELITIES for v in ("hinf", "pd")]

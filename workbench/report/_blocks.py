@@ -161,8 +161,44 @@ class Section:
 # ------------------------------------------------------------------ formatting
 
 
+def _sig(v: float, digits: int, spec: str) -> str:
+    """``v`` to ``digits`` significant digits; trailing zeros kept when they were rounded to.
+
+    1.9 is "1.9" (and so is 1.9000000000000001), but 1.89996 is "1.900": a rounded number
+    never looks less precise than its neighbours.
+    """
+    short = f"{v:.{digits}{spec}}"
+    if abs(float(short) - v) <= 1e-9 * abs(v):  # exact, but for floating-point rounding
+        return short
+    return f"{v:#.{digits}{spec}}".replace(".e", "e").rstrip(".")
+
+
 def fmt(v, digits: int = 4) -> str:
-    """Numbers for people: 4 significant digits, strings as they are."""
+    """Numbers for people: ``digits`` significant digits, exact zeros as 0, strings as they are.
+
+    The report's one number formatter: every number a section shows goes through it.
+
+    Parameters
+    ----------
+    v : number, bool, str, None, complex, array, list, tuple or dict
+        The value; containers are formatted element by element.
+    digits : int, optional
+        Significant digits (4).
+
+    Returns
+    -------
+    str
+        ``"—"`` for None and NaN, ``"∞"`` for infinity, ``"0"`` for an exact zero,
+        4 significant digits in [1e-3, 1e5) and scientific notation outside.
+
+    Examples
+    --------
+    >>> from workbench.report._blocks import fmt
+    >>> fmt(1.875), fmt(1.89996), fmt(1.9), fmt(0.0), fmt(2.5e-7), fmt(3)
+    ('1.875', '1.900', '1.9', '0', '2.500e-07', '3')
+    >>> fmt(complex(2.309e-14, 54.55))
+    '0 + 54.55j'
+    """
     if v is None:
         return "—"
     if isinstance(v, bool) or isinstance(v, np.bool_):
@@ -181,7 +217,7 @@ def fmt(v, digits: int = 4) -> str:
         if v == 0:
             return "0"
         if 1e-3 <= abs(v) < 1e5:
-            return f"{v:.{digits}g}"
+            return _sig(v, digits, "g")
         return f"{v:.{digits - 1}e}"
     if isinstance(v, complex):
         return complex_list([v])[0]
@@ -195,15 +231,25 @@ def fmt(v, digits: int = 4) -> str:
     return str(v)
 
 
+#: A part of a complex number smaller than this times its magnitude is shown as 0 (it is
+#: rounding: a pole at 2.3e-14 ± 54.55j is on the imaginary axis).
+ZERO_PART = 1e-10
+
+
 def complex_list(a) -> list[str]:
-    """Complex numbers as text, real ones without their zero imaginary part."""
+    """Complex numbers as text: a part below :data:`ZERO_PART` of the magnitude is 0.
+
+    Real numbers are shown without their zero imaginary part.
+    """
     out = []
     for z in np.asarray(a, complex).ravel():
-        if abs(z.imag) < 1e-12 * max(1.0, abs(z)):
-            out.append(fmt(float(z.real)))
+        tiny = ZERO_PART * abs(z)
+        re_, im = (0.0 if abs(x) <= tiny else float(x) for x in (z.real, z.imag))
+        if abs(z.imag) < 1e-12 * max(1.0, abs(z)) or im == 0.0:
+            out.append(fmt(re_))
         else:
-            sign = "+" if z.imag >= 0 else "−"
-            out.append(f"{fmt(float(z.real))} {sign} {fmt(abs(float(z.imag)))}j")
+            sign = "+" if im >= 0 else "−"
+            out.append(f"{fmt(re_)} {sign} {fmt(abs(im))}j")
     return out
 
 

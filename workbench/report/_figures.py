@@ -123,6 +123,17 @@ def _thin(t, *ys):
     )
 
 
+def _layer(i: int, n: int, lw: float = 1.1) -> dict:
+    """Width and z-order of curve ``i`` of ``n`` on one axes, so that none hides another.
+
+    The first curve is the widest and lowest; each later one is thinner and drawn on top,
+    so two curves that coincide show as a line inside a wider one of the other colour.
+    """
+    if n <= 1:
+        return {"lw": lw, "zorder": 2.0}
+    return {"lw": lw * (1.9 - 1.1 * i / (n - 1)), "zorder": 2.0 + i / n}
+
+
 def _db(x):
     return 20.0 * np.log10(np.maximum(np.asarray(x, float), 1e-300))
 
@@ -352,14 +363,15 @@ def step_plot(t, responses: dict, ax=None, *, title: str = "", ylabel: str = "ou
         if y.ndim == 1:
             y = y[:, None, None]
         style = "-" if i == 0 else "--"
-        for k in range(min(y.shape[1], y.shape[2])):
+        nch = min(y.shape[1], y.shape[2])
+        for k in range(nch):
             lines += ax.plot(
                 t,
                 y[:, k, k],
                 style,
                 color=_COLORS[k % len(_COLORS)],
-                lw=1.1,
                 label=f"{label} ch{k + 1}",
+                **_layer(k, nch),
             )
     _time_axes(ax, ylabel, title, legend_size=6, ncol=2)
     return lines
@@ -467,8 +479,8 @@ def overlay_plot(
                 yy,
                 "-" if j == 0 else "--",
                 color=c,
-                lw=1.1 if j == 0 else 0.9,
                 label=f"{group}: {label}",
+                **_layer(i, len(groups), 1.1 if j == 0 else 0.9),
             )
             if np.size(t):
                 t_end = max(float(np.max(t)), t_end if t_end is not None else -np.inf)
@@ -581,7 +593,11 @@ def rotor_speed_plot(t, speeds, omega_max=None, ax=None, *, title: str = "", sat
     arts = []
     for i in range(speeds.shape[1]):
         arts += ax.plot(
-            t, speeds[:, i], color=_COLORS[i % len(_COLORS)], lw=1.0, label=f"rotor {i + 1}"
+            t,
+            speeds[:, i],
+            color=_COLORS[i % len(_COLORS)],
+            label=f"rotor {i + 1}",
+            **_layer(i, speeds.shape[1], 1.0),
         )
     if omega_max is not None:
         for w in np.unique(np.asarray(omega_max, float)):
@@ -608,6 +624,32 @@ def rotor_speed_plot(t, speeds, omega_max=None, ax=None, *, title: str = "", sat
 
 _SVG_HEAD = re.compile(r"^.*?(?=<svg)", re.S)
 _SVG_META = re.compile(r"\s*<metadata>.*?</metadata>", re.S)
+
+
+_MACRON = re.compile(r"(\w)\u0304")
+
+
+def _no_lone_marks(fig) -> None:
+    r"""Rewrite figure text so that no combining mark is drawn on its own.
+
+    SVG text is drawn glyph by glyph in the PDF (no text shaping there), so "r̄" (r and a
+    combining macron) would show the macron on a dotted circle: characters with a
+    precomposed form are composed (NFC) and a remaining macron becomes mathtext
+    ``$\overline{r}$`` (a rule, not a glyph).
+    """
+    import unicodedata
+
+    from matplotlib.text import Text
+
+    for t in fig.findobj(Text):
+        text = t.get_text()
+        if not text or text.isascii():
+            continue
+        new = unicodedata.normalize("NFC", text)
+        if "\u0304" in new and "$" not in new:
+            new = _MACRON.sub(lambda m: "$\\overline{" + m.group(1) + "}$", new)
+        if new != text:
+            t.set_text(new)
 
 
 def to_svg(fig) -> str:
@@ -637,6 +679,7 @@ def to_svg(fig) -> str:
     if isinstance(fig, str):  # SVG text already (the block diagrams draw no matplotlib figure)
         return fig
     matplotlib, _ = _mpl()
+    _no_lone_marks(fig)
     buf = io.StringIO()
     with matplotlib.rc_context(
         {"svg.hashsalt": "workbench", "svg.fonttype": "none", "svg.id": None}

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +11,7 @@ from markupsafe import Markup, escape
 from ..errors import MissingDependency, SpecError
 from ..runs import ARRAYS, SavedRun, load_run
 from . import _figures as F
-from ._blocks import Cell, Figure, Note, Section, StageState, fmt, stage_error
+from ._blocks import Cell, Figure, Note, Section, StageState, Table, fmt, stage_error
 from ._sections import SECTIONS, build_sections
 
 __all__ = [
@@ -184,10 +184,37 @@ def _resolve(run: SavedRun, sections: list[Section], figs: dict, problems: dict)
                 view = _figure_view(run, b, figs, problems, shown)
                 if view is not None:
                     blocks.append(view)
+            elif isinstance(b, Table):
+                blocks.append(_without_empty_columns(b))
             else:
                 blocks.append(b)
         out.append(Section(sec.id, sec.heading, blocks))
     return out
+
+
+def _empty(v) -> bool:
+    if isinstance(v, Cell):
+        return v.colspan == 1 and _empty(v.value)
+    if isinstance(v, float):
+        return v != v  # NaN
+    return v is None or (isinstance(v, str) and v in ("", "—"))
+
+
+def _without_empty_columns(t: Table) -> Table:
+    """``t`` without the columns in which no row has a value (e.g. a ν-gap not computed)."""
+    n = len(t.columns)
+    full = [r for r in t.rows if len(r) == n]
+    if not full or n < 2 or not any(str(c) for c in t.columns):
+        return t
+    keep = [j for j in range(n) if not all(_empty(r[j]) for r in full)]
+    if len(keep) == n or not keep:
+        return t
+    return replace(
+        t,
+        columns=tuple(t.columns[j] for j in keep),
+        rows=tuple(tuple(r[j] for j in keep) if len(r) == n else r for r in t.rows),
+        numeric=tuple(t.numeric[j] for j in keep if j < len(t.numeric)),
+    )
 
 
 def _figure_view(run, b: Figure, figs, problems, shown) -> _FigureView | None:
@@ -223,8 +250,14 @@ def _figure_view(run, b: Figure, figs, problems, shown) -> _FigureView | None:
     )
 
 
-def _cell(value, numeric: bool = False) -> Markup:
-    """One ``<td>`` (or ``<th>``) of a table block."""
+#: What a unit column shows for a dimensionless quantity: nothing (not "-" as if a value).
+NO_UNIT = ("-", "1")
+
+
+def _cell(value, numeric: bool = False, column="") -> Markup:
+    """One ``<td>`` (or ``<th>``) of a table block (in column ``column``)."""
+    if str(column) == "unit" and isinstance(value, str) and value.strip() in NO_UNIT:
+        value = ""
     cls, span, tag = [], 1, "td"
     if isinstance(value, Cell):
         cls += value.cls.split()
@@ -389,6 +422,13 @@ def write_pdf(html: str, path: str | Path, base: str | Path | None = None) -> Pa
     >>> path.read_bytes()[:5]
     b'%PDF-'
     """
+    path = Path(path)
+    _pdf_document(html, base).write_pdf(path)
+    return path
+
+
+def _pdf_document(html: str, base: str | Path | None = None):
+    """The laid-out pages of ``html`` (a WeasyPrint ``Document``), as :func:`write_pdf` writes them."""
     check_formats(("pdf",))
     import logging
 
@@ -400,11 +440,9 @@ def write_pdf(html: str, path: str | Path, base: str | Path | None = None) -> Pa
     def no_fetch(url, *args, **kwargs):  # a report has no external resources; refuse any
         raise ValueError(f"report tried to fetch {url!r}")
 
-    path = Path(path)
-    weasyprint.HTML(
+    return weasyprint.HTML(
         string=html, base_url=str(base) if base else None, url_fetcher=no_fetch
-    ).write_pdf(path)
-    return path
+    ).render()
 
 
 def write_reports(run_dir: str | Path, formats=("html",)) -> list[Path]:

@@ -6,11 +6,13 @@ reader sees are written here, from the run folder alone.
 
 from __future__ import annotations
 
+from ._blocks import fmt
+
 __all__ = ["scenario_setup", "flight_notes", "verification_notes"]
 
 
 def _g(x) -> str:
-    return f"{float(x):g}"
+    return fmt(float(x))
 
 
 def _vec(v) -> str:

@@ -8,6 +8,7 @@ built by its kind's module (:mod:`workbench.report.kinds`).
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -574,16 +575,57 @@ def _spins(run: SavedRun) -> bool:
     return (run.stage("model") or {}).get("kind") == "rotor_failure"
 
 
-def _comparison_table(run: SavedRun, names: list) -> Table:
+#: Metric columns per comparison table: more would not fit the width of an A4 page (the
+#: table is split into several, each with the scenario, fidelity and variant columns).
+METRICS_PER_TABLE = 5
+
+
+def _metric_header(m: str, unit: str) -> Markup:
+    head = Markup("_<wbr>").join(m.split("_"))
+    return head if unit in ("", "-", "1") else Markup("{}<br>({})").format(head, unit)
+
+
+def _failed_requirements(run: SavedRun, v: str, s: str, f: str) -> list[str]:
+    """Metrics of the requirements that failed for one flight (variant, scenario, fidelity)."""
+    out = []
+    for c in run.results.get("checks", []):
+        if (
+            c.get("kind") == "requirement"
+            and not c.get("verdict")
+            and c.get("variant", v) == v
+            and c.get("scenario", s) == s
+            and c.get("fidelity", f) == f
+        ):
+            name = c.get("metric") or str(c.get("name", "")).split(" ")[0]
+            if name not in out:
+                out.append(name)
+    return out
+
+
+def _comparison_tables(run: SavedRun, names: list) -> list[Table]:
+    """The comparison, split into tables of :data:`METRICS_PER_TABLE` metrics each."""
+    if len(names) <= METRICS_PER_TABLE:
+        return [_comparison_table(run, names)]
+    k = -(-len(names) // METRICS_PER_TABLE)
+    size = -(-len(names) // k)
+    parts = [names[i : i + size] for i in range(0, len(names), size)]
+    return [
+        replace(
+            _comparison_table(run, part, last=i == len(parts) - 1),
+            caption=f"Metrics {i * size + 1}–{i * size + len(part)} of {len(names)}",
+        )
+        for i, part in enumerate(parts)
+    ]
+
+
+def _comparison_table(run: SavedRun, names: list, last: bool = True) -> Table:
     units = _metric_units(run)
     fl = flights(run)
     vs, ss, fs = variants(run), scenarios(run), fidelities(run)
     cols = ["scenario", "fidelity", "variant", "runs", "outcomes"]
-    cols += [
-        Markup("{}<br>({})").format(Markup("_<wbr>").join(m.split("_")), units.get(m) or "-")
-        for m in names
-    ]
-    cols.append("wall time (s)")
+    cols += [_metric_header(m, units.get(m) or "") for m in names]
+    if last:
+        cols.append("wall time (s)")
     rows = []
     for s in ss:
         for f in fs:
@@ -605,18 +647,24 @@ def _comparison_table(run: SavedRun, names: list) -> Table:
                 if r is None:
                     rows.append((s, f, vcell, Cell("not flown", "fail", colspan=len(cols) - 3)))
                     continue
-                outc = ", ".join(f"{k}: {n}" for k, n in (r.get("outcomes") or {}).items())
+                outc = Markup(", ").join(f"{k}: {n}" for k, n in (r.get("outcomes") or {}).items())
+                failed = _failed_requirements(run, v, s, f)
+                if failed:  # flown to the end is not the same as meeting the requirements
+                    outc += Markup('<br><span class="fail">failed: {}</span>').format(
+                        ", ".join(failed)
+                    )
                 cells = [s, f, vcell, r.get("n"), outc]
                 for m in names:
                     x = (r.get("metrics") or {}).get(m)
                     cells.append(Cell(x, "num best") if m in best and x == best[m] else x)
-                cells.append(Cell(_volatile(_seconds(r.get("seconds"))), "num"))
+                if last:
+                    cells.append(Cell(_volatile(_seconds(r.get("seconds"))), "num"))
                 rows.append(tuple(cells))
     return Table(
         tuple(cols),
         tuple(rows),
         cls="comparison",
-        numeric=(False, False, False, True, False) + (True,) * len(names) + (False,),
+        numeric=(False, False, False, True, False) + (True,) * len(names) + (False,) * last,
     )
 
 
@@ -798,7 +846,7 @@ def _comparison(run: SavedRun) -> list:
             "the best variant's in bold."
         )
     )
-    out.append(_comparison_table(run, names))
+    out += _comparison_tables(run, names)
     if names:
         out.append(
             Table(
