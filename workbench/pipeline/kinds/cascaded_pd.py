@@ -150,8 +150,9 @@ def thrust_needed(ctx, scenario) -> dict:
     """The thrust a flight of ``scenario`` needs against what the rotors give.
 
     To follow the reference acceleration a(t) against the force F(t) the thrust vector
-    must be m (a + g e_z) − F; its largest norm over the flight (on a 5 ms grid) is set
-    against Σ k_F ω_max² of the rotors.  The wind alone (the vehicle holding still) needs
+    must be m (a + g e_z) − F; its largest norm over the flight (on a 5 ms grid, coarser
+    for flights over 100 s) is set against Σ k_F ω_max² of the rotors.  The wind alone (the
+    vehicle holding still) needs
     m √(g² + (|F_xy|/m)²) for the largest horizontal force.
 
     Parameters
@@ -189,7 +190,8 @@ def thrust_needed(ctx, scenario) -> dict:
     avail = float(sum(r.k_f * r.omega_max**2 for r in v.rotors))
     if v.thrust_cap is not None:
         avail = min(avail, float(v.thrust_cap))
-    t = np.arange(0.0, float(scenario.duration) + 1e-9, 0.005)
+    step = max(0.005, float(scenario.duration) / 20000)  # at most 20001 samples
+    t = np.arange(0.0, float(scenario.duration) + 1e-9, step)
     f_ref = sc.reference_function(scenario, np.zeros(3))
     acc = np.array([f_ref(float(tt))[6:9] for tt in t])
     force = _force(scenario, t)
