@@ -103,12 +103,37 @@ def test_overview_lists_every_rationale_by_key(report):
 def test_rationale_is_part_of_the_design_and_must_be_text():
     d = load_design(ROOT / "designs" / "flagship.toml")
     plain = d.to_dict()
-    without = d.hash
-    plain["model"]["rationale"] = "why"
-    with_r = parse_design(plain)
-    assert with_r.model.rationale == "why" and with_r.hash != without
-    plain["model"]["rationale"] = 3
-    with pytest.raises(SpecError, match="model.rationale"):
-        parse_design(plain)
     # a section without a rationale keeps the design's hash (the key is omitted)
-    assert "rationale" not in d.to_dict()["model"]
+    assert d.vehicle.rationale is None and "rationale" not in plain["vehicle"]
+    plain["vehicle"]["rationale"] = "why"
+    with_r = parse_design(plain)
+    assert with_r.vehicle.rationale == "why" and with_r.hash != d.hash
+    plain["vehicle"]["rationale"] = 3
+    with pytest.raises(SpecError, match="vehicle.rationale"):
+        parse_design(plain)
+
+
+def test_the_shipped_flagship_explains_itself(tmp_path):
+    """The flagship file's own rationale strings (why the actuator is in the design plant,
+    why no integrator, why b(G, K_r) depends on the scaling) are in its report."""
+    from markupsafe import escape
+
+    d = load_design(ROOT / "designs" / "flagship.toml")
+    res = pipeline.run(d, out=tmp_path, stages=pipeline.design_stages(d)[:2])
+    write_reports(res.run_dir, ("html",))
+    html = (res.run_dir / "report.html").read_text(encoding="utf-8")
+    hinf = d.controllers["hinf"]
+    assert "not an integrator" in hinf.synthesis.target.rationale
+    assert "depends on that scaling" in hinf.certificates.rationale
+    assert "actuator is in the design plant" in d.model.rationale
+    for text, sid, heading in (
+        (d.rationale, "design", None),
+        (d.model.rationale, "trim", None),
+        (hinf.synthesis.target.rationale, "variant-hinf", "Loop shapes"),
+        (hinf.certificates.rationale, "variant-hinf", "Certificates"),
+        (d.scenarios["recovery"].wind.rationale, "design", "Scenarios"),
+    ):
+        part = _section(html, sid)
+        if heading is not None:
+            part = _after_heading(part, heading)
+        assert str(escape(text)) in part
