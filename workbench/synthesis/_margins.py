@@ -123,12 +123,14 @@ def _evals_loop(G1, G2, wv):
     g1 = _resp(G1, wv, 0.0)
     g2 = _resp(G2, wv, 0.0)
     det = np.array([np.linalg.det(g2[k].conj().T @ g1[k]) for k in range(wv.size)])
-    # κ(P1, P2) = σ̄(G̃2 G1) = sqrt(1 − σ_min(G2ᴴ G1)²)
-    smin = np.array(
-        [np.linalg.svd(g2[k].conj().T @ g1[k], compute_uv=False)[-1] for k in range(wv.size)]
+    # κ(P1, P2) = σ̄(G̃2 G1) = σ̄((I − G2 G2ᴴ) G1) for the normalised graph symbols
+    kap = np.array(
+        [
+            np.linalg.svd(g1[k] - g2[k] @ (g2[k].conj().T @ g1[k]), compute_uv=False)[0]
+            for k in range(wv.size)
+        ]
     )
-    kap = np.sqrt(np.clip(1.0 - smin**2, 0.0, 1.0))
-    return det, kap
+    return det, np.clip(kap, 0.0, 1.0)
 
 
 def _evals(G1, G2, wv):
@@ -137,9 +139,9 @@ def _evals(G1, G2, wv):
     g2 = _resp_batched(G2, wv)
     X = np.conj(np.swapaxes(g2, 1, 2)) @ g1
     det = np.linalg.det(X)
-    smin = np.linalg.svd(X, compute_uv=False)[:, -1]
-    kap = np.sqrt(np.clip(1.0 - smin**2, 0.0, 1.0))
-    return det, kap
+    # σ̄ of the residual, not sqrt(1 − σ_min(X)²): no cancellation when κ is small
+    kap = np.linalg.svd(g1 - g2 @ X, compute_uv=False)[:, 0]
+    return det, np.clip(kap, 0.0, 1.0)
 
 
 def _factors(P, dt):
