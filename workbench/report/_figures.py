@@ -567,7 +567,9 @@ def rotor_speed_plot(t, speeds, omega_max=None, ax=None, *, title: str = "", sat
     title : str, optional
         Axes title (none when empty).
     saturated : (T,) bool array, optional
-        Samples at which a rotor saturates, shaded.
+        Samples at which a working rotor is commanded at one of its speed limits, the zero
+        floor or the top speed (the samples ``max_saturation_time`` counts), shaded. A thinned
+        sample is shaded when any sample it stands for is; the legend gives the total time.
 
     Returns
     -------
@@ -588,8 +590,14 @@ def rotor_speed_plot(t, speeds, omega_max=None, ax=None, *, title: str = "", sat
     t_all = np.asarray(t)
     t, speeds = _thin(t_all, np.asarray(speeds, float).T)
     speeds = speeds.T
+    sat_time = 0.0
     if saturated is not None:
-        _, saturated = _thin(t_all, np.asarray(saturated, bool))
+        sat_full = np.asarray(saturated, bool)
+        if t_all.size > 1:
+            sat_time = float(sat_full.sum() * np.median(np.diff(t_all)))
+        k = max(1, int(np.ceil(t_all.size / MAX_POINTS)))
+        idx = np.r_[np.arange(0, t_all.size - 1, k), t_all.size - 1] if k > 1 else None
+        saturated = sat_full if idx is None else np.logical_or.reduceat(sat_full, idx)
     arts = []
     for i in range(speeds.shape[1]):
         arts += ax.plot(
@@ -614,7 +622,7 @@ def rotor_speed_plot(t, speeds, omega_max=None, ax=None, *, title: str = "", sat
                 color="r",
                 alpha=0.12,
                 lw=0,
-                label="saturated",
+                label=f"saturated ({sat_time:.2f} s at 0 or the limit)",
             )
         )
         ax.set_ylim(lo, hi)
