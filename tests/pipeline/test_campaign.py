@@ -222,3 +222,52 @@ def test_the_cost_estimate_counts_the_campaign():
     c = pipeline.estimate_cost(d)
     # verification: 1 run × 4 s × 1000 Hz; campaign: 600 flights × 4 s × 1000 Hz
     assert c["vehicle_steps"] == pytest.approx(4000 + 600 * 4000)
+
+
+def test_a_scaled_dryden_has_the_scaled_intensity():
+    # the filters are linear in σ: vehicle i's output is the unit-σ process times σ_i, a
+    # Dryden process of intensity σ_i (its stationary standard deviation, per axis)
+    from workbench.dynamics.disturbances import DrydenTurbulence
+
+    n = 4000
+    scale = np.where(np.arange(n) < n // 2, 0.3, 2.5)
+    d = _campaign._Scaled(DrydenTurbulence([1.0] * 3, [50.0, 50.0, 10.0], airspeed=2.0), scale)
+    d.reset(n, np.random.default_rng(11))
+    y = d.sample(0.0, 0.002)["wind_velocity"]  # the stationary start
+    for sel, sigma in ((scale == 0.3, 0.3), (scale == 2.5, 2.5)):
+        std = y[sel].std(axis=0)
+        # the sample std of 2000 normals is within 3 % of σ with probability > 0.99
+        np.testing.assert_allclose(std, sigma, rtol=0.05)
+    unit = DrydenTurbulence([1.0] * 3, [50.0, 50.0, 10.0], airspeed=2.0)
+    unit.reset(n, np.random.default_rng(11))
+    np.testing.assert_allclose(y, unit.sample(0.0, 0.002)["wind_velocity"] * scale[:, None])
+
+
+def test_each_flight_loses_its_drawn_rotor_at_its_drawn_time():
+    d = _design(
+        flights=12,
+        chunk=6,
+        duration=3.5,
+        parameters={
+            "fault_rotor": {"distribution": "choice", "values": [2, 3]},
+            "fault_time": {"distribution": "uniform", "low": 0.3, "high": 0.8},
+        },
+        fidelity=["ideal"],
+    )
+    v, m, variants = _stages(d)
+    c = pipeline.run_design_campaign(d, v, m, variants)
+    rotors, times = c.data["param/fault_rotor"], c.data["param/fault_time"]
+    assert set(rotors) == {2.0, 3.0}
+    controller = _campaign._SETUP[next(iter(_campaign._SETUP))][3]["pd"][2]
+    sizes = [6, 6]
+    root = np.random.SeedSequence(d.simulation.seed, spawn_key=(_campaign.CAMPAIGN_KEY,))
+    for k in (0, 7, 11):
+        res, _, _ = _campaign.refly(d, v, m, controller, "pd", "ideal", k, sizes, root)
+        speed = res.x[0, :, 13 + int(rotors[k]) - 1]
+        t = res.t
+        assert np.all(speed[t < times[k] - 1e-3] > 1000.0)  # spinning before the loss
+        assert np.all(speed[t > times[k] + 2e-3] == 0.0)  # stopped after it
+        # the other candidate rotor is still turning when the drawn one has stopped
+        other = 13 + (5 - int(rotors[k])) - 1
+        after = np.flatnonzero(t > times[k] + 2e-3)[:3]
+        assert np.all(res.x[0, after, other] > 0.0), res.x[0, after, 13:17]

@@ -14,8 +14,9 @@ What varies per flight inside one vectorised batch (exactly, through the simulat
 per-vehicle environment): ``inertia_factor`` (plant inertia ÷ nominal), ``thrust_factor``
 (≤ 1: thrust and reaction-torque coefficients k_f, k_m of every rotor ÷ nominal),
 ``wind_speed`` (mean wind along the scenario's wind direction, x when it has none),
-``turbulence`` (Dryden σ), ``attitude_noise`` and ``rate_noise`` (band-limited sensor
-noise added to the measured attitude and rates), ``fault_rotor`` and ``fault_time``
+``turbulence`` (Dryden σ: a unit-σ Dryden process scaled per vehicle),
+``attitude_noise`` and ``rate_noise`` (band-limited sensor noise added to the measured
+attitude and rates), ``fault_rotor`` and ``fault_time``
 (a rotor lost in flight).  ``mass`` and ``k_r`` change the vehicle model itself: they
 take ``choice`` values and each value is flown as its own batch.  The controllers are
 always the nominal design's: they are not told the draws.
@@ -368,8 +369,12 @@ def _child(ss: np.random.SeedSequence, *keys) -> np.random.SeedSequence:
 
 
 class _Scaled:
-    """A disturbance whose output is multiplied per vehicle (Dryden and white noise are
-    linear in σ, so this is the disturbance at σ_i = scale_i × σ, exactly)."""
+    """A disturbance whose output is multiplied per vehicle.
+
+    Dryden filters and white noise are linear in σ, so vehicle i sees a process of
+    intensity σ_i = scale_i × σ with the same spectrum: the same law as a disturbance
+    built with σ_i (not the same sample path as one, whose initial-state factorisation
+    may differ)."""
 
     def __init__(self, inner, scale):
         self.inner = inner
