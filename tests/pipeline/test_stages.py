@@ -1017,3 +1017,15 @@ def test_envelope_quantiles_ignore_invalid_samples():
     env = envelope(sig, valid)
     np.testing.assert_allclose(env[:, 1], 2.0)
     np.testing.assert_allclose(env[[0, 2, 4], 0], [1.0, 2.0, 3.0])
+
+
+def test_verification_notes_state_the_opposite_rotors_trim(flagship):
+    from workbench.report._prose import verification_notes
+
+    # designed on the as-built rotors, the opposite rotor carries thrust in the trim
+    (note,) = verification_notes(flagship.d.to_plain(), flagship.m.to_dict())
+    assert "(2) turns at 173 rad/s in the trim" in note
+    # on the nominal rotors it carries none
+    nominal = build_model(with_changes(flagship.d, {"model.geometry": "nominal"}), flagship.v)
+    (note,) = verification_notes(flagship.d.to_plain(), nominal.to_dict())
+    assert "(2) carries no thrust at the trim" in note

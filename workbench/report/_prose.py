@@ -117,10 +117,25 @@ def verification_notes(design: dict, model: dict | None) -> list[str]:
     """Sentences on what the simulations assume that the real vehicle may not allow."""
     out = []
     if model and model.get("opposite_rotor") is not None:
-        out.append(
-            f"The rotor opposite the lost one ({model['opposite_rotor']}) carries no thrust at "
-            f"the trim and can only push, so it pulses."
+        o = model["opposite_rotor"]
+        speed = next(
+            (
+                float(row.get("value", 0.0))
+                for row in model.get("trim") or ()
+                if str(row.get("name", "")).startswith(f"rotor {o} speed")
+            ),
+            0.0,
         )
+        if speed > 0.0:  # an asymmetric vehicle: the opposite rotor carries thrust at the trim
+            out.append(
+                f"The rotor opposite the lost one ({o}) turns at {speed:.0f} rad/s in the trim; "
+                f"it can only push, so that is all the range it has below the trim."
+            )
+        else:
+            out.append(
+                f"The rotor opposite the lost one ({o}) carries no thrust at the trim and can "
+                f"only push, so it pulses."
+            )
     if (design.get("vehicle") or {}).get("reversible_rotors"):
         out.append(
             "As in the paper: no speed limits and rotors that can pull (negative thrust) — "
