@@ -267,7 +267,12 @@ def _cmd_check(args) -> int:
         c = estimate_cost(d)
         print(
             f"{path}: ok (design {d.name!r}, sha256 {d.hash[:12]}); {c['flights']} flights, "
-            f"{c['vehicle_steps']:.3g} vehicle-steps (at least {c['seconds']:.1f} s of simulation; Python controllers and tuning stages take longer)"
+            + (
+                f"a campaign of {c['campaign_flights']} single-vehicle flights, "
+                if c.get("campaign_flights")
+                else ""
+            )
+            + f"{c['vehicle_steps']:.3g} vehicle-steps (at least {c['seconds']:.1f} s of simulation; Python controllers and tuning stages take longer)"
             + (" — above the budget: `run` needs --force" if c["over_budget"] else "")
         )
     return code

@@ -222,6 +222,7 @@ def test_the_cost_estimate_counts_the_campaign():
     c = pipeline.estimate_cost(d)
     # verification: 1 run × 4 s × 1000 Hz; campaign: 600 flights × 4 s × 1000 Hz
     assert c["vehicle_steps"] == pytest.approx(4000 + 600 * 4000)
+    assert c["flights"] == 1 and c["campaign_flights"] == 600
 
 
 def test_a_scaled_dryden_has_the_scaled_intensity():

@@ -312,6 +312,14 @@ def campaign_cross_errors(d) -> list[str]:
     return errs
 
 
+def campaign_flights(d) -> int:
+    """Single-vehicle flights the campaign of design ``d`` flies (0 without one)."""
+    c = getattr(d, "campaign", None)
+    if c is None:
+        return 0
+    return int(c.flights) * (len(c.variants) or len(d.controllers)) * len(c.fidelity)
+
+
 def campaign_steps(d) -> float:
     """Vehicle-steps the campaign of design ``d`` simulates (0 without one)."""
     c = getattr(d, "campaign", None)

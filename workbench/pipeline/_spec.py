@@ -32,7 +32,7 @@ from pydantic import Field, ValidationError, field_serializer, model_validator
 
 from ..errors import SpecError
 from ._base import Bool, Int, Name, Num, Spec, Str, field, rationale_field
-from ._campaign import CampaignSpec, campaign_cross_errors, campaign_steps
+from ._campaign import CampaignSpec, campaign_cross_errors, campaign_flights, campaign_steps
 from ._kinds import all_kinds
 
 __all__ = [
@@ -1347,7 +1347,9 @@ def estimate_cost(design: Design) -> dict:
     Returns
     -------
     dict
-        ``flights`` (int, variants × fidelities × scenarios), ``vehicle_steps`` (float),
+        ``flights`` (int, variants × fidelities × scenarios), ``campaign_flights`` (int,
+        the ``[campaign]``'s flights × its variants and fidelities; 0 without one),
+        ``vehicle_steps`` (float),
         ``seconds`` (float, s, lower bound), ``budget`` (float, vehicle-steps allowed) and
         ``over_budget`` (bool).
 
@@ -1366,6 +1368,7 @@ def estimate_cost(design: Design) -> dict:
     steps = float(per_flight * k) + campaign_steps(design)
     return {
         "flights": k * len(design.scenarios),
+        "campaign_flights": campaign_flights(design),
         "vehicle_steps": steps,
         "seconds": steps / STEPS_PER_SECOND,
         "budget": COST_BUDGET,
