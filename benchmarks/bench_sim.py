@@ -235,6 +235,45 @@ def numpy_case(n, duration, repeat):
     return wall, n * steps, float(np.abs(x[:, :3]).max())
 
 
+# ----------------------------------------------------------------------------- peak
+#: floating-point operations of one RK4 vehicle-step of the realistic Crazyflie (four lagged,
+#: saturated rotors, no translational drag), counted by hand from workbench/dynamics/_kernel.py:
+#: per derivative 16 per rotor (motor lag, thrust, torques, rotor momentum), 39 for the rotation
+#: matrix, 22 translational, 24 quaternion kinematics, 61 rotational (with the rotor gyroscopic
+#: term) = 210; four derivatives, three stage updates (2 per state entry, 17 entries) and the
+#: weighted sum (7 per entry)
+FLOPS_PER_VEHICLE_STEP = 4 * 210 + 3 * 2 * 17 + 7 * 17
+
+
+def dgemm_peak(n=1000, repeat=5):
+    """Single-core dgemm rate, flop/s: best of ``repeat`` n x n products on one BLAS thread."""
+    from threadpoolctl import threadpool_limits
+
+    rng = np.random.default_rng(0)
+    a, b = rng.standard_normal((n, n)), rng.standard_normal((n, n))
+    with threadpool_limits(limits=1, user_api="blas"):
+        a @ b
+        best = min(best_of(lambda: a @ b, 1)[0][1] for _ in range(repeat))
+    return 2.0 * n**3 / best
+
+
+def bare_step(n=1000, steps=1000, repeat=5):
+    """(median, best) CPU s of ``steps`` RK4 steps of N realistic Crazyflies, no controller."""
+    from workbench.sim import _plant
+
+    fid = Fidelity.realistic()
+    model, _ = _plant.build_model(load("crazyflie21"), fid)
+    env = _plant.make_env(model, n, fid)
+    x, u = model.hover_state(n), model.hover_input(n)
+    model.step(x, u, 1e-3, env, nsteps=2)
+    cpu = []
+    for _ in range(repeat):
+        c0 = time.process_time()
+        model.step(x, u, 1e-3, env, nsteps=steps)
+        cpu.append(time.process_time() - c0)
+    return float(np.median(cpu)), min(cpu)
+
+
 # ----------------------------------------------------------------------------- report
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -314,6 +353,15 @@ def main(argv=None):
     print(
         f"ratios to the numpy floor (wall): N=1 {va / (sd1 / td1[0]):.1f}x, "
         f"N=1000 {vb / (sd / td[0]):.1f}x"
+    )
+    peak = dgemm_peak()
+    med, best = bare_step()
+    rate = 1000 * 1000 / med
+    print(
+        f"bare RK4 step, N=1000, no controller: {rate:.2e} vehicle-steps per CPU s (median of 5; "
+        f"best {1e6 / best:.2e}) x {FLOPS_PER_VEHICLE_STEP} flop = {rate * FLOPS_PER_VEHICLE_STEP / 1e9:.2f} "
+        f"Gflop/s, {100 * rate * FLOPS_PER_VEHICLE_STEP / peak:.0f} % of this core's measured dgemm "
+        f"peak {peak / 1e9:.1f} Gflop/s (1000 x 1000, one BLAS thread)"
     )
 
 
