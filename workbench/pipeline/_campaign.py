@@ -831,11 +831,6 @@ class _ChunkStore:
         os.replace(tmp, self.folder / f"chunk-{i:06d}.npz")
 
 
-def chunk_folder(out: Path, run_folder_name: str) -> Path:
-    """Where the campaign's chunks of run folder ``run_folder_name`` under ``out`` are kept."""
-    return Path(out) / f".{run_folder_name}.chunks"
-
-
 def run_design_campaign(
     design,
     vehicle,
