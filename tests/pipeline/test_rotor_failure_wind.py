@@ -1,0 +1,93 @@
+"""The combined rotor-failure + wind design (Bebop 2, rotor 4 lost): kind
+``rotor_failure_position`` through the real stages and short flights.
+
+Oracles: the outer loop's γ inside its stability interval and the full linear loop's
+eigenvalues; in flight, the closed forms F/(m k_p) (PD offset) and −F/m (adaptive estimate)
+for the steady drag force of 2 m/s of wind, and the adaptive loop's smaller final error.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from workbench import pipeline as P
+
+ROOT = Path(__file__).resolve().parents[2]
+DESIGN = ROOT / "designs" / "bebop2_rotor_failure_wind.toml"
+
+
+def test_design_has_the_three_variants():
+    d = P.load_design(DESIGN)
+    kinds = {k: v.kind for k, v in d.controllers.items()}
+    assert kinds == {
+        "flagship": "hinf_loopsyn",
+        "pd": "rotor_failure_position",
+        "adaptive": "rotor_failure_position",
+    }
+    assert d.controllers["pd"].position.adaptive is None
+    assert d.controllers["adaptive"].position.adaptive.gamma == "auto"
+    assert d.scenarios["wind"].initial_states.count == 100
+    assert d.scenarios["wind"].duration == 30.0
+    assert [s.name for s in P.get_kind("rotor_failure_position").stages] == [
+        "synthesis",
+        "reduction",
+        "certificates",
+        "outer_loop",
+    ]
+
+
+@pytest.fixture(scope="module")
+def steady_run():
+    """PD and PD + adaptive, two realistic 20 s flights in steady 2 m/s wind."""
+    raw = tomllib.loads(DESIGN.read_text())
+    del raw["controllers"]["flagship"]
+    del raw["scenarios"]["wind"]
+    raw["scenarios"]["steady"]["initial_states"]["count"] = 2
+    raw["scenarios"]["steady"]["duration"] = 20.0
+    raw["simulation"]["fidelity"] = ["realistic"]
+    raw["report"]["formats"] = ["html"]
+    for r in raw["requirements"]:
+        r["fidelity"] = ["realistic"]
+    d = P.parse_design(raw)
+    records, checks, _ = P.run_stages(d)
+    return d, {r.name: r for r in records}, checks
+
+
+def _check(checks, variant, name):
+    (c,) = [c for c in checks if c.variant == variant and c.name.startswith(name)]
+    return c
+
+
+def test_outer_loop_stage(steady_run):
+    d, recs, checks = steady_run
+    ad = recs["adaptive/outer_loop"].result
+    pd = recs["pd/outer_loop"].result
+    assert ad.adaptive and not pd.adaptive and pd.gamma == 0.0
+    (lo, hi), *_ = ad.region
+    assert lo < ad.gamma < hi and ad.decay_rate > 0
+    assert ad.full_abscissa < 0 and pd.full_abscissa < 0
+    assert _check(checks, "adaptive", "γ inside the stability interval").verdict
+    for v in ("pd", "adaptive"):
+        assert _check(checks, v, "full linear closed loop stable").verdict
+    # the PD's offset per newton is 1/(m k_p); 2 m/s of wind is 0.244 N, a 2.85° tilt
+    m = 0.5
+    assert pd.static_offset_per_newton == pytest.approx(1 / (m * 2.0))
+    (w,) = [w for w in pd.wind if w["scenario"] == "steady"]
+    assert w["force"] == pytest.approx(0.12216 * 2.0) and w["feasible"]
+    assert np.degrees(w["tilt_needed"]) == pytest.approx(2.852, abs=1e-3)
+
+
+def test_flights_match_the_closed_forms(steady_run):
+    d, recs, checks = steady_run
+    off = _check(checks, "pd", "PD static offset in x")
+    est = _check(checks, "adaptive", "adaptive estimate A_x")
+    assert off.verdict and off.limit == pytest.approx(0.24432 / (0.5 * 2.0), rel=1e-3)
+    assert est.verdict and est.limit == pytest.approx(-0.24432 / 0.5, rel=1e-3)
+    flights = {f["variant"]: f["metrics"] for f in recs["verification"].result.to_dict()["flights"]}
+    assert flights["adaptive"]["final_position_error"] < 0.1
+    assert flights["pd"]["final_position_error"] > 2 * flights["adaptive"]["final_position_error"]
+    assert all(f["diverged_fraction"] == 0 for f in flights.values())

@@ -1,0 +1,354 @@
+"""Kind ``rotor_failure_position``: the H∞ loop-shaping inner loop of a quadrotor that has lost
+a rotor, plus an outer position loop (PD, optionally Razinkova's adaptive wind terms) acting
+through the tilt of the spinning vehicle.
+
+Stages per variant: the three of ``hinf_loopsyn`` (``synthesis``, ``reduction``,
+``certificates``, the same functions) and ``outer_loop``: the closed inner loop's world-frame
+tilt response P_w(s) and its low-order fit, the γ analysis on the reduced outer loop (double
+integrator × fit, largest decay rate inside the exact stability interval, as the hover PD's
+"auto"), the eigenvalue check of the full linear closed loop at that γ (time-invariant in the
+frame that spins with the body), the PD's static offset per newton and the tilt the vehicle
+needs against each scenario's steady wind.  Flown as
+:class:`~workbench.controllers.rotor_failure_position.RotorFailurePositionController`
+around the inner loop that ``hinf_loopsyn`` flies.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from ...results import Check, Result, live
+from .._base import Int, Num, Spec, field
+from .._kinds import Kind, VariantStage, register
+from . import hinf_loopsyn as _hinf
+
+__all__ = ["RotorFailurePositionSpec", "PositionLoopSpec", "OuterLoopResult"]
+
+
+class AdaptiveGammaSpec(Spec):
+    """Razinkova adaptive terms on the horizontal position errors (acceleration injection)."""
+
+    gamma: Literal["auto"] | Num = field(
+        "auto",
+        unit="1/s³",
+        doc="adaptation gain on x and y; `auto`: the largest decay rate inside the stability "
+        "interval of the outer loop on the reduced inner loop",
+    )
+
+
+class PositionLoopSpec(Spec):
+    """The outer position loop around the rotor-failure inner loop."""
+
+    kp: Num = field(2.0, gt=0, unit="1/s²", doc="horizontal position P gain")
+    kd: Num = field(2.5, gt=0, unit="1/s", doc="horizontal velocity D gain")
+    tilt_max: Num = field(0.35, gt=0, lt=1.5, unit="rad", doc="largest commanded tilt")
+    adaptive: AdaptiveGammaSpec | None = field(None, doc="the adaptive terms; omitted: PD only")
+    fit_order: Int = field(
+        2, ge=1, le=6, doc="poles of the complex-coefficient fit of the world-frame tilt response"
+    )
+    fit_band: Num = field(
+        15.0, gt=0, unit="rad/s", doc="the fit covers world-frame frequencies |ω| ≤ fit_band"
+    )
+
+
+class RotorFailurePositionSpec(_hinf.HinfLoopsynSpec):
+    """An H∞ inner loop after a rotor failure with an outer position loop."""
+
+    kind: Literal["rotor_failure_position"]  # type: ignore[assignment]
+    position: PositionLoopSpec = field(PositionLoopSpec, doc="the outer position loop")
+
+
+@dataclass(frozen=True, eq=False)
+class OuterLoopResult(Result):
+    """Stage ``<variant>/outer_loop``."""
+
+    kp: float
+    kd: float
+    gamma: float
+    adaptive: bool
+    gamma_choice: str
+    fit_order: int
+    fit_max_error: float
+    fit_poles: tuple
+    q_max: float
+    region: tuple
+    decay_rate: float
+    gain_margin: float
+    full_abscissa: float
+    full_region: tuple
+    static_offset_per_newton: float
+    wind: tuple  # per scenario: force, tilt needed, offset predicted
+    description: str
+    omega: np.ndarray
+    p_world: np.ndarray  # (2, m): |P_w|, phase (deg)
+    p_fit: np.ndarray  # (2, m)
+    check_list: tuple = live(())
+    analysis: Any = live()
+
+    def checks(self) -> tuple:
+        return self.check_list
+
+
+def _drag(ctx) -> float:
+    v = ctx.vehicle.vehicle
+    return float(np.asarray(getattr(v, "drag", np.zeros(3)), float)[0]) / float(v.mass)
+
+
+def outer_loop(ctx, synthesis, reduction) -> OuterLoopResult:
+    """The outer loop's analysis: tilt response and its fit, γ, the full-loop eigenvalues."""
+    from ...controllers import rotor_failure_position as rp
+
+    pos = ctx.spec.position
+    rf = ctx.model.linear
+    G, K = synthesis.G, reduction.K_reduced
+    v = ctx.vehicle.vehicle
+    g, m, drag = float(v.g), float(v.mass), _drag(ctx)
+    w = np.linspace(-pos.fit_band, pos.fit_band, 161)
+    P, Q = rp.tilt_response(G, K, rf.r_bar, w, rf.scaling.y)
+    fit = rp.fit_tilt_response(w, P, pos.fit_order)
+
+    def full(gm):
+        return rp.full_loop_matrix(G, K, rf.r_bar, pos.kp, pos.kd, gm, drag, g, rf.scaling.y)
+
+    given = None
+    if pos.adaptive is not None and pos.adaptive.gamma != "auto":
+        given = float(pos.adaptive.gamma)
+    a = rp.analyse_outer_gamma(fit, pos.kp, pos.kd, drag=drag, gamma=given, full=full)
+    adaptive = pos.adaptive is not None
+    gamma = a.gamma if adaptive else 0.0
+    if adaptive:
+        lam = np.linalg.eigvals(full(gamma))
+        full_abs = float(np.max(lam.real))
+    else:  # without the adaptive states (their eigenvalues sit on the axis at ±j r̄)
+        A = full(0.0)[:-2, :-2]
+        full_abs = float(np.max(np.linalg.eigvals(A).real))
+    # the reduced PD loop without the adaptive states
+    A_pd = rp.outer_loop_matrix(fit, pos.kp, pos.kd, 0.0, drag)[:-2, :-2]
+    pd_decay = float(-np.max(np.linalg.eigvals(A_pd).real))
+    checks = [
+        Check(
+            "full linear closed loop stable (eigenvalues)",
+            "certificate",
+            bool(full_abs < 0),
+            full_abs,
+            0.0,
+            "1/s",
+            "<",
+            "",
+            ctx.name,
+            "",
+            f"max Re λ of the design plant with actuators, the reduced K and the outer loop "
+            f"(k_p = {pos.kp:g}, k_d = {pos.kd:g}, γ = {gamma:.4g}), time-invariant in the "
+            f"frame spinning at r̄ = {rf.r_bar:.4g} rad/s",
+        )
+    ]
+    if adaptive:
+        lo, hi = next(((x, y) for x, y in a.region if x < gamma < y), (math.nan, math.nan))
+        checks.append(
+            Check(
+                "γ inside the stability interval of the reduced outer loop",
+                "certificate",
+                bool(a.contains(gamma)),
+                gamma,
+                float(hi),
+                "1/s³",
+                "<",
+                "",
+                ctx.name,
+                "",
+                f"stable for {lo:.4g} < γ < {hi:.4g} on the double integrator × the order-"
+                f"{fit.order} fit of the tilt response (fit error {fit.max_error:.3g}); the full "
+                f"linear loop's interval is "
+                + ", ".join(f"({x:.4g}, {y:.4g})" for x, y in a.full_region),
+            )
+        )
+    per_n = 1.0 / (m * pos.kp)
+    wind = []
+    for sname, scen in ctx.design.scenarios.items():
+        F = np.asarray(scen.wind.force[:2], float) + float(v.drag[0]) * np.asarray(
+            scen.wind.mean[:2], float
+        )
+        f = float(np.linalg.norm(F))
+        tilt = math.atan2(f, m * g)
+        wind.append(
+            {
+                "scenario": sname,
+                "force": f,
+                "tilt_needed": tilt,
+                "tilt_max": float(pos.tilt_max),
+                "pd_offset": 0.0 if adaptive else f * per_n,
+                "feasible": bool(tilt < pos.tilt_max),
+            }
+        )
+    desc = (
+        f"outer position loop: a_des = −{pos.kp:g}(p − p_ref) − {pos.kd:g}(v − v_ref)"
+        + (f" + A, Ȧ = {gamma:.4g}(p_ref − p)" if adaptive else "")
+        + f", thrust direction (a_des, g), tilt ≤ {pos.tilt_max:g} rad, rotated by the measured "
+        "yaw into the inner loop's roll/pitch references"
+    )
+    ph = lambda z: np.degrees(np.unwrap(np.angle(z)))  # noqa: E731
+    fr = fit.response(w)
+    return OuterLoopResult(
+        kp=float(pos.kp),
+        kd=float(pos.kd),
+        gamma=float(gamma),
+        adaptive=adaptive,
+        gamma_choice=("given" if given is not None else "auto") if adaptive else "none",
+        fit_order=fit.order,
+        fit_max_error=fit.max_error,
+        fit_poles=tuple({"re": p.real, "im": p.imag} for p in fit.poles),
+        q_max=float(np.max(np.abs(Q))),
+        region=tuple(a.region),
+        decay_rate=float(a.decay_rate) if adaptive else pd_decay,
+        gain_margin=float(a.gain_margin) if adaptive else math.inf,
+        full_abscissa=full_abs,
+        full_region=tuple(a.full_region),
+        static_offset_per_newton=0.0 if adaptive else per_n,
+        wind=tuple(wind),
+        description=desc,
+        omega=w,
+        p_world=np.vstack([np.abs(P), ph(P)]),
+        p_fit=np.vstack([np.abs(fr), ph(fr)]),
+        check_list=tuple(checks),
+        analysis=a,
+    )
+
+
+def controller(ctx, results):
+    """The inner loop that ``hinf_loopsyn`` flies, inside the outer position loop."""
+    from ...controllers.rotor_failure_position import RotorFailurePositionController
+
+    inner = _hinf.controller(ctx, results)
+    pos = ctx.spec.position
+    ol = results["outer_loop"]
+    return RotorFailurePositionController(
+        inner, kp=pos.kp, kd=pos.kd, gamma=ol.gamma, tilt_max=pos.tilt_max
+    )
+
+
+def describe(ctx, results) -> str:
+    return _hinf.describe(ctx, results) + "; " + results["outer_loop"].description
+
+
+def _steady_force(ctx, scenario):
+    """The steady horizontal force (N) of a scenario on a vehicle at rest, or None.
+
+    None also when the scenario has turbulence: the Dryden gusts' correlation time L/V
+    (25 s for L = 50 m at 2 m/s) is as long as a flight, so a flight's mean is not the
+    steady force.
+    """
+    w = scenario.wind
+    if scenario.disturbances or scenario.faults or w.force[2] != 0 or w.turbulence > 0:
+        return None
+    F = np.asarray(w.force[:2], float) + float(ctx.vehicle.vehicle.drag[0]) * np.asarray(
+        w.mean[:2], float
+    )
+    return F if np.any(F) else None
+
+
+def analyse(ctx, results, sname, scenario, fidelity, sim, p_ref) -> list:
+    """Flight checks against the outer loop's linear predictions.
+
+    PD only: the mean horizontal offset over the runs and the last quarter of the flight
+    against F/(m k_p), F the scenario's steady force (``wind.force`` plus drag × mean wind
+    on a vehicle at rest; only scenarios without turbulence, whose gusts are correlated
+    over a whole flight), within 10 % plus 1 cm.  Adaptive: the
+    adaptive term's mean over the same window against −F/m, within 10 % plus 0.01 m/s².
+    """
+    F = _steady_force(ctx, scenario)
+    if F is None or not sim.ok.any():
+        return []
+    m = float(ctx.vehicle.mass)
+    ol = results["outer_loop"]
+    tail = sim.t >= 0.75 * sim.t[-1]
+    out = []
+    if not ol.adaptive:
+        err = (sim.x[:, :, :2] - p_ref[None, :, :2])[sim.ok][:, tail].mean(axis=(0, 1))
+        pred = F / (m * ol.kp)
+        for i, axis in enumerate("xy"):
+            if F[i] == 0:
+                continue
+            tol = 0.1 * abs(pred[i]) + 0.01
+            out.append(
+                Check(
+                    f"PD static offset in {axis} = F/(m k_p)",
+                    "prediction",
+                    bool(abs(err[i] - pred[i]) <= tol),
+                    float(err[i]),
+                    float(pred[i]),
+                    "m",
+                    "==",
+                    fidelity,
+                    ctx.name,
+                    sname,
+                    f"measured mean offset {err[i]:.4g} m over the last quarter; "
+                    f"F/(m k_p) = {F[i]:.4g}/({m:g}·{ol.kp:g}) = {pred[i]:.4g} m; allowed "
+                    f"difference {tol:.3g} m",
+                )
+            )
+        return out
+    log = sim.info.get("controller_log", {}).get("A")
+    if log is None:
+        return []
+    A = np.asarray(log)[sim.ok][:, tail].mean(axis=(0, 1))
+    pred = -F / m
+    for i, axis in enumerate("xy"):
+        if F[i] == 0:
+            continue
+        tol = 0.1 * abs(pred[i]) + 0.01
+        out.append(
+            Check(
+                f"adaptive estimate A_{axis} = −F_{axis}/m",
+                "prediction",
+                bool(abs(A[i] - pred[i]) <= tol),
+                float(A[i]),
+                float(pred[i]),
+                "m/s²",
+                "==",
+                fidelity,
+                ctx.name,
+                sname,
+                f"mean adaptive term {A[i]:.4g} m/s² over the last quarter; the steady force "
+                f"{F[i]:.4g} N gives −F/m = {pred[i]:.4g} m/s²; allowed difference {tol:.3g}",
+            )
+        )
+    return out
+
+
+def _check(design, name, spec) -> list:
+    errs = _hinf._check(design, name, spec)
+    if design.model is not None and design.model.kind != "rotor_failure":
+        errs.append(("kind", "rotor_failure_position needs model.kind = 'rotor_failure'"))
+    return errs
+
+
+register(
+    Kind(
+        name="rotor_failure_position",
+        config=RotorFailurePositionSpec,
+        summary="H∞ loop-shaping inner loop after a rotor failure plus an outer position loop "
+        "(PD, optionally Razinkova adaptive wind terms) through the tilt of the spinning vehicle.",
+        plants=("rotor_failure",),
+        needs="model.kind = rotor_failure (a quadrotor that can hold the spinning hover), "
+        "[synthesis], [position]",
+        stages=(
+            VariantStage("synthesis", _hinf.synthesise, (), "H∞ loop-shaping synthesis"),
+            VariantStage("reduction", _hinf.reduce_order, ("synthesis",), "order reduction"),
+            VariantStage("certificates", _hinf.certify, ("synthesis", "reduction"), "certificates"),
+            VariantStage(
+                "outer_loop",
+                outer_loop,
+                ("synthesis", "reduction"),
+                "outer position loop: tilt response, γ analysis, full-loop eigenvalues",
+            ),
+        ),
+        controller=controller,
+        describe=describe,
+        analyse=analyse,
+        check=_check,
+    )
+)
