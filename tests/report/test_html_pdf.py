@@ -52,6 +52,7 @@ def expected_figures(controllers, scenarios, fidelities, spinning=True):
     """figure id -> the section it belongs to."""
     out = {"pzmap": "trim"}
     for v, kind, _ in controllers:
+        out[f"{v}-diagram"] = f"variant-{v}"  # every variant's block diagram
         if kind == "hinf_loopsyn":
             for k in ("sigma", "hsv", "controller-sigma", "controller-step"):
                 out[f"{v}-{k}"] = f"variant-{v}"
@@ -209,13 +210,15 @@ def test_hinf_section_shows_gamma_order_and_certificates(two_run):
     sec = section(root, "variant-hinf")
     text = sec.text()
     assert [h.text() for h in sec.find_all("h3")] == [
+        "Block diagram",
         "Loop shapes",
         "Synthesis: γ and margins",
         "Order reduction",
         "Full and reduced controller",
+        "Closed-loop functions and disturbance responses",
         "Certificates",
     ]
-    assert "γ = 2.58 against the optimum γ_min = 2.346" in text
+    assert "γ = 2.580 against the optimum γ_min = 2.346" in text
     assert "Full order 8 → chosen order 4" in text
     table = sec.find("table", cls="order-table")
     marked = [tr for tr in table.find_all("tr") if "marked" in tr.classes]
@@ -382,8 +385,9 @@ def test_a_failed_stage_shows_its_message(failed_run):
     ) in errors
     assert "Stage hinf/reduction skipped: Skipped: needs hinf/synthesis, which failed" in errors
     assert "Stage hinf/certificates skipped: Skipped: needs hinf/synthesis, which failed" in errors
-    # the failed stages' figures give way to their error, shown once per stage
-    assert not sec.find_all("figure")
+    # the failed stages' figures give way to their error, shown once per stage (the block
+    # diagram is drawn from the design, whatever ran)
+    assert list(figures_in(sec)) == ["hinf-diagram"]
     assert sum("hinf/synthesis failed" in e for e in errors) == 1
     # the rest of the report is there
     assert figures_in(section(root, "comparison"))
