@@ -2,7 +2,8 @@
 
 :func:`layout` walks the laid-out boxes of every page (not the margin boxes with the page
 number) and records what reaches past the page's content box on the right, and each table
-fragment: whether it has its header row group and how many body rows it holds.
+fragment: whether the table has a header (``thead``), whether this fragment shows it and how
+many body rows it holds.
 """
 
 from __future__ import annotations
@@ -60,6 +61,9 @@ def layout(document) -> list[dict]:
                             "text": _text(b),
                             "fragment": seen[key],
                             "header": any(g.is_header for g in groups),
+                            "has_thead": any(
+                                str(c.tag).split("}")[-1] == "thead" for c in b.element
+                            ),
                             "body_rows": sum(len(g.children) for g in groups if not g.is_header),
                         }
                     )

@@ -94,7 +94,7 @@ def test_tables_repeat_their_header_and_never_leave_it_alone(pdf_layout):
     bad = []
     for i, page in enumerate(pdf_layout):
         for t in page["tables"]:
-            if t["fragment"] > 1 and not t["header"]:
+            if t["has_thead"] and t["fragment"] > 1 and not t["header"]:
                 bad.append(f"page {i + 1}: {t['table']} continues without its header")
             if t["header"] and t["body_rows"] == 0:
                 bad.append(f"page {i + 1}: {t['table']} header alone ({t['text']!r})")
