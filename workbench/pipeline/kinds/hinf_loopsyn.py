@@ -604,9 +604,11 @@ def disturbance_steps(G, K, t) -> dict:
     return {"output": step(S, t), "input": step(ct.feedback(G, K), t)}
 
 
-def _peak(G, K, omega, which: str) -> tuple[float, float]:
-    """Largest σ of a loop function and its frequency, refined around the grid's peak."""
-    sv = loop_functions(G, K, omega)[which][0]
+def _peak(G, K, omega, which: str, sv: np.ndarray) -> tuple[float, float]:
+    """Largest σ of a loop function and its frequency, refined around the grid's peak.
+
+    ``sv`` is the function's largest singular value on ``omega`` (already computed).
+    """
     i = int(np.argmax(sv))
     lo, hi = omega[max(i - 1, 0)], omega[min(i + 1, len(omega) - 1)]
     fine = np.geomspace(lo, hi, 201)
@@ -645,7 +647,7 @@ def _loops(synthesis, reduction, rate_hz: float) -> tuple[dict, dict]:
         arrays[f"dist_output_{tag}"] = d["output"]
         arrays[f"dist_input_{tag}"] = d["input"]
         for which in ("S_out", "T_out", "S_in", "T_in", "KS", "SG"):
-            peak, wpk = _peak(G, C, omega, which)
+            peak, wpk = _peak(G, C, omega, which, f[which][0])
             summary[f"peak_{which}_{tag}"] = peak
             summary[f"peak_{which}_{tag}_frequency"] = wpk
         summary[f"KS_nyquist_{tag}"] = float(loop_functions(G, C, np.array([nyquist]))["KS"][0, 0])
