@@ -185,7 +185,9 @@ def _comparison(run) -> list:
                     lab = variant_info(run, v).get("label") or v
                     (line,) = ax.plot(t, q[2], label=f"{lab}: median")
                     ax.plot(t, q[4], ":", color=line.get_color(), label=f"{lab}: max")
+                ax.axhline(0.5, color="0.5", lw=0.8, ls="--", label="target 0.5 m")
                 ax.set_yscale("log")
+                ax.set_ylim(bottom=1e-2)
                 ax.set_xlabel("t (s)")
                 ax.set_ylabel("position error (m)")
                 ax.legend(fontsize=6)
