@@ -495,6 +495,10 @@ def verify(
     for every variant.  ``ideal`` runs the controller at the physics rate, ``realistic``
     at the variant's rate with motor lag, saturation, sampled noisy sensors, the
     vehicle's as-built rotor geometry and (``simulation.delay``) a one-sample delay.
+    A rotor-failure model designed on the as-built rotors (``model.geometry = "sil"``) is
+    flown on them at ideal fidelity too.  The yaw-rate metrics measure r against the spin
+    rate r̄ of the plant flown (its own spinning equilibrium), the saturation time counts
+    both speed limits of every working rotor.
 
     Examples
     --------
