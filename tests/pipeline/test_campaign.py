@@ -64,8 +64,11 @@ def test_known_failure_rate_is_inside_both_intervals():
     omega_h = np.sqrt(cf.mass * cf.g / (len(cf.rotors) * rotor.k_f))
     f_star = (omega_h / rotor.omega_max) ** 2  # 0.5118
     true_rate = (f_star - 0.4) / (0.7 - 0.4)  # 0.373
-    c = _fly(_design())
+    c = _fly(_design(failure_probability_max=0.5))
     row = c.summary("pd", "ideal")["requirements"][0]
+    (check,) = c.checks()  # the Clopper–Pearson upper bound of the overall rate against 0.5
+    overall = c.summary("pd", "ideal")["overall"]
+    assert check.verdict and check.value == overall["clopper_pearson"][1] < 0.5
     assert row["n"] == 600
     assert row["wilson"][0] <= true_rate <= row["wilson"][1]
     assert row["clopper_pearson"][0] <= true_rate <= row["clopper_pearson"][1]
@@ -160,8 +163,10 @@ def test_pool_and_dask_give_the_in_process_campaign_even_with_a_worker_killed(
 
 
 def test_an_interrupted_campaign_resumes_from_its_saved_chunks(tmp_path, monkeypatch):
-    d = _design(flights=40, chunk=10, duration=3.5, seed=9)
+    d = _design(flights=40, chunk=10, duration=3.5, seed=9, failure_probability_max=0.01)
     ref = _fly(d)
+    (check,) = ref.checks()
+    assert not check.verdict and check.value > 0.01 and check.limit == 0.01
     calls = []
 
     def stop_at_third(task, seed):
