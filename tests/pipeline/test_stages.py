@@ -1029,3 +1029,22 @@ def test_verification_notes_state_the_opposite_rotors_trim(flagship):
     nominal = build_model(with_changes(flagship.d, {"model.geometry": "nominal"}), flagship.v)
     (note,) = verification_notes(flagship.d.to_plain(), nominal.to_dict())
     assert "(2) carries no thrust at the trim" in note
+
+
+def test_geometry_and_rolloff_are_checked_where_they_apply():
+    with pytest.raises(DesignErrors, match="only a rotor_failure model is designed"):
+        with_changes(real("bebop2_hover_hinf"), {"model.geometry": "sil"})
+    flag = real("flagship")
+    with pytest.raises(DesignErrors, match="rolloff belongs to kind = 'pid' or 'lag'"):
+        with_changes(
+            flag,
+            {
+                "controllers.hinf.synthesis.target": {
+                    "kind": "integrator",
+                    "crossover": 10.0,
+                    "rolloff": 50.0,
+                }
+            },
+        )
+    with pytest.raises(DesignErrors, match="corners belong to kind = 'pid'"):
+        with_changes(flag, {"controllers.hinf.synthesis.target.corners": [1.0]})
