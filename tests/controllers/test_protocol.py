@@ -42,6 +42,13 @@ def _rotor_failure(cls):
     return c, np.repeat(rf.trim.state[None], 2, axis=0)
 
 
+def _rotor_failure_position(cls):
+    from workbench.controllers import RotorFailureController
+
+    inner, x = _rotor_failure(RotorFailureController)
+    return cls(inner, kp=1.0, kd=1.5, gamma=0.2), x
+
+
 def _hover_loop(cls):
     mod = importlib.import_module(cls.__module__)
     v = load("crazyflie21")
@@ -65,6 +72,7 @@ def _spherical(cls):
 # Classes whose constructor needs more than a vehicle; the others get load("crazyflie21").
 FACTORIES = {
     "RotorFailureController": _rotor_failure,
+    "RotorFailurePositionController": _rotor_failure_position,
     "HoverLoopController": _hover_loop,
     "AttitudePID": _octorotor(kp=(1.0, 1.0, 1.0), kd=(0.1, 0.1, 0.1), ki=(0.0, 0.0, 0.0)),
     "IT2FNNAttitude": _octorotor(k=1.0, Kd=(0.5, 0.5, 0.4), Lam=(5, 5, 2)),
