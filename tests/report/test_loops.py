@@ -125,6 +125,8 @@ def test_disturbance_responses_start_whole_and_settle_at_the_dc_gain(flagship):
     loops = flagship["hinf/certificates"].loops
     G = ct.ss(syn.G)
     n = G.noutputs
+    sm = flagship["hinf/certificates"].loops_summary
+    assert sm["settled"] and loops["t"][-1] >= 5 * sm["slowest_time_constant"]
     for tag, K in (("full", red.K_full), ("reduced", red.K_reduced)):
         out, inp = loops[f"dist_output_{tag}"], loops[f"dist_input_{tag}"]
         # an output step is seen whole at once (G strictly proper) ...
@@ -153,3 +155,25 @@ def test_report_shows_the_loop_functions(flagship):
     assert "mean deviation (dB)" in html
     for band in ("low", "below", "above", "high"):
         assert f"<td>{band}</td>" in html
+
+
+def test_a_loop_too_slow_to_settle_says_so(tmp_path):
+    """The Crazyflie rotor-failure loop (target 1000/(10 s + 1)) has a mode far slower than
+    its 100 rad/s crossover: the steps stop at 400/ω_c and the caption says they have not
+    settled, with the mode's time constant."""
+    design = pipeline.load_design(DESIGNS / "crazyflie_rotor_failure.toml")
+    stages = [s for s in pipeline.design_stages(design) if s.name != "verification"]
+    res = pipeline.run(design, out=tmp_path, stages=stages)
+    write_reports(res.run_dir, ("html",))
+    cert = res["hinf/certificates"]
+    sm, t = cert.loops_summary, cert.loops["t"]
+    syn, red = res["hinf/synthesis"], res["hinf/reduction"]
+    slow = min(
+        float(np.min(np.abs(np.linalg.eigvals(ct.feedback(ct.ss(syn.G), ct.ss(k)).A).real)))
+        for k in (red.K_full, red.K_reduced)
+    )
+    assert sm["slowest_time_constant"] == pytest.approx(1 / slow, rel=1e-9)
+    assert not sm["settled"] and t[-1] == pytest.approx(400 / sm["crossover"])
+    assert 5 * sm["slowest_time_constant"] > t[-1]
+    html = (res.run_dir / "report.html").read_text(encoding="utf-8")
+    assert "has not settled by then" in html

@@ -638,7 +638,12 @@ def _loops(synthesis, reduction, rate_hz: float) -> tuple[dict, dict]:
     t_end = min(max(15.0 / wc, 5.0 / max(slow, 1e-12)), 400.0 / wc)
     t = np.linspace(0.0, t_end, 1200)
     arrays: dict = {"omega": omega, "t": t}
-    summary: dict = {"nyquist": nyquist, "crossover": wc}
+    summary: dict = {
+        "nyquist": nyquist,
+        "crossover": wc,
+        "slowest_time_constant": 1.0 / max(slow, 1e-12),
+        "settled": bool(t_end >= 5.0 / max(slow, 1e-12)),
+    }
     for tag, C in (("full", K), ("reduced", Kr)):
         f = loop_functions(G, C, omega)
         for k, v in f.items():

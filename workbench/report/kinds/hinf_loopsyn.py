@@ -457,11 +457,19 @@ def _closed_loops(run, v, cert):
     key = f"{st}/loops/t"
     if key in run.arrays and run.arrays[key].size:
         t_end = float(run.arrays[key][-1])
-    span = (
-        f" over {fmt(t_end)} s (five time constants of the slowest closed-loop mode)"
-        if t_end
-        else ""
-    )
+    span = ""
+    if t_end:
+        if sm.get("settled", True):
+            span = (
+                f" over {fmt(t_end)} s (at least five time constants of the slowest "
+                "closed-loop mode)"
+            )
+        else:
+            span = (
+                f" over {fmt(t_end)} s (400/ω_c); the slowest closed-loop mode, time constant "
+                f"{fmt(sm.get('slowest_time_constant'))} s, has not settled by then, so the "
+                "end values are not yet the DC gains"
+            )
     out += [
         _disturbance_figure(
             run,
