@@ -41,8 +41,8 @@ def test_design_has_the_three_variants():
 
 
 @pytest.fixture(scope="module")
-def steady_run():
-    """PD and PD + adaptive, two realistic 20 s flights in steady 2 m/s wind."""
+def steady_run(tmp_path_factory):
+    """PD and PD + adaptive, two realistic 20 s flights in steady 2 m/s wind (a run folder)."""
     raw = tomllib.loads(DESIGN.read_text())
     del raw["controllers"]["flagship"]
     del raw["scenarios"]["wind"]
@@ -53,8 +53,8 @@ def steady_run():
     for r in raw["requirements"]:
         r["fidelity"] = ["realistic"]
     d = P.parse_design(raw)
-    records, checks, _ = P.run_stages(d)
-    return d, {r.name: r for r in records}, checks
+    res = P.run(d, out=tmp_path_factory.mktemp("runs"))
+    return d, {r.name: r for r in res.records}, list(res.checks), res.run_dir
 
 
 def _check(checks, variant, name):
@@ -63,7 +63,7 @@ def _check(checks, variant, name):
 
 
 def test_outer_loop_stage(steady_run):
-    d, recs, checks = steady_run
+    d, recs, checks, _ = steady_run
     ad = recs["adaptive/outer_loop"].result
     pd = recs["pd/outer_loop"].result
     assert ad.adaptive and not pd.adaptive and pd.gamma == 0.0
@@ -82,7 +82,7 @@ def test_outer_loop_stage(steady_run):
 
 
 def test_flights_match_the_closed_forms(steady_run):
-    d, recs, checks = steady_run
+    d, recs, checks, _ = steady_run
     off = _check(checks, "pd", "PD static offset in x")
     est = _check(checks, "adaptive", "adaptive estimate A_x")
     assert off.verdict and off.limit == pytest.approx(0.24432 / (0.5 * 2.0), rel=1e-3)
@@ -91,3 +91,24 @@ def test_flights_match_the_closed_forms(steady_run):
     assert flights["adaptive"]["final_position_error"] < 0.1
     assert flights["pd"]["final_position_error"] > 2 * flights["adaptive"]["final_position_error"]
     assert all(f["diverged_fraction"] == 0 for f in flights.values())
+
+
+def test_report_section_sets_the_variants_side_by_side(steady_run):
+    from workbench.report._blocks import Figure, Table
+    from workbench.report.kinds import section_for
+    from workbench.runs import load_run
+
+    run = load_run(steady_run[3])
+    sec = section_for("rotor_failure_position")
+    first, second = sec(run, "pd"), sec(run, "adaptive")
+    tables = {b.cls: b for b in first if isinstance(b, Table)}
+    assert {"outer-loop", "wind", "comparison"} <= set(tables)
+    rows = tables["comparison"].rows
+    assert [r[2] for r in rows] == [
+        "(b) H∞ inner loop + PD position loop",
+        "(c) H∞ inner loop + PD + adaptive position loop",
+    ]
+    assert not any(isinstance(b, Table) and b.cls == "comparison" for b in second)
+    for b in first:
+        if isinstance(b, Figure) and b.id.startswith(("rfp-", "pd-tilt")):
+            assert b.draw().axes  # the arrays it needs are in the run folder
