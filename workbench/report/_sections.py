@@ -651,7 +651,7 @@ def _comparison_table(run: SavedRun, names: list, last: bool = True) -> Table:
                 failed = _failed_requirements(run, v, s, f)
                 if failed:  # flown to the end is not the same as meeting the requirements
                     outc += Markup('<br><span class="fail">failed: {}</span>').format(
-                        Markup(", ").join(Markup("_<wbr>").join(m.split("_")) for m in failed)
+                        Markup(",<br>").join(Markup("_<wbr>").join(m.split("_")) for m in failed)
                     )
                 cells = [s, f, vcell, r.get("n"), outc]
                 for m in names:
