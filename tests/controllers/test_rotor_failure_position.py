@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import control as ct
 import numpy as np
 import pytest
 from scipy.linalg import expm
@@ -68,6 +69,28 @@ def test_ideal_inner_loop_gives_routh_hurwitz():
         ((lo2, hi2),) = gamma_stability_region(AxisLoop(kp, kd))
         assert hi == pytest.approx(kp * kd, rel=1e-4) and hi2 == pytest.approx(kp * kd, rel=1e-9)
         assert a.contains(a.gamma) and a.decay_rate > 0
+
+
+def test_rotation_margin_of_a_nearly_ideal_inner_loop():
+    """A fast inner loop without spin: each axis is s² + e^{jδ}(k_d s + k_p) = 0 on complex
+    positions, whose stability edge in δ is found from its roots (np.roots) independently."""
+    from scipy.optimize import brentq
+
+    G = ct.ss(np.zeros((3, 3)), 1e4 * np.eye(3), np.eye(3), np.zeros((3, 3)))
+    K = ct.ss([], [], [], np.eye(3))
+    kp, kd = 2.0, 2.5
+
+    def edge(sgn):
+        def f(d):
+            e = np.exp(1j * sgn * d)
+            return float(np.max(np.roots([1.0, kd * e, kp * e]).real))
+
+        return sgn * brentq(f, 0.01, 1.55)
+
+    lo, hi = rp.rotation_margin(
+        lambda d: rp.full_loop_matrix(G, K, 0.0, kp, kd, 0.0, rotation=d)[:-2, :-2]
+    )
+    assert lo == pytest.approx(edge(-1.0), abs=2e-3) and hi == pytest.approx(edge(1.0), abs=2e-3)
 
 
 def test_gamma_inside_the_interval_and_the_full_loop_stable(flagship):

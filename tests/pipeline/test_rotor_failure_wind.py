@@ -73,6 +73,10 @@ def test_outer_loop_stage(steady_run):
     assert _check(checks, "adaptive", "γ inside the stability interval").verdict
     for v in ("pd", "adaptive"):
         assert _check(checks, v, "full linear closed loop stable").verdict
+        assert _check(checks, v, "tilt-command rotation of a one-sample delay").verdict
+    # one 2 ms sample at r̄ = −54.55 rad/s rotates the command by −0.109 rad; the loop takes ±1 rad
+    assert ad.delay_rotation == pytest.approx(-54.549 / 500.0, rel=1e-4)
+    assert ad.rotation_margin[0] < -0.5 and ad.rotation_margin[1] > 0.5
     # the PD's offset per newton is 1/(m k_p); 2 m/s of wind is 0.244 N, a 2.85° tilt
     m = 0.5
     assert pd.static_offset_per_newton == pytest.approx(1 / (m * 2.0))

@@ -57,6 +57,7 @@ __all__ = [
     "outer_loop_matrix",
     "full_loop_matrix",
     "analyse_outer_gamma",
+    "rotation_margin",
     "pd_static_offset",
 ]
 
@@ -320,6 +321,7 @@ def full_loop_matrix(
     drag: float = 0.0,
     g: float = 9.81,
     y_scale=(1.0, 1.0, 1.0),
+    rotation: float = 0.0,
 ):
     """State matrix of the full linear closed loop, in the frame spinning with the body.
 
@@ -343,6 +345,9 @@ def full_loop_matrix(
         m/s².
     y_scale : (3,) array, optional
         Output scaling S_y of G (physical y = S_y · scaled y).
+    rotation : float, optional
+        The tilt command reaches the inner loop rotated by this angle, rad, about +z (a yaw
+        measurement that is late by Δ gives r̄Δ: −0.11 rad for one 2 ms sample at r̄ = −54.5).
 
     Returns
     -------
@@ -372,7 +377,8 @@ def full_loop_matrix(
     ip, iv, ia = slice(ni, ni + 2), slice(ni + 2, ni + 4), slice(ni + 4, ni + 6)
     V = np.array([[0.0, 1.0], [-1.0, 0.0]])  # (θ, −φ) = V (φ, θ); (φ, θ) = Vᵀ b
     # reference r = [Vᵀ b, 0], b = (−kp p − kd v + A)/g
-    Bphith = Bcl[:, :2] @ V.T / g
+    c, s = np.cos(rotation), np.sin(rotation)
+    Bphith = Bcl[:, :2] @ V.T @ np.array([[c, -s], [s, c]]) / g
     A[:ni, ip] = -kp * Bphith
     A[:ni, iv] = -kd * Bphith
     A[:ni, ia] = Bphith
@@ -388,6 +394,49 @@ def full_loop_matrix(
 
 def _abscissa(A) -> float:
     return float(np.max(np.linalg.eigvals(A).real))
+
+
+def rotation_margin(full, limit: float = 1.5) -> tuple:
+    """Interval of command rotations δ about 0 for which a loop stays stable.
+
+    Parameters
+    ----------
+    full : callable
+        δ → state matrix (e.g. :func:`full_loop_matrix` with ``rotation=δ``), stable at 0.
+    limit : float
+        Search up to ±limit rad.
+
+    Returns
+    -------
+    (float, float)
+        (δ_lo, δ_hi), δ_lo < 0 < δ_hi; ±limit when stable up to there.
+
+    Examples
+    --------
+    Rotating the feedback of ẋ = −x by δ in the plane gives the eigenvalues −cos δ ± j sin δ:
+    stable for |δ| < π/2.
+
+    >>> import numpy as np
+    >>> A = lambda d: -np.array([[np.cos(d), -np.sin(d)], [np.sin(d), np.cos(d)]])
+    >>> lo, hi = rotation_margin(A, limit=3.0)
+    >>> round(lo, 4), round(hi, 4)
+    (-1.5708, 1.5708)
+    """
+    from scipy.optimize import brentq
+
+    if _abscissa(full(0.0)) >= 0:
+        raise SynthesisError("rotation_margin: the loop is unstable without rotation")
+    out = []
+    for sgn in (-1.0, 1.0):
+        grid = np.linspace(0.0, limit, 61)[1:]
+        prev, edge = 0.0, sgn * limit
+        for d in grid:
+            if _abscissa(full(sgn * d)) >= 0:
+                edge = sgn * brentq(lambda x, k=sgn: _abscissa(full(k * x)), prev, d, xtol=1e-6)
+                break
+            prev = d
+        out.append(float(edge))
+    return tuple(out)
 
 
 @dataclass(frozen=True, eq=False)

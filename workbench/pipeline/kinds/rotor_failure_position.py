@@ -80,6 +80,8 @@ class OuterLoopResult(Result):
     gain_margin: float
     full_abscissa: float
     full_region: tuple
+    rotation_margin: tuple  # (δ_lo, δ_hi) rad of tilt-command rotation, full loop at γ
+    delay_rotation: float  # r̄ / rate_hz: what a one-sample computation delay gives, rad
     static_offset_per_newton: float
     wind: tuple  # per scenario: force, tilt needed, offset predicted
     description: str
@@ -166,6 +168,32 @@ def outer_loop(ctx, synthesis, reduction) -> OuterLoopResult:
                 + ", ".join(f"({x:.4g}, {y:.4g})" for x, y in a.full_region),
             )
         )
+
+    def rotated(d):
+        A = rp.full_loop_matrix(
+            G, K, rf.r_bar, pos.kp, pos.kd, gamma, drag, g, rf.scaling.y, rotation=d
+        )
+        return A if adaptive else A[:-2, :-2]
+
+    margin = rp.rotation_margin(rotated)
+    delay_rot = float(rf.r_bar / ctx.spec.rate_hz)
+    checks.append(
+        Check(
+            "tilt-command rotation of a one-sample delay inside the full loop's margin",
+            "certificate",
+            bool(margin[0] < delay_rot < margin[1]),
+            delay_rot,
+            float(margin[0] if delay_rot < 0 else margin[1]),
+            "rad",
+            ">" if delay_rot < 0 else "<",
+            "",
+            ctx.name,
+            "",
+            f"a yaw measurement one sample (1/{ctx.spec.rate_hz:g} Hz) late rotates the tilt "
+            f"command by r̄/rate = {delay_rot:.3g} rad; the full linear loop stays stable for "
+            f"rotations in ({margin[0]:.3g}, {margin[1]:.3g}) rad",
+        )
+    )
     per_n = 1.0 / (m * pos.kp)
     wind = []
     for sname, scen in ctx.design.scenarios.items():
@@ -207,6 +235,8 @@ def outer_loop(ctx, synthesis, reduction) -> OuterLoopResult:
         gain_margin=float(a.gain_margin) if adaptive else math.inf,
         full_abscissa=full_abs,
         full_region=tuple(a.full_region),
+        rotation_margin=tuple(float(x) for x in margin),
+        delay_rotation=delay_rot,
         static_offset_per_newton=0.0 if adaptive else per_n,
         wind=tuple(wind),
         description=desc,

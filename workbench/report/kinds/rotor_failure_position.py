@@ -82,6 +82,11 @@ def _outer(run, v, ol) -> list:
         ("decay rate at γ, reduced loop (1/s)", ol.get("decay_rate")),
         ("γ_max / γ", ol.get("gain_margin") if ol.get("adaptive") else "—"),
         ("max Re λ, full linear loop (1/s)", ol.get("full_abscissa")),
+        (
+            "tilt-command rotation the full loop tolerates (rad)",
+            _intervals([ol["rotation_margin"]]) if ol.get("rotation_margin") else "—",
+        ),
+        ("rotation of a one-sample delay, r̄/rate (rad)", ol.get("delay_rotation")),
         ("fit order, max |P_w − fit|", f"{ol.get('fit_order')}, {fmt(ol.get('fit_max_error'))}"),
         ("max |Q| (rotation-variant part)", ol.get("q_max")),
         ("PD static offset (m per N)", ol.get("static_offset_per_newton")),
