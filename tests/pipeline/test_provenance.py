@@ -144,5 +144,6 @@ def test_run_records_and_report_shows_provenance(short_run):
     assert "workbench code (git)" in html and prov["git"]["text"] in html
     assert prov["machine"]["cpu"] in html
     assert "CPU (s)" in html
-    for name in ("vehicle", "model"):
-        assert f"<td>{name}</td>" in html.split("CPU (s)", 1)[1]
+    times = html.split("CPU (s)", 1)[1]
+    # in the order the stages ran, not alphabetically
+    assert 0 < times.index("<td>vehicle</td>") < times.index("<td>model</td>")

@@ -1012,14 +1012,16 @@ def _stage_times(run: SavedRun, prov: dict) -> list:
     if not wall:
         return []
     stages = run.results.get("stages", {}) or {}
+    order = [n for n in run.results.get("stage_order", []) if n in wall]
+    order += [n for n in wall if n not in order]  # in the order they ran
     rows = tuple(
         (
             name,
             (stages.get(name) or {}).get("status", ""),
-            _volatile(_seconds(w)),
+            _volatile(_seconds(wall[name])),
             _volatile(_seconds(cpu[name])) if name in cpu else "not recorded",
         )
-        for name, w in wall.items()
+        for name in order
     )
     return [
         Para(

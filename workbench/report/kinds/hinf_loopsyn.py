@@ -279,7 +279,7 @@ _LOOP_NAMES = {
 
 def _db(x) -> str:
     x = float(x)
-    return fmt(20.0 * np.log10(x)) + " dB" if x > 0 else "−∞ dB"
+    return fmt(20.0 * np.log10(x)) + "\u00a0dB" if x > 0 else "−∞\u00a0dB"
 
 
 def _sigma_figure(run, v, fid, caption, curves, title, *, nyquist=None):
