@@ -33,7 +33,9 @@ which with the double integrator and the PD gives the reduced outer loop on whic
 (largest decay rate inside its exact stability interval, as for the hover PD).  Because the
 outer loop is isotropic, the full linear closed loop (design plant with actuators, the reduced
 K, the outer loop) is time-invariant in the frame that spins with the body, and
-:func:`full_loop_matrix` gives it for an eigenvalue check.
+:func:`full_loop_matrix` gives it for an eigenvalue check.  The flown loop is smooth at the
+trim only when the rotors may pull: the opposite rotor sits on its zero-thrust floor there and
+clips on alternate half-turns of a tilt command, a few percent of the linear response.
 """
 
 from __future__ import annotations
@@ -301,8 +303,9 @@ def outer_loop_matrix(fit: TiltFit, kp: float, kd: float, gamma: float, drag: fl
     ix, iv, i_f, ia = slice(0, 2), slice(2, 4), slice(4, 4 + nf), slice(4 + nf, 6 + nf)
     A[ix, iv] = I2
     A[iv, iv] = -drag * I2
-    # ẍ = g C_f ξ; ξ' = A_f ξ + B_f a_des / g
-    A[iv, i_f] = Cf  # g · Cf ξ with ξ scaled by g: states hold g·(fit state)
+    # ẍ = g C_f ξ with ξ' = A_f ξ + B_f a_des/g; the states are η = g ξ, so ẍ = C_f η and
+    # η' = A_f η + B_f a_des
+    A[iv, i_f] = Cf
     A[i_f, i_f] = Af
     A[i_f, ix] = -kp * Bf
     A[i_f, iv] = -kd * Bf
