@@ -109,3 +109,17 @@ def test_terminal_shows_a_bar_not_lines(tmp_path):
     for title in ("nonlinear verification", "report: HTML and figures"):
         assert title in err
     assert "workbench: [" not in err  # no per-stage lines on a terminal
+
+
+def test_the_pdf_rendering_is_a_step_of_its_own(piped):
+    _, run_dir = piped
+    rep = _run(["report", str(run_dir), "--format", "both"])
+    assert rep.returncode == 0, rep.stderr
+    lines = rep.stderr.splitlines()
+    assert lines[0] == "workbench: [1/2] report: HTML and figures ..."
+    assert lines[2] == "workbench: [2/2] report: PDF (laying out the pages) ..."
+    assert re.fullmatch(
+        r"workbench: \[2/2\] report: PDF \(laying out the pages\): ok \(\d+\.\d\d s\)", lines[3]
+    )
+    assert (run_dir / "report.pdf").read_bytes()[:5] == b"%PDF-"
+    assert f"report: {run_dir / 'report.pdf'}" in rep.stdout
