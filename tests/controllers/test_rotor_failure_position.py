@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 from workbench.adaptive import AxisLoop, gamma_stability_region
 from workbench.controllers import rotor_failure_position as rp
 from workbench.dynamics.disturbances import ConstantWind
-from workbench.sim import Fidelity, simulate
+from workbench.sim import simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -37,9 +37,7 @@ def flagship():
     ctx = P.variant_context(d, "pd", veh, mod)
     res = {"synthesis": H.synthesise(ctx)}
     res["reduction"] = H.reduce_order(ctx, res["synthesis"])
-    assert d.model.geometry == "sil"  # designed on the as-built rotors, as the flagship
     return {
-        "ideal": Fidelity.ideal(asymmetric_geometry=True),
         "G": res["synthesis"].G,
         "K": res["reduction"].K_reduced,
         "rf": mod.linear,
@@ -103,7 +101,7 @@ def test_gamma_inside_the_interval_and_the_full_loop_stable(flagship):
     P, Q = rp.tilt_response(G, K, rf.r_bar, w, rf.scaling.y)
     # the body-frame tilt mode sits at j r̄: a world-fixed tilt is tracked exactly
     assert abs(P[80] - 1.0) < 1e-9 and np.max(np.abs(Q)) < 1e-3
-    fit = rp.fit_tilt_response(w, P, 3)
+    fit = rp.fit_tilt_response(w, P, 2)
     assert fit.max_error < 0.1
 
     def full(gm):
@@ -151,6 +149,7 @@ def test_linearisation_matches_finite_differences(flagship):
     the nonlinear closed loop's central difference matches the linear full loop; the same loop
     with the spin direction flipped does not."""
     from workbench.controllers import RotorFailureController
+    from workbench.sim import Fidelity
 
     inner = RotorFailureController(
         flagship["rf"],
@@ -159,27 +158,20 @@ def test_linearisation_matches_finite_differences(flagship):
         clipping="none",
         altitude={"kp": 9.0, "kd": 6.0, "ki": 4.0},
     )
-    t, fd = _fd_response(
-        flagship, inner, Fidelity.ideal(asymmetric_geometry=True, reversible_rotors=True)
-    )
+    t, fd = _fd_response(flagship, inner, Fidelity.ideal(reversible_rotors=True))
     lin = _linear_response(flagship, t)
-    err, flipped = (
-        np.max(np.abs(fd - lin)),
-        np.max(np.abs(fd - _linear_response(flagship, t, sign=-1.0))),
-    )
-    assert err < 0.02  # per unit offset; the response spans [−0.3, 1]
-    assert flipped > 3 * err
+    assert np.max(np.abs(fd - lin)) < 0.004  # per unit offset; the response spans [−0.3, 1]
+    assert np.max(np.abs(fd - _linear_response(flagship, t, sign=-1.0))) > 0.03
     assert fd[-1, 0] < 0.2  # and it does move back
 
 
-def test_flown_loop_off_the_zero_floor_matches_too(flagship):
-    """The flown loop clips the rotor opposite the lost one at zero thrust; on the as-built
-    rotors the trim has it at 173 rad/s, off that floor, so a small offset stays linear."""
-    rf = flagship["rf"]
-    assert rf.trim.state[13 + rf.opposite_rotor - 1] > 150.0
-    t, fd = _fd_response(flagship, flagship["inner"](), flagship["ideal"])
+def test_zero_thrust_floor_is_the_nonlinearity(flagship):
+    """The flown loop holds the opposite rotor at zero thrust when it would pull: the trim sits
+    on that floor, so the central difference departs from the linear loop by a few percent
+    (the rotor clips on alternate half-turns), not more."""
+    t, fd = _fd_response(flagship, flagship["inner"](), "ideal")
     err = np.max(np.abs(fd - _linear_response(flagship, t)))
-    assert err < 0.02
+    assert 0.01 < err < 0.08
 
 
 def _constant_force_flight(flagship, gamma, F, T=15.0):

@@ -74,13 +74,12 @@ def test_outer_loop_stage(steady_run):
     for v in ("pd", "adaptive"):
         assert _check(checks, v, "full linear closed loop stable").verdict
         assert _check(checks, v, "tilt-command rotation of a one-sample delay").verdict
-    # one 2 ms sample at r̄ = −48.89 rad/s (the as-built rotors) rotates the command by
-    # −0.098 rad; the full loop takes several times that
-    assert ad.delay_rotation == pytest.approx(-48.889 / 500.0, rel=1e-4)
-    assert ad.rotation_margin[0] < 3 * ad.delay_rotation and ad.rotation_margin[1] > 0.3
+    # one 2 ms sample at r̄ = −54.55 rad/s rotates the command by −0.109 rad; the loop takes ±1 rad
+    assert ad.delay_rotation == pytest.approx(-54.549 / 500.0, rel=1e-4)
+    assert ad.rotation_margin[0] < -0.5 and ad.rotation_margin[1] > 0.5
     # the PD's offset per newton is 1/(m k_p); 2 m/s of wind is 0.244 N, a 2.85° tilt
-    m, kp = 0.5, d.controllers["pd"].position.kp
-    assert pd.static_offset_per_newton == pytest.approx(1 / (m * kp))
+    m = 0.5
+    assert pd.static_offset_per_newton == pytest.approx(1 / (m * 2.0))
     (w,) = [w for w in pd.wind if w["scenario"] == "steady"]
     assert w["force"] == pytest.approx(0.12216 * 2.0) and w["feasible"]
     assert np.degrees(w["tilt_needed"]) == pytest.approx(2.852, abs=1e-3)
@@ -90,8 +89,7 @@ def test_flights_match_the_closed_forms(steady_run):
     d, recs, checks, _ = steady_run
     off = _check(checks, "pd", "PD static offset in x")
     est = _check(checks, "adaptive", "adaptive estimate A_x")
-    kp = d.controllers["pd"].position.kp
-    assert off.verdict and off.limit == pytest.approx(0.24432 / (0.5 * kp), rel=1e-3)
+    assert off.verdict and off.limit == pytest.approx(0.24432 / (0.5 * 2.0), rel=1e-3)
     assert est.verdict and est.limit == pytest.approx(-0.24432 / 0.5, rel=1e-3)
     flights = {f["variant"]: f["metrics"] for f in recs["verification"].result.to_dict()["flights"]}
     assert flights["adaptive"]["final_position_error"] < 0.1
