@@ -8,6 +8,7 @@ built by its kind's module (:mod:`workbench.report.kinds`).
 from __future__ import annotations
 
 import math
+import textwrap
 from dataclasses import replace
 
 import numpy as np
@@ -817,8 +818,13 @@ def _rotor_figure(run, s, f):
                 saturated=run.array(key[3]),
                 title=f"{display(run, v)}: worst run ({w})",
             )
+            if n > 1:  # side by side: a long label would run into its neighbour's title
+                ax.set_title(textwrap.fill(ax.get_title(), 46), fontsize=7.5)
         for ax in axes[len(flown) :]:
             ax.set_visible(False)
+        for i, ax in enumerate(axes[: len(flown)]):
+            if i + ncols < len(flown):  # a plot below says "time (s)"; room for its title
+                ax.set_xlabel("")
         return fig
 
     return Figure(
