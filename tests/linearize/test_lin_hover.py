@@ -68,7 +68,11 @@ def test_crazyflie_rotor_inputs():
     b = 0.046 * 2 * 2.3e-8 * 1788.5505 / 1.43e-5
     np.testing.assert_allclose(G.B[9], [0, b, 0, -b], rtol=1e-6, atol=1e-9)
     np.testing.assert_allclose(
-        G.A[9:12, 9:12], -np.diag(1.0972e-5 / np.array([1.43e-5, 1.43e-5, 2.89e-5])), rtol=1e-12
+        G.A[9:12, 9:12],
+        -np.diag(1.0972e-5 / np.array([1.43e-5, 1.43e-5, 2.89e-5])),
+        rtol=1e-12,
+        # the rotors' gyroscopic coupling J_r sum(s_i Omega_i) cancels at hover to round-off
+        atol=1e-12,
     )
 
 

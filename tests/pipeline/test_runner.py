@@ -179,6 +179,7 @@ def test_all_checks_pass_gives_exit_0_and_a_complete_folder(tmp_path):
         "title": "stand-in pd/gains",
         "status": "ok",
         "seconds": r["stages"]["pd/gains"]["seconds"],
+        "cpu_seconds": r["stages"]["pd/gains"]["cpu_seconds"],
         "result": {"stage": "pd/gains", "value": 3.0},
     }
     assert len(r["checks"]) == 4
@@ -474,10 +475,13 @@ def test_progress_goes_to_stderr_only(capsys):
 
 def _strip_timings(results: dict) -> dict:
     r = json.loads(json.dumps(results))
-    for k in ("created", "stage_seconds", "pipeline_seconds", "pipeline_cpu_seconds"):
-        r["provenance"].pop(k)
+    prov = r["provenance"]
+    prov.pop("created")
+    for k in [k for k in prov if k.endswith("seconds")]:  # wall and CPU times
+        prov.pop(k)
     for st in r["stages"].values():
         st.pop("seconds")
+        st.pop("cpu_seconds")
         for f in (st.get("result") or {}).get("flights", []):
             f.pop("seconds")
     return r
