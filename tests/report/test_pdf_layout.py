@@ -101,17 +101,18 @@ def test_tables_repeat_their_header_and_never_leave_it_alone(pdf_layout):
     assert not bad, "\n".join(bad)
 
 
-def _pdf_text(run_dir) -> str:
+@pytest.fixture(scope="session")
+def pdf_text(shipped_report) -> str:
     from pypdf import PdfReader
 
-    return "\n".join(p.extract_text() for p in PdfReader(run_dir / "report.pdf").pages)
+    return "\n".join(p.extract_text() for p in PdfReader(shipped_report / "report.pdf").pages)
 
 
 def _flat(text: str) -> str:
     return re.sub(r"[\s\u00ad\u200b]+", "", unicodedata.normalize("NFC", text))
 
 
-def test_every_metric_column_header_is_in_the_pdf_text(shipped_report):
+def test_every_metric_column_header_is_in_the_pdf_text(shipped_report, pdf_text):
     doc = parse((shipped_report / "report.html").read_text(encoding="utf-8"))
     headers = [
         th.text()
@@ -119,13 +120,13 @@ def test_every_metric_column_header_is_in_the_pdf_text(shipped_report):
         for th in table.find_all("th")
     ]
     assert headers, "the report has no comparison table header"
-    text = _flat(_pdf_text(shipped_report))
+    text = _flat(pdf_text)
     missing = [h for h in headers if _flat(h) not in text]
     assert not missing, f"comparison headers missing from the PDF text: {missing}"
 
 
-def test_the_pdf_text_has_no_dotted_circle(shipped_report):
-    text = _pdf_text(shipped_report)
+def test_the_pdf_text_has_no_dotted_circle(pdf_text):
+    text = pdf_text
     at = [m.start() for m in re.finditer("\u25cc", text)]
     assert not at, (
         f"{len(at)} dotted circles (U+25CC, a combining mark drawn alone) in the PDF text, e.g. "
