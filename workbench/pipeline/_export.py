@@ -10,7 +10,7 @@ import json
 import sys
 from pathlib import Path
 
-from ._spec import SCHEMA_VERSION, json_schema, schema_markdown
+from ._spec import EXTENDS_KEY, SCHEMA_VERSION, UNSET_KEY, json_schema, schema_markdown
 
 __all__ = ["readme_text", "schema_text", "write"]
 
@@ -47,6 +47,15 @@ as `key[i]` in messages. `vehicle.overrides` takes the names of `workbench.vehic
 (e.g. `mass`, `omega_max`, `k_r`, `tau_m`). A version-1 file is refused with a message saying
 what moved where.
 
+Extending a design: `extends = "flagship.toml"` (a path relative to the file) reads that
+design first and merges this file over it: tables merge key by key, arrays and scalars replace
+(so `[[requirements]]` in the extending file replaces the base's whole list: repeat the ones
+kept), and `unset = ["scenarios.step", "campaign"]` deletes dotted keys of the base before the
+merge. The base's `name` is not inherited (the default is the extending file's name). Chains
+are allowed, cycles are refused, and every error names the file its key came from. The run
+folder's `design.toml` is the resolved, merged design, so a run needs no base file to be
+reproduced. `flagship_campaign.toml` extends `flagship.toml` this way.
+
 Editors: `designs/schema.json` is the JSON Schema of a design file (generated from the same
 models; in VS Code with the "Even Better TOML" extension, put
 `#:schema ./schema.json` on the first line of a design file, or map `designs/*.toml` to it).
@@ -63,12 +72,36 @@ models in `workbench/pipeline/`, not this file.
 """
 
 
+#: Rows of the key table for the keys resolved before validation.
+_EXTENDS_ROWS = [
+    f"| `{EXTENDS_KEY}` | string |  | `null` | path of a design file this one is merged over "
+    "(relative to this file; see above) |",
+    f"| `{UNSET_KEY}` | array of string |  | `[]` | dotted keys of the extended design deleted "
+    "before the merge (only with `extends`) |",
+]
+
+
 def readme_text() -> str:
-    return _INTRO + schema_markdown()
+    head, sep, rows = schema_markdown().partition("|---|---|---|---|---|\n")
+    return _INTRO + head + sep + "\n".join(_EXTENDS_ROWS) + "\n" + rows
 
 
 def schema_text() -> str:
-    return json.dumps(json_schema(), indent=1, ensure_ascii=False, sort_keys=True) + "\n"
+    s = json_schema()
+    # extends/unset are resolved before validation: an extending file needs none of the keys
+    s["properties"][EXTENDS_KEY] = {
+        "type": "string",
+        "description": "path (relative to this file) of a design file this one is merged over",
+    }
+    s["properties"][UNSET_KEY] = {
+        "type": "array",
+        "items": {"type": "string"},
+        "description": "dotted keys of the extended design deleted before the merge",
+    }
+    required = s.pop("required", [])
+    s["if"] = {"required": [EXTENDS_KEY]}
+    s["else"] = {"required": required}
+    return json.dumps(s, indent=1, ensure_ascii=False, sort_keys=True) + "\n"
 
 
 def write(folder: str | Path = "designs") -> list[Path]:

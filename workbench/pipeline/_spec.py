@@ -1282,6 +1282,24 @@ def load_design(path: str | os.PathLike, *, seed: int | None = None) -> Design:
     """
     p = Path(path)
     file = str(path)
+    raw = _read_toml(p, file)
+    origin: dict = {}
+    if EXTENDS_KEY in raw or UNSET_KEY in raw:
+        raw, origin = _resolve_extends(raw, p, file, ())
+    try:
+        design = parse_design(raw, file=file, name=p.stem)
+    except DesignErrors as exc:
+        if not origin:
+            raise
+        errors = [
+            SpecError(e.path, e.msg, file=_origin_of(origin, e.path, file)) for e in exc.errors
+        ]
+        raise DesignErrors(errors, file) from None
+    return with_seed(design, seed) if seed is not None else design
+
+
+def _read_toml(p: Path, file: str) -> dict:
+    """The table of one TOML file (size, nesting and syntax checked)."""
     try:
         text = p.read_bytes()
     except OSError as exc:
@@ -1319,8 +1337,140 @@ def load_design(path: str | os.PathLike, *, seed: int | None = None) -> Design:
         ) from None
     except RecursionError:
         raise DesignErrors([SpecError("<toml>", "nested too deeply", file=file)], file) from None
-    design = parse_design(raw, file=file, name=p.stem)
-    return with_seed(design, seed) if seed is not None else design
+    return raw
+
+
+#: The top-level key naming the design file a design file extends (path relative to it).
+EXTENDS_KEY = "extends"
+#: The top-level key listing dotted keys of the extended design to delete before merging.
+UNSET_KEY = "unset"
+#: Longest chain of ``extends``.
+MAX_EXTENDS = 16
+
+
+def _resolve_extends(raw: dict, p: Path, file: str, chain: tuple) -> tuple[dict, dict]:
+    """(merged table, origin) of a design file that extends another.
+
+    The base file (``extends``, relative to ``p``) is resolved first (chains allowed,
+    cycles refused), its ``name`` dropped, the dotted keys of ``unset`` deleted from it,
+    and this file's tables merged over it key by key (arrays and scalars replace).
+    ``origin`` maps every dotted key (arrays as one key) to the file it came from.
+    """
+    here = p.resolve()
+    chain = chain + (here,)
+    ext = raw.get(EXTENDS_KEY)
+    unset = raw.get(UNSET_KEY, [])
+    own = {k: v for k, v in raw.items() if k not in (EXTENDS_KEY, UNSET_KEY)}
+    if ext is None:
+        if UNSET_KEY in raw:
+            raise DesignErrors(
+                [
+                    SpecError(
+                        UNSET_KEY, "given without extends; expected it beside extends", file=file
+                    )
+                ],
+                file,
+            )
+        return own, _origins(own, file, "", {})
+    if not isinstance(ext, str) or not ext:
+        raise DesignErrors(
+            [SpecError(EXTENDS_KEY, f"got {ext!r}; expected the path of a design file", file=file)],
+            file,
+        )
+    if not (isinstance(unset, list) and all(isinstance(k, str) and k for k in unset)):
+        raise DesignErrors(
+            [SpecError(UNSET_KEY, f"got {unset!r}; expected a list of dotted keys", file=file)],
+            file,
+        )
+    bp = Path(ext) if Path(ext).is_absolute() else p.parent / ext
+    bfile = str(bp)
+    if bp.resolve() in chain:
+        loop = " -> ".join(str(c) for c in chain + (bp.resolve(),))
+        raise DesignErrors(
+            [SpecError(EXTENDS_KEY, f"got {ext!r}: a cycle of extends ({loop})", file=file)], file
+        )
+    if len(chain) > MAX_EXTENDS:
+        raise DesignErrors(
+            [
+                SpecError(
+                    EXTENDS_KEY,
+                    f"got {ext!r}: more than {MAX_EXTENDS} files in the chain of extends",
+                    file=file,
+                )
+            ],
+            file,
+        )
+    if not bp.is_file():
+        raise DesignErrors(
+            [
+                SpecError(
+                    EXTENDS_KEY,
+                    f"got {ext!r}: cannot read {bfile} (no such file); expected a design "
+                    f"file, its path relative to {file}",
+                    file=file,
+                )
+            ],
+            file,
+        )
+    base, origin = _resolve_extends(_read_toml(bp, bfile), bp, bfile, chain)
+    base.pop("name", None)  # a name is not inherited: default the extending file's stem
+    origin.pop("name", None)
+    errors = []
+    for key in unset:
+        parts = key.split(".")
+        t = base
+        for part in parts[:-1]:
+            t = t.get(part) if isinstance(t, dict) else None
+        if not isinstance(t, dict) or parts[-1] not in t:
+            errors.append(
+                SpecError(
+                    UNSET_KEY,
+                    f"got {key!r}; expected a key of the design it extends ({bfile})",
+                    file=file,
+                )
+            )
+            continue
+        del t[parts[-1]]
+        _drop_origin(origin, key)
+    if errors:
+        raise DesignErrors(errors, file)
+    return _merge_over(base, own, origin, file, ""), origin
+
+
+def _merge_over(base: dict, over: dict, origin: dict, file: str, prefix: str) -> dict:
+    """``over`` merged into ``base`` (in place): tables key by key, the rest replaced."""
+    for k, v in over.items():
+        key = f"{prefix}.{k}" if prefix else k
+        if isinstance(v, dict) and isinstance(base.get(k), dict):
+            _merge_over(base[k], v, origin, file, key)
+        else:
+            _drop_origin(origin, key)
+            base[k] = v
+            _origins({k: v}, file, prefix, origin)
+    return base
+
+
+def _origins(table: dict, file: str, prefix: str, out: dict) -> dict:
+    for k, v in table.items():
+        key = f"{prefix}.{k}" if prefix else k
+        out[key] = file
+        if isinstance(v, dict):
+            _origins(v, file, key, out)
+    return out
+
+
+def _drop_origin(origin: dict, key: str) -> None:
+    for k in [k for k in origin if k == key or k.startswith(key + ".")]:
+        del origin[k]
+
+
+def _origin_of(origin: dict, path: str, default: str) -> str:
+    """The file the dotted key ``path`` (``a.b[2].c``) came from: its longest known prefix's."""
+    cut = [i for i, c in enumerate(path) if c in ".["] + [len(path)]
+    for i in reversed(cut):
+        if path[:i] in origin:
+            return origin[path[:i]]
+    return default
 
 
 #: Above this many simulated vehicle-steps, ``workbench run`` asks for ``--force``.
