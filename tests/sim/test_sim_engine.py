@@ -312,3 +312,45 @@ def test_oversized_logs_ask_for_decimation(cf_model):
     with pytest.raises(SpecError, match="use decimate >=") as e:
         simulate(cf_model, ctrl, cf_model.hover_state(4000), 10.0, fidelity="ideal")
     assert e.value.path == "decimate"
+
+
+def test_batch_generator_rows_are_each_vehicles_own_stream_across_refills():
+    from workbench.sim._engine import _vehicle_seeds
+    from workbench.sim._plant import BatchGenerator
+
+    _, seeds = _vehicle_seeds(5, 7)
+    g = BatchGenerator(seeds)
+    m = BatchGenerator.BLOCK + 40  # past one refill of the block
+    first = g.standard_normal((7, 5))
+    rows = [first] + [g.standard_normal((7, 5)) for _ in range(m - 1)]
+    u = g.random((7, 2))
+    assert first.flags.c_contiguous
+    for i, s in enumerate(seeds):
+        ref = np.random.default_rng(s)
+        expect = ref.standard_normal((BatchGenerator.BLOCK * 2, 5))[:m]
+        got = np.array([r[i] for r in rows])
+        np.testing.assert_array_equal(got, expect)  # bit for bit, the first row still valid
+        np.testing.assert_array_equal(u[i], ref.random((BatchGenerator.BLOCK, 2))[0])
+
+
+def test_histories_handed_over_read_only_and_user_arrays_copied(cf, cf_model):
+    from workbench.controllers.pd import CascadedPD
+    from workbench.sim import SimResult
+
+    r = simulate(cf, CascadedPD(cf), cf_model.hover_state(3), 0.05, fidelity="realistic", seed=2)
+    for a in (r.x, r.u, r.u_cmd, r.valid):
+        assert not a.flags.writeable and a.shape[0] == 3 and a.shape[1] == r.t.size
+        with pytest.raises(ValueError):
+            a[0, 0] = 0
+    # the time-major log seen as (N, T, nx): sample j of vehicle i is the state at t_j
+    short = simulate(
+        cf, CascadedPD(cf), cf_model.hover_state(3), 0.02, fidelity="realistic", seed=2
+    )
+    np.testing.assert_array_equal(short.x[:, -1], r.x[:, 20])
+    # a view a user passes is copied: changing its base later does not reach the result
+    base = np.array(r.x.transpose(1, 0, 2))
+    mine = SimResult(
+        **{**{f: getattr(r, f) for f in r.__dataclass_fields__}, "x": base.transpose(1, 0, 2)}
+    )
+    base[:] = 0.0
+    np.testing.assert_array_equal(mine.x, r.x)

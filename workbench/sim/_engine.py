@@ -13,7 +13,7 @@ from . import _plant
 from ._fidelity import Bounds, Fidelity, Sensors, _period_steps
 from ._kernels import check_bounds, clip_compensate, clip_naive, measure
 from ._noise import NoiseStream, keys_from_seeds
-from ._result import Outcome, SimResult
+from ._result import Outcome, SimResult, _Handover
 
 __all__ = ["simulate", "vehicle_seed", "MAX_LOG_BYTES"]
 
@@ -328,10 +328,13 @@ def simulate(
             f"{math.ceil(decimate * log_bytes / MAX_LOG_BYTES)}",
         )
     t_log = np.arange(n_log) * (decimate * dt)
-    x_log = np.empty((n, n_log, nx))
-    u_log = np.empty((n, n_log, nu))
-    ucmd_log = np.empty((n, n_log, nu))
-    valid = np.ones((n, n_log), dtype=bool)
+    # time-major: each log sample writes one contiguous (N, nx) block (a vehicle-major
+    # buffer strides n_log * nx values between vehicles: several times slower to fill);
+    # the result sees them as (N, T, nx) views, without a copy
+    x_log = np.empty((n_log, n, nx))
+    u_log = np.empty((n_log, n, nu))
+    ucmd_log = np.empty((n_log, n, nu))
+    valid = np.ones((n_log, n), dtype=bool)
     ref_fn, ref_callable = _ref_source(ref, n)
     ref_log = None
 
@@ -427,16 +430,16 @@ def simulate(
         # log
         if i % decimate == 0:
             j = i // decimate
-            x_log[:, j] = x
-            u_log[:, j] = u_app
-            ucmd_log[:, j] = u_cmd
+            x_log[j] = x
+            u_log[j] = u_app
+            ucmd_log[j] = u_cmd
             if r_now is not None:
                 if ref_log is None:
                     ref_log = np.zeros((n, n_log, np.shape(r_now)[-1]))
                 ref_log[:, j] = r_now
             if dead_idx.size:
-                x_log[dead_idx, j] = frozen[dead_idx]
-                valid[dead_idx, j] = False
+                x_log[j, dead_idx] = frozen[dead_idx]
+                valid[j, dead_idx] = False
 
         if i == n_steps:
             break
@@ -465,10 +468,10 @@ def simulate(
     }
     return SimResult(
         t=t_log,
-        x=x_log,
-        u=u_log,
-        u_cmd=ucmd_log,
-        valid=valid,
+        x=_Handover(x_log.transpose(1, 0, 2)),
+        u=_Handover(u_log.transpose(1, 0, 2)),
+        u_cmd=_Handover(ucmd_log.transpose(1, 0, 2)),
+        valid=_Handover(valid.T),
         outcome=outcome,
         reason=reason,
         t_end=t_end,

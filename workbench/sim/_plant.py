@@ -92,17 +92,24 @@ class BatchGenerator(np.random.Generator):
         k = math.prod(shape[1:])
         key = (kind, k)
         b = self._bufs.get(key)
-        if b is None or b[1] == self.BLOCK:
-            # vehicle-major, each generator fills its own contiguous block in place
-            buf = np.empty((self._n, self.BLOCK, k))  # fresh: rows handed out stay valid
+        if b is None:
+            # [time-major block, rows handed out, vehicle-major scratch], both reused
+            b = [np.empty((self.BLOCK, self._n, k)), self.BLOCK, np.empty((self._n, self.BLOCK, k))]
+            self._bufs[key] = b
+        if b[1] == self.BLOCK:
+            # each generator fills its own contiguous block of the vehicle-major scratch in
+            # place; the block is then stored time-major, so that each (N, k) row is
+            # contiguous (a vehicle-major row strides BLOCK * k values between vehicles,
+            # which the consumers' loops pay for in cache and TLB misses)
+            scratch = b[2]
             for i, g in enumerate(self._rngs):
                 if kind == "n":
-                    g.standard_normal(out=buf[i])
+                    g.standard_normal(out=scratch[i])
                 else:
-                    g.random(out=buf[i])
-            b = [buf, 0]
-            self._bufs[key] = b
-        row = b[0][:, b[1], :]
+                    g.random(out=scratch[i])
+            np.copyto(b[0], scratch.transpose(1, 0, 2))
+            b[1] = 0
+        row = b[0][b[1]].copy()  # the block is refilled in place: rows handed out are copies
         b[1] += 1
         return row if len(shape) == 2 else row.reshape(shape)
 

@@ -45,11 +45,27 @@ class Outcome(enum.Enum):
         return {Outcome.OK: 0, Outcome.DIVERGED: 1, Outcome.LEFT_BOX: 2}[self]
 
 
+class _Handover:
+    """An array the engine hands over to its result (a view of a buffer nobody else holds,
+    such as the (N, T, nx) view of a time-major log): taken as it is, not copied."""
+
+    __slots__ = ("array",)
+
+    def __init__(self, array):
+        self.array = array
+
+
 def _frozen(a, take=False):
     """Read-only array of ``a``: a copy, or, with ``take``, ``a`` itself when it owns its
-    data (the large histories the engine hands over, which nobody else holds)."""
+    data (the large histories the engine hands over, which nobody else holds) or comes
+    wrapped in a :class:`_Handover`."""
     if a is None:
         return None
+    if isinstance(a, _Handover):
+        a = a.array
+        if take:
+            a.setflags(write=False)
+            return a
     if not (take and isinstance(a, np.ndarray) and a.flags.owndata):
         a = np.array(a, copy=True)
     a.setflags(write=False)
