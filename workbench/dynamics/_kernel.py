@@ -18,12 +18,15 @@ Packed arguments (built once by :class:`~workbench.dynamics.Model`):
 * ``rot`` (n_rotors, NR): x, y, z, spin, k_f, k_m, omega_min, omega_max, tau_m, rate_max, J_r
 * ``E3`` (N, 3, 3): per vehicle wind force (W, N), wind velocity (W, m/s), external torque (B, N m)
 * ``EFF`` (N, n_rotors): rotor effectiveness; ``ISCALE`` (N,): inertia scale
+* ``BODYV`` (N, 4): per vehicle mass and k_r (x, y, z), read only with bit 32 of ``flags``
+  (otherwise ``sp``'s mass and ``body``'s k_r serve every vehicle, and ``BODYV`` may be any
+  (·, 4) array)
 * ``flags``: bit 1 instant motors, bit 2 saturate, bit 4 rotor gyroscopic torque, bit 8
   reversible rotors (thrust ``k_f Ω|Ω|``, reaction torque ``k_m Ω|Ω|``, speeds clipped to
   ``[-omega_max, omega_max]``; physically impossible for fixed-pitch rotors, "as in the paper"
   runs only), bit 16 the body's reaction to rotor acceleration ``s_i J_r dΩ_i/dt`` about z_B
   (the motor torque that spins rotor i up acts on the body too; lagged motors only, an
-  instantaneous motor has no finite dΩ/dt)
+  instantaneous motor has no finite dΩ/dt), bit 32 per-vehicle mass and k_r (``BODYV``)
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ __all__ = [
     "GYRO",
     "REVERSIBLE",
     "ROTOR_ACCEL",
+    "BODY",
     "LANES",
 ]
 
@@ -53,7 +57,7 @@ NP = 6
 _RX, _RY, _RZ, _SPIN, _KF, _KM, _OMIN, _OMAX, _TAU, _RMAX, _JR = range(11)
 NR = 11
 # bits of ``flags``
-INSTANT, SATURATE, GYRO, REVERSIBLE, ROTOR_ACCEL = 1, 2, 4, 8, 16
+INSTANT, SATURATE, GYRO, REVERSIBLE, ROTOR_ACCEL, BODY = 1, 2, 4, 8, 16, 32
 
 
 #: vehicles per chunk. Chunks are stored lane-minor ((rows, LANES), a "structure of arrays")
@@ -70,17 +74,19 @@ def _clip(v, lo, hi):
 
 
 @numba.njit(cache=True, fastmath=False)
-def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, flags, acc):
+def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, bv, flags, acc):
     """xdot of the first ``m`` lanes of a chunk, written into ``out``.
 
     ``x`` (nx, L), ``u`` (nu, L), ``out`` (nx, L), ``e3`` (9, L) (row 3 k + j: component j of
     the wind force (k = 0), wind velocity (1), external torque (2)), ``eff`` (n_rotors, L),
-    ``iscale`` (L,), ``acc`` (8, L) scratch. Columns are vehicles."""
+    ``iscale`` (L,), ``bv`` (4, L) per-vehicle mass and k_r (read with bit 32 of ``flags``),
+    ``acc`` (8, L) scratch. Columns are vehicles."""
     instant = (flags & 1) != 0
     saturate = (flags & 2) != 0
     gyro = (flags & 4) != 0
     rev = (flags & 8) != 0
     racc = (flags & 16) != 0
+    pv = (flags & 32) != 0
     nr = rot.shape[0]
     mass = sp[_MASS]
     g = sp[_G]
@@ -184,6 +190,7 @@ def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, flags, acc):
     c1_ = body[1, 1]
     c2_ = body[1, 2]
     drag = c0 != 0.0 or c1_ != 0.0 or c2_ != 0.0
+    mass_ = mass
     kr0 = body[0, 0]
     kr1 = body[0, 1]
     kr2 = body[0, 2]
@@ -204,6 +211,11 @@ def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, flags, acc):
         bx = fbx[l]
         by = fby[l]
         bz = fbz[l]
+        if pv:  # this vehicle's own mass and rotational drag
+            mass_ = bv[0, l]
+            kr0 = bv[1, l]
+            kr1 = bv[2, l]
+            kr2 = bv[3, l]
         # --- rotation matrix body -> world
         R00 = 1.0 - 2.0 * (qy * qy + qz * qz)
         R01 = 2.0 * (qx * qy - qw * qz)
@@ -225,9 +237,9 @@ def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, flags, acc):
         out[0, l] = x[3, l]
         out[1, l] = x[4, l]
         out[2, l] = x[5, l]
-        out[3, l] = (R00 * bx + R01 * by + R02 * bz + e3[0, l]) / mass
-        out[4, l] = (R10 * bx + R11 * by + R12 * bz + e3[1, l]) / mass
-        out[5, l] = (R20 * bx + R21 * by + R22 * bz + e3[2, l]) / mass - g
+        out[3, l] = (R00 * bx + R01 * by + R02 * bz + e3[0, l]) / mass_
+        out[4, l] = (R10 * bx + R11 * by + R12 * bz + e3[1, l]) / mass_
+        out[5, l] = (R20 * bx + R21 * by + R22 * bz + e3[2, l]) / mass_ - g
         # --- attitude kinematics q' = q (x) (0, w) / 2
         out[6, l] = -0.5 * (qx * p + qy * q + qz * r)
         out[7, l] = 0.5 * (qw * p + qy * r - qz * q)
@@ -284,14 +296,15 @@ def _prepare(x, u, m, sp, rot, nf, eff, flags):
 @numba.njit(cache=True, fastmath=False)
 def _scratch(nx, nu, nr, n):
     """Lane-minor scratch of one chunk of L = min(LANES, n) lanes: states/stages (6, nx, L),
-    inputs (nu, L), env rows (9 + n_rotors + 1, L), accumulators (8, L)."""
+    inputs (nu, L), env rows (9 + n_rotors + 1 + 4, L), accumulators (8, L)."""
     L = min(LANES, n)
-    return (np.empty((6, nx, L)), np.empty((nu, L)), np.empty((10 + nr, L)), np.empty((8, L)))
+    return (np.empty((6, nx, L)), np.empty((nu, L)), np.empty((14 + nr, L)), np.empty((8, L)))
 
 
 @numba.njit(cache=True, fastmath=False)
-def _load(X, U, E3, EFF, ISCALE, c0, m, xs, us, es):
+def _load(X, U, E3, EFF, ISCALE, BODYV, flags, c0, m, xs, us, es):
     """Transpose vehicles c0 .. c0 + m - 1 into the lane-minor chunk buffers."""
+    pv = (flags & 32) != 0
     nx = X.shape[1]
     nu = U.shape[1]
     nr = EFF.shape[1]
@@ -307,10 +320,13 @@ def _load(X, U, E3, EFF, ISCALE, c0, m, xs, us, es):
         for j in range(nr):
             es[9 + j, l] = EFF[v, j]
         es[9 + nr, l] = ISCALE[v]
+        if pv:
+            for j in range(4):
+                es[10 + nr + j, l] = BODYV[v, j]
 
 
 @numba.njit(cache=True, fastmath=False)
-def rhs_batch(X, U, sp, J, body, rot, nf, E3, EFF, ISCALE, flags):
+def rhs_batch(X, U, sp, J, body, rot, nf, E3, EFF, ISCALE, BODYV, flags):
     """xdot for a batch: ``X`` (N, nx), ``U`` (N, nu) -> (N, nx)."""
     n, nx = X.shape
     nr = rot.shape[0]
@@ -320,8 +336,24 @@ def rhs_batch(X, U, sp, J, body, rot, nf, E3, EFF, ISCALE, flags):
     ks = ws[1]
     for c0 in range(0, n, LANES):
         m = min(LANES, n - c0)
-        _load(X, U, E3, EFF, ISCALE, c0, m, xs, us, es)
-        _deriv(xs, us, ks, m, sp, J, body, rot, nf, es[0:9], es[9 : 9 + nr], es[9 + nr], flags, acc)
+        _load(X, U, E3, EFF, ISCALE, BODYV, flags, c0, m, xs, us, es)
+        _deriv(
+            xs,
+            us,
+            ks,
+            m,
+            sp,
+            J,
+            body,
+            rot,
+            nf,
+            es[0:9],
+            es[9 : 9 + nr],
+            es[9 + nr],
+            es[10 + nr : 14 + nr],
+            flags,
+            acc,
+        )
         for l in range(m):
             for j in range(nx):
                 out[c0 + l, j] = ks[j, l]
@@ -340,7 +372,7 @@ def prepare_state(X, U, sp, rot, nf, EFF, flags):
     ISC = np.ones(n)
     for c0 in range(0, n, LANES):
         m = min(LANES, n - c0)
-        _load(X, U, E3, EFF, ISC, c0, m, xs, us, es)
+        _load(X, U, E3, EFF, ISC, np.zeros((1, 4)), 0, c0, m, xs, us, es)
         _prepare(xs, us, m, sp, rot, nf, es[9 : 9 + nr], flags)
         for l in range(m):
             for j in range(nx):
@@ -350,13 +382,13 @@ def prepare_state(X, U, sp, rot, nf, EFF, flags):
 
 @numba.njit(cache=True, fastmath=False)
 def _step_chunk(
-    X, U, out, c0, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, flags, ws, us, es, acc
+    X, U, out, c0, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, BODYV, flags, ws, us, es, acc
 ):
     """RK4 of vehicles c0 .. c0 + LANES - 1 (or to the end), written into ``out``."""
     n, nx = X.shape
     nr = rot.shape[0]
     m = min(LANES, n - c0)
-    _load(X, U, E3, EFF, ISCALE, c0, m, ws[0], us, es)
+    _load(X, U, E3, EFF, ISCALE, BODYV, flags, c0, m, ws[0], us, es)
     x = ws[0]
     k1 = ws[1]
     k2 = ws[2]
@@ -366,23 +398,24 @@ def _step_chunk(
     e3 = es[0:9]
     eff = es[9 : 9 + nr]
     isc = es[9 + nr]
+    bv = es[10 + nr : 14 + nr]
     h2 = 0.5 * dt
     h6 = dt / 6.0
     for _ in range(nsteps):
         _prepare(x, us, m, sp, rot, nf, eff, flags)
-        _deriv(x, us, k1, m, sp, J, body, rot, nf, e3, eff, isc, flags, acc)
+        _deriv(x, us, k1, m, sp, J, body, rot, nf, e3, eff, isc, bv, flags, acc)
         for j in range(nx):
             for l in range(m):
                 xt[j, l] = x[j, l] + h2 * k1[j, l]
-        _deriv(xt, us, k2, m, sp, J, body, rot, nf, e3, eff, isc, flags, acc)
+        _deriv(xt, us, k2, m, sp, J, body, rot, nf, e3, eff, isc, bv, flags, acc)
         for j in range(nx):
             for l in range(m):
                 xt[j, l] = x[j, l] + h2 * k2[j, l]
-        _deriv(xt, us, k3, m, sp, J, body, rot, nf, e3, eff, isc, flags, acc)
+        _deriv(xt, us, k3, m, sp, J, body, rot, nf, e3, eff, isc, bv, flags, acc)
         for j in range(nx):
             for l in range(m):
                 xt[j, l] = x[j, l] + dt * k3[j, l]
-        _deriv(xt, us, k4, m, sp, J, body, rot, nf, e3, eff, isc, flags, acc)
+        _deriv(xt, us, k4, m, sp, J, body, rot, nf, e3, eff, isc, bv, flags, acc)
         for j in range(nx):
             for l in range(m):
                 x[j, l] += h6 * (k1[j, l] + 2.0 * k2[j, l] + 2.0 * k3[j, l] + k4[j, l])
@@ -392,21 +425,40 @@ def _step_chunk(
             out[c0 + l, j] = x[j, l]
 
 
-@numba.njit(cache=True, fastmath=False)
-def step_serial(X, U, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, flags):
+@numba.njit(cache=True, fastmath=False, nogil=True)
+def step_serial(X, U, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, BODYV, flags):
     """``nsteps`` RK4 steps of size ``dt`` with ``U`` held; returns the new (N, nx) state."""
     n, nx = X.shape
     out = np.empty((n, nx))
     ws, us, es, acc = _scratch(nx, U.shape[1], rot.shape[0], n)
     for c0 in range(0, n, LANES):
         _step_chunk(
-            X, U, out, c0, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, flags, ws, us, es, acc
+            X,
+            U,
+            out,
+            c0,
+            dt,
+            nsteps,
+            sp,
+            J,
+            body,
+            rot,
+            nf,
+            E3,
+            EFF,
+            ISCALE,
+            BODYV,
+            flags,
+            ws,
+            us,
+            es,
+            acc,
         )
     return out
 
 
 @numba.njit(cache=True, fastmath=False, parallel=True)
-def step_parallel(X, U, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, flags):
+def step_parallel(X, U, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, BODYV, flags):
     """As :func:`step_serial`, chunks of vehicles spread over threads (``numba.prange``)."""
     n, nx = X.shape
     out = np.empty((n, nx))
@@ -428,6 +480,7 @@ def step_parallel(X, U, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, flags
             E3,
             EFF,
             ISCALE,
+            BODYV,
             flags,
             ws,
             us,

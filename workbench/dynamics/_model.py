@@ -23,6 +23,9 @@ RATE = slice(10, 13)
 #: vehicle-steps/s at N = 1e4 and 7.4e6 at 1e5 against 7.5e6 / 7.7e6 serial)
 PARALLEL_MIN_N = None
 
+#: the kernel's per-vehicle mass and k_r when every vehicle has the model's (never read)
+_NO_BODY = np.zeros((1, 4))
+
 
 class Env:
     """Per-vehicle environment and fault state seen by :class:`Model` (mutable).
@@ -64,6 +67,10 @@ class Env:
         Thrust and reaction-torque factor in [0, 1]; 0 = rotor lost (speed forced to zero).
     inertia_scale : (N,) array
         Factor on the vehicle inertia (the spherical-UAV study's scenario 3: 0.3).
+    mass, k_r : (N,) and (N, 3) arrays, read-only
+        Each vehicle's own mass (kg) and rotational drag (N m s per axis), NaN where the
+        model's vehicle value holds; set with :meth:`set_body`. Exactly as flying that
+        vehicle alone with those values in its :class:`~workbench.vehicles.Vehicle`.
 
     Notes
     -----
@@ -103,6 +110,9 @@ class Env:
         self._e3 = np.zeros((self.n, 3, 3))
         self._eff = np.ones((self.n, self.n_rotors))
         self._iscale = np.ones(self.n)
+        self._bodyv = np.full((self.n, 4), np.nan)  # mass, k_r x, y, z; NaN: the model's
+        self._body_on = False
+        self._filled = None  # (model parameters, (N, 4) values) last handed to the kernel
         self.instant_motors = bool(instant_motors)
         self.saturate = bool(saturate)
         self.rotor_gyro = bool(rotor_gyro)
@@ -161,6 +171,69 @@ class Env:
             ) from None
 
     @property
+    def mass(self) -> np.ndarray:
+        v = self._bodyv[:, 0]
+        v.flags.writeable = False
+        return v
+
+    @property
+    def k_r(self) -> np.ndarray:
+        v = self._bodyv[:, 1:]
+        v.flags.writeable = False
+        return v
+
+    def set_body(self, mass=None, k_r=None) -> None:
+        """Per-vehicle mass and rotational drag (None leaves them as they are; NaN entries
+        give back the model's vehicle value).
+
+        Parameters
+        ----------
+        mass : (N,) array or float, optional
+            kg, > 0.
+        k_r : (N,), (N, 3) array or float, optional
+            N m s, >= 0 (one number per vehicle applies to every axis).
+
+        Examples
+        --------
+        >>> from workbench.dynamics import Env
+        >>> env = Env(2, 4)
+        >>> env.set_body(mass=[0.5, float("nan")], k_r=[1e-3, 2e-3])
+        >>> env.mass.tolist(), env.k_r[1].tolist()
+        ([0.5, nan], [0.002, 0.002, 0.002])
+        """
+        for name, value, col in (("mass", mass, slice(0, 1)), ("k_r", k_r, slice(1, 4))):
+            if value is None:
+                continue
+            v = np.asarray(value, dtype=float)
+            if v.ndim == 1:  # one value per vehicle (every axis of k_r)
+                v = v[:, None]
+            ok = np.isnan(v) | (np.isfinite(v) & ((v > 0) if name == "mass" else (v >= 0)))
+            if not np.all(ok):
+                raise ModelError(
+                    f"Env.{name}: expected finite values {'> 0' if name == 'mass' else '>= 0'} "
+                    f"(or NaN for the model's), got {value!r}"
+                )
+            try:
+                self._bodyv[:, col] = v
+            except ValueError:
+                shape = f"({self.n},)" if name == "mass" else f"({self.n},) or ({self.n}, 3)"
+                raise ModelError(
+                    f"Env.{name}: expected shape {shape}, got {np.shape(value)}"
+                ) from None
+        self._body_on = bool(np.any(~np.isnan(self._bodyv)))
+        self._filled = None
+
+    def _body_values(self, sp, body) -> np.ndarray:
+        """(N, 4) mass and k_r of every vehicle for the kernel (its own or the model's)."""
+        f = self._filled
+        if f is not None and f[0] is sp:
+            return f[1]
+        nominal = np.array([sp[K._MASS], *body[0]])
+        vals = np.ascontiguousarray(np.where(np.isnan(self._bodyv), nominal, self._bodyv))
+        self._filled = (sp, vals)
+        return vals
+
+    @property
     def flags(self) -> int:
         """Kernel flag bits (instant motors, saturate, rotor gyro, reversible rotors, rotor
         acceleration reaction)."""
@@ -170,6 +243,7 @@ class Env:
             | (K.GYRO if self.rotor_gyro else 0)
             | (K.REVERSIBLE if self.reversible else 0)
             | (K.ROTOR_ACCEL if self.rotor_accel else 0)
+            | (K.BODY if self._body_on else 0)
         )
 
     def copy(self) -> Env:
@@ -186,13 +260,19 @@ class Env:
         e._e3[...] = self._e3
         e._eff[...] = self._eff
         e._iscale[...] = self._iscale
+        e._bodyv[...] = self._bodyv
+        e._body_on = self._body_on
         return e
 
     def clear(self) -> None:
-        """Zero the external forces and torques, restore every rotor and the inertia."""
+        """Zero the external forces and torques, restore every rotor, the inertia, the mass
+        and k_r."""
         self._e3[...] = 0.0
         self._eff[...] = 1.0
         self._iscale[...] = 1.0
+        self._bodyv[...] = np.nan
+        self._body_on = False
+        self._filled = None
 
     def __repr__(self):
         return (
@@ -381,9 +461,13 @@ class Model:
             env._e3,
             env._eff,
             env._iscale,
+            self._bodyv(env),
             env.flags,
         )
         return out[0] if single else out
+
+    def _bodyv(self, env):
+        return env._body_values(self._sp, self._body) if env._body_on else _NO_BODY
 
     def step(
         self, x, u, dt: float, env: Env | None = None, nsteps: int = 1, parallel: bool | None = None
@@ -432,6 +516,7 @@ class Model:
             env._e3,
             env._eff,
             env._iscale,
+            self._bodyv(env),
             env.flags,
         )
         return out[0] if single else out
