@@ -354,3 +354,30 @@ def test_histories_handed_over_read_only_and_user_arrays_copied(cf, cf_model):
     )
     base[:] = 0.0
     np.testing.assert_array_equal(mine.x, r.x)
+
+
+def test_two_batches_in_threads_fly_as_they_do_one_after_the_other(cf, cf_model):
+    from concurrent.futures import ThreadPoolExecutor
+
+    from workbench.controllers.pd import CascadedPD
+    from workbench.dynamics.disturbances import DrydenTurbulence
+
+    def fly(first):
+        idx = range(first, first + 8)
+        return simulate(
+            cf,
+            CascadedPD(cf),
+            cf_model.hover_state(8),
+            0.3,
+            fidelity="realistic",
+            seed=[vehicle_seed(4, i) for i in idx],
+            disturbances=[DrydenTurbulence([0.5] * 3, [20.0, 20.0, 5.0], airspeed=3.0)],
+            decimate=10,
+        ).x
+
+    alone = [fly(0), fly(8)]
+    with ThreadPoolExecutor(2) as ex:
+        both = list(ex.map(fly, (0, 8)))
+    for a, b in zip(alone, both):
+        np.testing.assert_array_equal(a, b)
+    assert np.abs(alone[0] - alone[1]).max() > 1e-6  # different vehicles, different gusts

@@ -22,7 +22,7 @@ CLIP_NAIVE = 1
 CLIP_NONE = 2
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", nogil=True)
 def rotor_failure_kernel(
     X,
     r3,

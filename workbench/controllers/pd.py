@@ -84,7 +84,7 @@ def allocation_matrix(vehicle) -> np.ndarray:
     return effectiveness(vehicle.rotors)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", nogil=True)
 def _pd_kernel(y, ref, nref, out, m, g, J, kp, kd, kpa, kda, Minv, gyro):
     n = y.shape[0]
     nr = Minv.shape[0]

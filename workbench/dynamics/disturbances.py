@@ -490,7 +490,7 @@ class DrydenTurbulence:
         return {self.target: self.value(t, dt)}
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _dryden_step(x, nrm, C, Phi, Lq, Rw, gain, y):
     """Per vehicle i: ``y_i = gain * (Rw C x_i)``, then ``x_i <- Phi x_i + Lq n_i`` in place.
     x (n, 5) filter states, nrm (n, 5) standard normals, y (n, 3) written."""

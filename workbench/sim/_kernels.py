@@ -12,7 +12,7 @@ __all__ = ["check_bounds", "measure", "clip_naive", "clip_compensate", "REASONS"
 REASONS = {1: "non-finite state", 2: "attitude", 3: "body rate", 4: "position"}
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def check_bounds(x, alive, max_tilt_cos, max_rate, lo, hi, codes):
     """Per-vehicle validity check of (N, nx) states, writes codes (N,) int8:
     0 valid, 1 non-finite, 2 tilt beyond bound, 3 body-rate norm beyond bound,
@@ -53,7 +53,7 @@ def check_bounds(x, alive, max_tilt_cos, max_rate, lo, hi, codes):
     return bad
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def measure(x, y, n_pos, n_vel, n_att, n_rate, std, groups):
     """Update the held measurement y (N, nx) from the state x for the sensor
     groups flagged in ``groups`` (4,) bool: position, velocity, attitude, rate.
@@ -89,7 +89,7 @@ def measure(x, y, n_pos, n_vel, n_att, n_rate, std, groups):
             y[i, j] = x[i, j]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def clip_naive(u, out, lo, hi, nr, v):
     """Clip every command u_ij to [lo_j, hi_j] (``nr`` and ``v`` unused; same
     signature as :func:`clip_compensate`)."""
@@ -104,7 +104,7 @@ def clip_naive(u, out, lo, hi, nr, v):
             out[i, j] = v
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def clip_compensate(u, out, lo, hi, nr, v):
     """The Bebop 2 SIL study's Algorithm 1 on the squared rotor commands w_j = Ω_j², as
     ``workbench.dynamics.Mixer`` "compensate": if some w_j < ω_min,j², shift

@@ -63,7 +63,7 @@ def _philox4x64(c0, c1, c2, c3, k0, k1):
     return c0, c1, c2, c3
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def philox_blocks(keys, counter, out):
     """Raw Philox4x64-10 words: ``out[i] = block(keys[i], (counter, 0, 0, 0))`` (N, 4) uint64."""
     c = np.uint64(counter)
@@ -112,7 +112,7 @@ _FF = np.uint64(0xFF)
 _S8 = np.uint64(8)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", nogil=True)
 def normal_rows(keys, k0, out):
     """Rows ``k0 … k0 + B − 1`` of every vehicle's normals: ``out[i, j, :]`` (N, B, w).
 
