@@ -195,7 +195,12 @@ def test_an_interrupted_campaign_resumes_from_its_saved_chunks(tmp_path, monkeyp
 def test_campaign_errors_name_the_key_and_what_is_expected():
     good = _design().to_dict()
     for change, key, words in (
-        ({"mass": {"distribution": "uniform", "low": 0.02, "high": 0.04}}, "mass", "choice"),
+        ({"mass": {"distribution": "normal", "mean": 0.03, "std": 0.01}}, "mass", "low and high"),
+        (
+            {"fault_rotor": {"distribution": "uniform", "low": 1, "high": 2}},
+            "fault_rotor",
+            "choice",
+        ),
         (
             {"thrust_factor": {"distribution": "uniform", "low": 0.9, "high": 1.2}},
             "thrust_factor",
@@ -277,3 +282,166 @@ def test_each_flight_loses_its_drawn_rotor_at_its_drawn_time():
         other = 13 + (5 - int(rotors[k])) - 1
         after = np.flatnonzero(t > times[k] + 2e-3)[:3]
         assert np.all(res.x[0, after, other] > 0.0), res.x[0, after, 13:17]
+
+
+def _chunk(d, n):
+    """(controller, parameters, x0, simulator seed) of chunk 0 of design ``d``'s campaign."""
+    v, m, variants = _stages(d)
+    _campaign._remember(d, v, m, variants)
+    controller = _campaign._SETUP[next(iter(_campaign._SETUP))][3]["pd"][2]
+    root = np.random.SeedSequence(d.simulation.seed, spawn_key=(_campaign.CAMPAIGN_KEY,))
+    sname, scen = _campaign._scenario(d)
+    p, x0, sim_seed = _campaign._chunk_inputs(d, m, scen, n, _campaign._child(root, 0))
+    return v, m, controller, sname, scen, p, x0, sim_seed
+
+
+def test_drawn_masses_and_drags_fly_in_one_batch_as_each_vehicle_alone():
+    import dataclasses
+
+    n = 6
+    d = _design(
+        flights=n,
+        chunk=n,
+        parameters={
+            "mass": {"distribution": "uniform", "low": 0.025, "high": 0.036},
+            "k_r": {"distribution": "normal", "mean": 2e-5, "std": 5e-6, "low": 0.0, "high": 1e-4},
+        },
+    )
+    d = pipeline.with_changes(
+        d,
+        {
+            "simulation.fidelity": ["ideal", "realistic"],
+            "campaign.fidelity": ["realistic"],
+            "scenarios.hold.duration": 1.0,
+            # with the computation delay, the command held until the first one arrives is
+            # the simulated model's hover input: the nominal vehicle's in a batch, the drawn
+            # one's alone (one delay interval apart, then the same closed loop)
+            "simulation.delay": False,
+            "requirements": [
+                {"metric": "max_abs_roll_pitch", "max": 0.1},
+                {"metric": "max_altitude_error", "max": 0.1},
+            ],
+        },
+    )
+    v, m, controller, sname, scen, p, x0, sim_seed = _chunk(d, n)
+    assert len(np.unique(p["mass"])) == n  # continuous draws: every flight its own vehicle
+    idx = np.arange(n)
+    vals, _, (res, _) = _campaign._fly_group(
+        d, v, m, controller, "pd", sname, scen, "realistic", idx, p, x0, sim_seed, keep=True
+    )
+    assert vals[0].max() > 0  # the flights do something
+    rest = {k: a for k, a in p.items() if k not in ("mass", "k_r")}
+    for j in (0, 3, 5):
+        alone = load("crazyflie21", mass=float(p["mass"][j]), k_r=float(p["k_r"][j]))
+        vj = dataclasses.replace(v, sim_vehicle=alone)
+        vals_j, _, (res_j, _) = _campaign._fly_group(
+            d,
+            vj,
+            m,
+            controller,
+            "pd",
+            sname,
+            scen,
+            "realistic",
+            np.array([j]),
+            rest,
+            x0,
+            sim_seed,
+            keep=True,
+        )
+        np.testing.assert_allclose(res_j.x[0], res.x[j], rtol=0, atol=1e-12)
+        for a, b in zip(vals_j, vals):
+            assert a[0] == pytest.approx(b[j], rel=1e-12, abs=1e-15)
+
+
+@pytest.fixture(scope="module")
+def flagship_campaign():
+    """The flagship at ideal fidelity without turbulence (no random input but the draws),
+    1.5 s flights, a campaign drawing the mass and k_r."""
+    from pathlib import Path
+
+    import workbench as wb
+
+    d = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "flagship.toml")
+    d = pipeline.with_changes(
+        d,
+        {
+            "simulation.fidelity": ["ideal"],
+            "scenarios.recovery.duration": 1.5,
+            "scenarios.recovery.wind.turbulence": 0.0,
+            "requirements": [
+                {"metric": "max_yaw_rate_error", "after": 1.0, "max": 3.0, "fidelity": ["ideal"]},
+                {"metric": "max_saturation_time", "max": 1.0, "fidelity": ["ideal"]},
+                {"metric": "max_abs_roll_pitch", "after": 1.0, "max": 0.02, "fidelity": ["ideal"]},
+            ],
+            "campaign": {
+                "flights": 3,
+                "chunk": 3,
+                "fidelity": ["ideal"],
+                "parameters": {
+                    "mass": {"distribution": "uniform", "low": 0.45, "high": 0.55},
+                    "k_r": {"distribution": "uniform", "low": 1.2e-3, "high": 1.7e-3},
+                },
+            },
+        },
+    )
+    v = pipeline.build_vehicle(d)
+    m = pipeline.build_model(d, v)
+    ctx = pipeline.variant_context(d, "hinf", v, m)
+    return d, v, m, ctx, pipeline.run_variant(ctx)
+
+
+def test_a_campaign_flight_has_the_verification_stages_metrics_on_its_own_plant(
+    flagship_campaign,
+):
+    from workbench.pipeline import _stages
+
+    d, v, m, ctx, vres = flagship_campaign
+    _campaign._remember(d, v, m, {"hinf": (ctx, vres)})
+    controller = _campaign._SETUP[next(iter(_campaign._SETUP))][3]["hinf"][2]
+    root = np.random.SeedSequence(d.simulation.seed, spawn_key=(_campaign.CAMPAIGN_KEY,))
+    sname, scen = _campaign._scenario(d)
+    p, x0, sim_seed = _campaign._chunk_inputs(d, m, scen, 3, _campaign._child(root, 0))
+    out = _campaign.fly_chunk({"design": d.to_dict(), "n": 3}, _campaign._child(root, 0))
+    metric_names = [r.metric for r in d.requirements]
+    working = np.array([True, True, True, False])
+    for j in range(3):
+        # the verification stage flying this flight's vehicle from its initial state
+        dj = pipeline.with_changes(
+            d,
+            {"vehicle.overrides": {"mass": float(p["mass"][j]), "k_r": float(p["k_r"][j])}},
+        )
+        vj = pipeline.build_vehicle(dj)
+        cj = dataclasses_replace(ctx, vehicle=vj)
+        _, fdata, _, res = _stages._fly(
+            dj,
+            m,
+            cj,
+            vres,
+            controller,
+            sname,
+            scen,
+            "ideal",
+            x0[j : j + 1],
+            working,
+            metric_names,
+            _stages._sensors(d.simulation),
+        )
+        pre = f"hinf/{sname}/ideal"
+        r_plant = float(fdata[f"{pre}/r_trim"])
+        # its own spin rate: 6-8 % away from the nominal plant's for these draws
+        assert abs(r_plant / _stages._plant_r_bar(d, m, v.sim_vehicle, "ideal") - 1) > 1e-3
+        for i, r in enumerate(d.requirements):
+            ver = float(fdata[f"{pre}/metric/{r.metric}"][0])
+            camp = float(out[f"metric/hinf/ideal/{i}"][j])
+            assert camp == pytest.approx(ver, rel=1e-9, abs=1e-12), (r.metric, j)
+        # the yaw-rate error after 1 s against the flown plant's r̄, from the run's log
+        ok = res.t >= 1.0 - 1e-12
+        want = float(np.abs(res.x[0, ok, 12] - r_plant).max())
+        assert float(out["metric/hinf/ideal/0"][j]) == pytest.approx(want, rel=1e-9)
+
+
+def dataclasses_replace(obj, **kw):
+    import dataclasses
+
+    return dataclasses.replace(obj, **kw)

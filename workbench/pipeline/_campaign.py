@@ -11,15 +11,22 @@ are the same whichever executor runs it: in this process (default), a process po
 ``Client(address).get_executor()``).  Every variant flies the same draws.
 
 What varies per flight inside one vectorised batch (exactly, through the simulator's
-per-vehicle environment): ``inertia_factor`` (plant inertia ÷ nominal), ``thrust_factor``
+per-vehicle environment): ``mass`` and ``k_r`` (the plant's mass and rotational drag, every
+axis; each flight flies exactly as that vehicle alone would), ``inertia_factor`` (plant
+inertia ÷ nominal), ``thrust_factor``
 (≤ 1: thrust and reaction-torque coefficients k_f, k_m of every rotor ÷ nominal),
 ``wind_speed`` (mean wind along the scenario's wind direction, x when it has none),
 ``turbulence`` (Dryden σ: a unit-σ Dryden process scaled per vehicle),
 ``attitude_noise`` and ``rate_noise`` (band-limited sensor noise added to the measured
 attitude and rates), ``fault_rotor`` and ``fault_time``
-(a rotor lost in flight).  ``mass`` and ``k_r`` change the vehicle model itself: they
-take ``choice`` values and each value is flown as its own batch.  The controllers are
-always the nominal design's: they are not told the draws.
+(a rotor lost in flight; flights that lose different rotors fly as separate batches).
+The controllers are always the nominal design's: they are not told the draws.
+
+A flight's metrics are the verification stage's, on its own plant: the saturation time
+counts both the zero floor and the top speed, and a yaw-rate error is measured against the
+spin rate r̄ of the plant flown (its spinning equilibrium with its drawn mass and k_r:
+r̄ = m g d / k_r scales exactly as m / k_r about the nominal plant's r̄, which the inertia
+and a common k_f, k_m factor leave unchanged).
 
 A chunk returns per-flight metrics only (one value per requirement, the outcome and
 the drawn parameters).  A flight fails a requirement when its metric exceeds the
@@ -139,13 +146,8 @@ class Distribution(Spec):
 
 #: name -> (unit, meaning, allowed (low, high) of the values, choice only)
 PARAMETERS = {
-    "mass": ("kg", "vehicle mass (a vehicle model per value)", (0.0, math.inf), True),
-    "k_r": (
-        "N m s",
-        "body rotational drag, every axis (a vehicle model per value)",
-        (0.0, math.inf),
-        True,
-    ),
+    "mass": ("kg", "vehicle mass", (0.0, math.inf), False),
+    "k_r": ("N m s", "body rotational drag, every axis", (0.0, math.inf), False),
     "inertia_factor": ("-", "plant inertia ÷ nominal", (0.0, math.inf), False),
     "thrust_factor": ("-", "k_f and k_m of every rotor ÷ nominal (at most 1)", (0.0, 1.0), False),
     "wind_speed": (
@@ -193,10 +195,8 @@ class CampaignParameters(Spec):
     ((0.8, 1.0), True)
     """
 
-    mass: Distribution | None = sfield(None, unit="kg", doc=PARAMETERS["mass"][1] + "; choice only")
-    k_r: Distribution | None = sfield(
-        None, unit="N m s", doc=PARAMETERS["k_r"][1] + "; choice only"
-    )
+    mass: Distribution | None = sfield(None, unit="kg", doc=PARAMETERS["mass"][1])
+    k_r: Distribution | None = sfield(None, unit="N m s", doc=PARAMETERS["k_r"][1])
     inertia_factor: Distribution | None = sfield(
         None, unit="-", doc=PARAMETERS["inertia_factor"][1]
     )
@@ -235,7 +235,7 @@ class CampaignParameters(Spec):
                     f"{name}: a normal law needs low and high within [{lo:g}, {hi:g}] "
                     f"(clip bounds), got low = {d.low}, high = {d.high}"
                 )
-            elif a < lo or b > hi or (name == "inertia_factor" and a <= 0):
+            elif a < lo or b > hi or (name in ("inertia_factor", "mass") and a <= 0):
                 errs.append(
                     f"{name}: got values in [{a:g}, {b:g}]; expected within [{lo:g}, {hi:g}]"
                 )
@@ -401,13 +401,18 @@ class _Scaled:
 
 @dataclass(frozen=True)
 class _Factors:
-    """At t = 0: each vehicle's inertia and rotor coefficients scaled by its draw."""
+    """At t = 0: each vehicle's inertia and rotor coefficients scaled by its draw, its own
+    mass and k_r."""
 
     inertia: np.ndarray | None
     thrust: np.ndarray | None
+    mass: np.ndarray | None = None
+    k_r: np.ndarray | None = None
     t: float = 0.0
 
     def apply(self, env) -> None:
+        if self.mass is not None or self.k_r is not None:
+            env.set_body(mass=self.mass, k_r=self.k_r)
         if self.inertia is not None:
             env.inertia_scale[:] = env.inertia_scale * self.inertia
         if self.thrust is not None:
@@ -473,26 +478,29 @@ def _requirements(design, variant, sname, fid):
     return [r for r in _requirements_for(design, variant, sname) if fid in r.fidelity]
 
 
-def _vehicle_for(design, base, mass, k_r):
-    """The simulated vehicle with a drawn mass and k_r (nominal when NaN)."""
-    from ..vehicles import load
+def _r_trim(design, model, vehicle, fid, g, n):
+    """The spin rate r̄ each flight's plant holds (float, or (n, 1) with drawn mass, k_r).
 
-    if math.isnan(mass) and math.isnan(k_r):
-        return base
-    ov = dict(design.vehicle.overrides)
-    if not math.isnan(mass):
-        ov["mass"] = float(mass)
-    if not math.isnan(k_r):
-        ov["k_r"] = float(k_r)
-    if design.model.ignore_limits:
-        ov.update(omega_max=math.inf, thrust_cap=None)
-    return load(design.vehicle.preset, **ov)
+    The verification stage's r̄ of the nominal plant flown, scaled by m / k_r about the
+    yaw axis: the spinning trim balances the weight with thrusts linear in it, and the
+    yaw torque they give against k_r r̄, so r̄ ∝ m / k_r exactly."""
+    from ._stages import _plant_r_bar
+
+    r0 = _plant_r_bar(design, model, vehicle, fid)
+    if model.kind != "rotor_failure" or model.failed_rotor is None:
+        return r0
+    if "mass" not in g and "k_r" not in g:
+        return r0
+    m = g["mass"] if "mass" in g else np.full(n, vehicle.mass)
+    k = g["k_r"] if "k_r" in g else np.full(n, float(vehicle.k_r[2]))
+    with np.errstate(divide="ignore"):
+        return (r0 * (m / vehicle.mass) * (float(vehicle.k_r[2]) / k))[:, None]
 
 
 def _fly_group(
     design, veh, model, controller, ctx_name, sname, scen, fid, idx, p, x0, sim_seed, keep=False
 ):
-    """Fly the flights ``idx`` of a chunk that share one vehicle model and lost rotor."""
+    """Fly the flights ``idx`` of a chunk that share one lost rotor."""
     from ..sim import simulate, vehicle_seed
     from . import _scenarios as sc
     from ._metrics import per_run_metric
@@ -502,19 +510,16 @@ def _fly_group(
     n = len(idx)
     nr = veh.sim_vehicle.n_rotors
     g = {k: v[idx] for k, v in p.items()}
-    vehicle = _vehicle_for(
-        design,
-        veh.sim_vehicle,
-        float(g["mass"][0]) if "mass" in g else math.nan,
-        float(g["k_r"][0]) if "k_r" in g else math.nan,
-    )
+    vehicle = veh.sim_vehicle
     working = np.ones(nr, bool)
     if model.failed_rotor is not None:
         working[model.failed_rotor - 1] = False
     for f in scen.faults:
         if f.kind == "rotor_loss":
             working[f.rotor - 1] = False
-    faults = [_Factors(g.get("inertia_factor"), g.get("thrust_factor"))]
+    faults = [
+        _Factors(g.get("inertia_factor"), g.get("thrust_factor"), g.get("mass"), g.get("k_r"))
+    ]
     faults += sc.faults(scen, model.failed_rotor)
     if "fault_rotor" in g:
         rotor = int(g["fault_rotor"][0])
@@ -555,7 +560,8 @@ def _fly_group(
         valid=res.valid,
         ok=res.ok,
         u_max=res.u_max,
-        r_trim=model.r_bar,
+        u_min=res.u_min,
+        r_trim=_r_trim(design, model, vehicle, fid, g, n),
         working=working,
         p_ref=r_log[:, :3],
         yaw_ref=r_log[:, 9],
@@ -627,12 +633,10 @@ def _chunk_inputs(design, model, scen, n, seed):
 
 
 def _groups(p, n):
-    """Index arrays of the flights that share a vehicle model and a lost rotor."""
-    keys = [k for k in ("mass", "k_r", "fault_rotor") if k in p]
-    if not keys:
+    """Index arrays of the flights that lose the same rotor (all of them without one)."""
+    if "fault_rotor" not in p:
         return [np.arange(n)]
-    table = np.column_stack([p[k] for k in keys])
-    _, inv = np.unique(table, axis=0, return_inverse=True)
+    _, inv = np.unique(p["fault_rotor"], return_inverse=True)
     return [np.flatnonzero(inv.ravel() == j) for j in range(inv.max() + 1)]
 
 
