@@ -445,3 +445,29 @@ def dataclasses_replace(obj, **kw):
     import dataclasses
 
     return dataclasses.replace(obj, **kw)
+
+
+def test_a_mass_range_across_the_hover_limit_fails_at_the_computable_rate():
+    # hover needs k_f Σ Ω² = m g: every rotor at Ω_max = 2500 rad/s carries m* = 4 k_f Ω_max² / g
+    # (0.0586 kg); a heavier flight commands more than Ω_max, so the failure rate of
+    # "max_rotor_command after 3 s <= 2500 rad/s" over m ~ U(0.03, 0.075) is (0.075 − m*) / 0.045
+    cf = load("crazyflie21")
+    rotor = cf.rotors[0]
+    m_star = len(cf.rotors) * rotor.k_f * rotor.omega_max**2 / cf.g
+    lo, hi = 0.03, 0.075
+    true_rate = (hi - m_star) / (hi - lo)  # 0.364
+    d = _design(
+        flights=400,
+        chunk=200,
+        parameters={"mass": {"distribution": "uniform", "low": lo, "high": hi}},
+    )
+    c = _fly(d)
+    row = c.summary("pd", "ideal")["requirements"][0]
+    assert row["n"] == 400
+    assert row["wilson"][0] <= true_rate <= row["wilson"][1]
+    assert row["clopper_pearson"][0] <= true_rate <= row["clopper_pearson"][1]
+    mass = c.data["param/mass"]
+    failed = ~(c.data["pd/ideal/metric/0"] <= 2500.0)
+    clear = np.abs(mass - m_star) > 0.01 * m_star
+    assert np.array_equal(failed[clear], (mass > m_star)[clear])
+    assert row["worst"]["reflown_value"] == row["worst"]["value"]
