@@ -16,6 +16,8 @@ Cases (10 s of closed-loop Crazyflie hover in wind unless noted):
 
 (b2) (b) with the RK4 kernel spread over numba threads (``Model.step(parallel=True)``; the
     simulator's default is serial).
+(b3) the N = 1000 vehicles of (b), same seeds, as two batches of 500 flown at once in two
+    threads of this process (the numba kernels release the GIL); checked to end where (b) does.
 (b10k) (b) for N = 10,000 (``--big-duration`` simulated seconds, one run).
 
 Prints, per case, the wall time and the process CPU time (all threads) of the fastest of
@@ -30,7 +32,9 @@ Usage: ``python benchmarks/bench_sim.py [--repeat 3] [--duration 10] [--big-dura
 from __future__ import annotations
 
 import argparse
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -38,7 +42,7 @@ import workbench.dynamics._model as _model
 from workbench.controllers.pd import CascadedPD
 from workbench.dynamics import Model
 from workbench.dynamics.disturbances import ConstantWind, DrydenTurbulence
-from workbench.sim import Fidelity, simulate
+from workbench.sim import Fidelity, simulate, vehicle_seed
 from workbench.vehicles import load
 
 
@@ -57,7 +61,7 @@ def best_of(fn, repeat):
 
 # ----------------------------------------------------------------------------- workbench
 def workbench_case(n, duration, repeat, turbulence=False, threads=False):
-    """((wall, cpu), vehicle-steps, max |position| at the end)."""
+    """((wall, cpu), vehicle-steps, (N, 3) positions at the end)."""
     saved = _model.PARALLEL_MIN_N
     _model.PARALLEL_MIN_N = 1 if threads else None
     try:
@@ -66,11 +70,11 @@ def workbench_case(n, duration, repeat, turbulence=False, threads=False):
         _model.PARALLEL_MIN_N = saved
 
 
-def _workbench_case(n, duration, repeat, turbulence):
+def _workbench_case(n, duration, repeat, turbulence, split=1):
     cf = load("crazyflie21")
     model = Model(cf)
 
-    def run(d=duration):
+    def one(d, idx):
         wind = [ConstantWind([0.005, 0.0, 0.0])]
         if turbulence:
             wind.append(
@@ -79,18 +83,33 @@ def _workbench_case(n, duration, repeat, turbulence):
         return simulate(
             model,
             CascadedPD(cf, rate_hz=500.0),
-            model.hover_state(n),
+            model.hover_state(len(idx)),
             d,
             fidelity=Fidelity.realistic(),
             disturbances=wind,
-            seed=1,
+            seed=1 if split == 1 else [vehicle_seed(1, i) for i in idx],
             decimate=10,
         )
 
+    def run(d=duration):
+        if split == 1:
+            r = one(d, range(n))
+            return r.outcome, r.x[:, -1, :3]
+        # the same N vehicles (same seeds) as ``split`` batches flown at once in threads
+        parts = np.array_split(np.arange(n), split)
+        with ThreadPoolExecutor(split) as ex:
+            rs = list(ex.map(lambda idx: one(d, idx), parts))
+        return sum((r.outcome for r in rs), ()), np.concatenate([r.x[:, -1, :3] for r in rs])
+
     run(0.02)  # JIT warm-up (numba caches to disk as well)
-    wall, r = best_of(run, repeat)
-    assert all(o.value == "ok" for o in r.outcome), r.messages()[:3]
-    return wall, n * int(round(duration / 1e-3)), float(np.abs(r.x[:, -1, :3]).max())
+    wall, (outcome, end) = best_of(run, repeat)
+    assert all(o.value == "ok" for o in outcome), outcome[:3]
+    return wall, n * int(round(duration / 1e-3)), end
+
+
+def split_case(n, duration, repeat, split=2):
+    """(b3): the N vehicles of (b) as ``split`` batches in threads of this process."""
+    return _workbench_case(n, duration, repeat, False, split=split)
 
 
 # ----------------------------------------------------------------------------- rotorpy
@@ -297,10 +316,12 @@ def main(argv=None):
 
     ta, sa, _ = workbench_case(1, T, args.repeat)
     rows.append(("(a) workbench, N=1, realistic, 1 kHz / 500 Hz, steady wind", 1, T, ta, sa))
-    tb, sb, _ = workbench_case(1000, T, args.repeat)
+    tb, sb, end_b = workbench_case(1000, T, args.repeat)
     rows.append(("(b) workbench, N=1000, same", 1000, T, tb, sb))
     tb2, sb2, _ = workbench_case(1000, T, args.repeat, threads=True)
     rows.append(("(b2) as (b), RK4 kernel on numba threads", 1000, T, tb2, sb2))
+    tb3, sb3, end3 = split_case(1000, T, args.repeat)
+    rows.append(("(b3) as (b), two batches of 500 in two threads", 1000, T, tb3, sb3))
     ta2, sa2, _ = workbench_case(1, T, args.repeat, turbulence=True)
     rows.append(("(a') as (a) + Dryden turbulence sampled at 500 Hz", 1, T, ta2, sa2))
     tbt, sbt, _ = workbench_case(1000, T, args.repeat, turbulence=True)
@@ -338,8 +359,11 @@ def main(argv=None):
     )
     print(
         f"  batch >= 5e6 vehicle-steps/s closed loop: (b) {vb:.2e} [{'met' if vb >= 5e6 else 'NOT met'}],"
-        f" (b2) threads {vb2:.2e} [{'met' if vb2 >= 5e6 else 'NOT met'}]"
-        f"   (per CPU s: {sb / tb[1]:.2e}, {sb2 / tb2[1]:.2e})"
+        f" (b2) threads {vb2:.2e} [{'met' if vb2 >= 5e6 else 'NOT met'}],"
+        f" (b3) two batches in threads {sb3 / tb3[0]:.2e} [{'met' if sb3 / tb3[0] >= 5e6 else 'NOT met'}]"
+        f"   (per CPU s: {sb / tb[1]:.2e}, {sb2 / tb2[1]:.2e}, {sb3 / tb3[1]:.2e});"
+        f" (b3) flies the vehicles of (b) exactly: {bool(np.array_equal(end_b, end3))};"
+        f" (b3)/(b) wall {tb[0] / tb3[0]:.2f}x, load average {os.getloadavg()[0]:.1f}"
     )
     if rp is not None:
         vc = sc / tc[0]

@@ -91,41 +91,56 @@ class Flyer:
         scen = d.scenarios["recovery"]
         return self.sc.initial_states(self.sim.seed, scen, self.model.trim_state, self.model.r_bar)
 
-    def fly(self, n, chunk, x0=None, compiled=True):
-        """Per-flight metrics (n, 2) and the physics steps flown."""
-        from workbench.sim import Bounds, simulate, vehicle_seed
-
+    def fly(self, n, chunk, x0=None, compiled=True, threads=1):
+        """Per-flight metrics (n, 2) and the physics steps flown; with ``threads`` > 1 the
+        chunks are flown that many at a time in threads of this process (the numba kernels
+        release the GIL)."""
         x0 = self.initial_states(n) if x0 is None else x0
         out = np.empty((n, 2))
-        decimate = max(1, int(round(self.sim.physics_hz / self.sim.log_hz)))
-        for a in range(0, n, chunk):
+        starts = list(range(0, n, chunk))
+
+        def one(a):
             b = min(n, a + chunk)
-            ctrl = self.controller()
-            ctrl._compiled = compiled
-            res = simulate(
-                self.ctx.vehicle.sim_vehicle,
-                ctrl,
-                x0[a:b],
-                self.duration,
-                dt=1.0 / self.sim.physics_hz,
-                fidelity=self.fid,
-                ref=self.ref,
-                disturbances=self.sc.disturbances(self.scen),
-                faults=self.sc.faults(self.scen, self.model.failed_rotor),
-                sensors=self.sensors,
-                seed=[vehicle_seed(self.sim.seed, i) for i in range(a, b)],
-                decimate=decimate,
-                bounds=Bounds(box_lo=(-self.sim.box,) * 3, box_hi=(self.sim.box,) * 3),
-            )
-            q = res.x[:, :, 6:10]
-            tilt = np.arccos(np.clip(1.0 - 2.0 * (q[..., 1] ** 2 + q[..., 2] ** 2), -1.0, 1.0))
-            late = res.t >= 2.0
-            out[a:b, 0] = tilt[:, late].max(axis=1)
-            later = res.t >= 3.0
-            out[a:b, 1] = np.abs(res.x[:, later, 12] - self.model.r_bar).max(axis=1)
-            del res
+            out[a:b] = self._chunk(a, b, x0, compiled)
+
+        if threads > 1:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(threads) as ex:
+                list(ex.map(one, starts))
+        else:
+            for a in starts:
+                one(a)
         steps = n * int(round(self.duration * self.sim.physics_hz))
         return out, steps
+
+    def _chunk(self, a, b, x0, compiled):
+        from workbench.sim import Bounds, simulate, vehicle_seed
+
+        decimate = max(1, int(round(self.sim.physics_hz / self.sim.log_hz)))
+        ctrl = self.controller()
+        ctrl._compiled = compiled
+        res = simulate(
+            self.ctx.vehicle.sim_vehicle,
+            ctrl,
+            x0[a:b],
+            self.duration,
+            dt=1.0 / self.sim.physics_hz,
+            fidelity=self.fid,
+            ref=self.ref,
+            disturbances=self.sc.disturbances(self.scen),
+            faults=self.sc.faults(self.scen, self.model.failed_rotor),
+            sensors=self.sensors,
+            seed=[vehicle_seed(self.sim.seed, i) for i in range(a, b)],
+            decimate=decimate,
+            bounds=Bounds(box_lo=(-self.sim.box,) * 3, box_hi=(self.sim.box,) * 3),
+        )
+        out = np.empty((b - a, 2))
+        q = res.x[:, :, 6:10]
+        tilt = np.arccos(np.clip(1.0 - 2.0 * (q[..., 1] ** 2 + q[..., 2] ** 2), -1.0, 1.0))
+        out[:, 0] = tilt[:, res.t >= 2.0].max(axis=1)
+        out[:, 1] = np.abs(res.x[:, res.t >= 3.0, 12] - self.model.r_bar).max(axis=1)
+        return out
 
 
 def _peak_rss_mb():
@@ -149,13 +164,17 @@ def case_flights(args):
     legacy = args.legacy
     if legacy:
         eng._LEGACY_NOISE = True
+    threads = int(args.threads[0])
+    load = os.getloadavg()[0]
     wall, cpu, (m, steps) = _timed(
-        lambda: flyer.fly(args.n, args.chunk, x0=x0, compiled=not legacy)
+        lambda: flyer.fly(args.n, args.chunk, x0=x0, compiled=not legacy, threads=threads)
     )
     return {
         "n": args.n,
         "chunk": args.chunk,
         "legacy": legacy,
+        "threads": threads,
+        "load": load,
         "wall": wall,
         "cpu": cpu,
         "steps": steps,
@@ -268,7 +287,9 @@ CASES = {
 }
 
 
-def _subprocess(case, args, **extra):
+def _subprocess(case, args, before=None, **extra):
+    """Run a case in a fresh process; with ``before``, on the checkout at that path (its
+    ``workbench`` first on the path), this script's own driver code."""
     cmd = [sys.executable, __file__, "--run-case", case, "--duration", str(args.duration)]
     cmd += ["--chunk", str(extra.get("chunk", args.chunk))]
     for k, v in extra.items():
@@ -276,6 +297,8 @@ def _subprocess(case, args, **extra):
             continue
         cmd += [f"--{k}"] if v is True else ([] if v is False else [f"--{k}", str(v)])
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
+    if before is not None:
+        env["PYTHONPATH"] = str(Path(before).resolve())
     out = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
     if out.returncode != 0:
         raise RuntimeError(f"case {case} failed:\n{out.stderr[-3000:]}")
@@ -292,6 +315,19 @@ def main(argv=None):
     ap.add_argument("--run-case", choices=list(CASES), help=argparse.SUPPRESS)
     ap.add_argument("--n", type=int, default=1000, help=argparse.SUPPRESS)
     ap.add_argument("--legacy", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument(
+        "--threads",
+        type=int,
+        nargs="+",
+        default=[1, 2],
+        help="flights: chunks flown this many at a time in threads of one process",
+    )
+    ap.add_argument(
+        "--before",
+        metavar="PATH",
+        help="flights: also fly N = 1000 on the checkout at PATH (e.g. a git worktree of an "
+        "older commit) as the baseline of the per-flight cost",
+    )
     args = ap.parse_args(argv)
     if args.run_case:
         print(json.dumps(CASES[args.run_case](args)))
@@ -326,36 +362,61 @@ def main(argv=None):
             "(each N in a fresh process)"
         )
         print(
-            f"{'N':>7} {'config':>10} {'wall s':>8} {'cpu s':>8} {'cpu ms/flight':>14} "
-            f"{'veh-steps/cpu s':>16} {'peak RSS MB':>12}"
+            f"{'N':>7} {'config':>12} {'threads':>7} {'load':>5} {'wall s':>8} {'cpu s':>8} "
+            f"{'cpu ms/flight':>14} {'wall ms/flight':>15} {'veh-steps/cpu s':>16} {'peak RSS MB':>12}"
         )
-        base = _subprocess("flights", args, n=1000, legacy=True)
+        base = _subprocess("flights", args, n=1000, legacy=True, threads=1)
+        base["config"] = "former"
         rows = [base]
+        before = None
+        if args.before:
+            before = _subprocess("flights", args, before=args.before, n=1000, threads=1)
+            before["config"] = "before"
+            rows.append(before)
         ns = [1000, 10000] + ([args.max_flights] if args.max_flights > 10000 else [])
-        for n in ns:
-            if n > args.max_flights:
-                continue
-            rows.append(_subprocess("flights", args, n=n))
+        for th in args.threads:
+            for n in ns:
+                if n > args.max_flights:
+                    continue
+                r = _subprocess("flights", args, n=n, threads=th)
+                r["config"] = "now"
+                rows.append(r)
         for r in rows:
             print(
-                f"{r['n']:>7} {'former' if r['legacy'] else 'now':>10} {r['wall']:>8.2f} "
-                f"{r['cpu']:>8.2f} {1e3 * r['cpu'] / r['n']:>14.3f} {r['steps'] / r['cpu']:>16.3e} "
-                f"{r['rss_mb']:>12.0f}"
+                f"{r['n']:>7} {r['config']:>12} {r.get('threads', 1):>7} {r.get('load', 0):>5.1f} "
+                f"{r['wall']:>8.2f} {r['cpu']:>8.2f} {1e3 * r['cpu'] / r['n']:>14.3f} "
+                f"{1e3 * r['wall'] / r['n']:>15.3f} {r['steps'] / r['cpu']:>16.3e} {r['rss_mb']:>12.0f}"
             )
-        now = [r for r in rows if not r["legacy"]]
+        now = [r for r in rows if r["config"] == "now"]
+        one = [r for r in now if r["threads"] == 1] or now
         same = base["metrics_head"] == now[0]["metrics_head"]
-        per = [r["cpu"] / r["n"] for r in now]
+        per = [r["cpu"] / r["n"] for r in one]
         print(
-            f"ratio former/now at N = 1000 (CPU): {base['cpu'] / now[0]['cpu']:.2f}x; "
-            f"per-flight CPU cost from N = {now[0]['n']} to {now[-1]['n']}: "
+            f"ratio former/now at N = 1000 (CPU): {base['cpu'] / one[0]['cpu']:.2f}x; "
+            f"per-flight CPU cost from N = {one[0]['n']} to {one[-1]['n']}: "
             f"{per[-1] / per[0]:.2f}x (flat within 20 %: {'yes' if abs(per[-1] / per[0] - 1) <= 0.2 else 'no'})"
         )
-        big = [r for r in now if r["n"] == 10000]
-        if big:
-            b = big[0]
+        if before is not None:
             print(
-                f"10,000 flights: {b['wall']:.1f} s wall, {b['cpu']:.1f} s CPU (target <= 15 s), "
-                f"peak RSS {b['rss_mb']:.0f} MB (target <= 1024 MB)"
+                f"ratio before/now at N = 1000, one thread (CPU): {before['cpu'] / one[0]['cpu']:.2f}x "
+                f"(wall {before['wall'] / one[0]['wall']:.2f}x); same metrics: "
+                f"{before['metrics_head'] == one[0]['metrics_head']}"
+            )
+        big_n = max(r["n"] for r in now)  # several chunks, so that threads have work to share
+        for th in args.threads:
+            t1 = [r for r in now if r["threads"] == 1 and r["n"] == big_n]
+            tk = [r for r in now if r["threads"] == th and r["n"] == big_n]
+            if th > 1 and t1 and tk:
+                print(
+                    f"{th} threads against 1 at N = {big_n}: wall {t1[0]['wall'] / tk[0]['wall']:.2f}x, "
+                    f"CPU {tk[0]['cpu'] / t1[0]['cpu']:.2f}x the one-thread CPU; same metrics: "
+                    f"{t1[0]['metrics_head'] == tk[0]['metrics_head']}"
+                )
+        for b in (r for r in now if r["n"] == 10000):
+            print(
+                f"10,000 flights, {b['threads']} thread(s): {b['wall']:.1f} s wall, {b['cpu']:.1f} s "
+                f"CPU (target <= 15 s wall), peak RSS {b['rss_mb']:.0f} MB (target <= 1024 MB), "
+                f"load average {b['load']:.1f} at its start"
             )
         print(
             f"first flights' metrics identical in both configurations: {same} "
