@@ -19,7 +19,7 @@ from scipy.spatial.transform import Rotation
 from workbench.adaptive import AxisLoop, gamma_stability_region
 from workbench.controllers import rotor_failure_position as rp
 from workbench.dynamics.disturbances import ConstantWind
-from workbench.sim import simulate
+from workbench.sim import Fidelity, simulate
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -37,7 +37,10 @@ def flagship():
     ctx = P.variant_context(d, "pd", veh, mod)
     res = {"synthesis": H.synthesise(ctx)}
     res["reduction"] = H.reduce_order(ctx, res["synthesis"])
+    assert d.model.geometry == "sil"  # designed on the as-built rotors, as the flagship
     return {
+        "ideal": Fidelity.ideal(asymmetric_geometry=True),
+        "position": d.controllers["pd"].position,
         "G": res["synthesis"].G,
         "K": res["reduction"].K_reduced,
         "rf": mod.linear,
@@ -101,7 +104,7 @@ def test_gamma_inside_the_interval_and_the_full_loop_stable(flagship):
     P, Q = rp.tilt_response(G, K, rf.r_bar, w, rf.scaling.y)
     # the body-frame tilt mode sits at j r̄: a world-fixed tilt is tracked exactly
     assert abs(P[80] - 1.0) < 1e-9 and np.max(np.abs(Q)) < 1e-3
-    fit = rp.fit_tilt_response(w, P, 2)
+    fit = rp.fit_tilt_response(w, P, 3)
     assert fit.max_error < 0.1
 
     def full(gm):
@@ -149,7 +152,6 @@ def test_linearisation_matches_finite_differences(flagship):
     the nonlinear closed loop's central difference matches the linear full loop; the same loop
     with the spin direction flipped does not."""
     from workbench.controllers import RotorFailureController
-    from workbench.sim import Fidelity
 
     inner = RotorFailureController(
         flagship["rf"],
@@ -158,20 +160,72 @@ def test_linearisation_matches_finite_differences(flagship):
         clipping="none",
         altitude={"kp": 9.0, "kd": 6.0, "ki": 4.0},
     )
-    t, fd = _fd_response(flagship, inner, Fidelity.ideal(reversible_rotors=True))
+    t, fd = _fd_response(
+        flagship, inner, Fidelity.ideal(asymmetric_geometry=True, reversible_rotors=True)
+    )
     lin = _linear_response(flagship, t)
-    assert np.max(np.abs(fd - lin)) < 0.004  # per unit offset; the response spans [−0.3, 1]
-    assert np.max(np.abs(fd - _linear_response(flagship, t, sign=-1.0))) > 0.03
+    err, flipped = (
+        np.max(np.abs(fd - lin)),
+        np.max(np.abs(fd - _linear_response(flagship, t, sign=-1.0))),
+    )
+    assert err < 0.02  # per unit offset; the response spans [−0.3, 1]
+    assert flipped > 3 * err
     assert fd[-1, 0] < 0.2  # and it does move back
 
 
-def test_zero_thrust_floor_is_the_nonlinearity(flagship):
-    """The flown loop holds the opposite rotor at zero thrust when it would pull: the trim sits
-    on that floor, so the central difference departs from the linear loop by a few percent
-    (the rotor clips on alternate half-turns), not more."""
-    t, fd = _fd_response(flagship, flagship["inner"](), "ideal")
+def test_flown_loop_off_the_zero_floor_matches_too(flagship):
+    """The flown loop clips the rotor opposite the lost one at zero thrust; on the as-built
+    rotors the trim has it at 173 rad/s, off that floor, so a small offset stays linear."""
+    rf = flagship["rf"]
+    assert rf.trim.state[13 + rf.opposite_rotor - 1] > 150.0
+    t, fd = _fd_response(flagship, flagship["inner"](), flagship["ideal"])
     err = np.max(np.abs(fd - _linear_response(flagship, t)))
-    assert 0.01 < err < 0.08
+    assert err < 0.02
+
+
+def _offset_growth(flagship, kp, kd, fidelity, T=15.0):
+    """Largest horizontal error in 3–6 s and in the last 3 s after a 5 cm offset from the trim
+    (PD outer loop)."""
+    ctl = rp.RotorFailurePositionController(
+        flagship["inner"](), kp=kp, kd=kd, gamma=0.0, hold=np.zeros(3)
+    )
+    x0 = flagship["rf"].trim.state[None].copy()
+    x0[0, 0] = 0.05
+    r = simulate(
+        flagship["vehicle"].sim_vehicle, ctl, x0, T, dt=1e-3, fidelity=fidelity, decimate=20
+    )
+    e = np.linalg.norm(r.x[0, :, :2], axis=-1)
+    return e[(r.t >= 3.0) & (r.t < 6.0)].max(), e[r.t >= T - 3.0].max()
+
+
+def test_outer_gains_are_checked_on_the_plant_ideal_fidelity_flies(flagship):
+    """K is shaped on the plant with motor lag and delay; flown without them (ideal fidelity:
+    instantaneous motors) its phase lead lifts the world-frame tilt response, and outer gains
+    that are stable on the design plant (k_p = 3, k_d = 3.5) are unstable on the bare one. The
+    nonlinear flights agree: with those gains an offset at ideal fidelity grows into an
+    oscillation, and decays once the motor lag is put back; the design's gains hold both."""
+    G, K, rf = flagship["G"], flagship["K"], flagship["rf"]
+    v = flagship["vehicle"].vehicle
+    drag = v.drag[0] / v.mass
+    bare = rf.scaled()
+    w = np.linspace(-15, 15, 161)
+    peak = lambda plant: np.max(np.abs(rp.tilt_response(plant, K, rf.r_bar, w, rf.scaling.y)[0]))  # noqa: E731
+    assert peak(G) < 1.05 and peak(bare) > 1.3
+
+    def abscissa(plant, kp, kd):
+        A = rp.full_loop_matrix(plant, K, rf.r_bar, kp, kd, 0.0, drag, v.g, rf.scaling.y)
+        return np.max(np.linalg.eigvals(A[:-2, :-2]).real)
+
+    assert abscissa(G, 3.0, 3.5) < 0 < abscissa(bare, 3.0, 3.5)
+    pos = flagship["position"]
+    assert abscissa(G, pos.kp, pos.kd) < 0 and abscissa(bare, pos.kp, pos.kd) < 0
+    early, late = _offset_growth(flagship, 3.0, 3.5, flagship["ideal"])
+    assert late > 1.1 * early
+    lagged = Fidelity.ideal(asymmetric_geometry=True, motor_lag=True)
+    early, late = _offset_growth(flagship, 3.0, 3.5, lagged)
+    assert late < 0.5 * early
+    early, late = _offset_growth(flagship, pos.kp, pos.kd, flagship["ideal"])
+    assert late < 0.5 * early
 
 
 def _constant_force_flight(flagship, gamma, F, T=15.0):

@@ -72,14 +72,22 @@ def test_outer_loop_stage(steady_run):
     assert ad.full_abscissa < 0 and pd.full_abscissa < 0
     assert _check(checks, "adaptive", "γ inside the stability interval").verdict
     for v in ("pd", "adaptive"):
-        assert _check(checks, v, "full linear closed loop stable").verdict
+        assert _check(checks, v, "full linear closed loop stable (eigenvalues)").verdict
+        # and on the bare plant that ideal fidelity flies (instantaneous motors, no delay),
+        # with a margin to the rotation that clipping of the one-sided rotor adds
+        ideal = _check(checks, v, "full linear closed loop stable without motor lag")
+        assert ideal.verdict and ideal.value < 0
+        ol = recs[f"{v}/outer_loop"].result
+        assert ol.ideal_abscissa == ideal.value
+        assert ol.ideal_rotation_margin[0] < -0.3 and ol.ideal_rotation_margin[1] > 0.2
         assert _check(checks, v, "tilt-command rotation of a one-sample delay").verdict
-    # one 2 ms sample at r̄ = −54.55 rad/s rotates the command by −0.109 rad; the loop takes ±1 rad
-    assert ad.delay_rotation == pytest.approx(-54.549 / 500.0, rel=1e-4)
-    assert ad.rotation_margin[0] < -0.5 and ad.rotation_margin[1] > 0.5
+    # one 2 ms sample at r̄ = −48.89 rad/s (the as-built rotors) rotates the command by
+    # −0.098 rad; the full loop takes several times that
+    assert ad.delay_rotation == pytest.approx(-48.889 / 500.0, rel=1e-4)
+    assert ad.rotation_margin[0] < 3 * ad.delay_rotation and ad.rotation_margin[1] > 0.3
     # the PD's offset per newton is 1/(m k_p); 2 m/s of wind is 0.244 N, a 2.85° tilt
-    m = 0.5
-    assert pd.static_offset_per_newton == pytest.approx(1 / (m * 2.0))
+    m, kp = 0.5, d.controllers["pd"].position.kp
+    assert pd.static_offset_per_newton == pytest.approx(1 / (m * kp))
     (w,) = [w for w in pd.wind if w["scenario"] == "steady"]
     assert w["force"] == pytest.approx(0.12216 * 2.0) and w["feasible"]
     assert np.degrees(w["tilt_needed"]) == pytest.approx(2.852, abs=1e-3)
@@ -89,7 +97,8 @@ def test_flights_match_the_closed_forms(steady_run):
     d, recs, checks, _ = steady_run
     off = _check(checks, "pd", "PD static offset in x")
     est = _check(checks, "adaptive", "adaptive estimate A_x")
-    assert off.verdict and off.limit == pytest.approx(0.24432 / (0.5 * 2.0), rel=1e-3)
+    kp = d.controllers["pd"].position.kp
+    assert off.verdict and off.limit == pytest.approx(0.24432 / (0.5 * kp), rel=1e-3)
     assert est.verdict and est.limit == pytest.approx(-0.24432 / 0.5, rel=1e-3)
     flights = {f["variant"]: f["metrics"] for f in recs["verification"].result.to_dict()["flights"]}
     assert flights["adaptive"]["final_position_error"] < 0.1

@@ -7,7 +7,8 @@ Stages per variant: the three of ``hinf_loopsyn`` (``synthesis``, ``reduction``,
 tilt response P_w(s) and its low-order fit, the γ analysis on the reduced outer loop (double
 integrator × fit, largest decay rate inside the exact stability interval, as the hover PD's
 "auto"), the eigenvalue check of the full linear closed loop at that γ (time-invariant in the
-frame that spins with the body), the PD's static offset per newton and the tilt the vehicle
+frame that spins with the body) on the design plant and on the bare plant that ideal fidelity
+flies (no motor lag, no delay), the PD's static offset per newton and the tilt the vehicle
 needs against each scenario's steady wind.  Flown as
 :class:`~workbench.controllers.rotor_failure_position.RotorFailurePositionController`
 around the inner loop that ``hinf_loopsyn`` flies.
@@ -90,6 +91,10 @@ class OuterLoopResult(Result):
     p_fit: np.ndarray  # (2, m)
     check_list: tuple = live(())
     analysis: Any = live()
+    # the same full loop on the plant without motor lag and delay (what ideal fidelity flies):
+    # max Re λ, 1/s, and its rotation margin (NaN, () when the design plant has no actuators)
+    ideal_abscissa: float = math.nan
+    ideal_rotation_margin: tuple = ()
 
     def checks(self) -> tuple:
         return self.check_list
@@ -98,6 +103,57 @@ class OuterLoopResult(Result):
 def _drag(ctx) -> float:
     v = ctx.vehicle.vehicle
     return float(np.asarray(getattr(v, "drag", np.zeros(3)), float)[0]) / float(v.mass)
+
+
+def _ideal_plant_loop(ctx, K, gamma, adaptive, checks) -> tuple:
+    """The full linear loop on the bare plant (no motor lag, no delay), which ideal fidelity
+    flies: K was shaped on the plant with actuators and, flown without the motor lag, its
+    phase lead lifts the world-frame tilt response (|P_w| up to 1.5 near −4 rad/s for the
+    as-built rotors' design), so outer gains that are stable on the design plant can be
+    unstable there.  Appends a certificate to ``checks``; returns (max Re λ, rotation margin).
+    """
+    from ...controllers import rotor_failure_position as rp
+
+    if ctx.model.actuator is None:
+        return math.nan, ()
+    pos, rf, v = ctx.spec.position, ctx.model.linear, ctx.vehicle.vehicle
+    g, drag = float(v.g), _drag(ctx)
+
+    def bare(d):
+        A = rp.full_loop_matrix(
+            ctx.model.scaled, K, rf.r_bar, pos.kp, pos.kd, gamma, drag, g, rf.scaling.y, rotation=d
+        )
+        return A if adaptive else A[:-2, :-2]
+
+    ab = _abscissa_of(bare(0.0))
+    margin = rp.rotation_margin(bare) if ab < 0 else ()
+    checks.append(
+        Check(
+            "full linear closed loop stable without motor lag and delay (ideal fidelity)",
+            "certificate",
+            bool(ab < 0),
+            ab,
+            0.0,
+            "1/s",
+            "<",
+            "",
+            ctx.name,
+            "",
+            f"max Re λ of the bare plant (instantaneous motors, no delay, as flown at ideal "
+            f"fidelity) with the reduced K and the outer loop (k_p = {pos.kp:g}, "
+            f"k_d = {pos.kd:g}, γ = {gamma:.4g})"
+            + (
+                f"; stable for tilt-command rotations in ({margin[0]:.3g}, {margin[1]:.3g}) rad"
+                if margin
+                else ""
+            ),
+        )
+    )
+    return ab, tuple(float(x) for x in margin)
+
+
+def _abscissa_of(A) -> float:
+    return float(np.max(np.linalg.eigvals(A).real))
 
 
 def outer_loop(ctx, synthesis, reduction) -> OuterLoopResult:
@@ -177,6 +233,7 @@ def outer_loop(ctx, synthesis, reduction) -> OuterLoopResult:
 
     margin = rp.rotation_margin(rotated)
     delay_rot = float(rf.r_bar / ctx.spec.rate_hz)
+    ideal_abs, ideal_margin = _ideal_plant_loop(ctx, K, gamma, adaptive, checks)
     checks.append(
         Check(
             "tilt-command rotation of a one-sample delay inside the full loop's margin",
@@ -237,6 +294,8 @@ def outer_loop(ctx, synthesis, reduction) -> OuterLoopResult:
         full_region=tuple(a.full_region),
         rotation_margin=tuple(float(x) for x in margin),
         delay_rotation=delay_rot,
+        ideal_abscissa=ideal_abs,
+        ideal_rotation_margin=ideal_margin,
         static_offset_per_newton=0.0 if adaptive else per_n,
         wind=tuple(wind),
         description=desc,

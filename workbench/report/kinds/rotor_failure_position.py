@@ -87,6 +87,14 @@ def _outer(run, v, ol) -> list:
             _intervals([ol["rotation_margin"]]) if ol.get("rotation_margin") else "—",
         ),
         ("rotation of a one-sample delay, r̄/rate (rad)", ol.get("delay_rotation")),
+        (
+            "max Re λ, full loop without motor lag and delay (ideal fidelity) (1/s)",
+            ol.get("ideal_abscissa", math.nan),
+        ),
+        (
+            "tilt-command rotation it tolerates (rad)",
+            _intervals([ol["ideal_rotation_margin"]]) if ol.get("ideal_rotation_margin") else "—",
+        ),
         ("fit order, max |P_w − fit|", f"{ol.get('fit_order')}, {fmt(ol.get('fit_max_error'))}"),
         ("max |Q| (rotation-variant part)", ol.get("q_max")),
         ("PD static offset (m per N)", ol.get("static_offset_per_newton")),
@@ -97,7 +105,8 @@ def _outer(run, v, ol) -> list:
             "with the fit of the closed inner loop's world-frame tilt response — as the largest "
             "decay rate inside its exact stability interval; the full linear closed loop (design "
             "plant with actuators, reduced K and outer loop, time-invariant in the frame spinning "
-            "with the body) is checked by its eigenvalues."
+            "with the body) is checked by its eigenvalues, on the design plant and on the bare "
+            "plant (instantaneous motors, no delay) that ideal fidelity flies."
         ),
         Table(("quantity", "value"), tuple(rows), cls="outer-loop", numeric=(False, True)),
         _tilt_figure(run, v),
