@@ -6,11 +6,11 @@ one process: (nominal) every vehicle with the model's mass and k_r, the scalar p
 alternative without per-vehicle parameters, one ``Model`` per drawn vehicle stepped alone,
 as a campaign had to fly a continuous mass or k_r draw. Prints the fastest of ``--repeat``
 runs of each (process CPU time; the kernel is serial), vehicle-steps per CPU second and the
-ratios, and checks the per-vehicle batch equals the single-vehicle models to the last bit.
+ratios (of the best and of the median run), and checks the per-vehicle batch equals the single-vehicle models to the last bit.
 JIT compilation is excluded (a warm-up call first). Not a test: numbers depend on the
 machine and its load.
 
-Usage: ``python benchmarks/bench_vehicle_params.py [--n 1000] [--steps 500] [--repeat 5]``
+Usage: ``python benchmarks/bench_vehicle_params.py [--n 1000] [--steps 500] [--repeat 9]``
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=1000)
     ap.add_argument("--steps", type=int, default=500)
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=9)
     a = ap.parse_args(argv)
     model = Model(load("bebop2"))
     rng = np.random.default_rng(0)
@@ -61,18 +61,26 @@ def main(argv=None):
     for f in cases.values():  # JIT warm-up
         f()
     same = np.array_equal(cases["per vehicle"](), one_each())
-    best = {k: np.inf for k in cases}
+    times = {k: [] for k in cases}
     for _ in range(a.repeat):
-        for k, f in cases.items():
+        for k, f in cases.items():  # interleaved, so a change of load hits every case
             c0 = time.process_time()
             f()
-            best[k] = min(best[k], time.process_time() - c0)
+            times[k].append(time.process_time() - c0)
+    best = {k: min(v) for k, v in times.items()}
+    med = {k: float(np.median(v)) for k, v in times.items()}
     steps = n * a.steps
-    print(f"N = {n}, {a.steps} RK4 steps of 1 ms held input, best of {a.repeat} (CPU s)")
-    for k, t in best.items():
-        print(f"  {k:15s} {t:8.3f} s  {steps / t:10.3e} vehicle-steps per CPU s")
-    print(f"per vehicle / nominal: {best['per vehicle'] / best['nominal']:.3f}x the time")
-    print(f"one model each / per vehicle: {best['one model each'] / best['per vehicle']:.1f}x")
+    print(f"N = {n}, {a.steps} RK4 steps of 1 ms held input, {a.repeat} runs each (CPU s)")
+    for k in cases:
+        print(
+            f"  {k:15s} best {best[k]:7.3f} s ({steps / best[k]:9.3e} vehicle-steps/s), "
+            f"median {med[k]:7.3f} s"
+        )
+    for what, t in (("best", best), ("median", med)):
+        print(
+            f"{what:6s}: per vehicle / nominal {t['per vehicle'] / t['nominal']:.3f}x the time; "
+            f"one model each / per vehicle {t['one model each'] / t['per vehicle']:.1f}x"
+        )
     print(f"per-vehicle batch equals the single-vehicle models bit for bit: {same}")
 
 

@@ -79,16 +79,14 @@ def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, bv, flags, acc):
 
     ``x`` (nx, L), ``u`` (nu, L), ``out`` (nx, L), ``e3`` (9, L) (row 3 k + j: component j of
     the wind force (k = 0), wind velocity (1), external torque (2)), ``eff`` (n_rotors, L),
-    ``iscale`` (L,), ``bv`` (4, L) per-vehicle mass and k_r (read with bit 32 of ``flags``),
+    ``iscale`` (L,), ``bv`` (4, L) each vehicle's mass and k_r (:func:`_load` fills them),
     ``acc`` (8, L) scratch. Columns are vehicles."""
     instant = (flags & 1) != 0
     saturate = (flags & 2) != 0
     gyro = (flags & 4) != 0
     rev = (flags & 8) != 0
     racc = (flags & 16) != 0
-    pv = (flags & 32) != 0
     nr = rot.shape[0]
-    mass = sp[_MASS]
     g = sp[_G]
     fs = acc[0]
     tx = acc[1]
@@ -190,10 +188,6 @@ def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, bv, flags, acc):
     c1_ = body[1, 1]
     c2_ = body[1, 2]
     drag = c0 != 0.0 or c1_ != 0.0 or c2_ != 0.0
-    mass_ = mass
-    kr0 = body[0, 0]
-    kr1 = body[0, 1]
-    kr2 = body[0, 2]
     J00, J01, J02 = J[0, 0, 0], J[0, 0, 1], J[0, 0, 2]
     J10, J11, J12 = J[0, 1, 0], J[0, 1, 1], J[0, 1, 2]
     J20, J21, J22 = J[0, 2, 0], J[0, 2, 1], J[0, 2, 2]
@@ -211,11 +205,10 @@ def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, bv, flags, acc):
         bx = fbx[l]
         by = fby[l]
         bz = fbz[l]
-        if pv:  # this vehicle's own mass and rotational drag
-            mass_ = bv[0, l]
-            kr0 = bv[1, l]
-            kr1 = bv[2, l]
-            kr2 = bv[3, l]
+        mass_ = bv[0, l]  # this vehicle's mass and rotational drag
+        kr0 = bv[1, l]
+        kr1 = bv[2, l]
+        kr2 = bv[3, l]
         # --- rotation matrix body -> world
         R00 = 1.0 - 2.0 * (qy * qy + qz * qz)
         R01 = 2.0 * (qx * qy - qw * qz)
@@ -302,8 +295,9 @@ def _scratch(nx, nu, nr, n):
 
 
 @numba.njit(cache=True, fastmath=False)
-def _load(X, U, E3, EFF, ISCALE, BODYV, flags, c0, m, xs, us, es):
-    """Transpose vehicles c0 .. c0 + m - 1 into the lane-minor chunk buffers."""
+def _load(X, U, E3, EFF, ISCALE, BODYV, flags, sp, body, c0, m, xs, us, es):
+    """Transpose vehicles c0 .. c0 + m - 1 into the lane-minor chunk buffers (mass and k_r
+    from ``BODYV`` with bit 32 of ``flags``, else the model's)."""
     pv = (flags & 32) != 0
     nx = X.shape[1]
     nu = U.shape[1]
@@ -323,6 +317,10 @@ def _load(X, U, E3, EFF, ISCALE, BODYV, flags, c0, m, xs, us, es):
         if pv:
             for j in range(4):
                 es[10 + nr + j, l] = BODYV[v, j]
+        else:
+            es[10 + nr, l] = sp[_MASS]
+            for j in range(3):
+                es[11 + nr + j, l] = body[0, j]
 
 
 @numba.njit(cache=True, fastmath=False)
@@ -336,7 +334,7 @@ def rhs_batch(X, U, sp, J, body, rot, nf, E3, EFF, ISCALE, BODYV, flags):
     ks = ws[1]
     for c0 in range(0, n, LANES):
         m = min(LANES, n - c0)
-        _load(X, U, E3, EFF, ISCALE, BODYV, flags, c0, m, xs, us, es)
+        _load(X, U, E3, EFF, ISCALE, BODYV, flags, sp, body, c0, m, xs, us, es)
         _deriv(
             xs,
             us,
@@ -372,7 +370,7 @@ def prepare_state(X, U, sp, rot, nf, EFF, flags):
     ISC = np.ones(n)
     for c0 in range(0, n, LANES):
         m = min(LANES, n - c0)
-        _load(X, U, E3, EFF, ISC, np.zeros((1, 4)), 0, c0, m, xs, us, es)
+        _load(X, U, E3, EFF, ISC, np.zeros((1, 4)), 0, sp, np.zeros((2, 3)), c0, m, xs, us, es)
         _prepare(xs, us, m, sp, rot, nf, es[9 : 9 + nr], flags)
         for l in range(m):
             for j in range(nx):
@@ -388,7 +386,7 @@ def _step_chunk(
     n, nx = X.shape
     nr = rot.shape[0]
     m = min(LANES, n - c0)
-    _load(X, U, E3, EFF, ISCALE, BODYV, flags, c0, m, ws[0], us, es)
+    _load(X, U, E3, EFF, ISCALE, BODYV, flags, sp, body, c0, m, ws[0], us, es)
     x = ws[0]
     k1 = ws[1]
     k2 = ws[2]
