@@ -33,9 +33,15 @@ which with the double integrator and the PD gives the reduced outer loop on whic
 (largest decay rate inside its exact stability interval, as for the hover PD).  Because the
 outer loop is isotropic, the full linear closed loop (design plant with actuators, the reduced
 K, the outer loop) is time-invariant in the frame that spins with the body, and
-:func:`full_loop_matrix` gives it for an eigenvalue check.  The flown loop is smooth at the
-trim only when the rotors may pull: the opposite rotor sits on its zero-thrust floor there and
-clips on alternate half-turns of a tilt command, a few percent of the linear response.
+:func:`full_loop_matrix` gives it for an eigenvalue check.  Check it on every plant the loop
+is flown on: a K shaped on the plant with motor lag and delay has phase lead that, flown on
+instantaneous motors, lifts P_w above 1 (for the Bebop 2's as-built design |P_w| peaks at 1.5
+near −4 rad/s), and outer gains stable on the design plant can be unstable there.  The flown
+loop is smooth at the trim only while the rotor opposite the lost one stays off its
+zero-thrust floor (with the nominal rotors it trims on the floor and clips on alternate
+half-turns of a tilt command, a few percent of the linear response); clipping in a large
+transient rotates the loop further, so the rotation margin of :func:`rotation_margin` is
+needed on both sides.
 """
 
 from __future__ import annotations
