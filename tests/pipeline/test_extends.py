@@ -214,3 +214,10 @@ def test_the_run_folder_records_the_resolved_design(tmp_path):
     # reproducible without the base file
     (tmp_path / "base.toml").unlink()
     assert load_design(res.run_dir / "design.toml").hash == d.hash
+
+
+def test_a_table_that_extends_is_refused_outside_a_file():
+    raw = tomllib.loads(BASE)
+    with pytest.raises(DesignErrors, match="expected it in a design file") as e:
+        parse_design({**raw, "extends": "base.toml"}, file="t.toml")
+    assert e.value.errors[0].path == "extends" and e.value.errors[0].file == "t.toml"

@@ -1151,6 +1151,19 @@ def parse_design(
     """
     if not isinstance(raw, dict):
         raise DesignErrors([SpecError("<toml>", "expected a table", file=file)], file)
+    if EXTENDS_KEY in raw or UNSET_KEY in raw:  # resolved by load_design, from a file
+        key = EXTENDS_KEY if EXTENDS_KEY in raw else UNSET_KEY
+        raise DesignErrors(
+            [
+                SpecError(
+                    key,
+                    f"got {raw[key]!r} in a table; expected it in a design file "
+                    "(load_design resolves it relative to the file)",
+                    file=file,
+                )
+            ],
+            file,
+        )
     version = raw.get("schema_version")
     if version == 1:
         raise DesignErrors([SpecError("schema_version", CHANGES_FROM_V1, file=file)], file)
