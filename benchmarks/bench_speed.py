@@ -326,8 +326,9 @@ def main(argv=None):
         "--before",
         metavar="PATH",
         help="flights: also fly N = 1000 on the checkout at PATH (e.g. a git worktree of an "
-        "older commit) as the baseline of the per-flight cost",
+        "older commit) as the baseline of the per-flight cost, in --pairs interleaved pairs",
     )
+    ap.add_argument("--pairs", type=int, default=3, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.run_case:
         print(json.dumps(CASES[args.run_case](args)))
@@ -370,9 +371,15 @@ def main(argv=None):
         rows = [base]
         before = None
         if args.before:
-            before = _subprocess("flights", args, before=args.before, n=1000, threads=1)
-            before["config"] = "before"
-            rows.append(before)
+            # interleaved pairs (before, now), so that both see the same load on average
+            pairs = []
+            for _ in range(args.pairs):
+                pb = _subprocess("flights", args, before=args.before, n=1000, threads=1)
+                pn = _subprocess("flights", args, n=1000, threads=1)
+                pb["config"], pn["config"] = "before", "now (pair)"
+                pairs.append((pb, pn))
+                rows += [pb, pn]
+            before = pairs
         ns = [1000, 10000] + ([args.max_flights] if args.max_flights > 10000 else [])
         for th in args.threads:
             for n in ns:
@@ -387,7 +394,7 @@ def main(argv=None):
                 f"{r['wall']:>8.2f} {r['cpu']:>8.2f} {1e3 * r['cpu'] / r['n']:>14.3f} "
                 f"{1e3 * r['wall'] / r['n']:>15.3f} {r['steps'] / r['cpu']:>16.3e} {r['rss_mb']:>12.0f}"
             )
-        now = [r for r in rows if r["config"] == "now"]
+        now = [r for r in rows if r["config"] == "now"]  # the pairs' "now" rows are apart
         one = [r for r in now if r["threads"] == 1] or now
         same = base["metrics_head"] == now[0]["metrics_head"]
         per = [r["cpu"] / r["n"] for r in one]
@@ -397,10 +404,13 @@ def main(argv=None):
             f"{per[-1] / per[0]:.2f}x (flat within 20 %: {'yes' if abs(per[-1] / per[0] - 1) <= 0.2 else 'no'})"
         )
         if before is not None:
+            cb = statistics.median(p[0]["cpu"] for p in before)
+            cn = statistics.median(p[1]["cpu"] for p in before)
+            each = ", ".join(f"{p[0]['cpu'] / p[1]['cpu']:.2f}" for p in before)
             print(
-                f"ratio before/now at N = 1000, one thread (CPU): {before['cpu'] / one[0]['cpu']:.2f}x "
-                f"(wall {before['wall'] / one[0]['wall']:.2f}x); same metrics: "
-                f"{before['metrics_head'] == one[0]['metrics_head']}"
+                f"ratio before/now at N = 1000, one thread, {len(before)} interleaved pairs (median "
+                f"CPU): {cb / cn:.2f}x (pairs: {each}); same metrics: "
+                f"{all(p[0]['metrics_head'] == p[1]['metrics_head'] for p in before)}"
             )
         big_n = max(r["n"] for r in now)  # several chunks, so that threads have work to share
         for th in args.threads:
