@@ -12,7 +12,9 @@ are the same whichever executor runs it: in this process (default), a process po
 
 What varies per flight inside one vectorised batch (exactly, through the simulator's
 per-vehicle environment): ``mass`` and ``k_r`` (the plant's mass and rotational drag, every
-axis; each flight flies exactly as that vehicle alone would), ``inertia_factor`` (plant
+axis; each flight flies exactly as that vehicle alone would, except that with the
+computation delay the command held until the controller's first one arrives is the nominal
+vehicle's hover input), ``inertia_factor`` (plant
 inertia ÷ nominal), ``thrust_factor``
 (≤ 1: thrust and reaction-torque coefficients k_f, k_m of every rotor ÷ nominal),
 ``wind_speed`` (mean wind along the scenario's wind direction, x when it has none),
