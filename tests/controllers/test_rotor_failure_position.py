@@ -118,9 +118,11 @@ def test_gamma_inside_the_interval_and_the_full_loop_stable(flagship):
     assert np.max(np.linalg.eigvals(full(1.05 * hi_full)).real) > 0
 
 
-def _fd_response(flagship, inner, fidelity, T=3.0, eps=0.02):
+def _fd_response(flagship, inner, fidelity, T=3.0, eps=0.02, ka=0.0):
     """Central difference of the world position after a ±ε offset in x, per unit offset."""
-    ctl = rp.RotorFailurePositionController(inner, kp=2.0, kd=2.5, gamma=0.4, hold=np.zeros(3))
+    ctl = rp.RotorFailurePositionController(
+        inner, kp=2.0, kd=2.5, gamma=0.4, hold=np.zeros(3), tilt_feedback=ka
+    )
     x0 = np.tile(flagship["rf"].trim.state, (2, 1))
     x0[0, 0], x0[1, 0] = eps, -eps
     r = simulate(
@@ -129,13 +131,15 @@ def _fd_response(flagship, inner, fidelity, T=3.0, eps=0.02):
     return r.t, (r.x[0, :, :2] - r.x[1, :, :2]) / (2 * eps)
 
 
-def _linear_response(flagship, t, sign=1.0):
+def _linear_response(flagship, t, sign=1.0, ka=0.0):
     """The same from the full linear loop in the spinning frame, mapped back by ψ = r̄ t."""
     rf = flagship["rf"]
     v = flagship["vehicle"].vehicle
     rb = sign * rf.r_bar
     # the physics-rate plant of ideal fidelity: no motor lag, no delay
-    A = rp.full_loop_matrix(rf.scaled(), flagship["K"], rb, 2.0, 2.5, 0.4, v.drag[0] / v.mass, v.g)
+    A = rp.full_loop_matrix(
+        rf.scaled(), flagship["K"], rb, 2.0, 2.5, 0.4, v.drag[0] / v.mass, v.g, tilt_feedback=ka
+    )
     n = A.shape[0]
     z0 = np.zeros(n)
     z0[n - 6] = 1.0  # p_b(0) = (1, 0): ψ(0) = 0, the yaw frame is the world frame
@@ -171,6 +175,26 @@ def test_linearisation_matches_finite_differences(flagship):
     assert err < 0.02  # per unit offset; the response spans [−0.3, 1]
     assert flipped > 3 * err
     assert fd[-1, 0] < 0.2  # and it does move back
+
+
+def test_tilt_feedback_linearisation_matches_finite_differences(flagship):
+    """The tilt feedback (command a_des + k_a (a_des − a_meas), a_meas from the measured
+    quaternion) in the nonlinear loop against its term in the full linear loop: the central
+    difference matches the loop with k_a and not the one without."""
+    from workbench.controllers import RotorFailureController
+
+    inner = RotorFailureController(
+        flagship["rf"],
+        flagship["K"],
+        rate_hz=500.0,
+        clipping="none",
+        altitude={"kp": 9.0, "kd": 6.0, "ki": 4.0},
+    )
+    fid = Fidelity.ideal(asymmetric_geometry=True, reversible_rotors=True)
+    t, fd = _fd_response(flagship, inner, fid, ka=0.5)
+    err = np.max(np.abs(fd - _linear_response(flagship, t, ka=0.5)))
+    without = np.max(np.abs(fd - _linear_response(flagship, t, ka=0.0)))
+    assert err < 0.02 and without > 3 * err
 
 
 def test_flown_loop_off_the_zero_floor_matches_too(flagship):

@@ -331,6 +331,7 @@ def full_loop_matrix(
     g: float = 9.81,
     y_scale=(1.0, 1.0, 1.0),
     rotation: float = 0.0,
+    tilt_feedback: float = 0.0,
 ):
     """State matrix of the full linear closed loop, in the frame spinning with the body.
 
@@ -357,6 +358,10 @@ def full_loop_matrix(
     rotation : float, optional
         The tilt command reaches the inner loop rotated by this angle, rad, about +z (a yaw
         measurement that is late by Δ gives r̄Δ: −0.11 rad for one 2 ms sample at r̄ = −54.5).
+    tilt_feedback : float, optional
+        k_a of :class:`RotorFailurePositionController`: the command is
+        (1 + k_a) b − k_a n, n the achieved tilt (measured with the yaw of the same sample, so
+        not rotated).
 
     Returns
     -------
@@ -383,11 +388,14 @@ def full_loop_matrix(
     n = ni + 6
     A = np.zeros((n, n))
     A[:ni, :ni] = Acl
+    ka = float(tilt_feedback)
     ip, iv, ia = slice(ni, ni + 2), slice(ni + 2, ni + 4), slice(ni + 4, ni + 6)
     V = np.array([[0.0, 1.0], [-1.0, 0.0]])  # (θ, −φ) = V (φ, θ); (φ, θ) = Vᵀ b
     # reference r = [Vᵀ b, 0], b = (−kp p − kd v + A)/g
     c, s = np.cos(rotation), np.sin(rotation)
-    Bphith = Bcl[:, :2] @ V.T @ np.array([[c, -s], [s, c]]) / g
+    Bphith = (1.0 + ka) * Bcl[:, :2] @ V.T @ np.array([[c, -s], [s, c]]) / g
+    # − k_a n with n = V (φ, θ): the reference (φ, θ) gets − k_a (φ, θ)
+    A[:ni, :ni] -= ka * Bcl[:, :2] @ Ccl[:2]
     A[:ni, ip] = -kp * Bphith
     A[:ni, iv] = -kd * Bphith
     A[:ni, ia] = Bphith
@@ -638,6 +646,11 @@ class RotorFailurePositionController:
         before it rotates the tilt command (a one-sample computation delay leaves the command
         r̄/rate_hz rad behind the spinning body; 1 makes up for it).  Default 0: at the
         physics rate the sampled loop matches the continuous linear loop with no lead.
+    tilt_feedback : float
+        k_a ≥ 0: the tilt command is a_des + k_a (a_des − a_meas), a_meas = g n_xy/n_z the
+        horizontal acceleration of the measured thrust axis, so the world-frame tilt follows
+        a_des with the loop (1 + k_a) P_w/(1 + k_a P_w) instead of P_w (faster, and it pulls
+        back an initial tilt before the position has moved).  Default 0.
 
     Notes
     -----
@@ -672,6 +685,7 @@ class RotorFailurePositionController:
         tilt_max: float = 0.35,
         hold=None,
         yaw_lead: float = 0.0,
+        tilt_feedback: float = 0.0,
     ):
         for name, v in (("kp", kp), ("kd", kd)):
             if not (np.isfinite(v) and v > 0):
@@ -686,7 +700,12 @@ class RotorFailurePositionController:
             raise ModelError(
                 f"RotorFailurePositionController: yaw_lead = {yaw_lead!r}; expected samples >= 0"
             )
+        if not (np.isfinite(tilt_feedback) and tilt_feedback >= 0):
+            raise ModelError(
+                f"RotorFailurePositionController: tilt_feedback = {tilt_feedback!r}; expected >= 0"
+            )
         self.yaw_lead = float(yaw_lead)
+        self.tilt_feedback = float(tilt_feedback)
         self.inner = inner
         self.kp, self.kd, self.gamma = float(kp), float(kd), float(gamma)
         self.tilt_max = float(tilt_max)
@@ -763,6 +782,16 @@ class RotorFailurePositionController:
         q = X[:, 6:10]
         psi = quat_to_euler(q / np.linalg.norm(q, axis=-1, keepdims=True))[:, 2]
         psi = psi + X[:, 12] * (self.yaw_lead / self.rate_hz)
+        if self.tilt_feedback:
+            # the achieved horizontal acceleration g n_xy/n_z of the measured thrust axis
+            qn = q / np.linalg.norm(q, axis=-1, keepdims=True)
+            w, qx, qy, qz = qn.T
+            nz = 1.0 - 2.0 * (qx * qx + qy * qy)
+            n_xy = np.column_stack([2.0 * (qx * qz + w * qy), 2.0 * (qy * qz - w * qx)])
+            a_meas = self._g * n_xy / np.maximum(nz, 1e-3)[:, None]
+            a = a + self.tilt_feedback * (a - a_meas)
+            norm = np.linalg.norm(a, axis=1, keepdims=True)
+            a = a * np.minimum(1.0, a_lim / np.maximum(norm, 1e-300))
         att = self.tilt_reference(a, psi)
         r4 = np.column_stack([att, np.zeros(n), p_ref[:, 2]])
         u = self.inner.update(t, X, r4)

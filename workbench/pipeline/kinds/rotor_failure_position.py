@@ -54,6 +54,13 @@ class PositionLoopSpec(Spec):
     fit_band: Num = field(
         15.0, gt=0, unit="rad/s", doc="the fit covers world-frame frequencies |ω| ≤ fit_band"
     )
+    tilt_feedback: Num = field(
+        0.0,
+        ge=0,
+        doc="k_a: the tilt command is a_des + k_a (a_des − a_meas), a_meas the horizontal "
+        "acceleration of the measured thrust axis; the world-frame tilt response becomes "
+        "(1 + k_a) P_w/(1 + k_a P_w)",
+    )
 
 
 class RotorFailurePositionSpec(_hinf.HinfLoopsynSpec):
@@ -121,7 +128,17 @@ def _ideal_plant_loop(ctx, K, gamma, adaptive, checks) -> tuple:
 
     def bare(d):
         A = rp.full_loop_matrix(
-            ctx.model.scaled, K, rf.r_bar, pos.kp, pos.kd, gamma, drag, g, rf.scaling.y, rotation=d
+            ctx.model.scaled,
+            K,
+            rf.r_bar,
+            pos.kp,
+            pos.kd,
+            gamma,
+            drag,
+            g,
+            rf.scaling.y,
+            rotation=d,
+            tilt_feedback=float(pos.tilt_feedback),
         )
         return A if adaptive else A[:-2, :-2]
 
@@ -167,10 +184,14 @@ def outer_loop(ctx, synthesis, reduction) -> OuterLoopResult:
     g, m, drag = float(v.g), float(v.mass), _drag(ctx)
     w = np.linspace(-pos.fit_band, pos.fit_band, 161)
     P, Q = rp.tilt_response(G, K, rf.r_bar, w, rf.scaling.y)
+    ka = float(pos.tilt_feedback)
+    P = (1.0 + ka) * P / (1.0 + ka * P)  # the tilt feedback closes around the P part
     fit = rp.fit_tilt_response(w, P, pos.fit_order)
 
     def full(gm):
-        return rp.full_loop_matrix(G, K, rf.r_bar, pos.kp, pos.kd, gm, drag, g, rf.scaling.y)
+        return rp.full_loop_matrix(
+            G, K, rf.r_bar, pos.kp, pos.kd, gm, drag, g, rf.scaling.y, tilt_feedback=ka
+        )
 
     given = None
     if pos.adaptive is not None and pos.adaptive.gamma != "auto":
@@ -227,7 +248,17 @@ def outer_loop(ctx, synthesis, reduction) -> OuterLoopResult:
 
     def rotated(d):
         A = rp.full_loop_matrix(
-            G, K, rf.r_bar, pos.kp, pos.kd, gamma, drag, g, rf.scaling.y, rotation=d
+            G,
+            K,
+            rf.r_bar,
+            pos.kp,
+            pos.kd,
+            gamma,
+            drag,
+            g,
+            rf.scaling.y,
+            rotation=d,
+            tilt_feedback=ka,
         )
         return A if adaptive else A[:-2, :-2]
 
@@ -272,6 +303,7 @@ def outer_loop(ctx, synthesis, reduction) -> OuterLoopResult:
     desc = (
         f"outer position loop: a_des = −{pos.kp:g}(p − p_ref) − {pos.kd:g}(v − v_ref)"
         + (f" + A, Ȧ = {gamma:.4g}(p_ref − p)" if adaptive else "")
+        + (f", tilt feedback a_des + {ka:g}(a_des − a_meas)" if ka else "")
         + f", thrust direction (a_des, g), tilt ≤ {pos.tilt_max:g} rad, rotated by the measured "
         "yaw into the inner loop's roll/pitch references"
     )
@@ -315,7 +347,12 @@ def controller(ctx, results):
     pos = ctx.spec.position
     ol = results["outer_loop"]
     return RotorFailurePositionController(
-        inner, kp=pos.kp, kd=pos.kd, gamma=ol.gamma, tilt_max=pos.tilt_max
+        inner,
+        kp=pos.kp,
+        kd=pos.kd,
+        gamma=ol.gamma,
+        tilt_max=pos.tilt_max,
+        tilt_feedback=pos.tilt_feedback,
     )
 
 
