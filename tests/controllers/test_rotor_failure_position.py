@@ -207,11 +207,11 @@ def test_flown_loop_off_the_zero_floor_matches_too(flagship):
     assert err < 0.02
 
 
-def _offset_growth(flagship, kp, kd, fidelity, T=15.0):
+def _offset_growth(flagship, kp, kd, fidelity, T=15.0, ka=0.0):
     """Largest horizontal error in 3–6 s and in the last 3 s after a 5 cm offset from the trim
     (PD outer loop)."""
     ctl = rp.RotorFailurePositionController(
-        flagship["inner"](), kp=kp, kd=kd, gamma=0.0, hold=np.zeros(3)
+        flagship["inner"](), kp=kp, kd=kd, gamma=0.0, hold=np.zeros(3), tilt_feedback=ka
     )
     x0 = flagship["rf"].trim.state[None].copy()
     x0[0, 0] = 0.05
@@ -236,19 +236,22 @@ def test_outer_gains_are_checked_on_the_plant_ideal_fidelity_flies(flagship):
     peak = lambda plant: np.max(np.abs(rp.tilt_response(plant, K, rf.r_bar, w, rf.scaling.y)[0]))  # noqa: E731
     assert peak(G) < 1.05 and peak(bare) > 1.3
 
-    def abscissa(plant, kp, kd):
-        A = rp.full_loop_matrix(plant, K, rf.r_bar, kp, kd, 0.0, drag, v.g, rf.scaling.y)
+    def abscissa(plant, kp, kd, ka=0.0):
+        A = rp.full_loop_matrix(
+            plant, K, rf.r_bar, kp, kd, 0.0, drag, v.g, rf.scaling.y, tilt_feedback=ka
+        )
         return np.max(np.linalg.eigvals(A[:-2, :-2]).real)
 
     assert abscissa(G, 3.0, 3.5) < 0 < abscissa(bare, 3.0, 3.5)
     pos = flagship["position"]
-    assert abscissa(G, pos.kp, pos.kd) < 0 and abscissa(bare, pos.kp, pos.kd) < 0
+    ka = pos.tilt_feedback
+    assert abscissa(G, pos.kp, pos.kd, ka) < 0 and abscissa(bare, pos.kp, pos.kd, ka) < 0
     early, late = _offset_growth(flagship, 3.0, 3.5, flagship["ideal"])
     assert late > 1.1 * early
     lagged = Fidelity.ideal(asymmetric_geometry=True, motor_lag=True)
     early, late = _offset_growth(flagship, 3.0, 3.5, lagged)
     assert late < 0.5 * early
-    early, late = _offset_growth(flagship, pos.kp, pos.kd, flagship["ideal"])
+    early, late = _offset_growth(flagship, pos.kp, pos.kd, flagship["ideal"], ka=ka)
     assert late < 0.5 * early
 
 

@@ -74,12 +74,13 @@ def test_outer_loop_stage(steady_run):
     for v in ("pd", "adaptive"):
         assert _check(checks, v, "full linear closed loop stable (eigenvalues)").verdict
         # and on the bare plant that ideal fidelity flies (instantaneous motors, no delay),
-        # with a margin to the rotation that clipping of the one-sided rotor adds
+        # with a margin to the rotation that clipping of the one-sided rotor adds (the tilt
+        # feedback widens it from +0.21 to +0.68 rad)
         ideal = _check(checks, v, "full linear closed loop stable without motor lag")
         assert ideal.verdict and ideal.value < 0
         ol = recs[f"{v}/outer_loop"].result
         assert ol.ideal_abscissa == ideal.value
-        assert ol.ideal_rotation_margin[0] < -0.3 and ol.ideal_rotation_margin[1] > 0.2
+        assert ol.ideal_rotation_margin[0] < -0.5 and ol.ideal_rotation_margin[1] > 0.5
         assert _check(checks, v, "tilt-command rotation of a one-sample delay").verdict
     # one 2 ms sample at r̄ = −48.89 rad/s (the as-built rotors) rotates the command by
     # −0.098 rad; the full loop takes several times that
