@@ -210,7 +210,10 @@ class NoiseStream:
         n = self.keys.shape[0]
         self.width = int(width)
         self.block = int(max(1, min(1024, max_floats // max(1, n * self.width))))
-        self.buf = np.empty((n, self.block, self.width))
+        # time-major, so that each (N, width) row handed out is contiguous; the kernel fills
+        # it through its (N, block, width) view
+        self._rows = np.empty((self.block, n, self.width))
+        self.buf = self._rows.transpose(1, 0, 2)
         self.start = -self.block  # row index of buf[:, 0] (before the first fill)
         self.k = self.block  # next row within buf
 
@@ -221,6 +224,6 @@ class NoiseStream:
             self.start += self.k
             normal_rows(self.keys, self.start, self.buf)
             self.k = 0
-        rows = [self.buf[:, self.k + j, :] for j in range(m)]
+        rows = [self._rows[self.k + j] for j in range(m)]
         self.k += m
         return rows
