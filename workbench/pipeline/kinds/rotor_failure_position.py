@@ -102,6 +102,7 @@ class OuterLoopResult(Result):
     # max Re λ, 1/s, and its rotation margin (NaN, () when the design plant has no actuators)
     ideal_abscissa: float = math.nan
     ideal_rotation_margin: tuple = ()
+    tilt_feedback: float = 0.0  # k_a
 
     def checks(self) -> tuple:
         return self.check_list
@@ -328,6 +329,7 @@ def outer_loop(ctx, synthesis, reduction) -> OuterLoopResult:
         delay_rotation=delay_rot,
         ideal_abscissa=ideal_abs,
         ideal_rotation_margin=ideal_margin,
+        tilt_feedback=ka,
         static_offset_per_newton=0.0 if adaptive else per_n,
         wind=tuple(wind),
         description=desc,

@@ -59,8 +59,9 @@ def _tilt_figure(run, v):
     return Figure(
         f"{slug(v)}-tilt-response",
         "World-frame tilt response of the closed inner loop, P_w(jω) = P(j(ω − r̄)) (commanded "
-        "to achieved thrust direction, complex tilts n_x + j n_y; not symmetric in ω), and the "
-        "low-order fit the γ analysis uses.",
+        "to achieved thrust direction, complex tilts n_x + j n_y; not symmetric in ω), closed by "
+        "the tilt feedback when k_a > 0, (1 + k_a) P_w/(1 + k_a P_w), and the low-order fit the "
+        "γ analysis uses.",
         draw,
         needs,
         st,
@@ -75,6 +76,7 @@ def _outer(run, v, ol) -> list:
     rows = [
         ("k_p (1/s²)", ol.get("kp")),
         ("k_d (1/s)", ol.get("kd")),
+        ("tilt feedback k_a", ol.get("tilt_feedback", 0.0)),
         ("γ (1/s³)", ol.get("gamma") if ol.get("adaptive") else "— (PD only)"),
         ("γ choice", ol.get("gamma_choice")),
         ("stable γ, reduced outer loop", _intervals(ol.get("region"))),
