@@ -161,21 +161,27 @@ class Disturbances:
         ]
         self.fields = [getattr(env, k) for k in self.ENV_TARGETS]  # views into the Env
         self.base = [f.copy() for f in self.fields]
+        self.scratch = [np.empty(f.shape) for f in self.fields]
         self.index = {k: i for i, k in enumerate(self.ENV_TARGETS)}
 
     def apply(self, t, interval):
         if not self.env_items:
             return
-        touched = set()
+        # summed in contiguous scratch arrays (base + each value, in order), then written
+        # once into the Env's strided fields
+        sums = {}
         for d in self.env_items:
             v = d.sample(t, interval)
             items = v.items() if isinstance(v, dict) else ((getattr(d, "target", "wind_force"), v),)
             for key, val in items:
                 i = self.index[key]
-                if i not in touched:
-                    np.copyto(self.fields[i], self.base[i])
-                    touched.add(i)
-                self.fields[i] += val
+                acc = sums.get(i)
+                if acc is None:
+                    acc = sums[i] = self.scratch[i]
+                    np.copyto(acc, self.base[i])
+                acc += val
+        for i, acc in sums.items():
+            np.copyto(self.fields[i], acc)
 
     def measurement(self, t, period, y):
         """Add the measurement disturbances to y[:, :dim] in place (and
