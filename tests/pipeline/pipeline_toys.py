@@ -38,6 +38,7 @@ def shortened(
     count: int | None = None,
     duration: float | None = None,
     fidelity: tuple | None = None,
+    max_duration: float | None = None,
     **changes,
 ):
     """``designs/<name>.toml`` with a smaller campaign, HTML only.
@@ -45,6 +46,9 @@ def shortened(
     ``count`` replaces every scenario's ``initial_states.count``; ``duration`` every
     scenario's duration, and every requirement's ``after`` is scaled by the ratio (all
     scenarios of the designs that are shortened this way have one duration);
+    ``max_duration`` caps every scenario's duration instead (for tests that look at the
+    report, not at the verdicts), each requirement's ``after`` then at most half its
+    shortest scenario;
     ``fidelity`` replaces ``simulation.fidelity`` and every requirement's fidelity.
     ``changes`` are further dotted keys (``with_changes``).
     """
@@ -56,10 +60,18 @@ def shortened(
             ch[f"scenarios.{s}.initial_states.count"] = count
         if duration is not None:
             ch[f"scenarios.{s}.duration"] = duration
+        elif max_duration is not None:
+            ch[f"scenarios.{s}.duration"] = min(_sc.duration, max_duration)
     if duration is not None:
         (old,) = {sc.duration for sc in d.scenarios.values()}
         for r in reqs:
             r["after"] = r["after"] * duration / old
+    elif max_duration is not None:
+        for r in reqs:
+            short = min(
+                min(d.scenarios[s].duration, max_duration) for s in r["scenarios"] or d.scenarios
+            )
+            r["after"] = min(r["after"], short / 2)
     if fidelity is not None:
         ch["simulation.fidelity"] = list(fidelity)
         for r in reqs:

@@ -56,6 +56,9 @@ def failed_run(tmp_path_factory):
 
 LAYOUT = "pdf_layout.json"
 REPORT_RUNS = 2  # Monte-Carlo runs per scenario in the shipped designs' test reports
+REPORT_SECONDS = (
+    4.0  # and at most this long a flight: these tests look at the page, not the verdicts
+)
 _DESIGNS = Path(__file__).resolve().parents[2] / "designs"
 
 
@@ -80,7 +83,9 @@ def _build_shipped(name: str, root: Path) -> Path:
 
     from workbench import pipeline
 
-    res = pipeline.run(shortened(name, count=REPORT_RUNS), out=root / "runs")
+    res = pipeline.run(
+        shortened(name, count=REPORT_RUNS, max_duration=REPORT_SECONDS), out=root / "runs"
+    )
     run_dir = Path(res.run_dir)
     write_reports(run_dir, ("html",))
     # report.pdf as write_reports writes it, laid out once: the pages' boxes are kept for
