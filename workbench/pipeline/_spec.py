@@ -1520,8 +1520,8 @@ def estimate_cost(design: Design) -> dict:
     --------
     >>> from workbench.pipeline import load_design
     >>> c = estimate_cost(load_design("designs/flagship.toml"))
-    >>> c["flights"], c["vehicle_steps"]
-    (2, 1000000.0)
+    >>> c["flights"], c["vehicle_steps"]  # 100 runs x 30 s x 1000 Hz, ideal and realistic
+    (2, 6000000.0)
     """
     sim = design.simulation
     per_flight = sum(
