@@ -320,3 +320,23 @@ def test_run_flights_adds_a_campaign_on_a_process_pool(tmp_path, capsys):
     assert main(["check", str(toy)]) == 0
     assert main(["run", str(toy), "--out", str(tmp_path / "x"), "--workers", "2", "--json"]) == 2
     assert "has no [campaign]; add one or pass --flights N" in capsys.readouterr().err
+
+
+def test_run_threads_flies_the_campaign_of_the_process_pool(tmp_path, capsys):
+    """--threads N gives --workers N's failure counts (chunks flown at once by threads are
+    tested in tests/pipeline/test_campaign.py); --threads 0 is refused with exit code 2."""
+    toy = toy_file(tmp_path, 0.03)
+    common = ["--json", "--flights", "32", "--format", "html"]
+    counts = {}
+    for flag in ("--threads", "--workers"):
+        out = tmp_path / flag.strip("-")
+        code = main(["run", str(toy), "--out", str(out), *common, flag, "2"])
+        capsys.readouterr()
+        assert code == 1
+        camp = json.loads((out / "toy-seed3" / "results.json").read_text())["stages"]["campaign"]
+        counts[flag] = [
+            [r["failed"] for r in s["requirements"]] for s in camp["result"]["summaries"]
+        ]
+    assert counts["--threads"] == counts["--workers"] and any(any(c) for c in counts["--threads"])
+    assert main(["run", str(toy), "--out", str(tmp_path / "y"), "--threads", "0", "--json"]) == 2
+    assert "--threads" in capsys.readouterr().err

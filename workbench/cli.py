@@ -110,6 +110,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="the campaign's chunks on a pool of N processes (default: in this process)",
     )
     where.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        metavar="N",
+        help="the campaign's chunks on N threads of this process (the compiled kernels release "
+        "the GIL; each thread flies its own copy of the controllers)",
+    )
+    where.add_argument(
         "--scheduler",
         default=None,
         metavar="ADDR",
@@ -295,15 +303,26 @@ def _with_flights(design, flights):
 
 
 def _campaign_executor(args, design):
-    """(executor, workers, close) for ``--workers`` / ``--scheduler``."""
+    """(executor, workers, close) for ``--workers`` / ``--threads`` / ``--scheduler``."""
     workers, scheduler = getattr(args, "workers", None), getattr(args, "scheduler", None)
-    if (workers is not None or scheduler is not None) and design.campaign is None:
+    threads = getattr(args, "threads", None)
+    given = [
+        (flag, v)
+        for flag, v in (("--workers", workers), ("--threads", threads), ("--scheduler", scheduler))
+        if v is not None
+    ]
+    if given and design.campaign is None:
         raise SpecError(
-            "--workers" if workers is not None else "--scheduler",
-            f"{args.design} has no [campaign]; add one or pass --flights N",
+            given[0][0], f"{args.design} has no [campaign]; add one or pass --flights N"
         )
-    if workers is not None and workers < 1:
-        raise SpecError("--workers", f"got {workers}; expected a whole number >= 1")
+    for flag, v in given:
+        if flag != "--scheduler" and v < 1:
+            raise SpecError(flag, f"got {v}; expected a whole number >= 1")
+    if threads is not None:
+        import concurrent.futures as cf
+
+        pool = cf.ThreadPoolExecutor(max_workers=threads, thread_name_prefix="campaign")
+        return pool, None, pool.shutdown
     if scheduler is None:
         return None, workers, lambda: None
     try:

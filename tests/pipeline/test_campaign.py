@@ -471,3 +471,47 @@ def test_a_mass_range_across_the_hover_limit_fails_at_the_computable_rate():
     clear = np.abs(mass - m_star) > 0.01 * m_star
     assert np.array_equal(failed[clear], (mass > m_star)[clear])
     assert row["worst"]["reflown_value"] == row["worst"]["value"]
+
+
+def test_threads_of_one_process_give_the_in_process_campaign(monkeypatch):
+    """Chunks flown two at a time by threads (the kernels release the GIL) give the arrays of
+    the chunks flown one after the other; each thread flies its own copy of the controller,
+    which keeps its flights' state (shared, the chunks would overwrite each other's)."""
+    import concurrent.futures as cf
+    from pathlib import Path
+
+    import workbench as wb
+
+    d = pipeline.load_design(Path(wb.__file__).parents[1] / "designs" / "flagship.toml")
+    d = pipeline.with_changes(
+        d,
+        {
+            "simulation.fidelity": ["realistic"],
+            "scenarios.recovery.duration": 1.0,
+            "requirements": [
+                {
+                    "metric": "max_abs_roll_pitch",
+                    "after": 0.5,
+                    "max": 0.05,
+                    "fidelity": ["realistic"],
+                },
+                {"metric": "max_saturation_time", "max": 0.5, "fidelity": ["realistic"]},
+            ],
+            "campaign": {
+                "flights": 8,
+                "chunk": 2,
+                "fidelity": ["realistic"],
+                "parameters": {"wind_speed": {"distribution": "uniform", "low": 0, "high": 3}},
+            },
+        },
+    )
+    v = pipeline.build_vehicle(d)
+    m = pipeline.build_model(d, v)
+    ctx = pipeline.variant_context(d, "hinf", v, m)
+    variants = {"hinf": (ctx, pipeline.run_variant(ctx))}
+    ref = pipeline.run_design_campaign(d, v, m, variants)
+    with cf.ThreadPoolExecutor(max_workers=2) as pool:
+        threaded = pipeline.run_design_campaign(d, v, m, variants, executor=pool)
+    assert _counts(threaded) == _counts(ref)
+    for k, val in ref.data.items():
+        assert np.array_equal(threaded.data[k], val, equal_nan=True), k

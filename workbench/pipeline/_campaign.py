@@ -45,10 +45,12 @@ the folder is removed once the run folder is in place.
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
 import shutil
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -463,6 +465,27 @@ def _remember(design, veh, model, variants_done: dict) -> None:
     _SETUP[key] = (design, veh, model, variants)
 
 
+_THREAD = threading.local()
+
+
+def _own_controller(controller):
+    """This thread's copy of a cached controller.
+
+    A controller keeps the state of the flights it flies (``reset(n)`` sizes it), so two
+    chunks flown at once by threads of one process (``workbench run --threads``, a Dask
+    worker with several threads) must not share one: the thread that built it flies it,
+    every other thread a deep copy made once."""
+    if threading.current_thread() is threading.main_thread():
+        return controller
+    copies = getattr(_THREAD, "copies", None)
+    if copies is None:
+        copies = _THREAD.copies = {}
+    hit = copies.get(id(controller))
+    if hit is None or hit[0] is not controller:
+        hit = copies[id(controller)] = (controller, copy.deepcopy(controller))
+    return hit[1]
+
+
 def _variants(design) -> list:
     c = design.campaign
     return list(c.variants) if c.variants else list(design.controllers)
@@ -667,7 +690,8 @@ def fly_chunk(task: dict, seed: np.random.SeedSequence) -> dict:
     p, x0, sim_seed = _chunk_inputs(design, model, scen, n, seed)
     out = {f"param/{k}": v for k, v in p.items()}
     groups = _groups(p, n)
-    for vname, (_ctx, _res, controller) in variants.items():
+    for vname, (_ctx, _res, cached) in variants.items():
+        controller = _own_controller(cached)
         for fid in design.campaign.fidelity:
             reqs = _requirements(design, vname, sname, fid)
             vals = [np.full(n, np.nan) for _ in reqs]
