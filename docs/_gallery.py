@@ -85,12 +85,36 @@ SUMMARIES = {
         "outer loop; thrust and torques go to rotor speeds and flap angles by linearised "
         "inversion. The report compares attitude tracking and the observers' estimates."
     ),
+    "crazyflie_table1": (
+        "The Crazyflie wind study's Table I: a bang-bang flight along y = x to [5, 5, 0] in "
+        "four constant-wind cases, the PD against PD + adaptive terms with the paper's γ and "
+        "with the γ the workbench's analysis chooses, injected as torques and as "
+        "accelerations, 30 s with the 20 m abort; the largest errors in flight and at the goal."
+    ),
+    "crazyflie_table2": (
+        "Table II: a circular minimum-jerk trajectory with stops at the waypoints in four wind "
+        "cases; the errors in flight and at the waypoints beside Table III, which cases need "
+        "more thrust than the rotors have, and how the paper's γ lose control where the "
+        "analysed γ does not."
+    ),
+    "bebop2_rotor_failure_wind": (
+        "Rotor failure and wind together: the flagship's H∞ inner loop on the spinning Bebop 2 "
+        "with an outer position loop commanding a world-fixed thrust direction, PD against "
+        "PD + adaptive wind terms with γ chosen on the loop that includes the inner loop, "
+        "against the inner loop alone, in 2 m/s wind with Dryden turbulence for 30 s."
+    ),
+    "flagship_campaign": (
+        "The flagship over a Monte-Carlo campaign (10,000 flights in the design, 1,000 here): "
+        "sampled inertia, rotor coefficients, wind, turbulence and noise, and the failure "
+        "probability of each requirement with its Wilson and Clopper–Pearson intervals."
+    ),
 }
 
 #: design -> dotted changes that keep the gallery build short (Monte-Carlo counts)
 REDUCED: dict[str, dict] = {
     "octorotor_nf_vs_pid": {"scenarios.scatter.initial_states.count": 20},
     "octorotor_nf_vs_pid_paper_pairs": {"scenarios.scatter.initial_states.count": 20},
+    "flagship_campaign": {"campaign.flights": 1000},
 }
 
 
