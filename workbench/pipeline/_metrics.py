@@ -10,7 +10,14 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["per_run_metric", "envelope", "saturated_samples", "QUANTILES", "TREND_WINDOW"]
+__all__ = [
+    "per_run_metric",
+    "envelope",
+    "saturated_samples",
+    "steady_checks",
+    "QUANTILES",
+    "TREND_WINDOW",
+]
 
 #: Quantiles of a Monte-Carlo envelope: min, 5 %, median, 95 %, max.
 QUANTILES = (0.0, 0.05, 0.5, 0.95, 1.0)
@@ -226,3 +233,74 @@ def envelope(signal: np.ndarray, valid: np.ndarray) -> np.ndarray:
     all_nan = np.isnan(s).all(axis=0)
     s[:, all_nan] = 0.0
     return np.nanquantile(s, QUANTILES, axis=0)
+
+
+def steady_checks(
+    sim, signal, predicted, *, axes, name, unit, slack, fidelity, variant, scenario, explain
+) -> list:
+    """``prediction`` checks of a steady value: each axis's mean over the runs that reached
+    the end and over the last quarter of the flight against its linear prediction.
+
+    Parameters
+    ----------
+    sim : SimResult
+        The flights (``t``, ``ok``).
+    signal : ndarray, shape (n_runs, n_samples, k)
+        The logged value per run and sample.
+    predicted : array_like, shape (k,)
+        The prediction per axis; an axis predicted exactly 0 gets no check.
+    axes : str
+        One letter per axis, for the names.
+    name : str
+        Check name with ``{axis}`` in it.
+    unit : str
+        Unit of the value.
+    slack : float
+        Allowed difference: 10 % of the prediction plus this.
+    fidelity, variant, scenario : str
+        Where the check belongs.
+    explain : callable
+        ``explain(i, measured, tol)`` -> the check's explanation for axis ``i``.
+
+    Returns
+    -------
+    list of Check
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from types import SimpleNamespace
+    >>> sim = SimpleNamespace(t=np.linspace(0, 4, 5), ok=np.array([True, False]))
+    >>> sig = np.zeros((2, 5, 2)); sig[0, :, 0] = 0.16; sig[1] = 9.0
+    >>> (c,) = steady_checks(sim, sig, [0.1667, 0.0], axes="xy", name="offset {axis}",
+    ...     unit="m", slack=0.005, fidelity="ideal", variant="pd", scenario="hold",
+    ...     explain=lambda i, v, tol: f"{v:.3g} against 0.1667 ± {tol:.3g}")
+    >>> c.name, c.verdict, c.value
+    ('offset x', True, 0.16)
+    """
+    from ..results import Check
+
+    tail = sim.t >= 0.75 * sim.t[-1]
+    measured = np.asarray(signal)[sim.ok][:, tail].mean(axis=(0, 1))
+    out = []
+    for i, axis in enumerate(axes):
+        pred = float(predicted[i])
+        if pred == 0:
+            continue
+        tol = 0.1 * abs(pred) + slack
+        out.append(
+            Check(
+                name.format(axis=axis),
+                "prediction",
+                bool(abs(measured[i] - pred) <= tol),
+                float(measured[i]),
+                pred,
+                unit,
+                "==",
+                fidelity,
+                variant,
+                scenario,
+                explain(i, float(measured[i]), tol),
+            )
+        )
+    return out

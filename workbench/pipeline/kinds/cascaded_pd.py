@@ -24,6 +24,7 @@ import numpy as np
 from ...results import Result, live
 from .._base import Bool, Num, Spec, VariantBase, field
 from .._kinds import Kind, VariantStage, register
+from .._metrics import steady_checks
 
 __all__ = [
     "CascadedPDSpec",
@@ -335,8 +336,6 @@ def analyse(ctx, results, sname, scenario, fidelity, sim, p_ref) -> list:
     the mean over runs and over the last quarter of the flight of p − p_ref.  It must be
     within 10 % (plus 5 mm) of the prediction on every axis with a force.
     """
-    from ...results import Check
-
     if ctx.spec.kind != "cascaded_pd" or ctx.spec.adaptive is not None:
         return []
     w = scenario.wind
@@ -353,33 +352,24 @@ def analyse(ctx, results, sname, scenario, fidelity, sim, p_ref) -> list:
     # x and y act through the tilt of a thrust that also carries F_z: T = m g − F_z
     grav = float(ctx.vehicle.vehicle.g)
     pred[:2] *= grav / (grav - w.force[2] / ctx.vehicle.mass)
-    tail = sim.t >= 0.75 * sim.t[-1]
-    err = (sim.x[:, :, :3] - p_ref[None])[sim.ok][:, tail].mean(axis=(0, 1))
-    out = []
-    for i, axis in enumerate("xyz"):
-        if w.force[i] == 0:
-            continue
-        dev = abs(err[i] - pred[i])
-        tol = 0.1 * abs(pred[i]) + 0.005
-        out.append(
-            Check(
-                f"static offset in {axis} = F/(m k_p)",
-                "prediction",
-                bool(dev <= tol),
-                float(err[i]),
-                float(pred[i]),
-                "m",
-                "==",
-                fidelity,
-                ctx.name,
-                sname,
-                f"measured mean offset {err[i]:.4g} m over the last quarter of the "
-                f"flight; the linear loop predicts F/(m k_p) = {w.force[i]:g}/"
-                f"({ctx.vehicle.mass:g}·{ctx.spec.kp_pos[i]:g}) = {pred[i]:.4g} m; "
-                f"allowed difference {tol:.3g} m",
-            )
-        )
-    return out
+    kp = ctx.spec.kp_pos
+    return steady_checks(
+        sim,
+        sim.x[:, :, :3] - p_ref[None],
+        pred,
+        axes="xyz",
+        name="static offset in {axis} = F/(m k_p)",
+        unit="m",
+        slack=0.005,
+        fidelity=fidelity,
+        variant=ctx.name,
+        scenario=sname,
+        explain=lambda i, v, tol: (
+            f"measured mean offset {v:.4g} m over the last quarter of the flight; the linear "
+            f"loop predicts F/(m k_p) = {w.force[i]:g}/({ctx.vehicle.mass:g}·{kp[i]:g}) = "
+            f"{pred[i]:.4g} m; allowed difference {tol:.3g} m"
+        ),
+    )
 
 
 def controller(ctx, results):

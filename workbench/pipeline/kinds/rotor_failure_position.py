@@ -25,6 +25,7 @@ import numpy as np
 from ...results import Check, Result, live
 from .._base import Int, Num, Spec, field
 from .._kinds import Kind, VariantStage, register
+from .._metrics import steady_checks
 from . import hinf_loopsyn as _hinf
 
 __all__ = ["RotorFailurePositionSpec", "PositionLoopSpec", "OuterLoopResult"]
@@ -392,59 +393,39 @@ def analyse(ctx, results, sname, scenario, fidelity, sim, p_ref) -> list:
         return []
     m = float(ctx.vehicle.mass)
     ol = results["outer_loop"]
-    tail = sim.t >= 0.75 * sim.t[-1]
-    out = []
+    where = dict(fidelity=fidelity, variant=ctx.name, scenario=sname, axes="xy")
     if not ol.adaptive:
-        err = (sim.x[:, :, :2] - p_ref[None, :, :2])[sim.ok][:, tail].mean(axis=(0, 1))
         pred = F / (m * ol.kp)
-        for i, axis in enumerate("xy"):
-            if F[i] == 0:
-                continue
-            tol = 0.1 * abs(pred[i]) + 0.01
-            out.append(
-                Check(
-                    f"PD static offset in {axis} = F/(m k_p)",
-                    "prediction",
-                    bool(abs(err[i] - pred[i]) <= tol),
-                    float(err[i]),
-                    float(pred[i]),
-                    "m",
-                    "==",
-                    fidelity,
-                    ctx.name,
-                    sname,
-                    f"measured mean offset {err[i]:.4g} m over the last quarter; "
-                    f"F/(m k_p) = {F[i]:.4g}/({m:g}·{ol.kp:g}) = {pred[i]:.4g} m; allowed "
-                    f"difference {tol:.3g} m",
-                )
-            )
-        return out
+        return steady_checks(
+            sim,
+            sim.x[:, :, :2] - p_ref[None, :, :2],
+            pred,
+            name="PD static offset in {axis} = F/(m k_p)",
+            unit="m",
+            slack=0.01,
+            explain=lambda i, v, tol: (
+                f"measured mean offset {v:.4g} m over the last quarter; F/(m k_p) = "
+                f"{F[i]:.4g}/({m:g}·{ol.kp:g}) = {pred[i]:.4g} m; allowed difference {tol:.3g} m"
+            ),
+            **where,
+        )
     log = sim.info.get("controller_log", {}).get("A")
     if log is None:
         return []
-    A = np.asarray(log)[sim.ok][:, tail].mean(axis=(0, 1))
     pred = -F / m
-    for i, axis in enumerate("xy"):
-        if F[i] == 0:
-            continue
-        tol = 0.1 * abs(pred[i]) + 0.01
-        out.append(
-            Check(
-                f"adaptive estimate A_{axis} = −F_{axis}/m",
-                "prediction",
-                bool(abs(A[i] - pred[i]) <= tol),
-                float(A[i]),
-                float(pred[i]),
-                "m/s²",
-                "==",
-                fidelity,
-                ctx.name,
-                sname,
-                f"mean adaptive term {A[i]:.4g} m/s² over the last quarter; the steady force "
-                f"{F[i]:.4g} N gives −F/m = {pred[i]:.4g} m/s²; allowed difference {tol:.3g}",
-            )
-        )
-    return out
+    return steady_checks(
+        sim,
+        log,
+        pred,
+        name="adaptive estimate A_{axis} = −F_{axis}/m",
+        unit="m/s²",
+        slack=0.01,
+        explain=lambda i, v, tol: (
+            f"mean adaptive term {v:.4g} m/s² over the last quarter; the steady force "
+            f"{F[i]:.4g} N gives −F/m = {pred[i]:.4g} m/s²; allowed difference {tol:.3g}"
+        ),
+        **where,
+    )
 
 
 def _check(design, name, spec) -> list:
