@@ -1048,3 +1048,43 @@ def test_geometry_and_rolloff_are_checked_where_they_apply():
         )
     with pytest.raises(DesignErrors, match="corners belong to kind = 'pid'"):
         with_changes(flag, {"controllers.hinf.synthesis.target.corners": [1.0]})
+
+
+def test_envelope_equals_nanquantile_over_valid_samples():
+    # columns with every run valid take np.quantile, the others np.nanquantile: the same
+    # numbers as np.nanquantile over the valid samples of every column (the former code)
+    rng = np.random.default_rng(3)
+    sig = rng.standard_normal((37, 400))
+    valid = rng.random((37, 400)) > 0.02
+    valid[:, 5] = False  # a column no run reached: zeros
+    valid[:30, 9] = False
+    got = envelope(sig, valid)
+    ref = np.where(valid, sig, np.nan)
+    ref[:, 5] = 0.0
+    want = np.nanquantile(ref, (0.0, 0.05, 0.5, 0.95, 1.0), axis=0)
+    np.testing.assert_array_equal(got, want)
+    assert np.all(got[:, 5] == 0.0)
+    assert got[0, 9] == sig[30:, 9].min() and got[4, 9] == sig[30:, 9].max()
+
+
+def test_verification_in_threads_flies_the_same_numbers(flagship, flagship_flown, monkeypatch):
+    # the flights of the stage overlap in threads, each on its own copy of the controller;
+    # one after the other on the one controller they give the same arrays
+    from workbench.errors import SpecError
+    from workbench.pipeline._stages import flight_threads
+
+    f = flagship
+    monkeypatch.setenv("WORKBENCH_SIM_THREADS", "1")
+    assert flight_threads(4) == 1
+    serial = verify(f.d, f.v, f.m, {"hinf": (f.ctx, f.results)})
+    monkeypatch.setenv("WORKBENCH_SIM_THREADS", "2")
+    assert flight_threads(4) == 2 and flight_threads(1) == 1
+    threaded = verify(f.d, f.v, f.m, {"hinf": (f.ctx, f.results)})
+    assert len(serial.flights) >= 2
+    assert set(serial.data) == set(threaded.data)
+    for k, a in serial.data.items():
+        np.testing.assert_array_equal(a, threaded.data[k], err_msg=k)
+    assert [c.value for c in serial.checks()] == [c.value for c in threaded.checks()]
+    monkeypatch.setenv("WORKBENCH_SIM_THREADS", "many")
+    with pytest.raises(SpecError, match="WORKBENCH_SIM_THREADS.*'many'"):
+        flight_threads(2)

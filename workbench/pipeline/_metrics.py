@@ -230,9 +230,20 @@ def per_run_metric(
 def envelope(signal: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """(5, T) quantiles :data:`QUANTILES` over runs of ``signal`` (N, T), valid samples only."""
     s = np.where(np.asarray(valid, bool), np.asarray(signal, float), np.nan)
-    all_nan = np.isnan(s).all(axis=0)
+    gaps = np.isnan(s)
+    all_nan = gaps.all(axis=0)
     s[:, all_nan] = 0.0
-    return np.nanquantile(s, QUANTILES, axis=0)
+    # np.nanquantile goes column by column in Python (about 60 µs a column: 3.4 s for the
+    # flagship's 8 envelopes of 6001 samples); the columns without a gap, nearly all of
+    # them, take the vectorised np.quantile, which gives the same numbers
+    out = np.empty((len(QUANTILES), s.shape[1]))
+    part = gaps.any(axis=0) & ~all_nan
+    full = ~part
+    if full.any():
+        out[:, full] = np.quantile(s[:, full], QUANTILES, axis=0)
+    if part.any():
+        out[:, part] = np.nanquantile(s[:, part], QUANTILES, axis=0)
+    return out
 
 
 def steady_checks(

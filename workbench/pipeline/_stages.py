@@ -19,12 +19,15 @@ A notebook calls them in the same order as the runner and gets the same objects:
 
 from __future__ import annotations
 
+import concurrent.futures as cf
+import copy
 import math
+import os
 import time
 
 import numpy as np
 
-from ..errors import InfeasibleTrim, ModelError
+from ..errors import InfeasibleTrim, ModelError, SpecError
 from ..results import Check
 from . import _scenarios as sc
 from ._kinds import VariantContext, get_kind
@@ -542,6 +545,7 @@ def verify(
             "rate_hz": float(ctx.spec.rate_hz),
             "description": kind.describe(ctx, vres) if kind.describe else "",
         }
+    tasks = []
     for sname, scen in design.scenarios.items():
         lost = [f.rotor for f in scen.faults if f.kind == "rotor_loss"]
         working = np.ones(nr, bool)
@@ -559,24 +563,29 @@ def verify(
         }
         for vname, (ctx, vres) in variants.items():
             for fid in sim.fidelity:
-                flight, fdata, fchecks, res = _fly(
-                    design,
-                    model,
-                    ctx,
-                    vres,
-                    controllers[vname],
-                    sname,
-                    scen,
-                    fid,
-                    x0,
-                    working,
-                    metric_names,
-                    sensors,
-                )
-                results[(vname, sname, fid)] = res
-                flights.append(flight)
-                data.update(fdata)
-                checks.extend(fchecks)
+                tasks.append((vname, ctx, vres, sname, scen, fid, x0, working))
+
+    def fly(task, own_copy):
+        vname, ctx, vres, sname, scen, fid, x0, working = task
+        # a controller keeps the state of the flight it flies: flights at once fly copies
+        controller = copy.deepcopy(controllers[vname]) if own_copy else controllers[vname]
+        return _fly(
+            design, model, ctx, vres, controller, sname, scen, fid, x0, working,
+            metric_names, sensors,
+        )  # fmt: skip
+
+    threads = flight_threads(len(tasks))
+    if threads > 1:
+        # the simulator's kernels release the GIL: the flights overlap on the cores
+        with cf.ThreadPoolExecutor(threads, thread_name_prefix="verification") as pool:
+            flown = list(pool.map(lambda task: fly(task, True), tasks))
+    else:
+        flown = [fly(task, False) for task in tasks]
+    for task, (flight, fdata, fchecks, res) in zip(tasks, flown):
+        results[(task[0], task[3], task[5])] = res
+        flights.append(flight)
+        data.update(fdata)
+        checks.extend(fchecks)
     return VerificationResult(
         variants=vinfo,
         scenarios=sinfo,
@@ -590,6 +599,24 @@ def verify(
         controllers=controllers,
         check_list=tuple(checks),
     )
+
+
+def flight_threads(tasks: int) -> int:
+    """Threads the verification stage flies its flights on: ``$WORKBENCH_SIM_THREADS``
+    (default ``auto``: one per core this process may use, at most one per flight; ``1``
+    flies them one after the other). Every flight gives the same numbers either way."""
+    value = os.environ.get("WORKBENCH_SIM_THREADS", "auto").strip().lower()
+    if value in ("", "auto"):
+        try:
+            cores = len(os.sched_getaffinity(0))
+        except AttributeError:  # not on Linux
+            cores = os.cpu_count() or 1
+        return max(1, min(cores, tasks))
+    if not (value.isdigit() and int(value) >= 1):
+        raise SpecError(
+            "WORKBENCH_SIM_THREADS", f"expected a thread count >= 1 or 'auto', got {value!r}"
+        )
+    return max(1, min(int(value), tasks))
 
 
 def _sensors(sim):
