@@ -100,6 +100,53 @@ def test_measurement_noise_disturbance_reaches_the_controller(cf_model):
     assert y.std() == pytest.approx(math.sqrt(0.01**2 + 0.001**2), rel=0.05)
 
 
+def test_measurement_noise_on_a_slice_of_the_state(cf_model):
+    """``first`` puts the noise on y[:, first:first + dim]: on the rates (10..12) the rest of
+    the measurement is the clean state, bit for bit (no quaternion renormalisation); on the
+    quaternion's vector part (7..9) the quaternion is renormalised."""
+    from workbench.errors import SpecError
+    from workbench.sim._plant import Disturbances, make_env
+
+    n = 4000
+    y0 = np.repeat(cf_model.hover_state(1), n, axis=0)
+    q = np.array([0.9, 0.1, -0.3, 0.2])
+    y0[:, 6:10] = q / np.linalg.norm(q)
+    seeds = [[vehicle_seed(5, i) for i in range(n)]]
+    sig = np.array([0.01, 0.02, 0.03])
+    rates = Disturbances(
+        [SensorNoise(3, sigma=sig, first=10)],
+        n,
+        seeds,
+        make_env(cf_model, n, Fidelity.resolve("ideal")),
+    )
+    y = y0.copy()
+    rates.measurement(0.0, 2e-3, y)
+    np.testing.assert_array_equal(y[:, :10], y0[:, :10])
+    np.testing.assert_array_equal(y[:, 13:], y0[:, 13:])
+    np.testing.assert_allclose((y - y0)[:, 10:13].std(axis=0), sig, rtol=0.05)
+    att = Disturbances(
+        [SensorNoise(3, sigma=0.05, first=7)],
+        n,
+        seeds,
+        make_env(cf_model, n, Fidelity.resolve("ideal")),
+    )
+    y = y0.copy()
+    att.measurement(0.0, 2e-3, y)
+    np.testing.assert_allclose(np.linalg.norm(y[:, 6:10], axis=1), 1.0, rtol=1e-14)
+    assert np.all(np.abs(y[:, 7:10] - y0[:, 7:10]).max(axis=0) > 0.05)
+    np.testing.assert_array_equal(y[:, 10:], y0[:, 10:])
+    past = Disturbances(
+        [SensorNoise(3, sigma=0.05, first=cf_model.nx - 1)],
+        n,
+        seeds,
+        make_env(cf_model, n, Fidelity.resolve("ideal")),
+    )
+    with pytest.raises(SpecError, match=f"components {cf_model.nx - 1}..{cf_model.nx + 1}"):
+        past.measurement(0.0, 2e-3, y0.copy())
+    with pytest.raises(Exception, match="first: expected an integer >= 0"):
+        SensorNoise(3, sigma=0.1, first=-1)
+
+
 class Recording:
     """Wraps a disturbance and records the (t, dt) of every sample."""
 

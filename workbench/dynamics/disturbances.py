@@ -538,13 +538,21 @@ class SensorNoise:
         ``sigma = sqrt(psd * bandwidth)``.
     bandwidth : float, optional
         B, Hz.
+    first : int, default 0
+        The measurement component the first noise component is added to: the noise goes to
+        ``y[:, first:first + dim]`` (``first = 10, dim = 3``: the body rates alone, three
+        normals a sample instead of thirteen).
     """
 
     target = "measurement"
 
-    def __init__(self, dim: int, sigma=None, psd=None, bandwidth: float | None = None):
+    def __init__(
+        self, dim: int, sigma=None, psd=None, bandwidth: float | None = None, *, first: int = 0
+    ):
         if not (isinstance(dim, (int, np.integer)) and dim >= 1):
             raise ModelError(f"SensorNoise.dim: expected an integer >= 1, got {dim!r}")
+        if not (isinstance(first, (int, np.integer)) and first >= 0):
+            raise ModelError(f"SensorNoise.first: expected an integer >= 0, got {first!r}")
         if (sigma is None) == (psd is None):
             raise ModelError("SensorNoise: give exactly one of sigma and psd")
         if bandwidth is not None and not (math.isfinite(bandwidth) and bandwidth > 0):
@@ -560,6 +568,7 @@ class SensorNoise:
         if np.any(~np.isfinite(s)) or np.any(s < 0):
             raise ModelError(f"SensorNoise.sigma: expected values >= 0, got {sigma!r}")
         self.dim = int(dim)
+        self.first = int(first)
         self.sigma = s
         self.bandwidth = bandwidth
         self.hold = None if bandwidth is None else 1.0 / (2.0 * bandwidth)

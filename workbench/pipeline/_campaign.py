@@ -634,13 +634,12 @@ def _disturbances(scen, g, n):
                 heading=math.atan2(direction[1], direction[0]),
             )
             out.append(_Scaled(dryden, sigma))
-    for name, sl in (("attitude_noise", slice(7, 10)), ("rate_noise", slice(10, 13))):
+    # three components each, added to the quaternion's vector part (a small rotation δ about
+    # a body axis moves it by δ/2) or to the body rates
+    for name, first, sig in (("attitude_noise", 7, 0.5), ("rate_noise", 10, 1.0)):
         if name in g and np.any(g[name] > 0):
-            sig = np.zeros(13)
-            sig[sl] = (
-                0.5 if name == "attitude_noise" else 1.0
-            )  # δ/2 on the quaternion's vector part
-            out.append(_Scaled(SensorNoise(13, sigma=sig, bandwidth=25.0), g[name]))
+            noise = SensorNoise(3, sigma=sig, bandwidth=25.0, first=first)
+            out.append(_Scaled(noise, g[name]))
     return out
 
 

@@ -184,13 +184,20 @@ class Disturbances:
             np.copyto(self.fields[i], acc)
 
     def measurement(self, t, period, y):
-        """Add the measurement disturbances to y[:, :dim] in place (and
-        renormalise the quaternion if they reach it)."""
+        """Add the measurement disturbances to y[:, first:first + dim] in place (``first`` 0
+        unless the disturbance has one), and renormalise the quaternion if they reach it."""
         for d in self.meas_items:
             v = d.sample(t, period)
-            k = v.shape[1]
-            y[:, :k] += v
-            if k > 6:
+            a = getattr(d, "first", 0)
+            b = a + v.shape[1]
+            if b > y.shape[1]:
+                raise SpecError(
+                    "disturbances",
+                    f"{type(d).__name__} adds to measurement components {a}..{b - 1}; the "
+                    f"state has {y.shape[1]}",
+                )
+            y[:, a:b] += v
+            if a < 10 and b > 6:
                 y[:, 6:10] /= np.linalg.norm(y[:, 6:10], axis=1, keepdims=True)
 
 
