@@ -730,6 +730,11 @@ def _fly(
     clog = controller.histories(res.t) if isinstance(controller, _Recorder) else {}
     if clog:
         res.info["controller_log"] = clog
+    flown = controller.inner if isinstance(controller, _Recorder) else controller
+    if callable(getattr(flown, "record", None)):
+        # what the controller saw in this flight, kept with it: flights flown at once fly
+        # copies of the controller, so the kinds' checks read the flight's, not the design's
+        res.info["controller_record"] = flown.record()
     r_log = np.array([ref_f(float(t)) for t in res.t])
     p_ref = r_log[:, :3]
     ok = res.ok

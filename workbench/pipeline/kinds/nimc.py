@@ -520,7 +520,7 @@ def analyse(ctx, results, sname, scenario, fidelity, sim, p_ref) -> list:
     |z − z_ref| once the reference has been constant for 4 s (the whole flight for a hold).
     """
     ctl = results["gains"].controller
-    rec = ctl.record()
+    rec = sim.info.get("controller_record") or ctl.record()
     if rec["u_z"].size == 0:
         return []
     m, g = ctl.m, ctl.g
