@@ -45,6 +45,7 @@ the folder is removed once the run folder is in place.
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import copy
 import json
 import math
@@ -1044,19 +1045,41 @@ def refly(design, vehicle, model, controller, vname, fid, flight: int, sizes, ro
 def _refly_worst(design, vehicle, model, variants, sname, scen, sizes, root, summaries, data):
     """The worst flight of each requirement, flown again alone for the report's plots."""
     from ..dynamics import quat_to_euler
+    from ._stages import flight_threads
 
     cache = _SETUP[json.dumps(design.to_dict(), sort_keys=True, default=str)][3]
+    # the distinct worst flights, flown at once in threads (each on its own copy of the
+    # controller: a controller keeps the state of the flight it flies)
+    todo = sorted(
+        {
+            (s["variant"], s["fidelity"], row["worst"]["flight"])
+            for s in summaries
+            for row in s["requirements"]
+            if row["worst"]["flight"] is not None  # None: every flight gave the same value
+        },
+        key=str,
+    )
+
+    def fly(job, own_copy):
+        vname, fid, w = job
+        controller = cache[vname][2]
+        if own_copy:
+            controller = copy.deepcopy(controller)
+        return refly(design, vehicle, model, controller, vname, fid, w, sizes, root)
+
+    threads = flight_threads(len(todo))
+    if threads > 1:
+        with cf.ThreadPoolExecutor(threads, thread_name_prefix="refly") as pool:
+            flown = dict(zip(todo, pool.map(lambda job: fly(job, True), todo)))
+    else:
+        flown = {job: fly(job, False) for job in todo}
     for s in summaries:
         vname, fid = s["variant"], s["fidelity"]
-        controller = cache[vname][2]
-        flown = {}
         for i, row in enumerate(s["requirements"]):
             w = row["worst"]["flight"]
-            if w is None:  # every flight gave the same value
+            if w is None:
                 continue
-            if w not in flown:
-                flown[w] = refly(design, vehicle, model, controller, vname, fid, w, sizes, root)
-            res, r_log, vals = flown[w]
+            res, r_log, vals = flown[(vname, fid, w)]
             row["worst"]["reflown_value"] = vals[i]
             pre = f"{vname}/{fid}/worst/{i}"
             data[f"{pre}/t"] = res.t
