@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 import numbers
+import sys
+import threading
 
 import numpy as np
 
@@ -15,10 +17,72 @@ from ._kernels import check_bounds, clip_compensate, clip_naive, measure
 from ._noise import NoiseStream, keys_from_seeds
 from ._result import Outcome, SimResult, _Handover
 
-__all__ = ["simulate", "vehicle_seed", "MAX_LOG_BYTES"]
+__all__ = ["simulate", "vehicle_seed", "release_history_buffers", "MAX_LOG_BYTES"]
 
 #: Largest size of the logged histories (x, u, u_cmd) of one call, bytes.
 MAX_LOG_BYTES = 4e9
+
+#: History buffers kept for reuse, per thread: at most this many of one size …
+_POOL_PER_SIZE = 2
+#: … and this many bytes in all (a larger buffer is not kept)
+_POOL_BYTES = 1 << 30
+#: per thread, ``.entries``: the kept buffers, least recently used first
+_POOL = threading.local()
+
+
+def _pool_entries():
+    try:
+        return _POOL.entries
+    except AttributeError:
+        _POOL.entries = []
+        return _POOL.entries
+
+
+def _refs_at(entries, k):
+    """``sys.getrefcount`` of ``entries[k]``, counted the same way for every entry."""
+    return sys.getrefcount(entries[k])
+
+
+#: the count :func:`_refs_at` sees for an array only its list holds (no result, no view)
+_FREE_REFS = _refs_at([np.empty(0)], 0)
+
+
+def _history_buffer(size):
+    """A 1-d float64 array of ``size`` values for the histories of one call.
+
+    The first write into freshly mapped pages is several times slower than into pages
+    already touched, so the buffer of an earlier call of this thread is handed back when
+    nothing references it any more but this thread's pool: the result built on it, and
+    every view of its histories (``r.x``, ``r.x[0]``, ``r.u.T`` …), hold the buffer
+    itself (numpy views keep their base), so a buffer any of them still reaches is never
+    handed out again. Otherwise a new buffer is allocated and kept: at most
+    ``_POOL_PER_SIZE`` of one size and ``_POOL_BYTES`` in all per thread, the least
+    recently used dropped first (a dropped buffer still held by a result lives on with it).
+    The contents are whatever an earlier call left: the caller writes every value it
+    hands over.
+    """
+    entries = _pool_entries()
+    for k in range(len(entries) - 1, -1, -1):
+        if entries[k].size == size and _refs_at(entries, k) <= _FREE_REFS:
+            buf = entries.pop(k)
+            entries.append(buf)
+            return buf
+    buf = np.empty(size)
+    if buf.nbytes > _POOL_BYTES:
+        return buf
+    entries.append(buf)
+    same = [k for k, b in enumerate(entries) if b.size == size]
+    for k in reversed(same[: max(0, len(same) - _POOL_PER_SIZE)]):
+        del entries[k]
+    while sum(b.nbytes for b in entries) > _POOL_BYTES:
+        del entries[0]
+    return buf
+
+
+def release_history_buffers():
+    """Drop the history buffers this thread keeps for reuse between :func:`simulate`
+    calls (results still held keep their own arrays). The next call allocates anew."""
+    _pool_entries().clear()
 
 
 def _positive(value, name):
@@ -200,6 +264,13 @@ def simulate(
     sample): the vehicle is stopped, its outcome, reason and time are
     recorded, and the rest of its logged history repeats its last valid state
     with ``valid`` False. The other vehicles go on.
+
+    The histories ``x``, ``u`` and ``u_cmd`` are views of one buffer per call. A later call
+    in the same thread with histories of the same size reuses that buffer once nothing
+    references the earlier result or any view of its histories (filling fresh pages is
+    several times slower than rewriting touched ones): each thread keeps at most two such
+    buffers per size and 1 GiB in all, least recently used dropped first;
+    ``workbench.sim._engine.release_history_buffers()`` drops this thread's at once.
     """
     fid = Fidelity.resolve(fidelity)
     disturbances = tuple(disturbances)
@@ -331,9 +402,15 @@ def simulate(
     # time-major: each log sample writes one contiguous (N, nx) block (a vehicle-major
     # buffer strides n_log * nx values between vehicles: several times slower to fill);
     # the result sees them as (N, T, nx) views, without a copy
-    x_log = np.empty((n_log, n, nx))
-    u_log = np.empty((n_log, n, nu))
-    ucmd_log = np.empty((n_log, n, nu))
+    # one buffer per call (reused between calls, see _history_buffer), each history at a
+    # 64-byte offset; every sample of every row is written below before it is handed over
+    sizes = (n_log * n * nx, n_log * n * nu, n_log * n * nu)
+    starts = np.cumsum((0,) + tuple(-(-s // 8) * 8 for s in sizes)).tolist()
+    hist = _history_buffer(starts[-1])
+    x_log, u_log, ucmd_log = (
+        hist[a : a + s].reshape(n_log, n, w) for a, s, w in zip(starts, sizes, (nx, nu, nu))
+    )
+    del hist
     valid = np.ones((n_log, n), dtype=bool)
     ref_fn, ref_callable = _ref_source(ref, n)
     ref_log = None
