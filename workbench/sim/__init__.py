@@ -4,6 +4,7 @@ Engine
     :func:`simulate` — N vehicles in closed loop, fixed-step RK4 physics, controllers
     and sensors at their own rates with zero-order hold, per-vehicle divergence detection;
     :func:`vehicle_seed` (the seed of one vehicle of a batch, to rerun it alone);
+    :func:`release_history_buffers` (drop this thread's reusable history buffers);
     :class:`Controller` (``workbench.protocols.Controller``, what it calls).
 Settings
     :class:`Fidelity` (presets :meth:`Fidelity.ideal`, :meth:`Fidelity.realistic`),
@@ -27,7 +28,7 @@ Examples
 
 from ..protocols import Controller  # what simulate() calls
 from ._campaign import Campaign, run_campaign  # campaigns over an Executor
-from ._engine import simulate, vehicle_seed  # the engine
+from ._engine import release_history_buffers, simulate, vehicle_seed  # the engine
 from ._fidelity import CLIPPING_STRATEGIES, Bounds, Fidelity, Sensors  # settings
 from ._geometry import tilt_angle  # attitude helper
 from ._result import Outcome, SimResult  # results
@@ -35,6 +36,7 @@ from ._result import Outcome, SimResult  # results
 __all__ = [
     "simulate",
     "vehicle_seed",
+    "release_history_buffers",
     "Controller",
     "Fidelity",
     "Sensors",

@@ -218,7 +218,8 @@ def simulate(
         ``target`` (``workbench.dynamics.disturbances``). The rng is a batch
         generator whose row i comes from vehicle i's stream. Each is sampled
         at ``disturbance_hz`` and held; ``"measurement"`` targets are added to
-        y[:, :dim] at each controller sample.
+        y[:, first:first + dim] at each controller sample (``first`` 0 unless the
+        disturbance has one, as ``SensorNoise(first=10)`` on the body rates).
     faults : sequence or FaultSchedule
         Timed fault events with ``t`` and ``apply(env)``
         (``workbench.dynamics.faults``), applied at the first physics step at
@@ -270,7 +271,7 @@ def simulate(
     references the earlier result or any view of its histories (filling fresh pages is
     several times slower than rewriting touched ones): each thread keeps at most two such
     buffers per size and 1 GiB in all, least recently used dropped first;
-    ``workbench.sim._engine.release_history_buffers()`` drops this thread's at once.
+    :func:`workbench.sim.release_history_buffers` drops this thread's at once.
     """
     fid = Fidelity.resolve(fidelity)
     disturbances = tuple(disturbances)
