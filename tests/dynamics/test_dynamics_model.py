@@ -544,3 +544,18 @@ def test_reversible_rotors_pull_with_signed_thrust_and_torque():
     off = m.step(x, u, 1e-3, m.env(1, instant_motors=True))
     np.testing.assert_array_equal(on[0, m.ROTOR], -2500.0)
     np.testing.assert_array_equal(off[0, m.ROTOR], v.rotors[0].omega_min)
+
+
+def test_roll_pitch_are_the_first_two_euler_angles_bit_for_bit():
+    from workbench.dynamics import quat_to_roll_pitch
+
+    rng = np.random.default_rng(11)
+    q = rng.standard_normal((200, 7, 4))
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    q[0, 0] = euler_to_quat([0.3, np.pi / 2, -1.0])  # at the pitch singularity
+    e = quat_to_euler(q)
+    phi, theta = quat_to_roll_pitch(q)
+    np.testing.assert_array_equal(phi, e[..., 0])
+    np.testing.assert_array_equal(theta, e[..., 1])
+    with pytest.raises(ModelError, match="shape"):
+        quat_to_roll_pitch(np.ones((3, 3)))

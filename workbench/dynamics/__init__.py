@@ -5,7 +5,8 @@ Model (one numba kernel for the RK4 step and the right-hand side)
     (per-vehicle wind, external torque, faults, fidelity flags), state slices
     :data:`POS`, :data:`VEL`, :data:`QUAT`, :data:`RATE` (``Model.ROTOR``, ``Model.FLAP``).
 Attitude helpers (quaternion scalar first, body -> world; ZYX Euler [roll, pitch, yaw])
-    :func:`rotation_matrix`, :func:`quat_to_euler`, :func:`euler_to_quat`, :func:`quat_multiply`.
+    :func:`rotation_matrix`, :func:`quat_to_euler`, :func:`quat_to_roll_pitch`, :func:`euler_to_quat`,
+    :func:`quat_multiply`.
 Allocation (``workbench.dynamics.allocation``)
     :class:`Mixer` (``wrench``, ``allocate(W, strategy="naive" | "compensate")``),
     :func:`effectiveness`.
@@ -27,7 +28,13 @@ True
 """
 
 from ._model import POS, QUAT, RATE, VEL, Env, Model  # the batched model
-from ._rotation import euler_to_quat, quat_multiply, quat_to_euler, rotation_matrix  # attitude
+from ._rotation import (  # attitude
+    euler_to_quat,
+    quat_multiply,
+    quat_to_euler,
+    quat_to_roll_pitch,
+    rotation_matrix,
+)
 from .allocation import STRATEGIES, Mixer, effectiveness  # mixers and clipping strategies
 from . import allocation, disturbances, faults  # submodules: mixers, wind/noise, timed faults
 
@@ -40,6 +47,7 @@ __all__ = [
     "RATE",
     "rotation_matrix",
     "quat_to_euler",
+    "quat_to_roll_pitch",
     "euler_to_quat",
     "quat_multiply",
     "Mixer",

@@ -194,10 +194,10 @@ def per_run_metric(
         settle = np.where(last >= 0, t[np.minimum(last + 1, t.size - 1)], t[0] if t.size else 0.0)
         return np.where(ok, settle, np.inf)
     if metric == "max_abs_roll_pitch":
-        from ..dynamics import quat_to_euler
+        from ..dynamics import quat_to_roll_pitch
 
-        e = quat_to_euler(x[..., 6:10])
-        sig = np.abs(e[..., :2]).max(axis=-1)
+        phi, theta = quat_to_roll_pitch(x[..., 6:10])
+        sig = np.maximum(np.abs(phi), np.abs(theta))
     elif metric == "max_yaw_rate_error":
         sig = np.abs(x[..., 12] - r_trim)
     elif metric == "max_yaw_error":

@@ -423,7 +423,7 @@ def simulate(
     reason = [""] * n
     t_end = np.full(n, n_steps * dt)
     frozen = np.zeros_like(x)
-    x_last_ok = x.copy()
+    x_last_ok = x
     dead_idx = np.zeros(0, dtype=np.int64)
     max_tilt_cos = math.cos(bounds.max_tilt)
     box_lo = np.array(bounds.box_lo)
@@ -456,7 +456,9 @@ def simulate(
             dead_idx = np.nonzero(~alive)[0]
         if dead_idx.size:
             x[dead_idx] = park_x
-        np.copyto(x_last_ok, x)
+        # nothing writes into x before Model.step returns the next state as a new array, so
+        # the state of this check can be kept without a copy
+        x_last_ok = x
 
         # sensors
         if use_y:
