@@ -71,3 +71,78 @@ def test_rotor_speed_shading_keeps_short_saturations_when_thinned():
     assert shade.get_label() == "saturated (0.10 s at 0 or the limit)"
     xs = np.concatenate([p.vertices[:, 0] for p in shade.get_paths()])
     assert xs.min() <= 1.001 <= xs.max() and np.any(np.abs(xs - 1.0) < 0.01)
+
+
+def _former_svg(fig) -> str:
+    """SVG text as to_svg made it before it shared one text converter between figures:
+    every Text found by ``findobj`` composed, then matplotlib's own SVG canvas."""
+    import io
+    import re
+    import unicodedata
+
+    import matplotlib
+    from matplotlib.text import Text
+
+    for txt in fig.findobj(Text):
+        text = txt.get_text()
+        if not text or text.isascii():
+            continue
+        new = unicodedata.normalize("NFC", text)
+        if "\u0304" in new and "$" not in new:
+            new = re.sub(r"(\w)\u0304", lambda m: "$\\overline{" + m.group(1) + "}$", new)
+        if new != text:
+            txt.set_text(new)
+    buf = io.StringIO()
+    with matplotlib.rc_context(
+        {"svg.hashsalt": "workbench", "svg.fonttype": "none", "svg.id": None}
+    ):
+        fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": "workbench"})
+    svg = re.sub(r"^.*?(?=<svg)", "", buf.getvalue(), count=1, flags=re.S)
+    return re.sub(r"\s*<metadata>.*?</metadata>", "", svg, count=1, flags=re.S)
+
+
+def _log_figure(k: int):
+    """Two axes, both log (mathtext tick labels), a macron in the labels and the legend."""
+    fig, axes = new_axes(2, width=7.0, height=3.0)
+    w = np.logspace(-2, 3, 300)
+    sigma_plot(w, {"L": np.abs(1 / (1j * w + k))[None, :]}, ax=axes[0], title="r̄ loop")
+    hsv_plot(np.logspace(1, -6, 8), order=3, ax=axes[1])
+    axes[1].set_xticks([2, 4], ["ē₁", "x\u0304"])  # labels the formatter gives at draw time
+    axes[1].set_ylabel("r − r̄ (rad/s)")
+    fig.suptitle("e\u0301t\u00e9 ±")
+    return fig
+
+
+def test_svg_is_the_text_matplotlibs_own_svg_canvas_gives():
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    for k in (1, 2, 1):  # later figures reuse the parsed tick labels of the first
+        fig = _log_figure(k)
+        svg = to_svg(fig)
+        assert type(fig.canvas) is FigureCanvasBase  # the figure's canvas is given back
+        assert svg == _former_svg(_log_figure(k)) == to_svg(fig)
+        assert "$\\overline{r}$" in svg and "\u00e9t\u00e9" in svg
+
+
+def test_figures_parse_each_mathtext_label_once(monkeypatch):
+    import functools
+
+    from matplotlib import mathtext
+
+    from workbench.report import _figures
+
+    parse = mathtext.MathTextParser._parse_cached.__wrapped__
+    calls = []
+
+    def counted(self, s, *args):
+        calls.append(s)
+        return parse(self, s, *args)
+
+    monkeypatch.setattr(mathtext.MathTextParser, "_parse_cached", functools.lru_cache(50)(counted))
+    monkeypatch.setattr(_figures, "_SVG_CANVAS", None)  # a fresh converter, as in a new process
+    to_svg(_log_figure(1))
+    first = len(calls)
+    assert first and any("10^{" in s for s in calls)
+    to_svg(_log_figure(1))
+    to_svg(_log_figure(3))
+    assert len(calls) == first  # the same tick labels, parsed for the first figure only

@@ -29,12 +29,11 @@ _COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#1
 
 
 def _mpl():
+    """matplotlib, the Agg backend chosen; the figures are made without pyplot (not imported)."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return matplotlib, plt
+    return matplotlib
 
 
 def new_axes(
@@ -75,7 +74,7 @@ def new_axes(
     >>> len(axes), fig.get_size_inches().tolist()  # the whole figure, inches
     (4, [6.4, 3.0])
     """
-    matplotlib, _ = _mpl()
+    _mpl()
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(width, height))
@@ -637,6 +636,25 @@ _SVG_META = re.compile(r"\s*<metadata>.*?</metadata>", re.S)
 _MACRON = re.compile(r"(\w)\u0304")
 
 
+def _texts(artist):
+    """The Text artists of ``artist`` and its children, tick labels left out.
+
+    A tick label gets its text from the axis formatter when the figure is drawn (whatever
+    was set before), so it is not looked at; the axis is not asked for its ticks, which
+    would make every tick before the draw does.
+    """
+    from matplotlib.axis import Axis
+    from matplotlib.text import Text
+
+    if isinstance(artist, Axis):
+        yield from (artist.label, artist.offsetText)
+        return
+    if isinstance(artist, Text):
+        yield artist
+    for child in artist.get_children():
+        yield from _texts(child)
+
+
 def _no_lone_marks(fig) -> None:
     r"""Rewrite figure text so that no combining mark is drawn on its own.
 
@@ -647,9 +665,7 @@ def _no_lone_marks(fig) -> None:
     """
     import unicodedata
 
-    from matplotlib.text import Text
-
-    for t in fig.findobj(Text):
+    for t in _texts(fig):
         text = t.get_text()
         if not text or text.isascii():
             continue
@@ -686,11 +702,66 @@ def to_svg(fig) -> str:
     """
     if isinstance(fig, str):  # SVG text already (the block diagrams draw no matplotlib figure)
         return fig
-    matplotlib, _ = _mpl()
+    matplotlib = _mpl()
     _no_lone_marks(fig)
     buf = io.StringIO()
-    with matplotlib.rc_context(
-        {"svg.hashsalt": "workbench", "svg.fonttype": "none", "svg.id": None}
-    ):
-        fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": "workbench"})
+    canvas = fig.canvas
+    _svg_canvas()(fig)  # the figure's canvas until the SVG is written (savefig prints with it)
+    try:
+        with matplotlib.rc_context(
+            {"svg.hashsalt": "workbench", "svg.fonttype": "none", "svg.id": None}
+        ):
+            fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": "workbench"})
+    finally:
+        fig.set_canvas(canvas)
     return _SVG_META.sub("", _SVG_HEAD.sub("", buf.getvalue(), count=1), count=1)
+
+
+_SVG_CANVAS = None
+
+
+def _svg_canvas():
+    r"""matplotlib's SVG canvas, its renderers sharing one text-to-path converter.
+
+    Each SVG renderer makes its own converter, whose mathtext parser caches per parser: every
+    figure would parse its log-axis tick labels (``$\mathdefault{10^{2}}$``, ...) again,
+    several ms each (72 parses for the flagship's figures, 20 distinct). The canvas draws as
+    ``FigureCanvasSVG.print_svg`` does, with the shared converter; the SVG text is the same.
+    """
+    global _SVG_CANVAS
+    if _SVG_CANVAS is not None:
+        return _SVG_CANVAS
+    import codecs
+
+    from matplotlib import cbook
+    from matplotlib.backends.backend_mixed import MixedModeRenderer
+    from matplotlib.backends.backend_svg import FigureCanvasSVG, RendererSVG
+    from matplotlib.textpath import TextToPath
+
+    text2path = TextToPath()
+
+    class Canvas(FigureCanvasSVG):
+        def print_svg(self, filename, *, bbox_inches_restore=None, metadata=None, **_):
+            # print_figure passes dpi, facecolor, ... for other formats: the SVG canvas takes
+            # the figure's own (matplotlib drops them before its print_svg too)
+            with cbook.open_file_cm(filename, "w", encoding="utf-8") as fh:
+                if not cbook.file_requires_unicode(fh):
+                    fh = codecs.getwriter("utf-8")(fh)
+                dpi = self.figure.dpi
+                self.figure.dpi = 72
+                width, height = self.figure.get_size_inches()
+                svg = RendererSVG(width * 72, height * 72, fh, image_dpi=dpi, metadata=metadata)
+                svg._text2path = text2path
+                renderer = MixedModeRenderer(
+                    self.figure,
+                    width,
+                    height,
+                    dpi,
+                    svg,
+                    bbox_inches_restore=bbox_inches_restore,
+                )
+                self.figure.draw(renderer)
+                renderer.finalize()
+
+    _SVG_CANVAS = Canvas
+    return Canvas
