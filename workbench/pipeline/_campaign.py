@@ -45,7 +45,6 @@ the folder is removed once the run folder is in place.
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import copy
 import json
 import math
@@ -1045,7 +1044,7 @@ def refly(design, vehicle, model, controller, vname, fid, flight: int, sizes, ro
 def _refly_worst(design, vehicle, model, variants, sname, scen, sizes, root, summaries, data):
     """The worst flight of each requirement, flown again alone for the report's plots."""
     from ..dynamics import quat_to_euler
-    from ._stages import flight_threads
+    from ._stages import map_flights
 
     cache = _SETUP[json.dumps(design.to_dict(), sort_keys=True, default=str)][3]
     # the distinct worst flights, flown at once in threads (each on its own copy of the
@@ -1067,12 +1066,7 @@ def _refly_worst(design, vehicle, model, variants, sname, scen, sizes, root, sum
             controller = copy.deepcopy(controller)
         return refly(design, vehicle, model, controller, vname, fid, w, sizes, root)
 
-    threads = flight_threads(len(todo))
-    if threads > 1:
-        with cf.ThreadPoolExecutor(threads, thread_name_prefix="refly") as pool:
-            flown = dict(zip(todo, pool.map(lambda job: fly(job, True), todo)))
-    else:
-        flown = {job: fly(job, False) for job in todo}
+    flown = dict(zip(todo, map_flights(fly, todo)))
     for s in summaries:
         vname, fid = s["variant"], s["fidelity"]
         for i, row in enumerate(s["requirements"]):

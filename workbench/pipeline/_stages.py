@@ -574,13 +574,7 @@ def verify(
             metric_names, sensors,
         )  # fmt: skip
 
-    threads = flight_threads(len(tasks))
-    if threads > 1:
-        # the simulator's kernels release the GIL: the flights overlap on the cores
-        with cf.ThreadPoolExecutor(threads, thread_name_prefix="verification") as pool:
-            flown = list(pool.map(lambda task: fly(task, True), tasks))
-    else:
-        flown = [fly(task, False) for task in tasks]
+    flown = map_flights(fly, tasks)
     for task, (flight, fdata, fchecks, res) in zip(tasks, flown):
         results[(task[0], task[3], task[5])] = res
         flights.append(flight)
@@ -599,6 +593,18 @@ def verify(
         controllers=controllers,
         check_list=tuple(checks),
     )
+
+
+def map_flights(fly, jobs: list) -> list:
+    """``[fly(job, own_copy) for job in jobs]``, the jobs at once in :func:`flight_threads`
+    threads (the simulator's kernels release the GIL, so flights overlap on the cores) with
+    ``own_copy`` True: each must fly its own copy of a controller, which keeps the state of
+    the flight it flies. One thread: in order, ``own_copy`` False."""
+    threads = flight_threads(len(jobs))
+    if threads > 1:
+        with cf.ThreadPoolExecutor(threads, thread_name_prefix="flights") as pool:
+            return list(pool.map(lambda job: fly(job, True), jobs))
+    return [fly(job, False) for job in jobs]
 
 
 def flight_threads(tasks: int) -> int:
