@@ -146,3 +146,38 @@ def test_figures_parse_each_mathtext_label_once(monkeypatch):
     to_svg(_log_figure(1))
     to_svg(_log_figure(3))
     assert len(calls) == first  # the same tick labels, parsed for the first figure only
+
+
+def test_drawing_collects_its_own_garbage_and_leaves_the_freeze_as_it_was():
+    import gc
+    import weakref
+
+    from workbench.report._html import _collect_new_objects_only
+
+    class Node:
+        pass
+
+    assert gc.get_freeze_count() == 0
+    before = Node()
+    before.self = before  # a cycle made before the block: frozen, kept until the block ends
+    old = weakref.ref(before)
+    del before
+    with _collect_new_objects_only():
+        assert gc.get_freeze_count() > 0
+        new = Node()
+        new.self = new  # a cycle made inside: collected there
+        ref = weakref.ref(new)
+        del new
+        gc.collect()
+        assert ref() is None and old() is not None
+    assert gc.get_freeze_count() == 0
+    gc.collect()
+    assert old() is None
+    gc.freeze()  # a caller's own freeze is neither undone nor added to
+    try:
+        n = gc.get_freeze_count()
+        with _collect_new_objects_only():
+            assert gc.get_freeze_count() == n
+        assert gc.get_freeze_count() == n
+    finally:
+        gc.unfreeze()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import gc
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -100,7 +102,31 @@ def _drawable(run: SavedRun, fig: Figure) -> bool:
     return all(k in run.arrays for k in fig.needs)
 
 
+@contextmanager
+def _collect_new_objects_only():
+    """Garbage collection looks at the objects made inside the block only (``gc.freeze``).
+
+    Drawing makes many matplotlib objects, so the collector runs often; each full collection
+    would also walk every object of the process (the stages' results, the loaded libraries),
+    ≈ 0.1 s a time. The objects there before are frozen (not collected, not freed) until the
+    block ends; a caller's own freeze is left alone.
+    """
+    if gc.get_freeze_count():
+        yield
+        return
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+
+
 def _draw_all(run: SavedRun, sections: list[Section]) -> tuple[dict, dict]:
+    with _collect_new_objects_only():
+        return _draw_each(run, sections)
+
+
+def _draw_each(run: SavedRun, sections: list[Section]) -> tuple[dict, dict]:
     svgs, problems = {}, {}
     for _, b in _figure_blocks(sections):
         if not _drawable(run, b):
