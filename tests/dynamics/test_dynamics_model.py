@@ -559,3 +559,14 @@ def test_roll_pitch_are_the_first_two_euler_angles_bit_for_bit():
     np.testing.assert_array_equal(theta, e[..., 1])
     with pytest.raises(ModelError, match="shape"):
         quat_to_roll_pitch(np.ones((3, 3)))
+
+
+def test_advance_is_step_without_the_checks():
+    m = Model(load("crazyflie21"))
+    rng = np.random.default_rng(4)
+    x = np.repeat(m.hover_state(1), 37, axis=0)
+    x[:, 3:6] += rng.normal(0, 0.5, (37, 3))
+    x[:, 10:13] += rng.normal(0, 2.0, (37, 3))
+    u = m.hover_input(37) * rng.uniform(0.9, 1.1, (37, m.nu))
+    env = m.env(37, saturate=True)
+    np.testing.assert_array_equal(m.advance(x, u, 1e-3, env, 7), m.step(x, u, 1e-3, env, 7))

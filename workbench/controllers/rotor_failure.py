@@ -326,6 +326,7 @@ class RotorFailureController:
         self._zint = np.zeros(self._n)
         self._zref = None if self.z_ref is None else np.full(self._n, self.z_ref)
         self._F_prev = None
+        self._kargs = None  # the kernel's constant arguments, gathered at the first update
 
     # ---------------------------------------------------------------- signals
     def measurement(self, y_full) -> np.ndarray:
@@ -412,22 +413,25 @@ class RotorFailureController:
         X = np.ascontiguousarray(X)
         r3 = np.ascontiguousarray(r3)
         zr = np.zeros(n) if z_ref is None else np.ascontiguousarray(z_ref, dtype=float)
-        kc = self._kernel_constants()
-        alt = self.altitude
         has_prev = self.force_rate_max is not None and self._F_prev is not None
         if self._F_prev is None or not self._F_prev.flags.writeable:
             self._F_prev = np.zeros((n, 4))
-        step = self.force_rate_max / self.rate_hz if self.force_rate_max is not None else 0.0
+        if self._kargs is None:
+            # read once a flight (reset): a call then passes the same tuple, without the
+            # attribute and dict lookups of 40 arguments (about a third of a call at N = 100)
+            self._kargs = self._kernel_arguments()
         out = np.empty((n, self._nu))
         rotor_failure_kernel(
-            X,
-            r3,
-            zr,
-            self._xk,
-            self._zint,
-            self._F_prev,
-            has_prev,
-            out,
+            X, r3, zr, self._xk, self._zint, self._F_prev, has_prev, out, *self._kargs
+        )  # fmt: skip
+        return out
+
+    def _kernel_arguments(self) -> tuple:
+        """The compiled update's arguments after the per-call ones, in its order."""
+        kc = self._kernel_constants()
+        alt = self.altitude
+        step = self.force_rate_max / self.rate_hz if self.force_rate_max is not None else 0.0
+        return (
             kc["r_bar"],
             kc["ys"],
             kc["us"],
@@ -466,7 +470,6 @@ class RotorFailureController:
             self.model.failed_rotor - 1,
             self._k_f,
         )
-        return out
 
     def _update_reference(self, t: float, y, ref) -> np.ndarray:
         """The NumPy implementation of :meth:`update` (the compiled kernel's reference)."""

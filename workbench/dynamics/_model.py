@@ -521,6 +521,34 @@ class Model:
         )
         return out[0] if single else out
 
+    def advance(self, X: np.ndarray, U: np.ndarray, dt: float, env: Env, nsteps: int) -> np.ndarray:
+        """:meth:`step` without its input checks, for the simulator's inner loop, which
+        validated its arrays once (``X`` (N, nx) and ``U`` (N, nu) C-contiguous float arrays,
+        ``env`` an :class:`Env` of N vehicles and this model's rotors, ``dt`` > 0, ``nsteps``
+        >= 1). The same numbers as :meth:`step` (and its choice of threads); about 5 µs less
+        a call."""
+        parallel = (
+            PARALLEL_MIN_N is not None
+            and X.shape[0] >= PARALLEL_MIN_N
+            and numba.get_num_threads() > 1
+        )
+        return (K.step_parallel if parallel else K.step_serial)(
+            X,
+            U,
+            dt,
+            nsteps,
+            self._sp,
+            self._J,
+            self._body,
+            self._rot,
+            self.n_flaps,
+            env._e3,
+            env._eff,
+            env._iscale,
+            self._bodyv(env),
+            env.flags,
+        )
+
     def actuator_state(self, x, u, env: Env | None = None) -> np.ndarray:
         """``x`` with instantaneous actuators at their clipped command and lost rotors at 0."""
         X, U, env, single = self._batch(x, u, env)

@@ -438,6 +438,9 @@ def simulate(
     first_update = True
     n_updates = 0
 
+    # the checked step: x and u_app are C-contiguous (N, nx), (N, nu) float arrays, env is
+    # the model's own, dt and the step counts were validated above
+    advance = model.advance if hasattr(model, "advance") else _checked_step(model)
     for e in range(len(events) - 1):
         i = events[e]
         t = i * dt
@@ -526,7 +529,7 @@ def simulate(
         k = events[e + 1] - i
         if i % kd == 0:
             dist.apply(t, kd * dt)
-        x = model.step(x, u_app, dt, env, nsteps=k)
+        x = advance(x, u_app, dt, env, k)
 
     info = {
         "vehicle": getattr(vehicle, "name", type(model).__name__),
@@ -563,6 +566,10 @@ def simulate(
         fidelity=fid.to_dict(),
         info=info,
     )
+
+
+def _checked_step(model):
+    return lambda x, u, dt, env, k: model.step(x, u, dt, env, nsteps=k)
 
 
 def _vehicle_seeds(seed, n):
