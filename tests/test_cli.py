@@ -340,3 +340,30 @@ def test_run_threads_flies_the_campaign_of_the_process_pool(tmp_path, capsys):
     assert counts["--threads"] == counts["--workers"] and any(any(c) for c in counts["--threads"])
     assert main(["run", str(toy), "--out", str(tmp_path / "y"), "--threads", "0", "--json"]) == 2
     assert "--threads" in capsys.readouterr().err
+
+
+def test_a_command_runs_without_numpy_huge_page_advice_and_restores_it(monkeypatch):
+    from numpy._core.multiarray import _set_madvise_hugepage
+
+    from workbench import cli
+
+    seen = []
+
+    def probe(args):
+        before = _set_madvise_hugepage(False)
+        _set_madvise_hugepage(before)
+        seen.append(before)
+        return 0
+
+    monkeypatch.setattr(cli, "_cmd_list", probe)
+    monkeypatch.delenv("NUMPY_MADVISE_HUGEPAGE", raising=False)
+    old = _set_madvise_hugepage(True)
+    try:
+        assert cli.main(["list"]) == 0
+        assert seen == [False]  # off while the command ran
+        assert _set_madvise_hugepage(True) is True  # and on again after it
+        monkeypatch.setenv("NUMPY_MADVISE_HUGEPAGE", "1")  # the user's setting stands
+        assert cli.main(["list"]) == 0
+        assert seen == [False, True]
+    finally:
+        _set_madvise_hugepage(old)

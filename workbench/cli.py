@@ -526,6 +526,7 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, _on_sigterm)
     except ValueError:  # not the main thread (e.g. called from a worker): leave it alone
         previous = None
+    pages = _ordinary_pages()
     try:
         return handler(args)
     except SpecError as exc:
@@ -548,6 +549,32 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+        if pages is not None:
+            pages(True)
+
+
+def _ordinary_pages():
+    """Stop numpy asking for transparent huge pages while a command runs; returns the
+    function that asks again (None when nothing was changed).
+
+    numpy advises the kernel to back every array of 4 MB or more with 2 MB pages. Where the
+    kernel then compacts memory when such a page is first written (transparent huge pages
+    and their defrag in ``madvise`` mode, a common Linux default), a run's fresh histories
+    stall on it. On the 2-core reference machine ``workbench run designs/flagship.toml
+    --format html`` took 9.75 s against 10.18 s wall and 1.26 s against 1.73 s of system
+    time without the advice and with it (medians of five interleaved pairs; the
+    verification stage 3.1 s against 3.4–3.9 s in three pairs at another time).
+    ``NUMPY_MADVISE_HUGEPAGE`` set in the environment (0 or 1) decides instead, as numpy
+    documents."""
+    if os.environ.get("NUMPY_MADVISE_HUGEPAGE") is not None:
+        return None
+    try:
+        from numpy._core.multiarray import _set_madvise_hugepage
+    except ImportError:  # a numpy without the switch (not Linux builds, very old releases)
+        return None
+    if not _set_madvise_hugepage(False):
+        return None  # it was off already
+    return _set_madvise_hugepage
 
 
 if __name__ == "__main__":  # pragma: no cover
