@@ -81,7 +81,24 @@ def _history_buffer(size):
 
 def release_history_buffers():
     """Drop the history buffers this thread keeps for reuse between :func:`simulate`
-    calls (results still held keep their own arrays). The next call allocates anew."""
+    calls (results still held keep their own arrays). The next call allocates anew.
+
+    Examples
+    --------
+    A result flown before the release keeps its histories, whatever flies after it:
+
+    >>> from workbench.controllers.pd import CascadedPD
+    >>> from workbench.dynamics import Model
+    >>> from workbench.vehicles import load
+    >>> cf = load("crazyflie21")
+    >>> x0 = Model(cf).hover_state(1)
+    >>> r = simulate(cf, CascadedPD(cf), x0, 0.1, decimate=10)
+    >>> kept = r.x.copy()
+    >>> release_history_buffers()
+    >>> _ = simulate(cf, CascadedPD(cf), x0, 0.1, decimate=10, ref=[0.5, 0.0, 0.0])
+    >>> r.x.shape, bool((r.x == kept).all())
+    ((1, 11, 17), True)
+    """
     _pool_entries().clear()
 
 
