@@ -496,42 +496,22 @@ class Model:
             raise ModelError(f"dt: expected a finite step > 0 s, got {dt!r}")
         if not (isinstance(nsteps, (int, np.integer)) and nsteps >= 1):
             raise ModelError(f"nsteps: expected an integer >= 1, got {nsteps!r}")
+        out = self.advance(X, U, float(dt), env, int(nsteps), parallel)
+        return out[0] if single else out
+
+    def advance(
+        self, X: np.ndarray, U: np.ndarray, dt: float, env: Env, nsteps: int, parallel=None
+    ) -> np.ndarray:
+        """:meth:`step` without its input checks, for the simulator's inner loop, which
+        validated its arrays once (``X`` (N, nx) and ``U`` (N, nu) C-contiguous float arrays,
+        ``env`` an :class:`Env` of N vehicles and this model's rotors, ``dt`` > 0, ``nsteps``
+        >= 1); ``parallel`` as in :meth:`step`. About 5 µs less a call."""
         if parallel is None:
             parallel = (
                 PARALLEL_MIN_N is not None
                 and X.shape[0] >= PARALLEL_MIN_N
                 and numba.get_num_threads() > 1
             )
-        fn = K.step_parallel if parallel else K.step_serial
-        out = fn(
-            X,
-            U,
-            float(dt),
-            int(nsteps),
-            self._sp,
-            self._J,
-            self._body,
-            self._rot,
-            self.n_flaps,
-            env._e3,
-            env._eff,
-            env._iscale,
-            self._bodyv(env),
-            env.flags,
-        )
-        return out[0] if single else out
-
-    def advance(self, X: np.ndarray, U: np.ndarray, dt: float, env: Env, nsteps: int) -> np.ndarray:
-        """:meth:`step` without its input checks, for the simulator's inner loop, which
-        validated its arrays once (``X`` (N, nx) and ``U`` (N, nu) C-contiguous float arrays,
-        ``env`` an :class:`Env` of N vehicles and this model's rotors, ``dt`` > 0, ``nsteps``
-        >= 1). The same numbers as :meth:`step` (and its choice of threads); about 5 µs less
-        a call."""
-        parallel = (
-            PARALLEL_MIN_N is not None
-            and X.shape[0] >= PARALLEL_MIN_N
-            and numba.get_num_threads() > 1
-        )
         return (K.step_parallel if parallel else K.step_serial)(
             X,
             U,
