@@ -181,3 +181,27 @@ def test_drawing_collects_its_own_garbage_and_leaves_the_freeze_as_it_was():
         assert gc.get_freeze_count() == n
     finally:
         gc.unfreeze()
+
+
+def test_envelope_thinning_keeps_every_extreme():
+    from workbench.report._figures import MAX_POINTS, _thin_band
+
+    rng = np.random.default_rng(7)
+    t = np.linspace(0.0, 30.0, 6001)
+    med = np.sin(t)
+    q = np.vstack([med - 1.0, med - 0.5, med, med + 0.5, med + 1.0])
+    q[4, 3331] += 7.0  # a one-sample peak of the maximum between two kept samples
+    q[0, 1207] -= 5.0  # and a dip of the minimum
+    q[1:4] += rng.normal(0.0, 0.01, (3, t.size))
+    tt, qq = _thin_band(t, q)
+    assert tt.size <= MAX_POINTS + 1 and tt[0] == t[0] and tt[-1] == t[-1]
+    assert qq[4].max() == q[4].max() and qq[0].min() == q[0].min()
+    # every sample lies inside the bands drawn over its run
+    run = np.searchsorted(tt, t, side="right") - 1
+    assert np.all(q[0] >= qq[0, run]) and np.all(q[1] >= qq[1, run])
+    assert np.all(q[3] <= qq[3, run]) and np.all(q[4] <= qq[4, run])
+    np.testing.assert_array_equal(qq[2], q[2, np.searchsorted(t, tt)])  # the median sampled
+    short = np.linspace(0.0, 1.0, 50)
+    same_t, same_q = _thin_band(short, q[:, :50])
+    assert same_t is short or np.array_equal(same_t, short)
+    np.testing.assert_array_equal(same_q, q[:, :50])

@@ -122,6 +122,24 @@ def _thin(t, *ys):
     )
 
 
+def _thin_band(t, q):
+    """(t, q) of an envelope (rows: min, 5 %, median, 95 %, max) with at most
+    :data:`MAX_POINTS` points, that hides no extreme: the samples are cut into runs of
+    consecutive ones like :func:`_thin`'s, each drawn at its first time with the run's least
+    value of the two lower rows, its largest of the two upper ones and the median row's
+    first value. Every sample then lies inside the bands drawn over its run (every-k-th
+    sampling can miss a short peak between two kept samples)."""
+    t = np.asarray(t)
+    q = np.asarray(q, float)
+    k = max(1, int(np.ceil(t.size / MAX_POINTS)))
+    if k == 1:
+        return t, q
+    idx = np.r_[np.arange(0, t.size - 1, k), t.size - 1]
+    lo = np.minimum.reduceat(q[:2], idx, axis=1)
+    hi = np.maximum.reduceat(q[3:], idx, axis=1)
+    return t[idx], np.vstack([lo, q[2:3, idx], hi])
+
+
 def _layer(i: int, n: int, lw: float = 1.1) -> dict:
     """Width and z-order of curve ``i`` of ``n`` on one axes, so that none hides another.
 
@@ -501,6 +519,9 @@ def envelope_plot(
 ):
     """Monte-Carlo envelope: ``quantiles`` is (5, T): min, 5 %, median, 95 %, max.
 
+    Long histories are drawn over at most :data:`MAX_POINTS` runs of samples, each band
+    edge at its run's extreme, so no peak of the minimum or maximum is lost to the thinning.
+
     Parameters
     ----------
     t : (T,) array
@@ -538,7 +559,7 @@ def envelope_plot(
     True
     """
     ax = _ax(ax)
-    t, q = _thin(t, np.asarray(quantiles, float))
+    t, q = _thin_band(t, np.asarray(quantiles, float))
     c = color or _COLORS[0]
     arts = [
         ax.fill_between(t, q[0], q[4], color=c, alpha=0.15, lw=0, label=f"{label} min–max".strip()),
