@@ -114,6 +114,29 @@ def _drag(ctx) -> float:
     return float(np.asarray(getattr(v, "drag", np.zeros(3)), float)[0]) / float(v.mass)
 
 
+def _loop_matrix(ctx, plant, K, gamma, *, adaptive=True, rotation=0.0):
+    """:func:`~workbench.controllers.rotor_failure_position.full_loop_matrix` of this variant's
+    outer loop (its gains and tilt feedback) around ``plant`` and K; without ``adaptive`` the
+    two adaptive states are dropped (with γ = 0 their eigenvalues sit on the axis at ±j r̄)."""
+    from ...controllers import rotor_failure_position as rp
+
+    pos, rf = ctx.spec.position, ctx.model.linear
+    A = rp.full_loop_matrix(
+        plant,
+        K,
+        rf.r_bar,
+        pos.kp,
+        pos.kd,
+        gamma,
+        _drag(ctx),
+        float(ctx.vehicle.vehicle.g),
+        rf.scaling.y,
+        rotation=rotation,
+        tilt_feedback=float(pos.tilt_feedback),
+    )
+    return A if adaptive else A[:-2, :-2]
+
+
 def _ideal_plant_loop(ctx, K, gamma, adaptive, checks) -> tuple:
     """The full linear loop on the bare plant (no motor lag, no delay), which ideal fidelity
     flies: K was shaped on the plant with actuators and, flown without the motor lag, its
@@ -125,24 +148,10 @@ def _ideal_plant_loop(ctx, K, gamma, adaptive, checks) -> tuple:
 
     if ctx.model.actuator is None:
         return math.nan, ()
-    pos, rf, v = ctx.spec.position, ctx.model.linear, ctx.vehicle.vehicle
-    g, drag = float(v.g), _drag(ctx)
+    pos = ctx.spec.position
 
     def bare(d):
-        A = rp.full_loop_matrix(
-            ctx.model.scaled,
-            K,
-            rf.r_bar,
-            pos.kp,
-            pos.kd,
-            gamma,
-            drag,
-            g,
-            rf.scaling.y,
-            rotation=d,
-            tilt_feedback=float(pos.tilt_feedback),
-        )
-        return A if adaptive else A[:-2, :-2]
+        return _loop_matrix(ctx, ctx.model.scaled, K, gamma, adaptive=adaptive, rotation=d)
 
     ab = _abscissa_of(bare(0.0))
     margin = rp.rotation_margin(bare) if ab < 0 else ()
@@ -191,9 +200,7 @@ def outer_loop(ctx, synthesis, reduction) -> OuterLoopResult:
     fit = rp.fit_tilt_response(w, P, pos.fit_order)
 
     def full(gm):
-        return rp.full_loop_matrix(
-            G, K, rf.r_bar, pos.kp, pos.kd, gm, drag, g, rf.scaling.y, tilt_feedback=ka
-        )
+        return _loop_matrix(ctx, G, K, gm)
 
     given = None
     if pos.adaptive is not None and pos.adaptive.gamma != "auto":
@@ -201,12 +208,7 @@ def outer_loop(ctx, synthesis, reduction) -> OuterLoopResult:
     a = rp.analyse_outer_gamma(fit, pos.kp, pos.kd, drag=drag, gamma=given, full=full)
     adaptive = pos.adaptive is not None
     gamma = a.gamma if adaptive else 0.0
-    if adaptive:
-        lam = np.linalg.eigvals(full(gamma))
-        full_abs = float(np.max(lam.real))
-    else:  # without the adaptive states (their eigenvalues sit on the axis at ±j r̄)
-        A = full(0.0)[:-2, :-2]
-        full_abs = float(np.max(np.linalg.eigvals(A).real))
+    full_abs = _abscissa_of(_loop_matrix(ctx, G, K, gamma, adaptive=adaptive))
     # the reduced PD loop without the adaptive states
     A_pd = rp.outer_loop_matrix(fit, pos.kp, pos.kd, 0.0, drag)[:-2, :-2]
     pd_decay = float(-np.max(np.linalg.eigvals(A_pd).real))
@@ -249,20 +251,7 @@ def outer_loop(ctx, synthesis, reduction) -> OuterLoopResult:
         )
 
     def rotated(d):
-        A = rp.full_loop_matrix(
-            G,
-            K,
-            rf.r_bar,
-            pos.kp,
-            pos.kd,
-            gamma,
-            drag,
-            g,
-            rf.scaling.y,
-            rotation=d,
-            tilt_feedback=ka,
-        )
-        return A if adaptive else A[:-2, :-2]
+        return _loop_matrix(ctx, G, K, gamma, adaptive=adaptive, rotation=d)
 
     margin = rp.rotation_margin(rotated)
     delay_rot = float(rf.r_bar / ctx.spec.rate_hz)
