@@ -118,6 +118,19 @@ def test_gamma_inside_the_interval_and_the_full_loop_stable(flagship):
     assert np.max(np.linalg.eigvals(full(1.05 * hi_full)).real) > 0
 
 
+def _smooth_inner(flagship):
+    """The flagship's inner loop without clipping (for rotors that may pull)."""
+    from workbench.controllers import RotorFailureController
+
+    return RotorFailureController(
+        flagship["rf"],
+        flagship["K"],
+        rate_hz=500.0,
+        clipping="none",
+        altitude={"kp": 9.0, "kd": 6.0, "ki": 4.0},
+    )
+
+
 def _fd_response(flagship, inner, fidelity, T=3.0, eps=0.02, ka=0.0):
     """Central difference of the world position after a ±ε offset in x, per unit offset."""
     ctl = rp.RotorFailurePositionController(
@@ -155,15 +168,7 @@ def test_linearisation_matches_finite_differences(flagship):
     """With rotors that may pull (no zero-thrust floor, so the closed loop is smooth at the trim)
     the nonlinear closed loop's central difference matches the linear full loop; the same loop
     with the spin direction flipped does not."""
-    from workbench.controllers import RotorFailureController
-
-    inner = RotorFailureController(
-        flagship["rf"],
-        flagship["K"],
-        rate_hz=500.0,
-        clipping="none",
-        altitude={"kp": 9.0, "kd": 6.0, "ki": 4.0},
-    )
+    inner = _smooth_inner(flagship)
     t, fd = _fd_response(
         flagship, inner, Fidelity.ideal(asymmetric_geometry=True, reversible_rotors=True)
     )
@@ -181,15 +186,7 @@ def test_tilt_feedback_linearisation_matches_finite_differences(flagship):
     """The tilt feedback (command a_des + k_a (a_des − a_meas), a_meas from the measured
     quaternion) in the nonlinear loop against its term in the full linear loop: the central
     difference matches the loop with k_a and not the one without."""
-    from workbench.controllers import RotorFailureController
-
-    inner = RotorFailureController(
-        flagship["rf"],
-        flagship["K"],
-        rate_hz=500.0,
-        clipping="none",
-        altitude={"kp": 9.0, "kd": 6.0, "ki": 4.0},
-    )
+    inner = _smooth_inner(flagship)
     fid = Fidelity.ideal(asymmetric_geometry=True, reversible_rotors=True)
     t, fd = _fd_response(flagship, inner, fid, ka=0.5)
     err = np.max(np.abs(fd - _linear_response(flagship, t, ka=0.5)))

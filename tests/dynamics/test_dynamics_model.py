@@ -561,7 +561,9 @@ def test_roll_pitch_are_the_first_two_euler_angles_bit_for_bit():
         quat_to_roll_pitch(np.ones((3, 3)))
 
 
-def test_advance_is_step_without_the_checks():
+def test_advance_holds_the_input_over_its_steps_vehicle_by_vehicle():
+    # the simulator's unchecked step: seven steps in one call are seven calls of one step,
+    # and each vehicle of the batch ends where it ends flown alone through Model.step
     m = Model(load("crazyflie21"))
     rng = np.random.default_rng(4)
     x = np.repeat(m.hover_state(1), 37, axis=0)
@@ -569,4 +571,12 @@ def test_advance_is_step_without_the_checks():
     x[:, 10:13] += rng.normal(0, 2.0, (37, 3))
     u = m.hover_input(37) * rng.uniform(0.9, 1.1, (37, m.nu))
     env = m.env(37, saturate=True)
-    np.testing.assert_array_equal(m.advance(x, u, 1e-3, env, 7), m.step(x, u, 1e-3, env, 7))
+    seven = m.advance(x, u, 1e-3, env, 7)
+    one = x
+    for _ in range(7):
+        one = m.advance(one, u, 1e-3, env, 1)
+    np.testing.assert_array_equal(seven, one)
+    alone = m.env(1, saturate=True)
+    for i in (0, 17, 36):
+        np.testing.assert_array_equal(seven[i], m.step(x[i], u[i], 1e-3, alone, nsteps=7))
+    assert not np.array_equal(seven, m.advance(x, u, 1e-3, env, 6))

@@ -608,7 +608,8 @@ def map_flights(fly, jobs: list) -> list:
 
 
 def flight_threads(tasks: int) -> int:
-    """Threads the verification stage flies its flights on: ``$WORKBENCH_SIM_THREADS``
+    """Threads :func:`map_flights` flies flights on (the verification stage's, a campaign's
+    re-flown worst ones): ``$WORKBENCH_SIM_THREADS``
     (default ``auto``: one per core this process may use, at most one per flight; ``1``
     flies them one after the other). Every flight gives the same numbers either way."""
     value = os.environ.get("WORKBENCH_SIM_THREADS", "auto").strip().lower()
