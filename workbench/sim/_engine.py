@@ -476,7 +476,7 @@ def simulate(
             dead_idx = np.nonzero(~alive)[0]
         if dead_idx.size:
             x[dead_idx] = park_x
-        # nothing writes into x before Model.step returns the next state as a new array, so
+        # nothing writes into x before Model.advance returns the next state as a new array, so
         # the state of this check can be kept without a copy
         x_last_ok = x
 
