@@ -110,6 +110,34 @@ class _Normals:
         self.k += 1
         return out
 
+    def many(self, m):
+        """m successive calls' draws as one (m, n, width) array: the same rows in the same
+        order, and the streams left where m calls would leave them."""
+        m = int(m)
+        if self.rngs is None:
+            rng = self.rng
+            rows = getattr(rng, "standard_normal_rows", None)
+            if rows is not None:  # a batch generator that hands out rows from its own blocks
+                return rows(m, (self.n, self.width))
+            if type(rng) is np.random.Generator:  # one fill draws the same values in order
+                return rng.standard_normal((m, self.n, self.width))
+            out = np.empty((m, self.n, self.width))
+            for j in range(m):
+                out[j] = rng.standard_normal((self.n, self.width))
+            return out
+        out = np.empty((m, self.n, self.width))
+        j = 0
+        while j < m:
+            if self.k == self.block:
+                for i, r in enumerate(self.rngs):
+                    self.buf[:, i, :] = r.standard_normal((self.block, self.width))
+                self.k = 0
+            c = min(m - j, self.block - self.k)
+            out[j : j + c] = self.buf[self.k : self.k + c]
+            self.k += c
+            j += c
+        return out
+
 
 def _check_n(n):
     if not (isinstance(n, (int, np.integer)) and n >= 1):
@@ -168,6 +196,11 @@ class ConstantWind(_Deterministic):
             held = self._held = (a, self.value)
         return held[0]
 
+    def values(self, times, dt: float) -> np.ndarray:
+        """The held (n, 3) value at each of m times: a read-only (m, n, 3) broadcast view."""
+        a = self.value_at(0.0, dt)
+        return np.broadcast_to(a, (len(times),) + a.shape)
+
 
 class SinusoidalWind(_Deterministic):
     """``offset + amplitude * sin(2 pi f (t - t0) + phase)`` for t >= t0 (zero before).
@@ -216,6 +249,25 @@ class SinusoidalWind(_Deterministic):
             return self._out(0.0)
         s = math.sin(2 * math.pi * self.frequency * (t - self.t0) + self.phase)
         return self._out(self.offset + self.amplitude * s)
+
+    def values(self, times, dt: float) -> np.ndarray:
+        """(m, n, 3), row j bit for bit ``value(times[j], dt)``: the same scalar sine per
+        time (``math.sin``), then the same elementwise products and sums for all rows."""
+        if self.n == 0:
+            raise ModelError("SinusoidalWind.sample: call reset(n, rng) first")
+        times = list(times)
+        on = np.array([t >= self.t0 for t in times], dtype=bool)
+        s = np.array(
+            [
+                math.sin(2 * math.pi * self.frequency * (t - self.t0) + self.phase) if o else 0.0
+                for t, o in zip(times, on)
+            ]
+        )
+        amp = np.broadcast_to(self.amplitude, (self.n, 3))
+        off = np.broadcast_to(self.offset, (self.n, 3))
+        out = off + amp * s[:, None, None]
+        out[~on] = 0.0
+        return out
 
 
 class DiscreteGust(_Deterministic):
@@ -274,6 +326,15 @@ class DiscreteGust(_Deterministic):
 
     def value_at(self, t: float, dt: float) -> np.ndarray:
         return self._out(self.amplitude * self.profile(t))
+
+    def values(self, times, dt: float) -> np.ndarray:
+        """(m, n, 3), row j bit for bit ``value(times[j], dt)``: :meth:`profile` per time,
+        then the same elementwise products for all rows."""
+        if self.n == 0:
+            raise ModelError("DiscreteGust.sample: call reset(n, rng) first")
+        p = np.array([self.profile(t) for t in times], dtype=float)
+        amp = np.broadcast_to(self.amplitude, (self.n, 3))
+        return amp * p[:, None, None]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -485,9 +546,30 @@ class DrydenTurbulence:
         _dryden_step(self.x, self._normals(), self.C, Phi, Lq, self._Rw, self._gain, y)
         return y
 
+    def values(self, times, dt: float) -> np.ndarray:
+        """Turbulence at each of m successive sample times, (m, n, 3): row j is bit for bit
+        what the j-th of m :meth:`value` calls would return, and the filters and the random
+        streams are left where those calls would leave them (one kernel call)."""
+        if self.n == 0:
+            raise ModelError("DrydenTurbulence.sample: call reset(n, rng) first")
+        m = len(times)
+        Phi, Lq = self.discretisation(float(dt))
+        y = np.empty((m, self.n, 3))
+        if m:
+            nrm = self._normals.many(m)
+            _dryden_steps(self.x, nrm, self.C, Phi, Lq, self._Rw, self._gain, y)
+        return y
+
     def sample(self, t: float, dt: float) -> dict:
         """``{target: value(t, dt)}``."""
         return {self.target: self.value(t, dt)}
+
+
+@numba.njit(cache=True, nogil=True)
+def _dryden_steps(x, nrm, C, Phi, Lq, Rw, gain, y):
+    """m successive :func:`_dryden_step` calls: nrm (m, n, 5), y (m, n, 3) written."""
+    for j in range(nrm.shape[0]):
+        _dryden_step(x, nrm[j], C, Phi, Lq, Rw, gain, y[j])
 
 
 @numba.njit(cache=True, nogil=True)

@@ -83,7 +83,8 @@ class BatchGenerator(np.random.Generator):
         self._n = len(seeds)
         self._bufs = {}
 
-    def _take(self, kind, size):
+    def _block(self, kind, size):
+        """(row shape, buffer) for draws of ``size``, or None when ``size`` is not (N, ...)."""
         if size is None:
             return None
         shape = (size,) if isinstance(size, (int, np.integer)) else tuple(size)
@@ -96,22 +97,62 @@ class BatchGenerator(np.random.Generator):
             # [time-major block, rows handed out, vehicle-major scratch], both reused
             b = [np.empty((self.BLOCK, self._n, k)), self.BLOCK, np.empty((self._n, self.BLOCK, k))]
             self._bufs[key] = b
+        return shape, b
+
+    def _refill(self, kind, b):
+        # each generator fills its own contiguous block of the vehicle-major scratch in
+        # place; the block is then stored time-major, so that each (N, k) row is
+        # contiguous (a vehicle-major row strides BLOCK * k values between vehicles,
+        # which the consumers' loops pay for in cache and TLB misses)
+        scratch = b[2]
+        for i, g in enumerate(self._rngs):
+            if kind == "n":
+                g.standard_normal(out=scratch[i])
+            else:
+                g.random(out=scratch[i])
+        np.copyto(b[0], scratch.transpose(1, 0, 2))
+        b[1] = 0
+
+    def _take(self, kind, size):
+        sb = self._block(kind, size)
+        if sb is None:
+            return None
+        shape, b = sb
         if b[1] == self.BLOCK:
-            # each generator fills its own contiguous block of the vehicle-major scratch in
-            # place; the block is then stored time-major, so that each (N, k) row is
-            # contiguous (a vehicle-major row strides BLOCK * k values between vehicles,
-            # which the consumers' loops pay for in cache and TLB misses)
-            scratch = b[2]
-            for i, g in enumerate(self._rngs):
-                if kind == "n":
-                    g.standard_normal(out=scratch[i])
-                else:
-                    g.random(out=scratch[i])
-            np.copyto(b[0], scratch.transpose(1, 0, 2))
-            b[1] = 0
+            self._refill(kind, b)
         row = b[0][b[1]].copy()  # the block is refilled in place: rows handed out are copies
         b[1] += 1
         return row if len(shape) == 2 else row.reshape(shape)
+
+    def _take_rows(self, kind, m, size):
+        """m successive :meth:`_take` rows as one (m, *size) array (a block refilled where
+        the m single takes would refill it), or None when ``size`` is not (N, ...)."""
+        sb = self._block(kind, size)
+        if sb is None:
+            return None
+        shape, b = sb
+        out = np.empty((m,) + b[0].shape[1:])
+        j = 0
+        while j < m:
+            if b[1] == self.BLOCK:
+                self._refill(kind, b)
+            c = min(m - j, self.BLOCK - b[1])
+            out[j : j + c] = b[0][b[1] : b[1] + c]
+            b[1] += c
+            j += c
+        return out if len(shape) == 2 else out.reshape((m,) + shape)
+
+    def standard_normal_rows(self, m, size):
+        """m successive ``standard_normal(size)`` draws as one (m, *size) float64 array, bit
+        for bit, leaving the streams where the m calls would leave them."""
+        m = int(m)
+        v = self._take_rows("n", m, size)
+        if v is None:
+            shape = (size,) if isinstance(size, (int, np.integer)) else tuple(size or ())
+            v = np.empty((m,) + shape)
+            for j in range(m):
+                v[j] = super().standard_normal(size)
+        return v
 
     def standard_normal(self, size=None, dtype=np.float64, out=None):
         v = self._take("n", size) if out is None and dtype is np.float64 else None
@@ -128,6 +169,26 @@ class BatchGenerator(np.random.Generator):
     def uniform(self, low=0.0, high=1.0, size=None):
         v = self._take("u", size)
         return super().uniform(low, high, size) if v is None else low + (high - low) * v
+
+
+def _batched(d):
+    """``d.values`` when it stands for ``d.sample``, else None: the class defining ``values``
+    must be the one defining each of ``sample``, ``value``, ``value_at`` and ``profile`` (that
+    ``d``'s class has), or derive from it; a subclass that overrides one of them without
+    overriding ``values`` is sampled per time."""
+    mro = type(d).__mro__
+
+    def owner(name):
+        return next((c for c in mro if name in c.__dict__), None)
+
+    v = owner("values")
+    if v is None or not callable(getattr(d, "values", None)):
+        return None
+    for name in ("sample", "value", "value_at", "profile"):
+        o = owner(name)
+        if o is not None and not issubclass(v, o):
+            return None
+    return d.values
 
 
 class Disturbances:
@@ -182,6 +243,76 @@ class Disturbances:
                 acc += val
         for i, acc in sums.items():
             np.copyto(self.fields[i], acc)
+
+    def presample(self, times, interval):
+        """What :meth:`apply` would write at each of m sample times, without writing it.
+
+        Parameters
+        ----------
+        times : sequence of m float
+            The sample times, in order: the values :meth:`apply` would be called with.
+        interval : float
+            The hold interval T of every sample.
+
+        Returns
+        -------
+        list of (int, ndarray)
+            ``(i, V)`` for each field ``self.fields[i]`` (``ENV_TARGETS[i]``) that
+            :meth:`apply` writes, V an (m, n, 3) C-contiguous float64 array whose row j is
+            bit for bit what ``apply(times[j], interval)`` writes there: the base value plus
+            each disturbance's sample, added in the items' order. ``[]`` without Env
+            disturbances or for m = 0.
+
+        Notes
+        -----
+        Every disturbance is advanced through the m times, consuming its random stream as m
+        :meth:`apply` calls would, so later :meth:`apply` or :meth:`presample` calls continue
+        identically. A disturbance with a ``values(times, dt) -> (m, n, 3)`` method (those of
+        :mod:`workbench.dynamics.disturbances`) gives all m samples of its ``target`` in one
+        call; any other, or a subclass that overrides ``sample``, ``value``, ``value_at`` or
+        ``profile`` but not ``values``, is sampled with ``sample(t, interval)`` at each
+        time. Each disturbance is sampled through all m times before the next one (they draw
+        from generators of their own), and must write the same fields at every time.
+        """
+        times = [float(t) for t in times]
+        m = len(times)
+        if not self.env_items or m == 0:
+            return []
+        sums = {}
+
+        def acc_for(i):
+            acc = sums.get(i)
+            if acc is None:
+                acc = sums[i] = np.empty((m,) + self.base[i].shape)
+                acc[...] = self.base[i]
+            return acc
+
+        for d in self.env_items:
+            values = _batched(d)
+            if values is not None:
+                acc = acc_for(self.index[getattr(d, "target", "wind_force")])
+                acc += values(times, interval)
+                continue
+            keys = None
+            for j, t in enumerate(times):
+                v = d.sample(t, interval)
+                items = (
+                    tuple(v.items())
+                    if isinstance(v, dict)
+                    else ((getattr(d, "target", "wind_force"), v),)
+                )
+                ks = tuple(sorted(key for key, _ in items))
+                if keys is None:
+                    keys = ks
+                elif ks != keys:
+                    raise SpecError(
+                        "disturbances",
+                        f"{type(d).__name__}.sample wrote {keys} at t = {times[0]!r} and {ks} "
+                        f"at t = {t!r}: presample needs the same fields at every time",
+                    )
+                for key, val in items:
+                    acc_for(self.index[key])[j] += val
+        return [(i, sums[i]) for i in sorted(sums)]
 
     def measurement(self, t, period, y):
         """Add the measurement disturbances to y[:, first:first + dim] in place (``first`` 0
