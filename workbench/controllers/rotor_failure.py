@@ -39,6 +39,7 @@ from ._rotor_failure_kernel import (
     gyro_linearisation,
     rotor_failure_kernel,
 )
+from .kernels import CompiledUpdate
 
 __all__ = ["AltitudeGains", "RotorFailureController", "tustin_to_continuous"]
 
@@ -343,6 +344,14 @@ class RotorFailureController:
         n = X.shape[0]
         if n != self._n:
             raise ModelError(f"update: y has {n} rows, the controller was reset for {self._n}")
+        r3, z_ref = self._reference(ref, n)
+        if z_ref is None:
+            self._zref = z_ref = X[:, 2].copy()
+        return X, r3, z_ref
+
+    def _reference(self, ref, n):
+        """(r3, z_ref) of ``ref``: the attitude/yaw-rate reference (n, 3) and the altitude
+        set point (None when neither ``ref`` nor an earlier update gave one)."""
         r3 = np.zeros((n, 3))
         z_ref = self._zref
         if ref is not None:
@@ -353,9 +362,7 @@ class RotorFailureController:
                 z_ref = R[:, -1]
             elif R.shape[1] != 3:
                 raise ModelError(f"ref: expected 1, 3 or 4 columns, got shape {R.shape}")
-        if z_ref is None:
-            self._zref = z_ref = X[:, 2].copy()
-        return X, r3, z_ref
+        return r3, z_ref
 
     def _kernel_constants(self):
         """Arrays the compiled update reads, from the model (built once per model)."""
@@ -425,6 +432,31 @@ class RotorFailureController:
             X, r3, zr, self._xk, self._zint, self._F_prev, has_prev, out, *self._kargs
         )  # fmt: skip
         return out
+
+    def compiled_update(self, ref) -> CompiledUpdate | None:
+        """:meth:`update` as a kernel the simulator calls from its own compiled loop, for
+        ``ref`` held from now on (:class:`~workbench.controllers.kernels.CompiledUpdate`).
+
+        The kernel updates this controller's arrays (K state, altitude integral, force
+        memory) in place, as :meth:`update` does, with the same arithmetic. None on the NumPy
+        path, or before the first :meth:`update` since :meth:`reset` (which sets the
+        altitude set point and the force memory).
+        """
+        F = self._F_prev
+        if not self._compiled or self._kargs is None or F is None or not F.flags.writeable:
+            return None
+        r3, z_ref = self._reference(ref, self._n)
+        if z_ref is None:
+            return None
+        state = (  # fresh, writable copies of the held reference: one compiled signature
+            np.array(r3, dtype=float, order="C"),
+            np.array(z_ref, dtype=float, order="C"),
+            self._xk,
+            self._zint,
+            F,
+            self.force_rate_max is not None,
+        )
+        return CompiledUpdate("rotor_failure", state, self._kargs, self._nu)
 
     def _kernel_arguments(self) -> tuple:
         """The compiled update's arguments after the per-call ones, in its order."""

@@ -28,6 +28,7 @@ True
 """
 
 from ._model import POS, QUAT, RATE, VEL, Env, Model  # the batched model
+from ._kernel import step_serial as step_kernel  # RK4 steps, callable from compiled loops
 from ._rotation import (  # attitude
     euler_to_quat,
     quat_multiply,
@@ -41,6 +42,7 @@ from . import allocation, disturbances, faults  # submodules: mixers, wind/noise
 __all__ = [
     "Model",
     "Env",
+    "step_kernel",
     "POS",
     "VEL",
     "QUAT",

@@ -499,24 +499,20 @@ class Model:
         out = self.advance(X, U, float(dt), env, int(nsteps), parallel)
         return out[0] if single else out
 
-    def advance(
-        self, X: np.ndarray, U: np.ndarray, dt: float, env: Env, nsteps: int, parallel=None
-    ) -> np.ndarray:
-        """:meth:`step` without its input checks, for the simulator's inner loop, which
-        validated its arrays once (``X`` (N, nx) and ``U`` (N, nu) C-contiguous float arrays,
-        ``env`` an :class:`Env` of N vehicles and this model's rotors, ``dt`` > 0, ``nsteps``
-        >= 1); ``parallel`` as in :meth:`step`. About 5 µs less a call."""
-        if parallel is None:
-            parallel = (
-                PARALLEL_MIN_N is not None
-                and X.shape[0] >= PARALLEL_MIN_N
-                and numba.get_num_threads() > 1
-            )
-        return (K.step_parallel if parallel else K.step_serial)(
-            X,
-            U,
-            dt,
-            nsteps,
+    @staticmethod
+    def steps_in_threads(n: int) -> bool:
+        """Whether :meth:`advance` spreads a batch of ``n`` vehicles over numba threads by
+        default (``PARALLEL_MIN_N``; otherwise it calls :data:`step_kernel`)."""
+        return PARALLEL_MIN_N is not None and n >= PARALLEL_MIN_N and numba.get_num_threads() > 1
+
+    def kernel_arguments(self, env: Env) -> tuple:
+        """The arguments of :data:`~workbench.dynamics.step_kernel` after
+        ``(X, U, dt, nsteps)``, for ``env`` as it is now: a compiled loop that advances the
+        batch itself calls ``step_kernel(X, U, dt, nsteps, *model.kernel_arguments(env))``,
+        exactly what :meth:`advance` calls (serially). Values written into the Env's arrays
+        in place (``env.wind_velocity[:] = ...``) reach the kernel through the same tuple; a
+        fault (new flags, per-vehicle parameters) needs the tuple built anew."""
+        return (
             self._sp,
             self._J,
             self._body,
@@ -528,6 +524,18 @@ class Model:
             self._bodyv(env),
             env.flags,
         )
+
+    def advance(
+        self, X: np.ndarray, U: np.ndarray, dt: float, env: Env, nsteps: int, parallel=None
+    ) -> np.ndarray:
+        """:meth:`step` without its input checks, for the simulator's inner loop, which
+        validated its arrays once (``X`` (N, nx) and ``U`` (N, nu) C-contiguous float arrays,
+        ``env`` an :class:`Env` of N vehicles and this model's rotors, ``dt`` > 0, ``nsteps``
+        >= 1); ``parallel`` as in :meth:`step`. About 5 µs less a call."""
+        if parallel is None:
+            parallel = self.steps_in_threads(X.shape[0])
+        step = K.step_parallel if parallel else K.step_serial
+        return step(X, U, dt, nsteps, *self.kernel_arguments(env))
 
     def actuator_state(self, x, u, env: Env | None = None) -> np.ndarray:
         """``x`` with instantaneous actuators at their clipped command and lost rotors at 0."""

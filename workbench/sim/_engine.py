@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import ModelError, SpecError
 from ..protocols import Controller
-from . import _plant
+from . import _fused, _plant
 from ._fidelity import Bounds, Fidelity, Sensors, _period_steps
 from ._kernels import check_bounds, clip_compensate, clip_naive, measure
 from ._noise import NoiseStream, keys_from_seeds
@@ -111,6 +111,10 @@ def _positive(value, name):
         raise SpecError(name, f"expected a positive finite number, got {value!r}")
     return v
 
+
+#: placeholders for the compiled runs' reference and its log when the flight has none
+_NO_REF = np.zeros((1, 1))
+_NO_REF_LOG = np.zeros((1, 1, 1))
 
 #: draw the sensor noise from one numpy Generator per vehicle into an (N, 1024, 3) buffer
 #: (the former implementation, kept as the benchmarks' baseline) instead of the
@@ -443,8 +447,9 @@ def simulate(
     x_last_ok = x
     dead_idx = np.zeros(0, dtype=np.int64)
     max_tilt_cos = math.cos(bounds.max_tilt)
-    box_lo = np.array(bounds.box_lo)
-    box_hi = np.array(bounds.box_hi)
+    max_rate = float(bounds.max_rate)
+    box_lo = np.array(bounds.box_lo, dtype=float)
+    box_hi = np.array(bounds.box_hi, dtype=float)
     park_x = model.hover_state(1)[0]
     u_hover = np.ascontiguousarray(model.hover_input(n), dtype=float)
     u_pending = u_hover.copy()
@@ -458,22 +463,87 @@ def simulate(
     # the checked step: x and u_app are C-contiguous (N, nx), (N, nu) float arrays, env is
     # the model's own, dt and the step counts were validated above
     advance = model.advance if hasattr(model, "advance") else _checked_step(model)
-    for e in range(len(events) - 1):
+
+    def diverged(t):
+        """The bookkeeping of vehicles the last bounds check (``codes``) found out of bounds."""
+        nonlocal dead_idx
+        for v in np.nonzero(codes)[0].tolist():
+            code = int(codes[v])
+            outcome[v] = Outcome.LEFT_BOX if code == 4 else Outcome.DIVERGED
+            reason[v] = _reason(code, x[v], bounds)
+            t_end[v] = t
+            frozen[v] = x_last_ok[v]
+            alive[v] = False
+        dead_idx = np.nonzero(~alive)[0]
+
+    # runs of events in one compiled call (workbench.sim._fused) once the controller's first
+    # update is done, when it offers a compiled update and nothing per event needs Python
+    fused = _fused.plan(ctrl, model, n, ref_callable, dist, noise)
+    if fused is not None:
+        events_arr = np.asarray(events, dtype=np.int64)
+        ev_any_arr = np.asarray(ev_any, dtype=np.bool_)
+        fault_steps = {k for k, _ in fault_list}
+        fault_events = [j for j, i in enumerate(events) if i in fault_steps]
+        rows_cum = np.concatenate(([0], np.cumsum(ev_groups.sum(axis=1) * ev_any_arr)))
+        if not fid.saturation:
+            clip_mode = _fused.NO_CLIP
+        else:
+            clip_mode = (
+                _fused.CLIP_COMPENSATE if fid.clipping == "compensate" else _fused.CLIP_NAIVE
+            )
+    e_last = len(events) - 1
+    e = compiled_events = 0
+    while e < e_last:
+        if (
+            fused is not None
+            and n_updates
+            and (not fault_events or e not in fault_events)
+            and fused.ready(r_now)
+        ):
+            block = fused.block(e, events, fault_events, rows_cum, dist, noise, kd, dt, n_steps)
+            if block is None:
+                fused = None
+                continue
+            e_end, rows, dvals = block
+            r_held = _NO_REF if r_now is None else np.array(r_now, dtype=float)
+            r = d = 0
+            check = True
+            while True:
+                args = (
+                    (events_arr, kc, decimate, kd, n_steps, dt),
+                    (use_y, noise is not None, ev_any_arr, ev_groups, std, rows, zeros3),
+                    (alive, dead_idx, park_x, max_tilt_cos, max_rate, box_lo, box_hi, codes),
+                    (fid.controller_delay, clip_mode, u_min, u_max, nr, shift, u_hover),
+                    (x_log, u_log, ucmd_log, valid, frozen, r_now is not None,
+                     _NO_REF_LOG if ref_log is None else ref_log, r_held),
+                    dvals,
+                    model.kernel_arguments(env),
+                    fused.update.state,
+                    fused.update.const,
+                )  # fmt: skip
+                e0 = e
+                e, x, x_last_ok, u_cmd, u_pending, r, d, n_updates, done = fused.run(
+                    e, e_end, check, x, x_last_ok, y, u_cmd, u_pending, u_app, r, d, n_updates,
+                    *args,
+                )  # fmt: skip
+                compiled_events += e - e0 + done
+                if done or e == e_end:
+                    break
+                # a vehicle left its bounds at event e: its bookkeeping, then on from there
+                # (the check is done; the rest of the event runs compiled)
+                diverged(events[e] * dt)
+                check = False
+            if done:
+                break
+            continue
         i = events[e]
         t = i * dt
         while fault_list and fault_list[0][0] == i:
             _plant.apply_fault(fault_list.pop(0)[1], env, t)
 
         # divergence check on the state at t
-        if check_bounds(x, alive, max_tilt_cos, bounds.max_rate, box_lo, box_hi, codes):
-            for v in np.nonzero(codes)[0].tolist():
-                code = int(codes[v])
-                outcome[v] = Outcome.LEFT_BOX if code == 4 else Outcome.DIVERGED
-                reason[v] = _reason(code, x[v], bounds)
-                t_end[v] = t
-                frozen[v] = x_last_ok[v]
-                alive[v] = False
-            dead_idx = np.nonzero(~alive)[0]
+        if check_bounds(x, alive, max_tilt_cos, max_rate, box_lo, box_hi, codes):
+            diverged(t)
         if dead_idx.size:
             x[dead_idx] = park_x
         # nothing writes into x before Model.advance returns the next state as a new array, so
@@ -547,6 +617,7 @@ def simulate(
         if i % kd == 0:
             dist.apply(t, kd * dt)
         x = advance(x, u_app, dt, env, k)
+        e += 1
 
     info = {
         "vehicle": getattr(vehicle, "name", type(model).__name__),
@@ -557,6 +628,7 @@ def simulate(
         "physics_rate_hz": 1.0 / dt,
         "physics_steps": n_steps,
         "events": len(events) - 1,
+        "compiled_events": compiled_events,
         "seed": None
         if root is None
         else (int(root.entropy) if isinstance(root.entropy, int) else repr(root.entropy)),

@@ -220,10 +220,16 @@ class NoiseStream:
     def take(self, m: int) -> list:
         """The next ``m`` (≤ block) rows, each (N, width): views valid together until the
         next call (a refill starts at the first row not yet handed out)."""
+        block = self.take_block(m)
+        return [block[j] for j in range(m)]
+
+    def take_block(self, m: int) -> np.ndarray:
+        """The next ``m`` (≤ block) rows as one (m, N, width) array: the rows :meth:`take`
+        would hand out, refilled by the same rule (a view valid until the next call)."""
         if self.k + m > self.block:
             self.start += self.k
             normal_rows(self.keys, self.start, self.buf)
             self.k = 0
-        rows = [self._rows[self.k + j] for j in range(m)]
+        rows = self._rows[self.k : self.k + m]
         self.k += m
         return rows
