@@ -13,6 +13,7 @@ from workbench.dynamics.disturbances import ConstantWind, DrydenTurbulence, Sens
 from workbench.dynamics.faults import InertiaChange, RotorEffectiveness, RotorLoss
 from workbench.linearize import rotor_failure_model
 from workbench.sim import Bounds, Fidelity, simulate
+from workbench.sim._kernels import add_measurement
 from workbench.sim._noise import NoiseStream, keys_from_seeds
 from workbench.vehicles import load
 
@@ -141,14 +142,31 @@ def test_the_controller_state_after_the_flight_is_the_same(monkeypatch, rf, K):
         assert np.array_equal(a, b)
 
 
-@pytest.mark.parametrize("case", ["callable ref", "measurement noise", "switched off"])
+@pytest.mark.parametrize("fidelity", ["ideal", "realistic"])
+def test_measurement_disturbances_in_compiled_runs(monkeypatch, rf, K, fidelity):
+    """Attitude noise on the quaternion's vector part (renormalised) and rate noise, held at
+    their bandwidth, as the campaigns draw them: the same bits."""
+    kw = dict(
+        disturbances=[
+            ConstantWind([1.0, 0.5, 0.0], target="wind_velocity"),
+            SensorNoise(3, sigma=0.004, bandwidth=25.0, first=7),
+            SensorNoise(3, sigma=0.02, bandwidth=25.0, first=10),
+            SensorNoise(1, sigma=0.01, first=2),  # white, one component: another width
+        ],
+        ref=np.array([0.0, 0.0, 0.0, 1.0]),
+    )
+    slow, _ = _fly(monkeypatch, False, rf, K, fidelity, **kw)
+    fast, _ = _fly(monkeypatch, True, rf, K, fidelity, **kw)
+    _same(slow, fast)
+    assert fast.info["compiled_events"] > 0.9 * fast.info["events"]
+
+
+@pytest.mark.parametrize("case", ["callable ref", "switched off"])
 def test_events_run_in_python_when_they_need_it(monkeypatch, rf, K, case):
     kw = {}
     fused = True
     if case == "callable ref":
         kw["ref"] = lambda t: np.array([0.0, 0.0, 0.0, 1.0 + 0.1 * t])
-    elif case == "measurement noise":
-        kw["disturbances"] = [SensorNoise(3, sigma=0.01, first=10)]
     else:
         fused = False
     res, _ = _fly(monkeypatch, fused, rf, K, "realistic", duration=0.1, **kw)
@@ -183,3 +201,18 @@ def test_noise_blocks_are_the_rows_taken_one_at_a_time():
     for m in (7, 33, 1, 40, 19):  # across refills, one as large as the buffer
         got += [r.copy() for r in blocks.take_block(m)]
     assert np.array_equal(np.array(rows), np.array(got))
+
+
+@pytest.mark.parametrize("first, width", [(0, 3), (5, 3), (7, 3), (9, 1), (10, 3), (14, 3)])
+def test_add_measurement_is_the_numpy_arithmetic(first, width):
+    """The kernel both paths add measurement disturbances with equals numpy's
+    ``y[:, a:b] += v`` and, where it reaches the quaternion, ``/= np.linalg.norm(...)``."""
+    rng = np.random.default_rng(first)
+    y = rng.normal(size=(500, 17))
+    v = rng.normal(size=(500, width))
+    want = y.copy()
+    want[:, first : first + width] += v
+    if first < 10 and first + width > 6:
+        want[:, 6:10] /= np.linalg.norm(want[:, 6:10], axis=1, keepdims=True)
+    add_measurement(y, v, first)
+    assert np.array_equal(y, want)

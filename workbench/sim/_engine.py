@@ -500,13 +500,15 @@ def simulate(
             and (not fault_events or e not in fault_events)
             and fused.ready(r_now)
         ):
-            block = fused.block(e, events, fault_events, rows_cum, dist, noise, kd, dt, n_steps)
+            block = fused.block(
+                e, events, fault_events, rows_cum, dist, noise, kc, kd, dt, n_steps, nx
+            )
             if block is None:
                 fused = None
                 continue
-            e_end, rows, dvals = block
+            e_end, rows, dvals, meas = block
             r_held = _NO_REF if r_now is None else np.array(r_now, dtype=float)
-            r = d = 0
+            r = d = c = 0
             check = True
             while True:
                 args = (
@@ -517,14 +519,15 @@ def simulate(
                     (x_log, u_log, ucmd_log, valid, frozen, r_now is not None,
                      _NO_REF_LOG if ref_log is None else ref_log, r_held),
                     dvals,
+                    meas,
                     model.kernel_arguments(env),
                     fused.update.state,
                     fused.update.const,
                 )  # fmt: skip
                 e0 = e
-                e, x, x_last_ok, u_cmd, u_pending, r, d, n_updates, done = fused.run(
-                    e, e_end, check, x, x_last_ok, y, u_cmd, u_pending, u_app, r, d, n_updates,
-                    *args,
+                e, x, x_last_ok, u_cmd, u_pending, r, d, c, n_updates, done = fused.run(
+                    e, e_end, check, x, x_last_ok, y, u_cmd, u_pending, u_app, r, d, c,
+                    n_updates, *args,
                 )  # fmt: skip
                 compiled_events += e - e0 + done
                 if done or e == e_end:

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..controllers.kernels import rotor_failure_kernel
 from ..dynamics import step_kernel
-from ._kernels import check_bounds, clip_compensate, clip_naive, measure
+from ._kernels import add_measurement, check_bounds, clip_compensate, clip_naive, measure
 
 __all__ = ["RUNNERS", "CLIP_NAIVE", "CLIP_COMPENSATE", "NO_CLIP", "plan", "enabled"]
 
@@ -62,6 +62,19 @@ def _head(e, check, x, y, sched, sens, chk, r):
     else:
         y[:, :] = x
     return False, r
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _measured(y, meas, c):
+    """The measurement a controller sample sees: ``y``, or a copy with the measurement
+    disturbances' sample ``c`` added (the held samples stay clean). Returns (y_in, c + 1)."""
+    firsts, widths, values = meas
+    if firsts.shape[0] == 0:
+        return y, c
+    y_in = y.copy()
+    for q in range(firsts.shape[0]):
+        add_measurement(y_in, values[q, c, :, : widths[q]], firsts[q])
+    return y_in, c + 1
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -117,15 +130,15 @@ def _tail(e, x, u_app, u_cmd, sched, chk, logs, dist, d, step_args):
 
 @numba.njit(cache=True, nogil=True)
 def run_rotor_failure(
-    e0, e1, check_first, x, x_ok, y, u_cmd, u_pending, u_app, r, d, n_upd,
-    sched, sens, chk, act, logs, dist, step_args, state, const,
+    e0, e1, check_first, x, x_ok, y, u_cmd, u_pending, u_app, r, d, c, n_upd,
+    sched, sens, chk, act, logs, dist, meas, step_args, state, const,
 ):  # fmt: skip
     """Events ``e0 .. e1 - 1`` with :func:`~workbench.controllers.kernels.rotor_failure_kernel`
     as the controller; the bounds check of event ``e0`` is skipped when ``check_first`` is
     False (done already). ``x_ok`` is the state of the last event whose check passed.
 
     Returns (event reached, state, x_ok, u_cmd, u_pending, noise rows used, disturbance
-    samples used, controller updates, finished): the event reached is ``e1``, or an event
+    samples used, measurement samples used, controller updates, finished): the event reached is ``e1``, or an event
     whose bounds check found a vehicle newly out of bounds (nothing else of that event done),
     or the last event when the flight ended."""
     events, kc = sched[0], sched[1]
@@ -135,18 +148,19 @@ def run_rotor_failure(
     for e in range(e0, e1):
         bad, r = _head(e, check_first or e > e0, x, y, sched, sens, chk, r)
         if bad:
-            return e, x, x_ok, u_cmd, u_pending, r, d, n_upd, False
+            return e, x, x_ok, u_cmd, u_pending, r, d, c, n_upd, False
         x_ok = x
         i = events[e]
         if i % kc == 0 and i < n_steps:
+            y_in, c = _measured(y, meas, c)
             out = np.empty((x.shape[0], nu))
-            rotor_failure_kernel(y, r3, zr, xk, zint, F_prev, has_prev, out, *const)
+            rotor_failure_kernel(y_in, r3, zr, xk, zint, F_prev, has_prev, out, *const)
             n_upd += 1
             u_cmd, u_pending = _apply(out, u_cmd, u_pending, u_app, act, chk[1])
         x, d, done = _tail(e, x, u_app, u_cmd, sched, chk, logs, dist, d, step_args)
         if done:
-            return e, x, x_ok, u_cmd, u_pending, r, d, n_upd, True
-    return e1, x, x_ok, u_cmd, u_pending, r, d, n_upd, False
+            return e, x, x_ok, u_cmd, u_pending, r, d, c, n_upd, True
+    return e1, x, x_ok, u_cmd, u_pending, r, d, c, n_upd, False
 
 
 #: runner of each :data:`workbench.controllers.kernels.KERNELS` name
@@ -163,8 +177,8 @@ def enabled() -> bool:
 def plan(ctrl, model, n, ref_callable, dist, noise):
     """A :class:`Plan` when this flight's events can run compiled, else None: the
     controller offers ``compiled_update``, the reference is held (not a function of time),
-    no disturbance acts on the measurement, and the model's steps are the serial kernel."""
-    if not enabled() or ref_callable or dist.meas_items:
+    and the model's steps are the serial kernel."""
+    if not enabled() or ref_callable:
         return None
     if not callable(getattr(ctrl, "compiled_update", None)):
         return None
@@ -184,6 +198,7 @@ class Plan:
         self.update = None
         self.run = None
         self.no_rows = np.zeros((0, n, 3))
+        self.no_meas = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 0, n, 1)))
 
     def ready(self, r_now) -> bool:
         """Read the controller's compiled update (after its first update); False if it has
@@ -195,8 +210,9 @@ class Plan:
             self.update, self.run = cu, RUNNERS[cu.kernel]
         return True
 
-    def block(self, e, events, fault_events, rows_cum, dist, noise, kd, dt, n_steps):
-        """(end, noise rows, disturbance samples) of the run from event ``e``: at most
+    def block(self, e, events, fault_events, rows_cum, dist, noise, kc, kd, dt, n_steps, nx):
+        """(end, noise rows, disturbance samples, measurement samples) of the run from event
+        ``e``: at most
         :data:`BLOCK` events, none with a fault, and no more noise rows than the stream
         hands out at once; the rows and samples are drawn here, in the order the events
         would draw them one by one. None if event ``e`` alone needs more rows than that."""
@@ -222,4 +238,15 @@ class Plan:
         else:
             fields = np.zeros(0, dtype=np.int64)
             values = np.zeros((0, 0, self.n, 3))
-        return e_end, rows, (fields, values, tuple(dist.fields))
+        meas = self.no_meas
+        if dist.meas_items:
+            times = [i * dt for i in events[e:e_end] if i % kc == 0 and i < n_steps]
+            drawn = dist.presample_measurement(times, kc * dt, nx)
+            if drawn:
+                widths = np.array([v.shape[2] for _, v in drawn], dtype=np.int64)
+                vals = np.zeros((len(drawn), len(times), self.n, int(widths.max())))
+                for q, (_, v) in enumerate(drawn):
+                    vals[q, :, :, : v.shape[2]] = v
+                firsts = np.array([a for a, _ in drawn], dtype=np.int64)
+                meas = (firsts, widths, vals)
+        return e_end, rows, (fields, values, tuple(dist.fields)), meas

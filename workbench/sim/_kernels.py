@@ -6,7 +6,14 @@ import math
 
 import numba
 
-__all__ = ["check_bounds", "measure", "clip_naive", "clip_compensate", "REASONS"]
+__all__ = [
+    "check_bounds",
+    "measure",
+    "add_measurement",
+    "clip_naive",
+    "clip_compensate",
+    "REASONS",
+]
 
 #: Reason codes of :func:`check_bounds`.
 REASONS = {1: "non-finite state", 2: "attitude", 3: "body rate", 4: "position"}
@@ -87,6 +94,25 @@ def measure(x, y, n_pos, n_vel, n_att, n_rate, std, groups):
                 y[i, 10 + j] = x[i, 10 + j] + std[3] * n_rate[i, j]
         for j in range(13, nx):
             y[i, j] = x[i, j]
+
+
+@numba.njit(cache=True, nogil=True)
+def add_measurement(y, v, first):
+    """``y[:, first:first + w] += v`` for v (N, w); where that reaches the quaternion
+    ``y[:, 6:10]``, it is renormalised (its squares summed in index order, as numpy's
+    ``norm`` sums them)."""
+    n, w = v.shape
+    renorm = first < 10 and first + w > 6
+    for i in range(n):
+        for k in range(w):
+            y[i, first + k] += v[i, k]
+        if renorm:
+            s = 0.0
+            for k in range(6, 10):
+                s += y[i, k] * y[i, k]
+            nq = math.sqrt(s)
+            for k in range(6, 10):
+                y[i, k] /= nq
 
 
 @numba.njit(cache=True, nogil=True)

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from ..errors import ModelError, SpecError
+from ._kernels import add_measurement
 
 __all__ = [
     "build_model",
@@ -318,18 +319,42 @@ class Disturbances:
         """Add the measurement disturbances to y[:, first:first + dim] in place (``first`` 0
         unless the disturbance has one), and renormalise the quaternion if they reach it."""
         for d in self.meas_items:
-            v = d.sample(t, period)
-            a = getattr(d, "first", 0)
-            b = a + v.shape[1]
-            if b > y.shape[1]:
+            v, a = self._measurement_sample(d, t, period, y.shape[1])
+            add_measurement(y, v, a)
+
+    def presample_measurement(self, times, period, nx):
+        """What :meth:`measurement` would add at each of m controller samples, drawn now in
+        the same order: ``[(first, V)]``, one per measurement disturbance, V (m, n, dim)
+        (``[]`` without them or for m = 0); :func:`~workbench.sim._kernels.add_measurement`
+        of each ``V[j]`` in turn is what :meth:`measurement` does at ``times[j]``."""
+        if not self.meas_items or not len(times):
+            return []
+        out = []
+        for d in self.meas_items:
+            first = getattr(d, "first", 0)
+            rows = [self._measurement_sample(d, t, period, nx)[0] for t in times]
+            if len({r.shape for r in rows}) != 1:
                 raise SpecError(
                     "disturbances",
-                    f"{type(d).__name__} adds to measurement components {a}..{b - 1}; the "
-                    f"state has {y.shape[1]}",
+                    f"{type(d).__name__} changed the shape of its samples between times",
                 )
-            y[:, a:b] += v
-            if a < 10 and b > 6:
-                y[:, 6:10] /= np.linalg.norm(y[:, 6:10], axis=1, keepdims=True)
+            out.append((first, np.stack(rows)))
+        return out
+
+    @staticmethod
+    def _measurement_sample(d, t, period, nx):
+        """(sample (n, dim) C-contiguous floats, first component) of a measurement
+        disturbance at ``t``; an error if it reaches past the state's ``nx`` components."""
+        v = np.ascontiguousarray(d.sample(t, period), dtype=float)
+        a = getattr(d, "first", 0)
+        b = a + v.shape[1]
+        if b > nx:
+            raise SpecError(
+                "disturbances",
+                f"{type(d).__name__} adds to measurement components {a}..{b - 1}; the "
+                f"state has {nx}",
+            )
+        return v, a
 
 
 def schedule_faults(faults, dt, n_steps):
