@@ -216,3 +216,24 @@ def test_add_measurement_is_the_numpy_arithmetic(first, width):
         want[:, 6:10] /= np.linalg.norm(want[:, 6:10], axis=1, keepdims=True)
     add_measurement(y, v, first)
     assert np.array_equal(y, want)
+
+
+@pytest.mark.parametrize("bandwidth", [None, 25.0, 260.0])
+def test_sensor_noise_values_are_the_samples_one_by_one(bandwidth):
+    """``SensorNoise.values`` over blocks of times (crossing its hold intervals and the
+    normals' refills) equals ``sample`` at each time, and leaves the stream where the calls
+    would: the next block continues identically."""
+    from workbench.sim._plant import BatchGenerator
+
+    seeds = np.random.SeedSequence(8).spawn(6)
+    one = SensorNoise(3, sigma=[0.1, 0.2, 0.3], bandwidth=bandwidth, first=10)
+    many = SensorNoise(3, sigma=[0.1, 0.2, 0.3], bandwidth=bandwidth, first=10)
+    one.reset(6, BatchGenerator(np.random.SeedSequence(8).spawn(6)))
+    many.reset(6, BatchGenerator(seeds))
+    times = [j * 0.002 for j in range(1500)]
+    want = np.array([one.sample(t, 0.002) for t in times])
+    got, j = [], 0
+    for m in (1, 37, 400, 3, 700, 359):
+        got.append(many.values(times[j : j + m], 0.002))
+        j += m
+    assert np.array_equal(np.concatenate(got), want)

@@ -675,6 +675,32 @@ class SensorNoise:
             self._value = self.sigma * self._normals()
         return self._value.copy()
 
+    def values(self, times, dt: float) -> np.ndarray:
+        """Noise at each of m successive measurement times, (m, n, dim): row j is bit for
+        bit what the j-th of m :meth:`sample` calls would return, and the held value and the
+        random streams are left where those calls would leave them."""
+        if self.n == 0:
+            raise ModelError("SensorNoise.sample: call reset(n, rng) first")
+        m = len(times)
+        if self.hold is None:
+            return self.sigma * self._normals.many(m)
+        # the sample each time holds: the value held before (-1) or the j-th fresh draw
+        which = np.empty(m, dtype=np.int64)
+        fresh = 0
+        for j, t in enumerate(times):
+            k = math.floor(t / self.hold + 1e-9)
+            if k != self._k:
+                self._k = k
+                fresh += 1
+            which[j] = fresh - 1
+        out = np.empty((m, self.n, self.dim))
+        out[which < 0] = self._value
+        if fresh:
+            drawn = self.sigma * self._normals.many(fresh)
+            out[which >= 0] = drawn[which[which >= 0]]
+            self._value = drawn[-1].copy()
+        return out
+
 
 def apply_to_env(env, disturbances, t: float, dt: float) -> None:
     """Zero ``env``'s wind force, wind velocity and external torque, then add every

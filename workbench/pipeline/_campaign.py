@@ -402,6 +402,16 @@ class _Scaled:
             return {k: w * self.scale for k, w in v.items()}
         return v * self.scale
 
+    def values(self, times, dt):
+        """Samples at m successive times, (m, n, dim): the inner disturbance's ``values``
+        (or its samples one by one) times the scale, as m :meth:`sample` calls give them."""
+        batched = getattr(self.inner, "values", None)
+        if batched is not None:
+            return batched(times, dt) * self.scale
+        rows = [self.inner.sample(t, dt) for t in times]
+        rows = [r[self.target] if isinstance(r, dict) else r for r in rows]
+        return np.stack(rows) * self.scale
+
 
 @dataclass(frozen=True)
 class _Factors:

@@ -332,6 +332,12 @@ class Disturbances:
         out = []
         for d in self.meas_items:
             first = getattr(d, "first", 0)
+            values = _batched(d)
+            if values is not None:
+                v = np.ascontiguousarray(values(list(times), period), dtype=float)
+                self._measurement_span(d, first, v.shape[2], nx)
+                out.append((first, v))
+                continue
             rows = [self._measurement_sample(d, t, period, nx)[0] for t in times]
             if len({r.shape for r in rows}) != 1:
                 raise SpecError(
@@ -347,14 +353,17 @@ class Disturbances:
         disturbance at ``t``; an error if it reaches past the state's ``nx`` components."""
         v = np.ascontiguousarray(d.sample(t, period), dtype=float)
         a = getattr(d, "first", 0)
-        b = a + v.shape[1]
-        if b > nx:
+        Disturbances._measurement_span(d, a, v.shape[1], nx)
+        return v, a
+
+    @staticmethod
+    def _measurement_span(d, first, dim, nx):
+        if first + dim > nx:
             raise SpecError(
                 "disturbances",
-                f"{type(d).__name__} adds to measurement components {a}..{b - 1}; the "
-                f"state has {nx}",
+                f"{type(d).__name__} adds to measurement components {first}..{first + dim - 1};"
+                f" the state has {nx}",
             )
-        return v, a
 
 
 def schedule_faults(faults, dt, n_steps):
