@@ -237,3 +237,82 @@ def test_sensor_noise_values_are_the_samples_one_by_one(bandwidth):
         got.append(many.values(times[j : j + m], 0.002))
         j += m
     assert np.array_equal(np.concatenate(got), want)
+
+
+def test_a_kernel_edited_after_the_runners_recompiles_them(tmp_path):
+    """numba keys a runner's disk cache on the runner's file alone: a kernel file newer than
+    it moves the runner file's time forward (a new cache key), an older one does not."""
+    import os
+
+    from workbench.sim import _fused
+
+    runner, kernel = tmp_path / "runner.py", tmp_path / "kernel.py"
+    runner.write_text("")
+    kernel.write_text("")
+    os.utime(runner, (1000.0, 1000.0))
+    os.utime(kernel, (900.0, 900.0))
+    assert not _fused._touch_if_older(runner, [kernel])
+    assert os.stat(runner).st_mtime == 1000.0
+    os.utime(kernel, (2000.0, 2000.0))
+    assert _fused._touch_if_older(runner, [kernel])
+    assert os.stat(runner).st_mtime > 2000.0
+    assert not _fused._touch_if_older(tmp_path / "missing.py", [kernel])
+    files = _fused._kernel_files()
+    assert any(f.endswith("_rotor_failure_kernel.py") for f in files)
+    assert any(f.endswith(os.path.join("dynamics", "_kernel.py")) for f in files)
+
+
+@pytest.mark.parametrize("fidelity", FIDELITIES, ids=["ideal", "realistic", "compensate", "plain"])
+def test_cascaded_pd_runs_give_the_same_bits(monkeypatch, fidelity):
+    """The cascaded PD (its own output buffer rewritten each update) on the Crazyflie in
+    wind and turbulence, a rotor weakened mid-flight and some vehicles pushed out of a tight
+    tilt bound: the same bits both ways."""
+    from workbench.controllers import CascadedPD
+    from workbench.dynamics import Model
+
+    cf = load("crazyflie21")
+    n = 9
+    rng = np.random.default_rng(2)
+    x0 = Model(cf).hover_state(n)
+    x0[:, 0:3] += rng.uniform(-0.3, 0.3, (n, 3))
+    x0[:, 10:13] = rng.uniform(-15.0, 15.0, (n, 3))
+    kw = dict(
+        ref=np.array([0.5, -0.2, 1.0]),
+        disturbances=[
+            ConstantWind([0.01, 0.0, 0.0]),
+            DrydenTurbulence([0.5] * 3, [50.0, 50.0, 10.0], airspeed=2.0),
+        ],
+        faults=[RotorEffectiveness(0.25, rotor=3, factor=0.8)],
+        bounds=Bounds(max_tilt=0.35),
+        seed=4,
+        decimate=2,
+    )
+    out = []
+    for fused in (False, True):
+        monkeypatch.setenv("WORKBENCH_SIM_FUSED", "1" if fused else "0")
+        out.append(simulate(cf, CascadedPD(cf), x0, 0.8, fidelity=fidelity, **kw))
+    slow, fast = out
+    _same(slow, fast)
+    assert fast.info["compiled_events"] > 0.9 * fast.info["events"]
+    assert 1 <= sum(o.value != "ok" for o in fast.outcome) < n, fast.outcome
+
+
+def test_a_subclass_with_its_own_update_is_called_through_it(rf, K):
+    from workbench.controllers import CascadedPD
+
+    class Doubled(CascadedPD):
+        def update(self, t, y, ref):
+            return 1.0 * super().update(t, y, ref)
+
+    class Held(RotorFailureController):
+        def update(self, t, y, ref):
+            return super().update(t, y, ref)
+
+    cf = load("crazyflie21")
+    pd = Doubled(cf)
+    pd.reset(2)
+    assert pd.compiled_update(None) is None
+    c = Held(rf, K, rate_hz=500.0, z_ref=1.0)
+    c.reset(2)
+    c.update(0.0, np.tile(rf.trim.state, (2, 1)), None)
+    assert c.compiled_update(None) is None

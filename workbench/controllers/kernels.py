@@ -12,29 +12,23 @@ Kernel calling conventions (``out`` (N, nu) is written):
 
 ``"rotor_failure"``
     ``rotor_failure_kernel(y, *state, out, *const)`` with ``state = (r3, z_ref, xk, zint,
-    F_prev, has_prev)`` (:class:`~workbench.controllers.RotorFailureController`).
+    F_prev, has_prev)`` (:class:`~workbench.controllers.RotorFailureController`); ``out`` is
+    a new array each update.
+``"cascaded_pd"``
+    ``cascaded_pd_kernel(y, ref, nref, out, *const)`` with ``state = (ref, nref, out)``
+    (:class:`~workbench.controllers.CascadedPD`); ``out`` is the controller's own buffer,
+    rewritten each update, as :meth:`~workbench.controllers.CascadedPD.update` returns it.
+
+A subclass that overrides ``update`` gets no compiled update (its own ``update`` is called).
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
+from ._compiled import CompiledUpdate
 from ._rotor_failure_kernel import rotor_failure_kernel
+from .pd import _pd_kernel as cascaded_pd_kernel
 
-__all__ = ["CompiledUpdate", "KERNELS", "rotor_failure_kernel"]
+__all__ = ["CompiledUpdate", "KERNELS", "rotor_failure_kernel", "cascaded_pd_kernel"]
 
 #: the kernels a :class:`CompiledUpdate` may name, with the calling convention above
-KERNELS = {"rotor_failure": rotor_failure_kernel}
-
-
-class CompiledUpdate(NamedTuple):
-    """A controller's update as a compiled kernel, for the flight under way."""
-
-    #: key of :data:`KERNELS`
-    kernel: str
-    #: arrays (and flags) read and updated in place, in the kernel's order
-    state: tuple
-    #: constant arguments after ``out``, in the kernel's order
-    const: tuple
-    #: number of inputs the update writes (columns of ``out``)
-    nu: int
+KERNELS = {"rotor_failure": rotor_failure_kernel, "cascaded_pd": cascaded_pd_kernel}

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..dynamics.allocation import effectiveness
 from ..errors import ModelError, SpecError
+from ._compiled import CompiledUpdate
 
 __all__ = ["CascadedPD", "allocation_matrix", "fill_reference11"]
 
@@ -254,6 +255,31 @@ class CascadedPD:
         """Prepare for a batch of n vehicles."""
         self._out = np.zeros((int(n), self.n_rotors))
         self._zref = np.zeros((int(n), 3))
+
+    def compiled_update(self, ref):
+        """:meth:`update` as a kernel the simulator calls from its own compiled loop, for
+        ``ref`` held from now on (:class:`~workbench.controllers.kernels.CompiledUpdate`);
+        None before :meth:`reset`, for a ``ref`` :meth:`update` would refuse, or in a
+        subclass with its own :meth:`update`."""
+        n = self._out.shape[0]
+        if type(self).update is not CascadedPD.update or n == 0:
+            return None
+        R = self._zref if ref is None else np.asarray(ref)
+        if R.ndim != 2 or R.shape[0] != n or R.shape[1] not in (3, 4, 11):
+            return None
+        R = np.array(R, dtype=float, order="C")  # a writable copy: one compiled signature
+        const = (
+            self._m,
+            self._g,
+            self._J,
+            self.kp_pos,
+            self.kd_pos,
+            self.kp_att,
+            self.kd_att,
+            self._Minv,
+            self.gyro_compensation,
+        )
+        return CompiledUpdate("cascaded_pd", (R, R.shape[1], self._out), const, self.n_rotors)
 
     def update(self, t: float, y: np.ndarray, ref: np.ndarray | None) -> np.ndarray:
         """Rotor-speed commands (N, n_rotors), rad/s, from y (N, nx) and ref."""

@@ -30,6 +30,7 @@ import numpy as np
 
 from ..dynamics import quat_to_euler
 from ..errors import ModelError
+from ._compiled import CompiledUpdate
 from ._rotor_failure_kernel import (
     CLIP_NAIVE,
     CLIP_NONE,
@@ -39,7 +40,6 @@ from ._rotor_failure_kernel import (
     gyro_linearisation,
     rotor_failure_kernel,
 )
-from .kernels import CompiledUpdate
 
 __all__ = ["AltitudeGains", "RotorFailureController", "tustin_to_continuous"]
 
@@ -439,12 +439,14 @@ class RotorFailureController:
 
         The kernel updates this controller's arrays (K state, altitude integral, force
         memory) in place, as :meth:`update` does, with the same arithmetic. None on the NumPy
-        path, or before the first :meth:`update` since :meth:`reset` (which sets the
-        altitude set point and the force memory).
+        path, before the first :meth:`update` since :meth:`reset` (which sets the altitude
+        set point and the force memory), or in a subclass with its own :meth:`update`.
         """
         F = self._F_prev
         if not self._compiled or self._kargs is None or F is None or not F.flags.writeable:
             return None
+        if type(self).update is not RotorFailureController.update:
+            return None  # a subclass's own update
         r3, z_ref = self._reference(ref, self._n)
         if z_ref is None:
             return None

@@ -23,7 +23,7 @@ import os
 import numba
 import numpy as np
 
-from ..controllers.kernels import rotor_failure_kernel
+from ..controllers.kernels import cascaded_pd_kernel, rotor_failure_kernel
 from ..dynamics import step_kernel
 from ._kernels import add_measurement, check_bounds, clip_compensate, clip_naive, measure
 
@@ -163,8 +163,35 @@ def run_rotor_failure(
     return e1, x, x_ok, u_cmd, u_pending, r, d, c, n_upd, False
 
 
+@numba.njit(cache=True, nogil=True)
+def run_cascaded_pd(
+    e0, e1, check_first, x, x_ok, y, u_cmd, u_pending, u_app, r, d, c, n_upd,
+    sched, sens, chk, act, logs, dist, meas, step_args, state, const,
+):  # fmt: skip
+    """As :func:`run_rotor_failure`, with
+    :func:`~workbench.controllers.kernels.cascaded_pd_kernel` as the controller."""
+    events, kc = sched[0], sched[1]
+    n_steps = sched[4]
+    ref, nref, out = state
+    for e in range(e0, e1):
+        bad, r = _head(e, check_first or e > e0, x, y, sched, sens, chk, r)
+        if bad:
+            return e, x, x_ok, u_cmd, u_pending, r, d, c, n_upd, False
+        x_ok = x
+        i = events[e]
+        if i % kc == 0 and i < n_steps:
+            y_in, c = _measured(y, meas, c)
+            cascaded_pd_kernel(y_in, ref, nref, out, *const)
+            n_upd += 1
+            u_cmd, u_pending = _apply(out, u_cmd, u_pending, u_app, act, chk[1])
+        x, d, done = _tail(e, x, u_app, u_cmd, sched, chk, logs, dist, d, step_args)
+        if done:
+            return e, x, x_ok, u_cmd, u_pending, r, d, c, n_upd, True
+    return e1, x, x_ok, u_cmd, u_pending, r, d, c, n_upd, False
+
+
 #: runner of each :data:`workbench.controllers.kernels.KERNELS` name
-RUNNERS = {"rotor_failure": run_rotor_failure}
+RUNNERS = {"rotor_failure": run_rotor_failure, "cascaded_pd": run_cascaded_pd}
 
 
 def enabled() -> bool:
@@ -250,3 +277,31 @@ class Plan:
                 firsts = np.array([a for a, _ in drawn], dtype=np.int64)
                 meas = (firsts, widths, vals)
         return e_end, rows, (fields, values, tuple(dist.fields)), meas
+
+
+def _touch_if_older(target, deps) -> bool:
+    """Give ``target`` the current time as its modification time if a file of ``deps`` was
+    modified after it; True if it did. numba's disk cache of a function is keyed on its own
+    file's time and size, not on the files of the kernels it calls (which it compiles in):
+    without this, a runner cached before a kernel was edited would keep the former kernel
+    while the per-event loop calls the new one. A file that cannot be touched (a read-only
+    install, whose kernels do not change either) is left alone."""
+    try:
+        t = os.stat(target).st_mtime
+        if max(os.stat(d).st_mtime for d in deps) <= t:
+            return False
+        os.utime(target)
+        return True
+    except OSError:
+        return False
+
+
+def _kernel_files():
+    """The source files of every kernel the runners call."""
+    kernels = (rotor_failure_kernel, cascaded_pd_kernel, step_kernel, check_bounds, measure,
+               add_measurement, clip_naive, clip_compensate)  # fmt: skip
+    return sorted({k.py_func.__code__.co_filename for k in kernels})
+
+
+# before numba reads the runners' cache index (at their first call)
+_touch_if_older(__file__, _kernel_files())
