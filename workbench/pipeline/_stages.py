@@ -31,7 +31,7 @@ from ..errors import InfeasibleTrim, ModelError, SpecError
 from ..results import Check
 from . import _scenarios as sc
 from ._kinds import VariantContext, get_kind
-from ._metrics import envelope, per_run_metric, saturated_samples
+from ._metrics import FlightSignals, envelope
 from ._results import FlightResult, ModelResult, VehicleResult, VerificationResult
 from ._spec import METRICS, Design
 
@@ -706,7 +706,6 @@ def _fly(
     design, model, ctx, vres, controller, sname, scen, fid, x0, working, metric_names, sensors
 ):
     """One flight: a variant in a scenario at a fidelity; its summary, arrays and checks."""
-    from ..dynamics import quat_to_euler
     from ..sim import simulate
 
     sim = design.simulation
@@ -759,13 +758,12 @@ def _fly(
         p_ref=p_ref,
         yaw_ref=r_log[:, 9],
     )
-    per_run: dict = {}
+    # the metrics and the summaries below read the same signals (Euler angles, errors,
+    # saturated samples): each is computed once for the flight
+    signals = FlightSignals(**common)
 
     def metric(m, after):
-        key = (m, float(after))
-        if key not in per_run:
-            per_run[key] = per_run_metric(m, after=after, **common)
-        return per_run[key]
+        return signals.metric(m, float(after))
 
     def worst_value(m, vals):
         return float(vals.mean()) if m == "diverged_fraction" else float(vals.max())
@@ -808,15 +806,14 @@ def _fly(
     kind = get_kind(ctx.spec.kind)
     if kind.analyse is not None:
         checks.extend(kind.analyse(ctx, vres, sname, scen, fid, res, p_ref))
-    eul = quat_to_euler(res.x[..., 6:10])
-    tilt = np.abs(eul[..., :2]).max(axis=-1)
+    eul = signals.euler()
+    tilt = signals.tilt()  # max(|φ|, |θ|), what max_abs_roll_pitch reads
     rp = next((r for r in reqs if r.metric == "max_abs_roll_pitch"), None)
     score = metric("max_abs_roll_pitch", rp.after if rp is not None else 0.0)
     worst = int(np.argmax(np.where(np.isfinite(score), score, np.inf)))
     # the samples max_saturation_time counts: a working rotor at its zero floor or top speed
-    sat_all = saturated_samples(res.u_cmd, res.u_min, res.u_max, working)
-    sat = sat_all[worst]
-    perr = np.linalg.norm(res.x[..., :3] - p_ref[None], axis=-1)
+    sat_all = signals.saturated()
+    perr = signals.position_error()
     for which, i in (("worst", worst), ("first", 0)):
         for key, hist in clog.items():
             data[f"{pre}/{which}/log/{key}"] = hist[i]
@@ -824,7 +821,7 @@ def _fly(
         data[f"{pre}/{which}/rates"] = res.x[i, :, 10:13]
         data[f"{pre}/{which}/position"] = res.x[i, :, 0:3]
         data[f"{pre}/{which}/rotors"] = res.x[i, :, 13 : 13 + nr]
-    data[f"{pre}/worst/saturated"] = sat.any(axis=-1)
+    data[f"{pre}/worst/saturated"] = signals.saturated_any()[worst]
     data.update(
         {
             f"{pre}/t": res.t,
@@ -833,9 +830,9 @@ def _fly(
             f"{pre}/omega_max": res.u_max[:nr],
             f"{pre}/r_trim": np.array(r_plant),
             f"{pre}/env/tilt": envelope(tilt, res.valid),
-            f"{pre}/env/yaw_rate_error": envelope(res.x[..., 12] - r_plant, res.valid),
+            f"{pre}/env/yaw_rate_error": envelope(signals.yaw_rate_error(), res.valid),
             f"{pre}/env/position_error": envelope(perr, res.valid),
-            f"{pre}/env/altitude_error": envelope(res.x[..., 2] - p_ref[None, :, 2], res.valid),
+            f"{pre}/env/altitude_error": envelope(signals.altitude_error(), res.valid),
             f"{pre}/outcome": np.array([o.code for o in res.outcome], np.int8),
         }
     )
@@ -843,8 +840,7 @@ def _fly(
     for o in res.outcome:
         counts[str(o)] = counts.get(str(o), 0) + 1
     quantities = {}
-    dt_log = float(np.median(np.diff(res.t))) if res.t.size > 1 else 0.0
-    per_rotor = (sat_all & res.valid[..., None]).sum(axis=1).max(axis=0) * dt_log
+    per_rotor = (sat_all & res.valid[..., None]).sum(axis=1).max(axis=0) * signals.dt_log()
     for i in np.flatnonzero(working):  # longest time at a limit of each working rotor
         quantities[f"rotor_{i + 1}_saturation_time"] = float(per_rotor[i])
     quantities["plant_r_bar"] = r_plant
