@@ -166,10 +166,14 @@ def case_flights(args):
         eng._LEGACY_NOISE = True
     threads = int(args.threads[0])
     load = os.getloadavg()[0]
+    sys0 = resource.getrusage(resource.RUSAGE_SELF).ru_stime
     wall, cpu, (m, steps) = _timed(
         lambda: flyer.fly(args.n, args.chunk, x0=x0, compiled=not legacy, threads=threads)
     )
+    # kernel time (zeroing the pages of fresh histories, mostly): printed beside the CPU time
+    system = resource.getrusage(resource.RUSAGE_SELF).ru_stime - sys0
     return {
+        "sys": system,
         "n": args.n,
         "chunk": args.chunk,
         "legacy": legacy,
@@ -365,6 +369,7 @@ def main(argv=None):
         print(
             f"{'N':>7} {'config':>12} {'threads':>7} {'load':>5} {'wall s':>8} {'cpu s':>8} "
             f"{'cpu ms/flight':>14} {'wall ms/flight':>15} {'veh-steps/cpu s':>16} {'peak RSS MB':>12}"
+            f" {'sys s':>6}"
         )
         base = _subprocess("flights", args, n=1000, legacy=True, threads=1)
         base["config"] = "former"
@@ -393,6 +398,7 @@ def main(argv=None):
                 f"{r['n']:>7} {r['config']:>12} {r.get('threads', 1):>7} {r.get('load', 0):>5.1f} "
                 f"{r['wall']:>8.2f} {r['cpu']:>8.2f} {1e3 * r['cpu'] / r['n']:>14.3f} "
                 f"{1e3 * r['wall'] / r['n']:>15.3f} {r['steps'] / r['cpu']:>16.3e} {r['rss_mb']:>12.0f}"
+                f" {r.get('sys', float('nan')):>6.2f}"
             )
         now = [r for r in rows if r["config"] == "now"]  # the pairs' "now" rows are apart
         one = [r for r in now if r["threads"] == 1] or now

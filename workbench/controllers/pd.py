@@ -268,7 +268,14 @@ class CascadedPD:
         if R.ndim != 2 or R.shape[0] != n or R.shape[1] not in (3, 4, 11):
             return None
         R = np.array(R, dtype=float, order="C")  # a writable copy: one compiled signature
-        const = (
+        return CompiledUpdate(
+            "cascaded_pd", (R, R.shape[1], self._out), self._constants(), self.n_rotors
+        )
+
+    def _constants(self) -> tuple:
+        """The kernel's arguments after the output array: mass, g, inertia, the four gains,
+        the inverse allocation and the gyroscopic compensation flag."""
+        return (
             self._m,
             self._g,
             self._J,
@@ -279,7 +286,6 @@ class CascadedPD:
             self._Minv,
             self.gyro_compensation,
         )
-        return CompiledUpdate("cascaded_pd", (R, R.shape[1], self._out), const, self.n_rotors)
 
     def update(self, t: float, y: np.ndarray, ref: np.ndarray | None) -> np.ndarray:
         """Rotor-speed commands (N, n_rotors), rad/s, from y (N, nx) and ref."""
@@ -294,19 +300,5 @@ class CascadedPD:
             raise SpecError(
                 "ref", f"expected shape (N, 3), (N, 4) or (N, 11) with N = {n}, got {ref.shape}"
             )
-        _pd_kernel(
-            y,
-            ref,
-            ref.shape[1],
-            self._out,
-            self._m,
-            self._g,
-            self._J,
-            self.kp_pos,
-            self.kd_pos,
-            self.kp_att,
-            self.kd_att,
-            self._Minv,
-            self.gyro_compensation,
-        )
+        _pd_kernel(y, ref, ref.shape[1], self._out, *self._constants())
         return self._out
