@@ -425,7 +425,45 @@ def _step_chunk(
 
 @numba.njit(cache=True, fastmath=False, nogil=True)
 def step_serial(X, U, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, BODYV, flags):
-    """``nsteps`` RK4 steps of size ``dt`` with ``U`` held; returns the new (N, nx) state."""
+    """``nsteps`` RK4 steps of size ``dt`` with ``U`` held; returns the new (N, nx) state.
+
+    Public as :data:`workbench.dynamics.step_kernel`, for compiled loops that advance a batch
+    themselves (:mod:`workbench.sim._fused`); the arguments after ``nsteps`` are
+    :meth:`Model.kernel_arguments(env) <workbench.dynamics.Model.kernel_arguments>`.
+
+    Parameters
+    ----------
+    X : (N, nx) C-contiguous float array
+    U : (N, nu) C-contiguous float array, held over the steps
+    dt : float, s
+    nsteps : int, at least 1
+    sp, J, body, rot, nf, E3, EFF, ISCALE, BODYV, flags
+        The packed model and Env (module docstring).
+
+    Returns
+    -------
+    (N, nx) array, a new one (``X`` is not written)
+
+    Examples
+    --------
+    Two Crazyflies at hover stay there, and 100 steps with the input held are 100 single
+    steps, bit for bit.
+
+    >>> import numpy as np
+    >>> from workbench.dynamics import Model, step_kernel
+    >>> from workbench.vehicles import load
+    >>> m = Model(load("crazyflie21"))
+    >>> x, u = m.hover_state(2), m.hover_input(2)
+    >>> args = m.kernel_arguments(m.env(2))
+    >>> x100 = step_kernel(x, u, 1e-3, 100, *args)
+    >>> float(abs(x100 - x).max()) < 1e-12
+    True
+    >>> x1 = x
+    >>> for _ in range(100):
+    ...     x1 = step_kernel(x1, u, 1e-3, 1, *args)
+    >>> bool(np.array_equal(x1, x100))
+    True
+    """
     n, nx = X.shape
     out = np.empty((n, nx))
     ws, us, es, acc = _scratch(nx, U.shape[1], rot.shape[0], n)
