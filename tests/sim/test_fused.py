@@ -181,7 +181,7 @@ def test_compiled_update_exists_after_the_first_update_only(rf, K):
     x = np.tile(rf.trim.state, (2, 1))
     c.update(0.0, x, None)
     cu = c.compiled_update(None)
-    assert cu.kernel == "rotor_failure" and cu.nu == 4
+    assert cu.kernel == "rotor_failure" and cu.const is c._kargs
     assert cu.state[2] is c._xk and cu.state[4] is c._F_prev  # updated in place
     c.reset(2)
     assert c.compiled_update(None) is None

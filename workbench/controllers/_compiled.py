@@ -16,5 +16,3 @@ class CompiledUpdate(NamedTuple):
     state: tuple
     #: constant arguments after ``out``, in the kernel's order
     const: tuple
-    #: number of inputs the update writes (columns of ``out``)
-    nu: int

@@ -268,9 +268,7 @@ class CascadedPD:
         if R.ndim != 2 or R.shape[0] != n or R.shape[1] not in (3, 4, 11):
             return None
         R = np.array(R, dtype=float, order="C")  # a writable copy: one compiled signature
-        return CompiledUpdate(
-            "cascaded_pd", (R, R.shape[1], self._out), self._constants(), self.n_rotors
-        )
+        return CompiledUpdate("cascaded_pd", (R, R.shape[1], self._out), self._constants())
 
     def _constants(self) -> tuple:
         """The kernel's arguments after the output array: mass, g, inertia, the four gains,

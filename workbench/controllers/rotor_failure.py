@@ -458,7 +458,7 @@ class RotorFailureController:
             F,
             self.force_rate_max is not None,
         )
-        return CompiledUpdate("rotor_failure", state, self._kargs, self._nu)
+        return CompiledUpdate("rotor_failure", state, self._kargs)
 
     def _kernel_arguments(self) -> tuple:
         """The compiled update's arguments after the per-call ones, in its order."""

@@ -99,13 +99,16 @@ class _Normals:
             self.buf = np.empty((block, n, width))
             self.k = block
 
+    def _refill(self):
+        for i, r in enumerate(self.rngs):
+            self.buf[:, i, :] = r.standard_normal((self.block, self.width))
+        self.k = 0
+
     def __call__(self):
         if self.rngs is None:
             return self.rng.standard_normal((self.n, self.width))
         if self.k == self.block:
-            for i, r in enumerate(self.rngs):
-                self.buf[:, i, :] = r.standard_normal((self.block, self.width))
-            self.k = 0
+            self._refill()
         out = self.buf[self.k]
         self.k += 1
         return out
@@ -129,9 +132,7 @@ class _Normals:
         j = 0
         while j < m:
             if self.k == self.block:
-                for i, r in enumerate(self.rngs):
-                    self.buf[:, i, :] = r.standard_normal((self.block, self.width))
-                self.k = 0
+                self._refill()
             c = min(m - j, self.block - self.k)
             out[j : j + c] = self.buf[self.k : self.k + c]
             self.k += c
@@ -663,13 +664,17 @@ class SensorNoise:
         self._k = None
         self._value = np.zeros((self.n, self.dim))
 
+    def _hold_index(self, t):
+        """The hold interval a measurement at ``t`` falls in (a new draw at each change)."""
+        return math.floor(t / self.hold + 1e-9)
+
     def sample(self, t: float, dt: float) -> np.ndarray:
         """Noise (n, dim) for a measurement taken at time t."""
         if self.n == 0:
             raise ModelError("SensorNoise.sample: call reset(n, rng) first")
         if self.hold is None:
             return self.sigma * self._normals()
-        k = math.floor(t / self.hold + 1e-9)
+        k = self._hold_index(t)
         if k != self._k:
             self._k = k
             self._value = self.sigma * self._normals()
@@ -688,7 +693,7 @@ class SensorNoise:
         which = np.empty(m, dtype=np.int64)
         fresh = 0
         for j, t in enumerate(times):
-            k = math.floor(t / self.hold + 1e-9)
+            k = self._hold_index(t)
             if k != self._k:
                 self._k = k
                 fresh += 1

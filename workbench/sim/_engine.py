@@ -494,12 +494,7 @@ def simulate(
     e_last = len(events) - 1
     e = compiled_events = 0
     while e < e_last:
-        if (
-            fused is not None
-            and n_updates
-            and (not fault_events or e not in fault_events)
-            and fused.ready(r_now)
-        ):
+        if fused is not None and n_updates and e not in fault_events and fused.ready(r_now):
             block = fused.block(
                 e, events, fault_events, rows_cum, dist, noise, kc, kd, dt, n_steps, nx
             )
