@@ -339,6 +339,24 @@ def test_batch_rows_are_independent_and_parallel_matches_serial():
         np.testing.assert_array_equal(m.step(x[i], u[i], 1e-3, e1, nsteps=50), xs[i])
 
 
+def test_rotor_count_beyond_the_kernel_layout_is_refused_and_the_largest_flies():
+    import dataclasses
+
+    from workbench.dynamics import _kernel
+
+    octo = load("octorotor")
+    many = dataclasses.replace(octo, rotors=tuple(octo.rotors) * 2, sil_rotors=None)
+    m = Model(many)  # 16 rotors: the most the chunk buffer holds
+    assert m.n_rotors == _kernel.NRMAX == 16
+    x = m.hover_state(3)
+    w = np.sqrt(octo.mass * octo.g / (16 * octo.rotors[0].k_f))
+    xdot = m.rhs(0.0, x, np.full((3, 16), w))
+    np.testing.assert_allclose(xdot[:, 5], 0.0, atol=1e-12)  # 16 equal rotors carry the weight
+    too_many = dataclasses.replace(many, rotors=tuple(many.rotors) + (octo.rotors[0],))
+    with pytest.raises(ModelError, match=r"17 rotors.*at most 16 rotors"):
+        Model(too_many)
+
+
 def test_shape_errors_name_the_argument():
     m = Model(load("crazyflie21"))
     with pytest.raises(ModelError, match=r"x: expected shape \(N, 17\)"):

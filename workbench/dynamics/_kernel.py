@@ -5,10 +5,15 @@ batch, :func:`step_serial` / :func:`step_parallel` integrate it with classical R
 inputs held over ``nsteps`` steps. One code path, so the Jacobians and the DOP853 reference
 see exactly what the simulator integrates.
 
-Vehicles are processed in chunks of :data:`LANES`, transposed into lane-minor scratch
-(rows = state entries, columns = vehicles), so every loop over vehicles is a plain loop the
-compiler vectorises (SIMD); per vehicle the arithmetic and its order are those of the scalar
-formulas (no fastmath), so results do not depend on N or on the chunking.
+Vehicles are processed in chunks of :data:`LANES`, transposed into one flat lane-minor
+buffer per chunk (rows = state entries and the other per-vehicle quantities, columns =
+vehicles) whose row offsets are compile-time constants, so every loop over vehicles is a
+plain loop over rows LLVM can prove apart, and it vectorises (SIMD). Per vehicle the
+arithmetic and its order are those of the scalar formulas (no fastmath, no fused
+multiply-add), so results do not depend on N or on the chunking. The layout holds at most
+:data:`NRMAX` rotors and :data:`NFMAX` flaps. Float division follows IEEE (numba's
+``error_model="numpy"``): a division by zero would give inf, not raise; mass, inertia scale
+and time constants are checked positive where they are set.
 
 Packed arguments (built once by :class:`~workbench.dynamics.Model`):
 
@@ -48,6 +53,8 @@ __all__ = [
     "ROTOR_ACCEL",
     "BODY",
     "LANES",
+    "NRMAX",
+    "NFMAX",
 ]
 
 # indices in the scalar parameter vector ``sp``
@@ -60,12 +67,33 @@ NR = 11
 INSTANT, SATURATE, GYRO, REVERSIBLE, ROTOR_ACCEL, BODY = 1, 2, 4, 8, 16, 32
 
 
-#: vehicles per chunk. Chunks are stored lane-minor ((rows, LANES), a "structure of arrays")
-#: so the loops over vehicles are straight loops the compiler can turn into SIMD; per
-#: vehicle the arithmetic and its order are those of the scalar formulas, so results do not
-#: depend on the chunking or on N. 32 keeps the six (nx, LANES) RK4 buffers in L1 (measured
-#: 6.9e6 vehicle-steps/s at N = 1000, against 5.2e6 with 16 and 5.5e6 with 64).
+#: vehicles per chunk. A chunk is one flat lane-minor buffer (:func:`_scratch`): row ``k``
+#: holds entry ``k`` of every vehicle, at ``F[k * LANES + l]``, so the loops over vehicles
+#: are straight loops, and since the row offsets are compile-time constants LLVM sees that
+#: the rows cannot overlap and turns the loops into SIMD (a buffer of runtime-strided rows
+#: needs a runtime overlap check per pair of rows, and the rigid-body loop had too many to
+#: be vectorised). Per vehicle the arithmetic and its order are those of the scalar
+#: formulas (no fastmath), so results do not depend on the chunking or on N.
 LANES = 32
+#: most rotors and flaps the buffer layout holds (:class:`~workbench.dynamics.Model` checks)
+NRMAX = 16
+NFMAX = 2
+_NX = 13 + NRMAX + NFMAX
+_NU = NRMAX + NFMAX
+# row offsets in a chunk buffer: the state, a stage's input, a stage's derivative, the RK4
+# sum of the stage derivatives, the inputs, the Env rows (wind force, wind velocity, external
+# torque), rotor effectiveness, inertia scale, mass and k_r, the accumulators
+_RX = 0
+_RXS = _NX
+_RK = 2 * _NX
+_RA = 3 * _NX
+_RU = 4 * _NX
+_RE = _RU + _NU
+_REFF = _RE + 9
+_RISC = _REFF + NRMAX
+_RBV = _RISC + 1
+_RACC = _RBV + 4
+_NROWS = _RACC + 8
 
 
 @numba.njit(cache=True, fastmath=False, inline="always")
@@ -73,14 +101,17 @@ def _clip(v, lo, hi):
     return min(max(v, lo), hi)
 
 
-@numba.njit(cache=True, fastmath=False)
-def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, bv, flags, acc):
-    """xdot of the first ``m`` lanes of a chunk, written into ``out``.
+@numba.njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def _row(F, k):
+    """Row ``k`` of a chunk buffer (a view)."""
+    return F[k * LANES : (k + 1) * LANES]
 
-    ``x`` (nx, L), ``u`` (nu, L), ``out`` (nx, L), ``e3`` (9, L) (row 3 k + j: component j of
-    the wind force (k = 0), wind velocity (1), external torque (2)), ``eff`` (n_rotors, L),
-    ``iscale`` (L,), ``bv`` (4, L) each vehicle's mass and k_r (:func:`_load` fills them),
-    ``acc`` (8, L) scratch. Columns are vehicles."""
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def _deriv(F, m, sp, J, body, rot, nf, flags):
+    """xdot of the first ``m`` lanes of the chunk buffer ``F``: reads the stage input (rows
+    ``_RXS``), the inputs, the Env rows, effectiveness, inertia scale and each vehicle's mass
+    and k_r (:func:`_load` fills them); writes rows ``_RK``; rows ``_RACC`` are scratch."""
     instant = (flags & 1) != 0
     saturate = (flags & 2) != 0
     gyro = (flags & 4) != 0
@@ -88,14 +119,15 @@ def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, bv, flags, acc):
     racc = (flags & 16) != 0
     nr = rot.shape[0]
     g = sp[_G]
-    fs = acc[0]
-    tx = acc[1]
-    ty = acc[2]
-    tz = acc[3]
-    hz = acc[4]
-    fbx = acc[5]
-    fby = acc[6]
-    fbz = acc[7]
+    W = LANES
+    fs = _row(F, _RACC)
+    tx = _row(F, _RACC + 1)
+    ty = _row(F, _RACC + 2)
+    tz = _row(F, _RACC + 3)
+    hz = _row(F, _RACC + 4)
+    fbx = _row(F, _RACC + 5)
+    fby = _row(F, _RACC + 6)
+    fbz = _row(F, _RACC + 7)
     for l in range(m):
         fs[l] = 0.0
         tx[l] = 0.0
@@ -118,35 +150,36 @@ def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, bv, flags, acc):
         # reaction to the rotor's acceleration: the rotor spins about -s_i z_B, the motor
         # torque J_r dΩ/dt that speeds it up pushes the body the other way, +s_i J_r dΩ/dt
         react = racc and lag and sjr != 0.0
-        xi = x[13 + i]
-        ui = u[i]
-        ei = eff[i]
-        oi = out[13 + i]
+        xo = (_RXS + 13 + i) * W
+        uo = (_RU + i) * W
+        eo = (_REFF + i) * W
+        oo = (_RK + 13 + i) * W
         for l in range(m):
-            c = ui[l]
+            c = F[uo + l]
+            e = F[eo + l]
             if saturate:
                 c = _clip(c, lo, hi)
-            if ei[l] == 0.0:
+            if e == 0.0:
                 c = 0.0
             if lag:
-                w = xi[l]
+                w = F[xo + l]
                 d = (c - w) / tau
                 if saturate:
                     d = _clip(d, -rm, rm)
-                oi[l] = d
+                F[oo + l] = d
                 if react:
-                    tz[l] += sjr * d
+                    F[(_RACC + 3) * W + l] += sjr * d
             else:
                 w = c
-                oi[l] = 0.0
+                F[oo + l] = 0.0
             w2 = w * abs(w) if rev else w * w
-            f = ei[l] * kf * w2
-            fs[l] += f
+            f = e * kf * w2
+            F[(_RACC + 0) * W + l] += f
             if nf == 0:
-                tx[l] += ry * f
-                ty[l] -= rx * f
-            tz[l] += ei[l] * spin * km * w2
-            hz[l] -= sjr * w
+                F[(_RACC + 1) * W + l] += ry * f
+                F[(_RACC + 2) * W + l] -= rx * f
+            F[(_RACC + 3) * W + l] += e * spin * km * w2
+            F[(_RACC + 4) * W + l] -= sjr * w
     # --- body force
     if nf == 0:
         for l in range(m):
@@ -160,15 +193,15 @@ def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, bv, flags, acc):
             a2 = 0.0
             for j in range(2):
                 if saturate:
-                    c = _clip(u[nr + j, l], sp[_FMIN], sp[_FMAX])
+                    c = _clip(F[(_RU + nr + j) * W + l], sp[_FMIN], sp[_FMAX])
                 else:
-                    c = u[nr + j, l]
+                    c = F[(_RU + nr + j) * W + l]
                 if finst:
                     a = c
-                    out[13 + nr + j, l] = 0.0
+                    F[(_RK + 13 + nr + j) * W + l] = 0.0
                 else:
-                    a = x[13 + nr + j, l]
-                    out[13 + nr + j, l] = (c - a) / sp[_FTAU]
+                    a = F[(_RXS + 13 + nr + j) * W + l]
+                    F[(_RK + 13 + nr + j) * W + l] = (c - a) / sp[_FTAU]
                 if j == 0:
                     a1 = a
                 else:
@@ -194,21 +227,22 @@ def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, bv, flags, acc):
     I00, I01, I02 = J[1, 0, 0], J[1, 0, 1], J[1, 0, 2]
     I10, I11, I12 = J[1, 1, 0], J[1, 1, 1], J[1, 1, 2]
     I20, I21, I22 = J[1, 2, 0], J[1, 2, 1], J[1, 2, 2]
+    # every row below at a constant offset of the one buffer: a loop LLVM vectorises
     for l in range(m):
-        qw = x[6, l]
-        qx = x[7, l]
-        qy = x[8, l]
-        qz = x[9, l]
-        p = x[10, l]
-        q = x[11, l]
-        r = x[12, l]
-        bx = fbx[l]
-        by = fby[l]
-        bz = fbz[l]
-        mass_ = bv[0, l]  # this vehicle's mass and rotational drag
-        kr0 = bv[1, l]
-        kr1 = bv[2, l]
-        kr2 = bv[3, l]
+        qw = F[(_RXS + 6) * W + l]
+        qx = F[(_RXS + 7) * W + l]
+        qy = F[(_RXS + 8) * W + l]
+        qz = F[(_RXS + 9) * W + l]
+        p = F[(_RXS + 10) * W + l]
+        q = F[(_RXS + 11) * W + l]
+        r = F[(_RXS + 12) * W + l]
+        bx = F[(_RACC + 5) * W + l]
+        by = F[(_RACC + 6) * W + l]
+        bz = F[(_RACC + 7) * W + l]
+        mass_ = F[_RBV * W + l]  # this vehicle's mass and rotational drag
+        kr0 = F[(_RBV + 1) * W + l]
+        kr1 = F[(_RBV + 2) * W + l]
+        kr2 = F[(_RBV + 3) * W + l]
         # --- rotation matrix body -> world
         R00 = 1.0 - 2.0 * (qy * qy + qz * qz)
         R01 = 2.0 * (qx * qy - qw * qz)
@@ -219,45 +253,50 @@ def _deriv(x, u, out, m, sp, J, body, rot, nf, e3, eff, iscale, bv, flags, acc):
         R20 = 2.0 * (qx * qz - qw * qy)
         R21 = 2.0 * (qy * qz + qw * qx)
         R22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+        vx = F[(_RXS + 3) * W + l]
+        vy = F[(_RXS + 4) * W + l]
+        vz = F[(_RXS + 5) * W + l]
         # translational drag in body axes, on the velocity relative to the air
         if drag:
-            vrx = x[3, l] - e3[3, l]
-            vry = x[4, l] - e3[4, l]
-            vrz = x[5, l] - e3[5, l]
+            vrx = vx - F[(_RE + 3) * W + l]
+            vry = vy - F[(_RE + 4) * W + l]
+            vrz = vz - F[(_RE + 5) * W + l]
             bx -= c0 * (R00 * vrx + R10 * vry + R20 * vrz)
             by -= c1_ * (R01 * vrx + R11 * vry + R21 * vrz)
             bz -= c2_ * (R02 * vrx + R12 * vry + R22 * vrz)
-        out[0, l] = x[3, l]
-        out[1, l] = x[4, l]
-        out[2, l] = x[5, l]
-        out[3, l] = (R00 * bx + R01 * by + R02 * bz + e3[0, l]) / mass_
-        out[4, l] = (R10 * bx + R11 * by + R12 * bz + e3[1, l]) / mass_
-        out[5, l] = (R20 * bx + R21 * by + R22 * bz + e3[2, l]) / mass_ - g
+        F[_RK * W + l] = vx
+        F[(_RK + 1) * W + l] = vy
+        F[(_RK + 2) * W + l] = vz
+        F[(_RK + 3) * W + l] = (R00 * bx + R01 * by + R02 * bz + F[_RE * W + l]) / mass_
+        F[(_RK + 4) * W + l] = (R10 * bx + R11 * by + R12 * bz + F[(_RE + 1) * W + l]) / mass_
+        F[(_RK + 5) * W + l] = (R20 * bx + R21 * by + R22 * bz + F[(_RE + 2) * W + l]) / mass_ - g
         # --- attitude kinematics q' = q (x) (0, w) / 2
-        out[6, l] = -0.5 * (qx * p + qy * q + qz * r)
-        out[7, l] = 0.5 * (qw * p + qy * r - qz * q)
-        out[8, l] = 0.5 * (qw * q + qz * p - qx * r)
-        out[9, l] = 0.5 * (qw * r + qx * q - qy * p)
+        F[(_RK + 6) * W + l] = -0.5 * (qx * p + qy * q + qz * r)
+        F[(_RK + 7) * W + l] = 0.5 * (qw * p + qy * r - qz * q)
+        F[(_RK + 8) * W + l] = 0.5 * (qw * q + qz * p - qx * r)
+        F[(_RK + 9) * W + l] = 0.5 * (qw * r + qx * q - qy * p)
         # --- rotational dynamics  J w' = tau - w x J w - k_r w - w x h + tau_ext
-        s = iscale[l]
+        s = F[_RISC * W + l]
         Jp = s * (J00 * p + J01 * q + J02 * r)
         Jq = s * (J10 * p + J11 * q + J12 * r)
         Jr = s * (J20 * p + J21 * q + J22 * r)
-        mx = tx[l] - (q * Jr - r * Jq) - kr0 * p + e3[6, l]
-        my = ty[l] - (r * Jp - p * Jr) - kr1 * q + e3[7, l]
-        mz = tz[l] - (p * Jq - q * Jp) - kr2 * r + e3[8, l]
+        mx = F[(_RACC + 1) * W + l] - (q * Jr - r * Jq) - kr0 * p + F[(_RE + 6) * W + l]
+        my = F[(_RACC + 2) * W + l] - (r * Jp - p * Jr) - kr1 * q + F[(_RE + 7) * W + l]
+        mz = F[(_RACC + 3) * W + l] - (p * Jq - q * Jp) - kr2 * r + F[(_RE + 8) * W + l]
         if gyro:
             # -w x (0, 0, hz)
-            mx -= q * hz[l]
-            my += p * hz[l]
-        out[10, l] = (I00 * mx + I01 * my + I02 * mz) / s
-        out[11, l] = (I10 * mx + I11 * my + I12 * mz) / s
-        out[12, l] = (I20 * mx + I21 * my + I22 * mz) / s
+            h = F[(_RACC + 4) * W + l]
+            mx -= q * h
+            my += p * h
+        F[(_RK + 10) * W + l] = (I00 * mx + I01 * my + I02 * mz) / s
+        F[(_RK + 11) * W + l] = (I10 * mx + I11 * my + I12 * mz) / s
+        F[(_RK + 12) * W + l] = (I20 * mx + I21 * my + I22 * mz) / s
 
 
-@numba.njit(cache=True, fastmath=False)
-def _prepare(x, u, m, sp, rot, nf, eff, flags):
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def _prepare(F, m, sp, rot, nf, flags):
     # instantaneous actuators follow the (clipped) command; lost rotors are forced to zero
+    # (on the state, rows _RX)
     instant = (flags & 1) != 0
     saturate = (flags & 2) != 0
     rev = (flags & 8) != 0
@@ -266,9 +305,9 @@ def _prepare(x, u, m, sp, rot, nf, eff, flags):
         inst = instant or rot[i, _TAU] == 0.0
         hi = rot[i, _OMAX]
         lo = -hi if rev else rot[i, _OMIN]
-        xi = x[13 + i]
-        ui = u[i]
-        ei = eff[i]
+        xi = _row(F, _RX + 13 + i)
+        ui = _row(F, _RU + i)
+        ei = _row(F, _REFF + i)
         for l in range(m):
             if ei[l] == 0.0:
                 xi[l] = 0.0
@@ -279,148 +318,140 @@ def _prepare(x, u, m, sp, rot, nf, eff, flags):
                     xi[l] = ui[l]
     if nf > 0 and (instant or sp[_FTAU] == 0.0):
         for j in range(nf):
+            xj = _row(F, _RX + 13 + nr + j)
+            uj = _row(F, _RU + nr + j)
             for l in range(m):
                 if saturate:
-                    x[13 + nr + j, l] = _clip(u[nr + j, l], sp[_FMIN], sp[_FMAX])
+                    xj[l] = _clip(uj[l], sp[_FMIN], sp[_FMAX])
                 else:
-                    x[13 + nr + j, l] = u[nr + j, l]
+                    xj[l] = uj[l]
 
 
 @numba.njit(cache=True, fastmath=False)
-def _scratch(nx, nu, nr, n):
-    """Lane-minor scratch of one chunk of L = min(LANES, n) lanes: states/stages (6, nx, L),
-    inputs (nu, L), env rows (9 + n_rotors + 1 + 4, L), accumulators (8, L)."""
-    L = min(LANES, n)
-    return (np.empty((6, nx, L)), np.empty((nu, L)), np.empty((14 + nr, L)), np.empty((8, L)))
+def _scratch():
+    """One chunk buffer (:data:`LANES` lanes of every row)."""
+    return np.empty(_NROWS * LANES)
 
 
-@numba.njit(cache=True, fastmath=False)
-def _load(X, U, E3, EFF, ISCALE, BODYV, flags, sp, body, c0, m, xs, us, es):
-    """Transpose vehicles c0 .. c0 + m - 1 into the lane-minor chunk buffers (mass and k_r
-    from ``BODYV`` with bit 32 of ``flags``, else the model's)."""
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def _load(X, U, E3, EFF, ISCALE, BODYV, flags, sp, body, c0, m, F, r0):
+    """Transpose vehicles c0 .. c0 + m - 1 into the chunk buffer: the states into rows from
+    ``r0``, the inputs and Env rows into theirs (mass and k_r from ``BODYV`` with bit 32 of
+    ``flags``, else the model's)."""
     pv = (flags & 32) != 0
     nx = X.shape[1]
     nu = U.shape[1]
     nr = EFF.shape[1]
+    W = LANES
     for l in range(m):
         v = c0 + l
         for j in range(nx):
-            xs[j, l] = X[v, j]
+            F[(r0 + j) * W + l] = X[v, j]
         for j in range(nu):
-            us[j, l] = U[v, j]
+            F[(_RU + j) * W + l] = U[v, j]
         for k in range(3):
             for j in range(3):
-                es[3 * k + j, l] = E3[v, k, j]
+                F[(_RE + 3 * k + j) * W + l] = E3[v, k, j]
         for j in range(nr):
-            es[9 + j, l] = EFF[v, j]
-        es[9 + nr, l] = ISCALE[v]
+            F[(_REFF + j) * W + l] = EFF[v, j]
+        F[_RISC * W + l] = ISCALE[v]
         if pv:
             for j in range(4):
-                es[10 + nr + j, l] = BODYV[v, j]
+                F[(_RBV + j) * W + l] = BODYV[v, j]
         else:
-            es[10 + nr, l] = sp[_MASS]
+            F[_RBV * W + l] = sp[_MASS]
             for j in range(3):
-                es[11 + nr + j, l] = body[0, j]
+                F[(_RBV + 1 + j) * W + l] = body[0, j]
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def _store(F, r0, out, c0, m):
+    """Rows ``r0 ..`` of the first ``m`` lanes back into vehicles c0 .. of ``out`` (N, nx)."""
+    nx = out.shape[1]
+    for l in range(m):
+        for j in range(nx):
+            out[c0 + l, j] = F[(r0 + j) * LANES + l]
+
+
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
 def rhs_batch(X, U, sp, J, body, rot, nf, E3, EFF, ISCALE, BODYV, flags):
     """xdot for a batch: ``X`` (N, nx), ``U`` (N, nu) -> (N, nx)."""
     n, nx = X.shape
-    nr = rot.shape[0]
     out = np.empty((n, nx))
-    ws, us, es, acc = _scratch(nx, U.shape[1], nr, n)
-    xs = ws[0]
-    ks = ws[1]
+    F = _scratch()
     for c0 in range(0, n, LANES):
         m = min(LANES, n - c0)
-        _load(X, U, E3, EFF, ISCALE, BODYV, flags, sp, body, c0, m, xs, us, es)
-        _deriv(
-            xs,
-            us,
-            ks,
-            m,
-            sp,
-            J,
-            body,
-            rot,
-            nf,
-            es[0:9],
-            es[9 : 9 + nr],
-            es[9 + nr],
-            es[10 + nr : 14 + nr],
-            flags,
-            acc,
-        )
-        for l in range(m):
-            for j in range(nx):
-                out[c0 + l, j] = ks[j, l]
+        _load(X, U, E3, EFF, ISCALE, BODYV, flags, sp, body, c0, m, F, _RXS)
+        _deriv(F, m, sp, J, body, rot, nf, flags)
+        _store(F, _RK, out, c0, m)
     return out
 
 
-@numba.njit(cache=True, fastmath=False)
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
 def prepare_state(X, U, sp, rot, nf, EFF, flags):
     """Copy of ``X`` with instantaneous actuators at their command and lost rotors at zero."""
     n, nx = X.shape
-    nr = rot.shape[0]
     out = np.empty((n, nx))
-    ws, us, es, acc = _scratch(nx, U.shape[1], nr, n)
-    xs = ws[0]
+    F = _scratch()
     E3 = np.zeros((n, 3, 3))
     ISC = np.ones(n)
     for c0 in range(0, n, LANES):
         m = min(LANES, n - c0)
-        _load(X, U, E3, EFF, ISC, np.zeros((1, 4)), 0, sp, np.zeros((2, 3)), c0, m, xs, us, es)
-        _prepare(xs, us, m, sp, rot, nf, es[9 : 9 + nr], flags)
-        for l in range(m):
-            for j in range(nx):
-                out[c0 + l, j] = xs[j, l]
+        _load(X, U, E3, EFF, ISC, np.zeros((1, 4)), 0, sp, np.zeros((2, 3)), c0, m, F, _RX)
+        _prepare(F, m, sp, rot, nf, flags)
+        _store(F, _RX, out, c0, m)
     return out
 
 
-@numba.njit(cache=True, fastmath=False)
-def _step_chunk(
-    X, U, out, c0, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, BODYV, flags, ws, us, es, acc
-):
-    """RK4 of vehicles c0 .. c0 + LANES - 1 (or to the end), written into ``out``."""
+@numba.njit(cache=True, fastmath=False, error_model="numpy")
+def _step_chunk(X, U, out, c0, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, BODYV, flags, F):
+    """RK4 of vehicles c0 .. c0 + LANES - 1 (or to the end), written into ``out``.
+
+    Per step: k1 = f(x), k2 = f(x + dt/2 k1), k3 = f(x + dt/2 k2), k4 = f(x + dt k3) and
+    x += dt/6 (((k1 + 2 k2) + 2 k3) + k4), the sum built stage by stage in rows ``_RA`` in
+    that order."""
     n, nx = X.shape
-    nr = rot.shape[0]
     m = min(LANES, n - c0)
-    _load(X, U, E3, EFF, ISCALE, BODYV, flags, sp, body, c0, m, ws[0], us, es)
-    x = ws[0]
-    k1 = ws[1]
-    k2 = ws[2]
-    k3 = ws[3]
-    k4 = ws[4]
-    xt = ws[5]
-    e3 = es[0:9]
-    eff = es[9 : 9 + nr]
-    isc = es[9 + nr]
-    bv = es[10 + nr : 14 + nr]
+    W = LANES
+    _load(X, U, E3, EFF, ISCALE, BODYV, flags, sp, body, c0, m, F, _RX)
     h2 = 0.5 * dt
     h6 = dt / 6.0
+    # rows j of the state, stage input, derivative and sum lie constant distances apart:
+    # the loops over lanes need no overlap checks and vectorise
     for _ in range(nsteps):
-        _prepare(x, us, m, sp, rot, nf, eff, flags)
-        _deriv(x, us, k1, m, sp, J, body, rot, nf, e3, eff, isc, bv, flags, acc)
+        _prepare(F, m, sp, rot, nf, flags)
         for j in range(nx):
+            o = j * W
             for l in range(m):
-                xt[j, l] = x[j, l] + h2 * k1[j, l]
-        _deriv(xt, us, k2, m, sp, J, body, rot, nf, e3, eff, isc, bv, flags, acc)
+                F[_RXS * W + o + l] = F[_RX * W + o + l]
+        _deriv(F, m, sp, J, body, rot, nf, flags)
         for j in range(nx):
+            o = j * W
             for l in range(m):
-                xt[j, l] = x[j, l] + h2 * k2[j, l]
-        _deriv(xt, us, k3, m, sp, J, body, rot, nf, e3, eff, isc, bv, flags, acc)
+                k = F[_RK * W + o + l]
+                F[_RA * W + o + l] = k
+                F[_RXS * W + o + l] = F[_RX * W + o + l] + h2 * k
+        _deriv(F, m, sp, J, body, rot, nf, flags)
         for j in range(nx):
+            o = j * W
             for l in range(m):
-                xt[j, l] = x[j, l] + dt * k3[j, l]
-        _deriv(xt, us, k4, m, sp, J, body, rot, nf, e3, eff, isc, bv, flags, acc)
+                k = F[_RK * W + o + l]
+                F[_RA * W + o + l] = F[_RA * W + o + l] + 2.0 * k
+                F[_RXS * W + o + l] = F[_RX * W + o + l] + h2 * k
+        _deriv(F, m, sp, J, body, rot, nf, flags)
         for j in range(nx):
+            o = j * W
             for l in range(m):
-                x[j, l] += h6 * (k1[j, l] + 2.0 * k2[j, l] + 2.0 * k3[j, l] + k4[j, l])
-    _prepare(x, us, m, sp, rot, nf, eff, flags)
-    for l in range(m):
+                k = F[_RK * W + o + l]
+                F[_RA * W + o + l] = F[_RA * W + o + l] + 2.0 * k
+                F[_RXS * W + o + l] = F[_RX * W + o + l] + dt * k
+        _deriv(F, m, sp, J, body, rot, nf, flags)
         for j in range(nx):
-            out[c0 + l, j] = x[j, l]
+            o = j * W
+            for l in range(m):
+                F[_RX * W + o + l] += h6 * (F[_RA * W + o + l] + F[_RK * W + o + l])
+    _prepare(F, m, sp, rot, nf, flags)
+    _store(F, _RX, out, c0, m)
 
 
 @numba.njit(cache=True, fastmath=False, nogil=True)
@@ -466,29 +497,10 @@ def step_serial(X, U, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, BODYV, 
     """
     n, nx = X.shape
     out = np.empty((n, nx))
-    ws, us, es, acc = _scratch(nx, U.shape[1], rot.shape[0], n)
+    F = _scratch()
     for c0 in range(0, n, LANES):
         _step_chunk(
-            X,
-            U,
-            out,
-            c0,
-            dt,
-            nsteps,
-            sp,
-            J,
-            body,
-            rot,
-            nf,
-            E3,
-            EFF,
-            ISCALE,
-            BODYV,
-            flags,
-            ws,
-            us,
-            es,
-            acc,
+            X, U, out, c0, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, BODYV, flags, F
         )
     return out
 
@@ -500,27 +512,8 @@ def step_parallel(X, U, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, BODYV
     out = np.empty((n, nx))
     nchunks = (n + LANES - 1) // LANES
     for c in numba.prange(nchunks):
-        ws, us, es, acc = _scratch(nx, U.shape[1], rot.shape[0], n)
+        F = _scratch()
         _step_chunk(
-            X,
-            U,
-            out,
-            c * LANES,
-            dt,
-            nsteps,
-            sp,
-            J,
-            body,
-            rot,
-            nf,
-            E3,
-            EFF,
-            ISCALE,
-            BODYV,
-            flags,
-            ws,
-            us,
-            es,
-            acc,
+            X, U, out, c * LANES, dt, nsteps, sp, J, body, rot, nf, E3, EFF, ISCALE, BODYV, flags, F
         )
     return out

@@ -349,6 +349,12 @@ class Model:
         self.rotors = rotors
         self.n_rotors = len(rotors)
         self.n_flaps = vehicle.n_flaps
+        if self.n_rotors > K.NRMAX or self.n_flaps > K.NFMAX:
+            raise ModelError(
+                f"Model: vehicle {vehicle.name!r}: {self.n_rotors} rotors and {self.n_flaps} "
+                f"flaps; the simulator's kernel holds at most {K.NRMAX} rotors and "
+                f"{K.NFMAX} flaps (workbench.dynamics._kernel.NRMAX, NFMAX)"
+            )
         self.nx = 13 + self.n_rotors + self.n_flaps
         self.nu = self.n_rotors + self.n_flaps
         self.ROTOR = slice(13, 13 + self.n_rotors)
