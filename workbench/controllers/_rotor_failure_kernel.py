@@ -71,20 +71,8 @@ def rotor_failure_kernel(
     k_f,
 ):
     n = X.shape[0]
-    nk = Ad.shape[0]
-    e = np.empty(3)
-    vs = np.empty(3)
-    xnew = np.empty(nk)
-    v = np.empty(3)
-    du = np.empty(3)
-    w = np.empty(3)
-    Iw = np.empty(3)
-    c = np.empty(3)
-    need = np.empty(3)
-    acc = np.empty(3)
-    xi = np.empty(5)
-    F = np.empty(4)
-    ua = np.empty(3)
+    E = np.empty((3, n))
+    PT = np.empty((2, n))
     for i in range(n):
         # reduced state [phi, theta, p, q, r - r_bar]
         qw, qx, qy, qz = X[i, 6], X[i, 7], X[i, 8], X[i, 9]
@@ -96,35 +84,32 @@ def rotor_failure_kernel(
         phi = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
         s = 2.0 * (qw * qy - qz * qx)
         s = min(1.0, max(-1.0, s))
-        the = math.asin(s)
+        PT[0, i] = phi
+        PT[1, i] = math.asin(s)
+        # K on the (scaled) error
+        E[0, i] = r3[i, 0] - phi
+        E[1, i] = r3[i, 1] - PT[1, i]
+        E[2, i] = r3[i, 2] - (X[i, 12] - r_bar)
+        if scaled:
+            for j in range(3):
+                E[j, i] = E[j, i] / ys[j]
+    VS = _k_update(xk, E, Ad, Bd, Cd, Dd)
+    v = np.empty(3)
+    du = np.empty(3)
+    w = np.empty(3)
+    Iw = np.empty(3)
+    c = np.empty(3)
+    need = np.empty(3)
+    acc = np.empty(3)
+    xi = np.empty(5)
+    F = np.empty(4)
+    ua = np.empty(3)
+    for i in range(n):
+        phi, the = PT[0, i], PT[1, i]
         p, q = X[i, 10], X[i, 11]
         dr = X[i, 12] - r_bar
         r = dr + r_bar  # as the reference path rebuilds it from the reduced state
-        # K on the (scaled) error
-        e[0] = r3[i, 0] - phi
-        e[1] = r3[i, 1] - the
-        e[2] = r3[i, 2] - dr
-        if scaled:
-            for j in range(3):
-                e[j] = e[j] / ys[j]
-        for j in range(3):
-            acc_j = 0.0
-            for k in range(nk):
-                acc_j += xk[i, k] * Cd[j, k]
-            d = 0.0
-            for k in range(3):
-                d += e[k] * Dd[j, k]
-            vs[j] = acc_j + d
-        for j in range(nk):
-            a = 0.0
-            for k in range(nk):
-                a += xk[i, k] * Ad[j, k]
-            b = 0.0
-            for k in range(3):
-                b += e[k] * Bd[j, k]
-            xnew[j] = a + b
-        for j in range(nk):
-            xk[i, j] = xnew[j]
+        vs = VS[:, i]
         for j in range(3):
             v[j] = vs[j] * us[j] if scaled else vs[j]
         # feedback-linearising law
@@ -228,6 +213,45 @@ def rotor_failure_kernel(
                 out[i, j] = math.sqrt(F[j] / k_f[j])
         for j in range(4, out.shape[1]):
             out[i, j] = 0.0
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True)
+def _k_update(xk, E, Ad, Bd, Cd, Dd):
+    """The discrete K of every vehicle at once: returns ``v = Cd xk + Dd e`` (3, N) and
+    sets ``xk`` (N, nk) to ``Ad xk + Bd e``; ``E`` (3, N) holds the errors e.
+
+    Each entry is its sum over k in order from 0.0, the state part plus the input part, as
+    in the reference path; the vehicles are the inner loop, so the sums of different
+    vehicles run side by side and vectorise: the same operations, the same bits.
+    """
+    n, nk = xk.shape
+    XT = np.ascontiguousarray(xk.T)
+    VS = np.empty((3, n))
+    a = np.empty(n)
+    b = np.empty(n)
+    for j in range(3):
+        _dot_rows(Cd[j], XT, a)
+        _dot_rows(Dd[j], E, b)
+        for i in range(n):
+            VS[j, i] = a[i] + b[i]
+    for j in range(nk):
+        _dot_rows(Ad[j], XT, a)
+        _dot_rows(Bd[j], E, b)
+        for i in range(n):
+            xk[i, j] = a[i] + b[i]
+    return VS
+
+
+@numba.njit(cache=True, error_model="numpy", nogil=True, inline="always")
+def _dot_rows(coef, rows, out):
+    """``out[i] = sum_k coef[k] rows[k, i]``, the terms added in order of k from 0.0."""
+    for i in range(out.shape[0]):
+        out[i] = 0.0
+    for k in range(coef.shape[0]):
+        ck = coef[k]
+        rk = rows[k]
+        for i in range(out.shape[0]):
+            out[i] += rk[i] * ck
 
 
 def gyro_linearisation(inertia, r_bar):
