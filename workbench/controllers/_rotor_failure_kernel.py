@@ -222,7 +222,8 @@ def _k_update(xk, E, Ad, Bd, Cd, Dd):
 
     Each entry is its sum over k in order from 0.0, the state part plus the input part, as
     in the reference path; the vehicles are the inner loop, so the sums of different
-    vehicles run side by side and vectorise: the same operations, the same bits.
+    vehicles run side by side instead of one addition chain after another: the same
+    operations, the same bits.
     """
     n, nk = xk.shape
     XT = np.ascontiguousarray(xk.T)

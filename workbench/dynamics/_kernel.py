@@ -7,10 +7,11 @@ see exactly what the simulator integrates.
 
 Vehicles are processed in chunks of :data:`LANES`, transposed into one flat lane-minor
 buffer per chunk (rows = state entries and the other per-vehicle quantities, columns =
-vehicles) whose row offsets are compile-time constants, so every loop over vehicles is a
-plain loop over rows LLVM can prove apart, and it vectorises (SIMD). Per vehicle the
-arithmetic and its order are those of the scalar formulas (no fastmath, no fused
-multiply-add), so results do not depend on N or on the chunking. The layout holds at most
+vehicles) whose row offsets are compile-time constants, so the loops over vehicles are plain
+loops over rows LLVM can prove apart: the rigid-body and stage-sum loops vectorise (SIMD; the
+rotor loop does not yet). Per vehicle the arithmetic and its order are those of the scalar
+formulas (no fastmath, no fused multiply-add), so results do not depend on N or on the
+chunking. The layout holds at most
 :data:`NRMAX` rotors and :data:`NFMAX` flaps. Float division follows IEEE (numba's
 ``error_model="numpy"``): a division by zero would give inf, not raise; mass, inertia scale
 and time constants are checked positive where they are set.
@@ -70,9 +71,9 @@ INSTANT, SATURATE, GYRO, REVERSIBLE, ROTOR_ACCEL, BODY = 1, 2, 4, 8, 16, 32
 #: vehicles per chunk. A chunk is one flat lane-minor buffer (:func:`_scratch`): row ``k``
 #: holds entry ``k`` of every vehicle, at ``F[k * LANES + l]``, so the loops over vehicles
 #: are straight loops, and since the row offsets are compile-time constants LLVM sees that
-#: the rows cannot overlap and turns the loops into SIMD (a buffer of runtime-strided rows
-#: needs a runtime overlap check per pair of rows, and the rigid-body loop had too many to
-#: be vectorised). Per vehicle the arithmetic and its order are those of the scalar
+#: the rows cannot overlap and turns the rigid-body and stage-sum loops into SIMD (a buffer
+#: of runtime-strided rows needs a runtime overlap check per pair of rows, and the
+#: rigid-body loop had too many to be vectorised). Per vehicle the arithmetic and its order are those of the scalar
 #: formulas (no fastmath), so results do not depend on the chunking or on N.
 LANES = 32
 #: most rotors and flaps the buffer layout holds (:class:`~workbench.dynamics.Model` checks)
