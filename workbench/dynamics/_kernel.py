@@ -8,13 +8,13 @@ see exactly what the simulator integrates.
 Vehicles are processed in chunks of :data:`LANES`, transposed into one flat lane-minor
 buffer per chunk (rows = state entries and the other per-vehicle quantities, columns =
 vehicles) whose row offsets are compile-time constants, so the loops over vehicles are plain
-loops over rows LLVM can prove apart: the rigid-body and stage-sum loops vectorise (SIMD; the
-rotor loop does not yet). Per vehicle the arithmetic and its order are those of the scalar
-formulas (no fastmath, no fused multiply-add), so results do not depend on N or on the
-chunking. The layout holds at most
-:data:`NRMAX` rotors and :data:`NFMAX` flaps. Float division follows IEEE (numba's
-``error_model="numpy"``): a division by zero would give inf, not raise; mass, inertia scale
-and time constants are checked positive where they are set.
+loops over rows LLVM can prove apart: the rigid-body, rotor and stage-sum loops vectorise
+(SIMD; the flap loop calls sin and cos and does not). Per vehicle the arithmetic and its
+order are those of the scalar formulas (no fastmath, no fused multiply-add), so results do
+not depend on N or on the chunking. The layout holds at most :data:`NRMAX` rotors and
+:data:`NFMAX` flaps. Float division follows IEEE (numba's ``error_model="numpy"``): a
+division by zero would give inf, not raise; mass, inertia scale and time constants are
+checked positive where they are set.
 
 Packed arguments (built once by :class:`~workbench.dynamics.Model`):
 
@@ -71,10 +71,11 @@ INSTANT, SATURATE, GYRO, REVERSIBLE, ROTOR_ACCEL, BODY = 1, 2, 4, 8, 16, 32
 #: vehicles per chunk. A chunk is one flat lane-minor buffer (:func:`_scratch`): row ``k``
 #: holds entry ``k`` of every vehicle, at ``F[k * LANES + l]``, so the loops over vehicles
 #: are straight loops, and since the row offsets are compile-time constants LLVM sees that
-#: the rows cannot overlap and turns the rigid-body and stage-sum loops into SIMD (a buffer
-#: of runtime-strided rows needs a runtime overlap check per pair of rows, and the
-#: rigid-body loop had too many to be vectorised). Per vehicle the arithmetic and its order are those of the scalar
-#: formulas (no fastmath), so results do not depend on the chunking or on N.
+#: the rows cannot overlap and turns the rigid-body, rotor and stage-sum loops into SIMD (a
+#: buffer of runtime-strided rows needs a runtime overlap check per pair of rows, and the
+#: rigid-body loop had too many to be vectorised). Per vehicle the arithmetic and its order
+#: are those of the scalar formulas (no fastmath), so results do not depend on the chunking
+#: or on N.
 LANES = 32
 #: most rotors and flaps the buffer layout holds (:class:`~workbench.dynamics.Model` checks)
 NRMAX = 16
@@ -136,6 +137,11 @@ def _deriv(F, m, sp, J, body, rot, nf, flags):
         tz[l] = 0.0
         hz[l] = 0.0
     # --- rotors: effective speeds and motor lag
+    a_fs = np.uint64(_RACC * W)
+    a_tx = np.uint64((_RACC + 1) * W)
+    a_ty = np.uint64((_RACC + 2) * W)
+    a_tz = np.uint64((_RACC + 3) * W)
+    a_hz = np.uint64((_RACC + 4) * W)
     for i in range(nr):
         hi = rot[i, _OMAX]
         lo = -hi if rev else rot[i, _OMIN]
@@ -151,11 +157,13 @@ def _deriv(F, m, sp, J, body, rot, nf, flags):
         # reaction to the rotor's acceleration: the rotor spins about -s_i z_B, the motor
         # torque J_r dΩ/dt that speeds it up pushes the body the other way, +s_i J_r dΩ/dt
         react = racc and lag and sjr != 0.0
-        xo = (_RXS + 13 + i) * W
-        uo = (_RU + i) * W
-        eo = (_REFF + i) * W
-        oo = (_RK + 13 + i) * W
-        for l in range(m):
+        # unsigned offsets and lane index: numba adds no negative-index wraparound (a select
+        # LLVM cannot see through), so the loop vectorises
+        xo = np.uint64((_RXS + 13 + i) * W)
+        uo = np.uint64((_RU + i) * W)
+        eo = np.uint64((_REFF + i) * W)
+        oo = np.uint64((_RK + 13 + i) * W)
+        for l in range(np.uint64(m)):
             c = F[uo + l]
             e = F[eo + l]
             if saturate:
@@ -169,18 +177,18 @@ def _deriv(F, m, sp, J, body, rot, nf, flags):
                     d = _clip(d, -rm, rm)
                 F[oo + l] = d
                 if react:
-                    F[(_RACC + 3) * W + l] += sjr * d
+                    F[a_tz + l] += sjr * d
             else:
                 w = c
                 F[oo + l] = 0.0
             w2 = w * abs(w) if rev else w * w
             f = e * kf * w2
-            F[(_RACC + 0) * W + l] += f
+            F[a_fs + l] += f
             if nf == 0:
-                F[(_RACC + 1) * W + l] += ry * f
-                F[(_RACC + 2) * W + l] -= rx * f
-            F[(_RACC + 3) * W + l] += e * spin * km * w2
-            F[(_RACC + 4) * W + l] -= sjr * w
+                F[a_tx + l] += ry * f
+                F[a_ty + l] -= rx * f
+            F[a_tz + l] += e * spin * km * w2
+            F[a_hz + l] -= sjr * w
     # --- body force
     if nf == 0:
         for l in range(m):
