@@ -75,8 +75,10 @@ INSTANT, SATURATE, GYRO, REVERSIBLE, ROTOR_ACCEL, BODY = 1, 2, 4, 8, 16, 32
 #: buffer of runtime-strided rows needs a runtime overlap check per pair of rows, and the
 #: rigid-body loop had too many to be vectorised). Per vehicle the arithmetic and its order
 #: are those of the scalar formulas (no fastmath), so results do not depend on the chunking
-#: or on N.
-LANES = 32
+#: or on N. 64 lanes: the RK4 step measured 1.9-2.2x the former kernel's speed, against
+#: 1.35-1.45x with 16, 1.8-2.0x with 32 and 2.0-2.2x with 128 (N = 1000 Crazyflies and
+#: N = 100 Bebop 2s, the two kernels interleaved in one process).
+LANES = 64
 #: most rotors and flaps the buffer layout holds (:class:`~workbench.dynamics.Model` checks)
 NRMAX = 16
 NFMAX = 2
