@@ -34,6 +34,10 @@ class VariantStage:
     needs : tuple of str
     title : str
         Human name for progress bars and the report.
+    checks_only : bool
+        The stage only checks what the earlier ones made (the certificates): no later stage
+        reads its result and the controller flies without it, so the pipeline may run it
+        beside the stages after it (:attr:`workbench.pipeline.Stage.checks_only`).
 
     Examples
     --------
@@ -46,6 +50,7 @@ class VariantStage:
     func: Callable[..., Any]
     needs: tuple = ()
     title: str = ""
+    checks_only: bool = False
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,7 @@ import importlib.metadata
 import os
 import platform
 import sys
+import threading
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -99,6 +100,11 @@ class Stage:
         Human name for progress and the report.
     args : tuple of str, optional
         Keyword names under which the ``needs`` results are passed.
+    checks_only : bool
+        The stage only checks (the certificates): no later stage reads its result, and one
+        that sees every earlier result (``"_done"``, the verification) only asks whether it
+        succeeded. :func:`run_stages` may then run it in a thread beside the stages after it
+        (``$WORKBENCH_STAGE_THREADS``), with the same results as one after the other.
 
     Examples
     --------
@@ -117,6 +123,7 @@ class Stage:
     needs: tuple = ()
     title: str = ""
     args: tuple = ()
+    checks_only: bool = False
 
 
 @dataclass(frozen=True)
@@ -408,6 +415,7 @@ def design_stages(
                     ("vehicle", "model") + tuple(f"{vname}/{n}" for n in st.needs),
                     f"{vname}: {st.title or st.name}",
                     ("vehicle", "model") + tuple(st.needs),
+                    st.checks_only,
                 )
             )
             ids.append((st.name, sid))
@@ -486,16 +494,30 @@ def run_stages(
     progress : bool or callable
         ``True``: a tqdm bar over the stages on stderr.  A callable is called as
         ``progress(i, n, title, None)`` when stage ``i`` of ``n`` (from 1) starts and
-        ``progress(i, n, title, record)`` with its :class:`StageRecord` when it ends.
+        ``progress(i, n, title, record)`` with its :class:`StageRecord` when it ends (always
+        from the calling thread).
     inputs : dict, optional
         Results given in advance, by stage id (they are not re-run).
 
     Returns
     -------
     records : list of StageRecord
+        In the stages' order.
     checks : list of Check
     exit_code : int
         0, 1 or the failed stage's code (3 for a numerical failure).
+
+    Notes
+    -----
+    A :attr:`~Stage.checks_only` stage that no later stage needs runs in a thread beside the
+    stages after it (``$WORKBENCH_STAGE_THREADS``, default ``auto``: with two cores or more;
+    ``1``: one after the other), one such stage at a time, under one BLAS-thread limit. A stage
+    that sees every earlier result (``"_done"``, the verification) runs meanwhile as if the
+    side stage succeeds, and runs again after it when it failed, so the records, checks and
+    exit code are those of the stages one after the other; the side stage's end is reported
+    when it is joined. Each
+    record's CPU seconds are its own thread's (the side stage) or the process's less the side
+    stage's thread over the same time.
 
     Examples
     --------
@@ -513,10 +535,9 @@ def run_stages(
     """
     if stages is None:
         stages = design_stages(design)
+    stages = list(stages)
     done: dict[str, Any] = dict(inputs or {})
-    records: list[StageRecord] = []
-    checks: list[Check] = []
-    code = EXIT_OK
+    records: list[StageRecord | None] = []
     bar = None
     hook = progress if callable(progress) else None
     if progress and hook is None:
@@ -529,75 +550,190 @@ def run_stages(
             leave=False,
             bar_format="{desc:<32}{bar:20}| {n_fmt}/{total_fmt} [{elapsed}]",
         )
+
+    def ended(i, stage, record):
+        records[i - 1] = record
+        if record.status == "ok":
+            done[stage.name] = record.result
+        if bar is not None:
+            bar.update()
+        if hook is not None:
+            hook(i, len(stages), stage.title or stage.name, record)
+
+    overlap = _stage_threads() > 1
+    side: _SideStage | None = None  # a checks-only stage running in its thread
+    blas = contextlib.ExitStack()  # one BLAS limit for as long as a stage runs beside others
+    limited = False
+
+    def join():
+        nonlocal side
+        if side is not None:
+            s_, side = side, None
+            ended(s_.index, s_.stage, s_.join())
+
     try:
         for i, stage in enumerate(stages, 1):
             if bar is not None:
                 bar.set_description_str(stage.title or stage.name)
             if hook is not None:
                 hook(i, len(stages), stage.title or stage.name, None)
+            records.append(None)
+            if side is not None and side.stage.name in stage.needs:
+                join()
             missing = [n for n in stage.needs if n not in done]
             if missing:
-                records.append(
+                ended(
+                    i,
+                    stage,
                     StageRecord(
                         stage.name,
                         stage.title,
                         "skipped",
                         0.0,
                         error={"message": "not run: needs " + ", ".join(missing)},
-                    )
+                    ),
                 )
-                if bar is not None:
-                    bar.update()
-                if hook is not None:
-                    hook(i, len(stages), stage.title or stage.name, records[-1])
                 continue
             # "_done" in args: the stage also sees every earlier result (verification
-            # flies whichever variants succeeded)
+            # flies whichever variants succeeded); a checks-only stage still running counts
+            # as succeeded, and the stage runs again without it if it did not
             kwargs = {a: done[n] for a, n in zip(stage.args or stage.needs, stage.needs)}
+            ahead = "_done" in stage.args and side is not None
             if "_done" in stage.args:
-                kwargs["_done"] = done
-            t0, c0 = time.perf_counter(), _cpu()
-            try:
-                with _blas_limit():
-                    result = stage.func(**kwargs)
-            except (KeyboardInterrupt, SystemExit):
-                raise
-            except Exception as exc:  # every failure of a stage is reported, none is hidden
-                err = _error_record(exc, stage)
-                records.append(
-                    StageRecord(
-                        stage.name,
-                        stage.title,
-                        "failed",
-                        time.perf_counter() - t0,
-                        error=err,
-                        cpu_seconds=_cpu() - c0,
-                    )
-                )
-                if code == EXIT_OK or code == EXIT_REQUIREMENT:
-                    code = err["exit_code"] if err["exit_code"] != EXIT_OK else EXIT_NUMERICAL
-                if bar is not None:
-                    bar.update()
-                if hook is not None:
-                    hook(i, len(stages), stage.title or stage.name, records[-1])
+                kwargs["_done"] = {**done, side.stage.name: None} if ahead else done
+            later = {n for st in stages[i:] for n in st.needs}
+            if overlap and stage.checks_only and stage.name not in later:
+                join()  # one at a time beside the others
+                if not limited:
+                    blas.enter_context(_blas_limit())
+                    limited = True
+                side = _SideStage(i, stage, kwargs)
                 continue
-            seconds, cpu = time.perf_counter() - t0, _cpu() - c0
-            done[stage.name] = result
-            records.append(
-                StageRecord(stage.name, stage.title, "ok", seconds, result=result, cpu_seconds=cpu)
-            )
-            for c in result.checks():
+            record = _run_one(stage, kwargs, side)
+            if ahead:
+                failed = side.stage.name
+                join()
+                if failed not in done:  # it failed: the stage as it would have run after it
+                    kwargs["_done"] = done
+                    record = _run_one(stage, kwargs, None)
+            ended(i, stage, record)
+        join()
+    finally:
+        if side is not None:
+            side.thread.join()
+        blas.close()
+        if bar is not None:
+            bar.close()
+    checks: list[Check] = []
+    code = EXIT_OK
+    for rec in records:
+        if rec.status == "failed":
+            if code == EXIT_OK or code == EXIT_REQUIREMENT:
+                e = rec.error["exit_code"]
+                code = e if e != EXIT_OK else EXIT_NUMERICAL
+        elif rec.status == "ok":
+            for c in rec.result.checks():
                 checks.append(c)
                 if not c.verdict and code == EXIT_OK:
                     code = EXIT_REQUIREMENT
-            if bar is not None:
-                bar.update()
-            if hook is not None:
-                hook(i, len(stages), stage.title or stage.name, records[-1])
-    finally:
-        if bar is not None:
-            bar.close()
     return records, checks, code
+
+
+def _stage_threads() -> int:
+    """``$WORKBENCH_STAGE_THREADS``: ``1`` runs the stages one after the other; the default
+    ``auto`` lets a checks-only stage (:attr:`Stage.checks_only`) run in a thread beside the
+    stages after it when this process may use two cores or more (and the platform can time a
+    thread's CPU). The results are the same either way."""
+    value = os.environ.get("WORKBENCH_STAGE_THREADS", "auto").strip().lower()
+    if value in ("", "auto"):
+        try:
+            cores = len(os.sched_getaffinity(0))
+        except AttributeError:  # not on Linux
+            cores = os.cpu_count() or 1
+        value = str(min(cores, 2))
+    if not (value.isdigit() and int(value) >= 1):
+        raise SpecError(
+            "WORKBENCH_STAGE_THREADS", f"expected a thread count >= 1 or 'auto', got {value!r}"
+        )
+    return int(value) if hasattr(time, "pthread_getcpuclockid") else 1
+
+
+def _run_one(stage: Stage, kwargs: dict, side: _SideStage | None) -> StageRecord:
+    """Run ``stage`` here; its record (CPU seconds without those of ``side``'s thread)."""
+    t0, c0 = time.perf_counter(), _cpu()
+    s0 = side.cpu() if side is not None else 0.0
+    try:
+        with _blas_limit():
+            result = stage.func(**kwargs)
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except Exception as exc:  # every failure of a stage is reported, none is hidden
+        seconds, cpu = time.perf_counter() - t0, _cpu() - c0
+        if side is not None:
+            cpu -= side.cpu() - s0
+        return StageRecord(
+            stage.name,
+            stage.title,
+            "failed",
+            seconds,
+            error=_error_record(exc, stage),
+            cpu_seconds=cpu,
+        )
+    seconds, cpu = time.perf_counter() - t0, _cpu() - c0
+    if side is not None:
+        cpu -= side.cpu() - s0
+    return StageRecord(stage.name, stage.title, "ok", seconds, result=result, cpu_seconds=cpu)
+
+
+class _SideStage:
+    """A checks-only stage running in its own thread; :meth:`join` gives its record."""
+
+    def __init__(self, index: int, stage: Stage, kwargs: dict):
+        self.index, self.stage = index, stage
+        self._record: StageRecord | None = None
+        self._raise: BaseException | None = None
+        self._cpu_end: float | None = None
+        self.thread = threading.Thread(
+            target=self._run, args=(kwargs,), name=f"stage {stage.name}", daemon=True
+        )
+        self.thread.start()
+
+    def _run(self, kwargs):
+        t0, c0 = time.perf_counter(), time.thread_time()
+        result = err = None
+        try:
+            result = self.stage.func(**kwargs)
+        except Exception as exc:  # reported by join, in the main thread
+            err = _error_record(exc, self.stage)
+        except BaseException as exc:  # KeyboardInterrupt, SystemExit: raised again by join
+            self._raise = exc
+        self._cpu_end = time.thread_time()
+        seconds, cpu = time.perf_counter() - t0, self._cpu_end - c0
+        st = self.stage
+        if err is None:
+            self._record = StageRecord(
+                st.name, st.title, "ok", seconds, result=result, cpu_seconds=cpu
+            )
+        else:
+            self._record = StageRecord(
+                st.name, st.title, "failed", seconds, error=err, cpu_seconds=cpu
+            )
+
+    def cpu(self) -> float:
+        """CPU seconds of the thread so far (its clock read from another thread)."""
+        if self._cpu_end is not None:
+            return self._cpu_end
+        try:
+            return time.clock_gettime(time.pthread_getcpuclockid(self.thread.ident))
+        except (OSError, ProcessLookupError):  # it has just ended
+            self.thread.join()
+            return self._cpu_end or 0.0
+
+    def join(self) -> StageRecord:
+        self.thread.join()
+        if self._raise is not None:
+            raise self._raise
+        return self._record
 
 
 def _cpu() -> float:

@@ -965,7 +965,13 @@ register(
         stages=(
             VariantStage("synthesis", synthesise, (), "H∞ loop-shaping synthesis"),
             VariantStage("reduction", reduce_order, ("synthesis",), "order reduction"),
-            VariantStage("certificates", certify, ("synthesis", "reduction"), "certificates"),
+            VariantStage(
+                "certificates",
+                certify,
+                ("synthesis", "reduction"),
+                "certificates",
+                checks_only=True,
+            ),
         ),
         controller=controller,
         describe=describe,

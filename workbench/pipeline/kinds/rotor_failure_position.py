@@ -436,7 +436,13 @@ register(
         stages=(
             VariantStage("synthesis", _hinf.synthesise, (), "H∞ loop-shaping synthesis"),
             VariantStage("reduction", _hinf.reduce_order, ("synthesis",), "order reduction"),
-            VariantStage("certificates", _hinf.certify, ("synthesis", "reduction"), "certificates"),
+            VariantStage(
+                "certificates",
+                _hinf.certify,
+                ("synthesis", "reduction"),
+                "certificates",
+                checks_only=True,
+            ),
             VariantStage(
                 "outer_loop",
                 outer_loop,
