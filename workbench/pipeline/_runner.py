@@ -644,18 +644,11 @@ def _stage_threads() -> int:
     ``auto`` lets a checks-only stage (:attr:`Stage.checks_only`) run in a thread beside the
     stages after it when this process may use two cores or more (and the platform can time a
     thread's CPU). The results are the same either way."""
-    value = os.environ.get("WORKBENCH_STAGE_THREADS", "auto").strip().lower()
-    if value in ("", "auto"):
-        try:
-            cores = len(os.sched_getaffinity(0))
-        except AttributeError:  # not on Linux
-            cores = os.cpu_count() or 1
-        value = str(min(cores, 2))
-    if not (value.isdigit() and int(value) >= 1):
-        raise SpecError(
-            "WORKBENCH_STAGE_THREADS", f"expected a thread count >= 1 or 'auto', got {value!r}"
-        )
-    return int(value) if hasattr(time, "pthread_getcpuclockid") else 1
+    from ._stages import env_threads
+
+    if not hasattr(time, "pthread_getcpuclockid"):
+        return 1
+    return env_threads("WORKBENCH_STAGE_THREADS", 2)
 
 
 def _run_one(stage: Stage, kwargs: dict, side: _SideStage | None) -> StageRecord:
