@@ -644,7 +644,7 @@ def _stage_threads() -> int:
     ``auto`` lets a checks-only stage (:attr:`Stage.checks_only`) run in a thread beside the
     stages after it when this process may use two cores or more (and the platform can time a
     thread's CPU). The results are the same either way."""
-    from ._stages import env_threads
+    from ..parallel import env_threads
 
     if not hasattr(time, "pthread_getcpuclockid"):
         return 1

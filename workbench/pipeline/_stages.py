@@ -22,12 +22,12 @@ from __future__ import annotations
 import concurrent.futures as cf
 import copy
 import math
-import os
 import time
 
 import numpy as np
 
-from ..errors import InfeasibleTrim, ModelError, SpecError
+from ..errors import InfeasibleTrim, ModelError
+from ..parallel import env_threads
 from ..results import Check
 from . import _scenarios as sc
 from ._kinds import VariantContext, get_kind
@@ -613,22 +613,6 @@ def flight_threads(tasks: int) -> int:
     (default ``auto``: one per core this process may use, at most one per flight; ``1``
     flies them one after the other). Every flight gives the same numbers either way."""
     return env_threads("WORKBENCH_SIM_THREADS", tasks)
-
-
-def env_threads(name: str, most: int) -> int:
-    """The thread count in environment variable ``name``, at most ``most`` (and at least 1):
-    ``auto`` (or unset) gives one per core this process may use; otherwise a count >= 1,
-    else :class:`~workbench.errors.SpecError` naming the variable and the value."""
-    value = os.environ.get(name, "auto").strip().lower()
-    if value in ("", "auto"):
-        try:
-            cores = len(os.sched_getaffinity(0))
-        except AttributeError:  # not on Linux
-            cores = os.cpu_count() or 1
-        return max(1, min(cores, most))
-    if not (value.isdigit() and int(value) >= 1):
-        raise SpecError(name, f"expected a thread count >= 1 or 'auto', got {value!r}")
-    return max(1, min(int(value), most))
 
 
 def _sensors(sim):

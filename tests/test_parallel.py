@@ -1,0 +1,91 @@
+"""workbench.parallel: the thread-count setting and the forked map (its failures included)."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import pytest
+
+from workbench.errors import SpecError
+from workbench.parallel import can_fork, env_threads, forked_map
+
+needs_fork = pytest.mark.skipif(not can_fork(), reason="os.fork is POSIX only")
+
+
+def test_env_threads_reads_the_count_and_names_a_bad_value(monkeypatch):
+    monkeypatch.setenv("WORKBENCH_TEST_THREADS", "3")
+    assert env_threads("WORKBENCH_TEST_THREADS", 8) == 3
+    assert env_threads("WORKBENCH_TEST_THREADS", 2) == 2  # at most the useful count
+    monkeypatch.setenv("WORKBENCH_TEST_THREADS", "auto")
+    assert env_threads("WORKBENCH_TEST_THREADS", 1000) == len(os.sched_getaffinity(0))
+    monkeypatch.setenv("WORKBENCH_TEST_THREADS", "two")
+    with pytest.raises(SpecError, match="WORKBENCH_TEST_THREADS.*'two'"):
+        env_threads("WORKBENCH_TEST_THREADS", 2)
+
+
+@needs_fork
+@pytest.mark.parametrize("processes", [1, 2, 3, 7])
+def test_forked_map_is_the_plain_map_and_the_shares_run_elsewhere(processes):
+    parent = os.getpid()
+    out = forked_map(lambda x: (x * x, os.getpid()), range(10), processes)
+    assert [v for v, _ in out] == [x * x for x in range(10)]
+    pids = {pid for _, pid in out}
+    # every processes-th item from the k-th ran in child k, the first share here
+    assert (pids == {parent}) == (processes == 1)
+    assert len(pids) == min(processes, 10)
+    assert all(pid == parent for _, pid in out[0::processes])
+
+
+@needs_fork
+def test_a_child_that_dies_has_its_share_done_here():
+    parent = os.getpid()
+
+    def func(x):
+        if os.getpid() != parent:
+            os._exit(3)  # the child dies without a word
+        return x + 1
+
+    assert forked_map(func, range(6), 2) == [1, 2, 3, 4, 5, 6]
+
+
+@needs_fork
+def test_a_child_that_raises_has_its_share_done_here_and_raises_here_too():
+    parent = os.getpid()
+
+    def func(x):
+        if os.getpid() != parent and x == 3:
+            raise RuntimeError("only in the child")
+        return -x
+
+    assert forked_map(func, range(6), 2) == [0, -1, -2, -3, -4, -5]
+
+    def always(x):
+        if x == 3:
+            raise ValueError("bad item 3")
+        return x
+
+    with pytest.raises(ValueError, match="bad item 3"):  # item 3 is the child's: redone here
+        forked_map(always, range(6), 2)
+
+
+@needs_fork
+def test_a_child_that_hangs_is_killed_after_the_deadline_and_its_share_done_here():
+    parent = os.getpid()
+
+    def func(x):
+        if os.getpid() != parent:
+            time.sleep(60)  # a child stuck on a lock it inherited
+        return 2 * x
+
+    t0 = time.perf_counter()
+    out = forked_map(func, range(4), 2, patience=1.0, grace=0.5)
+    assert out == [0, 2, 4, 6]
+    assert time.perf_counter() - t0 < 30  # killed at the deadline, not waited for
+
+
+@needs_fork
+def test_large_results_come_through_the_pipe_whole():
+    blob = "x" * 3_000_000  # far more than a pipe holds: the child writes while we read
+    out = forked_map(lambda k: f"{k}:{blob}", range(4), 2)
+    assert out == [f"{k}:{blob}" for k in range(4)]

@@ -1,0 +1,207 @@
+"""How much of the machine a step may use, and a forked map (neutral: any room may use it).
+
+=====================  ===========================================================
+``env_threads``        a thread or process count from an environment variable
+                       (``auto``: one per core this process may use)
+``forked_map``         ``[func(x) for x in items]`` with shares in forked child
+                       processes, each share done here when its child fails
+=====================  ===========================================================
+
+The settings that read them: ``WORKBENCH_SIM_THREADS`` (verification flights),
+``WORKBENCH_STAGE_THREADS`` (a certificate stage beside the flights) and
+``WORKBENCH_REPORT_PROCESSES`` (the report's figures).
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import time
+import warnings
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from .errors import SpecError
+
+__all__ = ["env_threads", "forked_map", "can_fork"]
+
+
+def env_threads(name: str, most: int) -> int:
+    """The thread (or process) count in environment variable ``name``, at most ``most``.
+
+    Parameters
+    ----------
+    name : str
+        The variable; ``auto`` (or unset) gives one per core this process may use,
+        otherwise a whole count >= 1.
+    most : int
+        The largest useful count (e.g. the number of tasks); the result is at least 1.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    SpecError
+        When the value is neither ``auto`` nor a count >= 1 (naming the variable and value).
+
+    Examples
+    --------
+    >>> import os
+    >>> os.environ["WORKBENCH_EXAMPLE_THREADS"] = "3"
+    >>> env_threads("WORKBENCH_EXAMPLE_THREADS", 8), env_threads("WORKBENCH_EXAMPLE_THREADS", 2)
+    (3, 2)
+    >>> del os.environ["WORKBENCH_EXAMPLE_THREADS"]
+    """
+    value = os.environ.get(name, "auto").strip().lower()
+    if value in ("", "auto"):
+        try:
+            cores = len(os.sched_getaffinity(0))
+        except AttributeError:  # not on Linux
+            cores = os.cpu_count() or 1
+        return max(1, min(cores, most))
+    if not (value.isdigit() and int(value) >= 1):
+        raise SpecError(name, f"expected a thread count >= 1 or 'auto', got {value!r}")
+    return max(1, min(int(value), most))
+
+
+def can_fork() -> bool:
+    """Whether this platform can fork a copy of this process (POSIX ``os.fork``)."""
+    return hasattr(os, "fork") and hasattr(os, "waitpid")
+
+
+def forked_map(
+    func: Callable[[Any], Any],
+    items: Sequence,
+    processes: int,
+    *,
+    patience: float = 4.0,
+    grace: float = 30.0,
+) -> list:
+    """``[func(x) for x in items]``, every ``processes``-th item from the k-th in a forked child.
+
+    The children are copies of this process made with :func:`os.fork`, so they need no imports
+    and see every object the items refer to; each sends back its results (pickled) and ends
+    with :func:`os._exit`. This process does the first share meanwhile. A child that dies,
+    raises, sends something unreadable or takes longer than ``patience`` × this process's
+    own share plus ``grace`` seconds is killed and its share is done here, so the result is
+    always the list of ``func(x)``, in order, as one process would make it (``func`` must be
+    deterministic and its results picklable).
+
+    Parameters
+    ----------
+    func : callable
+        Called on each item; an exception it raises in this process propagates.
+    items : sequence
+    processes : int
+        The number of processes, this one included; 1 (or no ``os.fork``, or fewer than two
+        items) maps here, in order.
+    patience, grace : float
+        How long to wait for a child after this process's share: ``patience`` times that
+        share's seconds plus ``grace``.
+
+    Returns
+    -------
+    list
+        ``func(x)`` for every item, in order.
+
+    Examples
+    --------
+    >>> forked_map(lambda x: x * x, range(7), 2)
+    [0, 1, 4, 9, 16, 25, 36]
+    """
+    items = list(items)
+    processes = max(1, min(int(processes), len(items)))
+    if processes == 1 or not can_fork():
+        return [func(x) for x in items]
+    children = []
+    for k in range(1, processes):
+        child = _fork(func, items[k::processes])
+        if child is None:  # could not fork: the rest is done here
+            break
+        children.append((k, child))
+    t0 = time.perf_counter()
+    out: list = [None] * len(items)
+    out[0::processes] = [func(x) for x in items[0::processes]]
+    deadline = time.perf_counter() + patience * (time.perf_counter() - t0) + grace
+    done = {0}
+    for k, child in children:
+        share = _collect(child, deadline, len(items[k::processes]))
+        if share is not None:
+            out[k::processes] = share
+            done.add(k)
+    for k in range(1, processes):
+        if k not in done:
+            out[k::processes] = [func(x) for x in items[k::processes]]
+    return out
+
+
+def _fork(func, share):
+    """A child process doing ``[func(x) for x in share]``: (pid, read end) or None."""
+    r, w = os.pipe()
+    try:
+        with warnings.catch_warnings():
+            # Python 3.12+ warns on fork in a process with threads (BLAS pools, a progress
+            # bar's monitor): the child only runs ``func`` and exits, and one that hangs on a
+            # lock it inherited is killed after the deadline and its share done here
+            warnings.simplefilter("ignore", DeprecationWarning)
+            pid = os.fork()
+    except OSError:
+        os.close(r)
+        os.close(w)
+        return None
+    if pid == 0:  # the child: never returns
+        code = 1
+        try:
+            os.close(r)
+            data = pickle.dumps([func(x) for x in share], protocol=pickle.HIGHEST_PROTOCOL)
+            with os.fdopen(w, "wb") as fh:
+                fh.write(data)
+            code = 0
+        finally:
+            os._exit(code)
+    os.close(w)
+    return pid, r
+
+
+def _collect(child, deadline: float, n: int):
+    """The child's results (a list of ``n``), or None when it failed or ran out of time."""
+    import selectors
+
+    pid, r = child
+    chunks = []
+    ok = False
+    try:
+        with selectors.DefaultSelector() as sel:
+            sel.register(r, selectors.EVENT_READ)
+            while True:
+                left = deadline - time.perf_counter()
+                if left <= 0 or not sel.select(left):
+                    break  # out of time
+                data = os.read(r, 1 << 20)
+                if not data:  # the child closed its end
+                    ok = True
+                    break
+                chunks.append(data)
+    finally:
+        os.close(r)
+    if not ok:
+        _kill(pid)
+    _, status = os.waitpid(pid, 0)
+    if not ok or status != 0:
+        return None
+    try:
+        share = pickle.loads(b"".join(chunks))
+    except Exception:  # noqa: BLE001 - a truncated or garbled share is done again here
+        return None
+    return share if isinstance(share, list) and len(share) == n else None
+
+
+def _kill(pid: int) -> None:
+    import signal
+
+    try:
+        os.kill(pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
