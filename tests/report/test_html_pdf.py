@@ -606,3 +606,18 @@ def test_diverged_and_unmeasured_metrics_and_flight_messages(tmp_path):
     assert [
         ln.get_label().split(":")[0] for ln in fig.axes[0].get_lines() if ln.get_linestyle() == "-"
     ] == ["H∞ loop shaping"]
+
+
+def test_figures_drawn_in_forked_processes_are_the_same_bytes(one_run, monkeypatch):
+    from workbench.report._html import figure_processes
+
+    monkeypatch.setenv("WORKBENCH_REPORT_PROCESSES", "1")
+    assert figure_processes(40) == 1
+    alone = build_figures(one_run)
+    monkeypatch.setenv("WORKBENCH_REPORT_PROCESSES", "3")
+    assert figure_processes(40) == 3 and figure_processes(5) == 1  # a few figures: here
+    assert len(alone) >= 3 * 2
+    # shares of two figures each at least: set the bar so the run's figures fork
+    monkeypatch.setattr("workbench.report._html._FIGURES_PER_PROCESS", 2)
+    forked = build_figures(one_run)
+    assert list(forked) == list(alone) and forked == alone

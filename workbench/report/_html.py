@@ -11,6 +11,7 @@ import numpy as np
 from markupsafe import Markup, escape
 
 from ..errors import MissingDependency, SpecError
+from ..parallel import env_threads, forked_map
 from ..runs import ARRAYS, SavedRun, load_run
 from . import _figures as F
 from ._blocks import Cell, Figure, Note, Section, StageState, Table, fmt, stage_error
@@ -127,17 +128,36 @@ def _draw_all(run: SavedRun, sections: list[Section]) -> tuple[dict, dict]:
 
 
 def _draw_each(run: SavedRun, sections: list[Section]) -> tuple[dict, dict]:
+    blocks = [b for _, b in _figure_blocks(sections) if _drawable(run, b)]
+    drawn = forked_map(lambda b: _draw_one(run, b), blocks, figure_processes(len(blocks)))
     svgs, problems = {}, {}
-    for _, b in _figure_blocks(sections):
-        if not _drawable(run, b):
-            continue
-        try:
-            svgs[b.id] = F.to_svg(b.draw())
-        except SpecError as exc:  # an array the figure reads but did not declare
-            problems[b.id] = _relative(run, exc.msg)
-        except Exception as exc:  # a malformed array: say so in the report, keep the rest
-            problems[b.id] = f"{type(exc).__name__}: {exc}"
+    for b, (ok, text) in zip(blocks, drawn):
+        (svgs if ok else problems)[b.id] = text
     return svgs, problems
+
+
+def _draw_one(run: SavedRun, b: Figure) -> tuple[bool, str]:
+    """(True, SVG text) of figure ``b``, or (False, why it could not be drawn)."""
+    try:
+        return True, F.to_svg(b.draw())
+    except SpecError as exc:  # an array the figure reads but did not declare
+        return False, _relative(run, exc.msg)
+    except Exception as exc:  # a malformed array: say so in the report, keep the rest
+        return False, f"{type(exc).__name__}: {exc}"
+
+
+def figure_processes(figures: int) -> int:
+    """Processes the report's figures are drawn in: ``$WORKBENCH_REPORT_PROCESSES``.
+
+    Default ``auto``: one per core this process may use, at most one per
+    ``_FIGURES_PER_PROCESS`` figures; ``1`` draws them all here. The others are forked copies
+    of this process (:func:`workbench.parallel.forked_map`: no imports, a failed one's
+    figures drawn here), so the SVG text is the same bytes either way.
+    """
+    return env_threads("WORKBENCH_REPORT_PROCESSES", max(1, figures // _FIGURES_PER_PROCESS))
+
+
+_FIGURES_PER_PROCESS = 4  # below that a fork (≈ 10 ms plus a copied page table) is not worth it
 
 
 def build_figures(run: SavedRun | str | Path) -> dict[str, str]:
