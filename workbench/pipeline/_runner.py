@@ -828,7 +828,8 @@ def run(
     with atomic_folder(final) as tmp:
         (tmp / DESIGN).write_text(design_to_toml(design), encoding="utf-8")
         write_json(tmp / RESULTS, results)
-        np.savez_compressed(tmp / ARRAYS, **arrays)
+        # uncompressed: the histories compress by 1.3x only, and zlib would take 0.3 s
+        np.savez(tmp / ARRAYS, **arrays)
         written = list(finalize(tmp)) if finalize is not None else []
     if chunk_dir is not None:  # the campaign is in the run folder now
         import shutil
