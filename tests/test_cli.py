@@ -280,8 +280,41 @@ def test_list_shows_designs_kinds_and_vehicles(capsys, monkeypatch):
 def test_help_documents_the_exit_codes(args):
     proc = subprocess.run([*WORKBENCH, *args], capture_output=True, text=True, timeout=60, env=ENV)
     assert proc.returncode == 0
-    for code in (*range(6), 130):
+    for code in (*range(6), 130, 141):
         assert f"  {code}  " in proc.stdout
+
+
+def test_an_output_pipe_closed_early_is_exit_141_not_an_internal_error():
+    r, w = os.pipe()
+    os.close(r)  # the reader is gone before the first line (`workbench list | head -0`)
+    try:
+        proc = subprocess.run(
+            [*WORKBENCH, "list"], stdout=w, stderr=subprocess.PIPE, text=True, timeout=60, env=ENV
+        )
+    finally:
+        os.close(w)
+    assert proc.returncode == 141, proc.stderr
+    assert "internal error" not in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_the_command_ends_with_the_exit_code_and_everything_it_printed():
+    # console() ends the process with os._exit after main(): the code and the buffered
+    # output (a pipe, so block-buffered) must both survive it
+    proc = subprocess.run(
+        [
+            *WORKBENCH,
+            "check",
+            str(Path(__file__).parents[1] / "designs" / "flagship.toml"),
+            "/nonexistent/x.toml",
+        ],  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=ENV,
+    )
+    assert proc.returncode == 2
+    assert proc.stdout.endswith("\n") and "design 'flagship', sha256" in proc.stdout
+    assert "/nonexistent/x.toml" in proc.stderr
 
 
 def test_run_help_names_the_design_keys_it_overrides():

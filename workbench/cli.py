@@ -9,6 +9,7 @@ Exit codes
 4    a missing optional dependency (e.g. WeasyPrint for PDF reports)
 5    internal error: a bug (the traceback goes to a log file, the message says where)
 130  interrupted (Ctrl-C or SIGTERM); nothing half-written is left behind
+141  the output's reader stopped reading (``workbench list | head``); the rest was dropped
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from pathlib import Path
 
 from .errors import (
     EXIT_BAD_INPUT,
+    EXIT_BROKEN_PIPE,
     EXIT_INTERNAL,
     EXIT_INTERRUPTED,
     EXIT_MISSING_DEPENDENCY,
@@ -31,7 +33,7 @@ from .errors import (
     WorkbenchError,
 )
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "console", "build_parser"]
 
 EPILOG = """exit codes:
   0    every requirement met (report: the report was re-rendered)
@@ -41,6 +43,7 @@ EPILOG = """exit codes:
   4    a missing optional dependency (e.g. weasyprint for --format pdf)
   5    internal error: a bug in the workbench (the traceback is written to a log file)
   130  interrupted (Ctrl-C or SIGTERM); nothing half-written is left behind
+  141  the output's reader stopped reading (e.g. | head); the rest was dropped
 """
 
 
@@ -541,6 +544,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         _err("interrupted; no run folder was written or replaced")
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # `workbench list | head`: the reader has what it wanted
+        _drop_stdout()
+        return EXIT_BROKEN_PIPE
     except (FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError) as exc:
         _err(f"{exc}")
         return EXIT_BAD_INPUT
@@ -551,6 +557,17 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(signal.SIGTERM, previous)
         if pages is not None:
             pages(True)
+
+
+def _drop_stdout() -> None:
+    """Point standard output at the null device: what is still buffered for a closed pipe is
+    dropped instead of raising again when Python flushes it at exit."""
+    try:
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.stdout.fileno())
+        os.close(fd)
+    except (OSError, ValueError, AttributeError):  # no file descriptor (captured in a test)
+        pass
 
 
 def _ordinary_pages():
@@ -577,5 +594,36 @@ def _ordinary_pages():
     return _set_madvise_hugepage
 
 
+def console() -> None:
+    """The ``workbench`` command: :func:`main`, then the process ends at once.
+
+    When a command returns, what it wrote is closed and in place. The exit handlers still
+    run (``atexit``: a process pool's or a Dask cluster's shutdown, temporary folders) and
+    the standard streams are flushed; then the process ends with :func:`os._exit` instead of
+    taking down every module and object one by one, which takes 0.6–0.7 s after a flagship
+    run (its compiled kernels and 700 MB of arrays). A thread still running (none of the
+    workbench's own) gets the ordinary exit, which waits for it.
+    """
+    import atexit
+    import threading
+
+    code = main()
+    me = threading.current_thread()
+    run_exit_handlers = getattr(atexit, "_run_exitfuncs", None)  # CPython's, since 3.0
+    if run_exit_handlers is None or any(
+        t is not me and t.is_alive() and not t.daemon for t in threading.enumerate()
+    ):
+        sys.exit(code)
+    try:
+        run_exit_handlers()
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):  # a closed pipe: nothing more can be said
+                pass
+        os._exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console()

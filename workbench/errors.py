@@ -16,6 +16,7 @@ code  meaning
 5     an internal error: a bug in the workbench (the message says where the
       traceback was written and where to report it)
 130   interrupted (Ctrl-C / SIGINT); nothing half-written is left behind
+141   the output's reader stopped reading (``| head``); the rest of the output was dropped
 ====  ==========================================================
 
 Messages say *what* and *where*: a design-file error names the file, the dotted
@@ -49,6 +50,7 @@ __all__ = [
     "EXIT_MISSING_DEPENDENCY",
     "EXIT_INTERNAL",
     "EXIT_INTERRUPTED",
+    "EXIT_BROKEN_PIPE",
 ]
 
 EXIT_OK = 0
@@ -58,6 +60,7 @@ EXIT_NUMERICAL = 3
 EXIT_MISSING_DEPENDENCY = 4
 EXIT_INTERNAL = 5
 EXIT_INTERRUPTED = 130
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, as a shell reports a command its pipe ended
 
 
 class WorkbenchError(Exception):
