@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo lint test install bench clean schema docs browser
+.PHONY: demo lint test install bench clean schema docs browser bytecode
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -14,7 +14,12 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-demo: $(STAMP)
+# byte-compiled once here: a shell with PYTHONDONTWRITEBYTECODE set would otherwise compile
+# the workbench's modules again in every process (0.3-0.5 s each; compileall skips current ones)
+bytecode: $(STAMP)
+	$(PY) -m compileall -q workbench
+
+demo: $(STAMP) bytecode
 	$(VENV)/bin/workbench run designs/flagship.toml --format both
 
 # ruff (pyflakes, pycodestyle, isort, bugbear, pyupgrade; and the formatter's check) and the
@@ -39,7 +44,7 @@ browser: $(STAMP)
 	fi
 	$(PY) -c "import selenium" 2>/dev/null || $(PY) -m pip install --quiet "selenium>=4.20"
 
-test: $(STAMP) lint browser
+test: $(STAMP) lint browser bytecode
 	$(PY) -m pytest -q -n 2 --durations=15
 
 # designs/schema.json and designs/README.md from the pydantic models (the tests fail when stale)
