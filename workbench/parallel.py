@@ -77,7 +77,7 @@ def forked_map(
     processes: int,
     *,
     patience: float = 4.0,
-    grace: float = 30.0,
+    grace: float = 10.0,
 ) -> list:
     """``[func(x) for x in items]``, every ``processes``-th item from the k-th in a forked child.
 
@@ -88,6 +88,10 @@ def forked_map(
     own share plus ``grace`` seconds is killed and its share is done here, so the result is
     always the list of ``func(x)``, in order, as one process would make it (``func`` must be
     deterministic and its results picklable).
+
+    A forked copy has only the thread that forked it: ``func`` must not need a thread pool
+    this process started (a solver's worker threads, for one, which a copy waits on for
+    ever; the deadline then ends it). Drawing figures and plain numpy are safe.
 
     Parameters
     ----------
