@@ -89,3 +89,37 @@ def test_large_results_come_through_the_pipe_whole():
     blob = "x" * 3_000_000  # far more than a pipe holds: the child writes while we read
     out = forked_map(lambda k: f"{k}:{blob}", range(4), 2)
     assert out == [f"{k}:{blob}" for k in range(4)]
+
+
+@needs_fork
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="lists child processes through /proc")
+def test_when_this_share_raises_no_copy_is_left_running():
+    parent = os.getpid()
+
+    def func(x):
+        if os.getpid() == parent and x == 0:
+            raise KeyError("here")
+        time.sleep(30 if os.getpid() != parent else 0)  # the copies would run on
+        return x
+
+    before = set(_children())
+    with pytest.raises(KeyError):
+        forked_map(func, range(4), 2)
+    pids = set(_children()) - before
+    assert not pids  # killed and reaped, not zombies
+
+
+def _children() -> list[int]:
+    """This process's child processes (Linux /proc), zombies included."""
+    me = str(os.getpid())
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as fh:
+                    fields = fh.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if fields[1] == me:
+                out.append(int(d))
+    return out

@@ -127,7 +127,14 @@ def forked_map(
         children.append((k, child))
     t0 = time.perf_counter()
     out: list = [None] * len(items)
-    out[0::processes] = [func(x) for x in items[0::processes]]
+    try:
+        out[0::processes] = [func(x) for x in items[0::processes]]
+    except BaseException:  # this share raised (or Ctrl-C): no copy is left behind
+        for _, (pid, r) in children:
+            os.close(r)
+            _kill(pid)
+            os.waitpid(pid, 0)
+        raise
     deadline = time.perf_counter() + patience * (time.perf_counter() - t0) + grace
     done = {0}
     for k, child in children:
