@@ -125,14 +125,17 @@ def freqresp(A, B, C, D, w, dt=0.0) -> np.ndarray:
     if n == 0:
         out[:] = D
         return out
-    # Hessenberg reduction makes each solve cheap and well conditioned.
+    # Hessenberg reduction makes each solve well conditioned. The solves of all frequencies
+    # are one stacked call: LAPACK's gesv on each (s I - H) as the loop over frequencies did,
+    # the same bits, without a Python iteration per frequency
     H, Q = sla.hessenberg(A, calc_q=True)
     Bq = Q.T @ B
     Cq = C @ Q
-    eye = np.eye(n)
-    for k, wk in enumerate(w):
-        s = np.exp(1j * wk * dt) if dt else 1j * wk
-        out[k] = Cq @ np.linalg.solve(s * eye - H, Bq) + D
+    s = np.exp(1j * w * dt) if dt else 1j * w
+    M = np.broadcast_to(-H, (w.size, n, n)).astype(complex)
+    diag = np.arange(n)
+    M[:, diag, diag] += s[:, None]
+    out[:] = Cq @ np.linalg.solve(M, np.broadcast_to(Bq, (w.size, n, nu))) + D
     return out
 
 
