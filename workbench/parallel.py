@@ -130,10 +130,8 @@ def forked_map(
     try:
         out[0::processes] = [func(x) for x in items[0::processes]]
     except BaseException:  # this share raised (or Ctrl-C): no copy is left behind
-        for _, (pid, r) in children:
-            os.close(r)
-            _kill(pid)
-            os.waitpid(pid, 0)
+        for _, child in children:
+            _collect(child, deadline=0.0, n=0)  # out of time at once: killed and reaped
         raise
     deadline = time.perf_counter() + patience * (time.perf_counter() - t0) + grace
     done = {0}

@@ -651,31 +651,29 @@ def _stage_threads() -> int:
     return env_threads("WORKBENCH_STAGE_THREADS", 2)
 
 
+def _attempt(stage: Stage, kwargs: dict) -> tuple[str, Any, dict | None]:
+    """(status, result, error record) of ``stage.func(**kwargs)``; KeyboardInterrupt and
+    SystemExit go on."""
+    try:
+        return "ok", stage.func(**kwargs), None
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except Exception as exc:  # every failure of a stage is reported, none is hidden
+        return "failed", None, _error_record(exc, stage)
+
+
 def _run_one(stage: Stage, kwargs: dict, side: _SideStage | None) -> StageRecord:
     """Run ``stage`` here; its record (CPU seconds without those of ``side``'s thread)."""
     t0, c0 = time.perf_counter(), _cpu()
     s0 = side.cpu() if side is not None else 0.0
-    try:
-        with _blas_limit():
-            result = stage.func(**kwargs)
-    except (KeyboardInterrupt, SystemExit):
-        raise
-    except Exception as exc:  # every failure of a stage is reported, none is hidden
-        seconds, cpu = time.perf_counter() - t0, _cpu() - c0
-        if side is not None:
-            cpu -= side.cpu() - s0
-        return StageRecord(
-            stage.name,
-            stage.title,
-            "failed",
-            seconds,
-            error=_error_record(exc, stage),
-            cpu_seconds=cpu,
-        )
+    with _blas_limit():
+        status, result, err = _attempt(stage, kwargs)
     seconds, cpu = time.perf_counter() - t0, _cpu() - c0
     if side is not None:
         cpu -= side.cpu() - s0
-    return StageRecord(stage.name, stage.title, "ok", seconds, result=result, cpu_seconds=cpu)
+    return StageRecord(
+        stage.name, stage.title, status, seconds, result=result, error=err, cpu_seconds=cpu
+    )
 
 
 class _SideStage:
@@ -693,24 +691,22 @@ class _SideStage:
 
     def _run(self, kwargs):
         t0, c0 = time.perf_counter(), time.thread_time()
-        result = err = None
+        status, result, err = "failed", None, None
         try:
-            result = self.stage.func(**kwargs)
-        except Exception as exc:  # reported by join, in the main thread
-            err = _error_record(exc, self.stage)
+            status, result, err = _attempt(self.stage, kwargs)
         except BaseException as exc:  # KeyboardInterrupt, SystemExit: raised again by join
             self._raise = exc
         self._cpu_end = time.thread_time()
-        seconds, cpu = time.perf_counter() - t0, self._cpu_end - c0
         st = self.stage
-        if err is None:
-            self._record = StageRecord(
-                st.name, st.title, "ok", seconds, result=result, cpu_seconds=cpu
-            )
-        else:
-            self._record = StageRecord(
-                st.name, st.title, "failed", seconds, error=err, cpu_seconds=cpu
-            )
+        self._record = StageRecord(
+            st.name,
+            st.title,
+            status,
+            time.perf_counter() - t0,
+            result=result,
+            error=err,
+            cpu_seconds=self._cpu_end - c0,
+        )
 
     def cpu(self) -> float:
         """CPU seconds of the thread so far (its clock read from another thread)."""
