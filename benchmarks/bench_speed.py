@@ -22,6 +22,10 @@ Cases, each in a fresh process (so its peak resident memory is its own):
   wall and CPU time, per flight, vehicle-steps per CPU second, peak RSS. The baseline is the
   former configuration in the same process (reference controller path, per-vehicle numpy
   noise buffer) on the first N.
+* ``certificates``: the flagship's certificate stage (Lyapunov and bounded-real LMIs, margins,
+  loop functions) with Clarabel on one thread (``WORKBENCH_LMI_THREADS`` unset, the
+  workbench's default) against Clarabel's own default of one thread per core
+  (``WORKBENCH_LMI_THREADS=auto``), interleaved, median of 5; the certificate items of both.
 * ``nugap``: ``reduce_controller(G, K, use_nugap=True)`` for the 19-state controller of the
   Crazyflie rotor-failure loop shaping (``workbench/synthesis/README.md``): the batched ν-gap
   against the per-frequency loop.
@@ -30,7 +34,7 @@ The machine these numbers come from may be shared: every case prints CPU time ne
 wall time (the CPU time moves much less with the load) and medians of repeats where repeated.
 
 Usage: ``python benchmarks/bench_speed.py [--duration 5] [--chunk 1000] [--max-flights 10000]
-[--cases controller noise flights nugap]``
+[--cases controller noise flights certificates nugap]``
 """
 
 from __future__ import annotations
@@ -283,10 +287,35 @@ def case_nugap(args):
     return {"states": K.nstates, "res": {k: v[:3] for k, v in res.items()}, "max_nugap_diff": diff}
 
 
+def case_certificates(args):
+    from workbench.pipeline.kinds import hinf_loopsyn as H
+
+    design, veh, model, ctx, vres = flagship(args.duration)
+    syn, red = vres["synthesis"], vres["reduction"]
+    H.certify(ctx, syn, red)  # cvxpy's and Clarabel's first-call costs out of the way
+    samples = {"1": [], "auto": []}
+    items = {}
+    for _ in range(5):
+        for setting in samples:
+            if setting == "1":
+                os.environ.pop("WORKBENCH_LMI_THREADS", None)
+            else:
+                os.environ["WORKBENCH_LMI_THREADS"] = setting
+            wall, cpu, res = _timed(lambda: H.certify(ctx, syn, red))
+            samples[setting].append((wall, cpu))
+            items[setting] = [(i["name"], i["value"], bool(i["verdict"])) for i in res.items]
+    med = {
+        k: (statistics.median(w for w, _ in v), statistics.median(c for _, c in v))
+        for k, v in samples.items()
+    }
+    return {"median": med, "same": items["1"] == items["auto"], "cores": os.cpu_count()}
+
+
 CASES = {
     "flights": case_flights,
     "controller": case_controller,
     "noise": case_noise,
+    "certificates": case_certificates,
     "nugap": case_nugap,
 }
 
@@ -437,6 +466,18 @@ def main(argv=None):
         print(
             f"first flights' metrics identical in both configurations: {same} "
             "(different noise streams: the former draws from numpy generators)"
+        )
+    if "certificates" in args.cases:
+        r = _subprocess("certificates", args)
+        (w1, c1), (wa, ca) = r["median"]["1"], r["median"]["auto"]
+        print(
+            "\nflagship certificates stage (wall / CPU, median of 5 interleaved, after a first call)"
+        )
+        print(f"  Clarabel on 1 thread (the default): {w1:.3f} s / {c1:.3f} s")
+        print(f"  Clarabel's own default ({r['cores']} threads): {wa:.3f} s / {ca:.3f} s")
+        print(
+            f"  ratio default/one thread: CPU {ca / c1:.2f}x, wall {wa / w1:.2f}x; the same "
+            f"certificate values and verdicts: {r['same']}"
         )
     if "nugap" in args.cases:
         r = _subprocess("nugap", args)

@@ -8,8 +8,9 @@
 =====================  ===========================================================
 
 The settings that read them: ``WORKBENCH_SIM_THREADS`` (verification flights),
-``WORKBENCH_STAGE_THREADS`` (a certificate stage beside the flights) and
-``WORKBENCH_REPORT_PROCESSES`` (the report's figures).
+``WORKBENCH_STAGE_THREADS`` (a certificate stage beside the flights),
+``WORKBENCH_REPORT_PROCESSES`` (the report's figures) and ``WORKBENCH_LMI_THREADS`` (Clarabel's
+threads in an LMI certificate; default 1, not ``auto``).
 """
 
 from __future__ import annotations

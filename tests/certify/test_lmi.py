@@ -116,3 +116,33 @@ def test_bounded_real_discrete():
 def test_bounded_real_unstable_system_has_no_certificate():
     c = bounded_real_certificate(control.tf(1, [1, -1]))
     assert not c.verdict and math.isinf(c.hinf_norm)
+
+
+def test_solver_thread_count_does_not_change_the_certificates(monkeypatch):
+    # Clarabel's factorisation runs on WORKBENCH_LMI_THREADS threads (default 1, its own
+    # default is one per core): the certificates do not depend on it
+    from workbench.certify._certificate import solver_threads
+
+    G = stable_ss(8, 12, 1, 3, with_d=True)
+    A = np.asarray(control.c2d(G, 0.05).A)
+    monkeypatch.delenv("WORKBENCH_LMI_THREADS", raising=False)
+    assert solver_threads() == 1
+    one = bounded_real_certificate(G), lyapunov_certificate(A, dt=0.05)
+    monkeypatch.setenv("WORKBENCH_LMI_THREADS", "2")
+    assert solver_threads() == 2
+    two = bounded_real_certificate(G), lyapunov_certificate(A, dt=0.05)
+    for a, b in zip(one, two):
+        assert a.verdict and b.verdict and a.agrees and b.agrees
+        np.testing.assert_allclose(a.P, b.P, rtol=1e-8, atol=1e-8 * np.abs(a.P).max())
+    assert abs(one[0].gamma - two[0].gamma) <= 1e-9 * one[0].gamma
+
+
+def test_solver_threads_rejects_a_bad_count(monkeypatch):
+    from workbench.certify._certificate import solver_threads
+    from workbench.errors import SpecError
+
+    monkeypatch.setenv("WORKBENCH_LMI_THREADS", "two")
+    with pytest.raises(SpecError, match="WORKBENCH_LMI_THREADS.*'two'"):
+        solver_threads()
+    monkeypatch.setenv("WORKBENCH_LMI_THREADS", "auto")
+    assert solver_threads() >= 1

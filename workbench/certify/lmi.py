@@ -28,7 +28,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..errors import ModelError, NumericalError
-from ._certificate import Certificate
+from ._certificate import Certificate, solver_threads
 
 __all__ = [
     "LyapunovCertificate",
@@ -178,12 +178,13 @@ def _solve(prob):
     import cvxpy as cp
 
     last = None
+    threads = solver_threads()
     for tol in (1e-10, 1e-8, None):
         opts = {} if tol is None else dict(tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                prob.solve(solver=cp.CLARABEL, max_iter=500, **opts)
+                prob.solve(solver=cp.CLARABEL, max_iter=500, max_threads=threads, **opts)
         except cp.SolverError as exc:
             last = exc
             continue

@@ -35,7 +35,7 @@ import numpy as np
 
 from ..errors import MissingDependency, ModelError
 from ..results import jsonable
-from ._certificate import Certificate
+from ._certificate import Certificate, solver_threads
 
 __all__ = [
     "ProjectionInvariance",
@@ -545,7 +545,7 @@ def _solve_decay_lmi(A, alpha, eps):
             warnings.simplefilter(
                 "ignore", UserWarning
             )  # "may be inaccurate": P is re-checked below
-            prob.solve(solver=cp.CLARABEL)
+            prob.solve(solver=cp.CLARABEL, max_threads=solver_threads())
     except cp.error.SolverError as exc:
         return None, f"solver error: {exc}"
     except BaseException as exc:  # Clarabel's Rust panics surface as pyo3 PanicException
