@@ -116,7 +116,30 @@ def is_stable(A, dt: float = 0.0, tol: float | None = None) -> bool:
 def freqresp(A, B, C, D, w, dt=0.0) -> np.ndarray:
     """Frequency response ``G(jω)`` (or ``G(e^{jωdt})``) on the grid ``w`` (rad/s).
 
-    Returns an array of shape ``(len(w), ny, nu)``.
+    ``C (s I − A)⁻¹ B + D`` with ``A`` in Hessenberg form, every frequency in one stacked
+    solve (the evaluation python-control's ``StateSpace.__call__`` makes one frequency at a
+    time, through SLICOT TB05AD).
+
+    Parameters
+    ----------
+    A, B, C, D : ndarray
+        ``(n, n)``, ``(n, nu)``, ``(ny, n)``, ``(ny, nu)`` state-space data.
+    w : (W,) array
+        Frequencies, rad/s.
+    dt : float
+        Sample time, 0 for continuous time.
+
+    Returns
+    -------
+    (W, ny, nu) complex array
+
+    Examples
+    --------
+    ``1/(s + 1)`` at 1 rad/s is ``(1 − j)/2``:
+
+    >>> import numpy as np
+    >>> complex(freqresp(np.array([[-1.0]]), np.eye(1), np.eye(1), np.zeros((1, 1)), [1.0])[0, 0, 0])
+    (0.5-0.5j)
     """
     w = np.atleast_1d(np.asarray(w, dtype=float))
     ny, nu = D.shape

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-__all__ = ["frequency_grid", "sigma", "step", "diag_tf"]
+__all__ = ["frequency_grid", "response", "sigma", "step", "diag_tf"]
 
 
 def frequency_grid(center: float, n: int = 300) -> np.ndarray:
@@ -15,12 +15,28 @@ def frequency_grid(center: float, n: int = 300) -> np.ndarray:
     return np.logspace(c - 3, c + 2.5, n)
 
 
-def sigma(sys, omega: np.ndarray) -> np.ndarray:
-    """Singular values (min(ny, nu), W) of a continuous LTI system at ``omega`` (rad/s)."""
+def _data(sys):
+    """(A, B, C, D) float arrays of a continuous LTI system."""
     import control as ct
 
-    G = np.asarray(ct.ss(sys)(1j * np.asarray(omega, float), squeeze=False))  # (ny, nu, W)
-    return np.linalg.svd(np.moveaxis(G, -1, 0), compute_uv=False).T
+    s = ct.ss(sys)
+    return tuple(np.asarray(m, float) for m in (s.A, s.B, s.C, s.D))
+
+
+def response(sys, omega: np.ndarray) -> np.ndarray:
+    """(W, ny, nu) frequency response of a continuous LTI system at ``omega`` (rad/s).
+
+    :func:`workbench.synthesis.freqresp`, every frequency in one stacked solve; python-control's
+    ``StateSpace.__call__`` gives the same to rounding, one frequency at a time.
+    """
+    from ...synthesis import freqresp
+
+    return freqresp(*_data(sys), np.asarray(omega, float))
+
+
+def sigma(sys, omega: np.ndarray) -> np.ndarray:
+    """Singular values (min(ny, nu), W) of a continuous LTI system at ``omega`` (rad/s)."""
+    return np.linalg.svd(response(sys, omega), compute_uv=False).T
 
 
 def diag_tf(num, den, n: int):
@@ -32,13 +48,38 @@ def diag_tf(num, den, n: int):
 
 
 def step(sys, t: np.ndarray) -> np.ndarray:
-    """(T, ny, nu) step responses of a continuous system."""
-    import control as ct
+    """(T, ny, nu) step responses of a continuous system, from rest, on times ``t``.
 
-    r = ct.step_response(sys, T=t)
-    y = np.asarray(r.outputs)  # (ny, nu, T) for MIMO
-    if y.ndim == 1:
-        y = y[None, None, :]
-    elif y.ndim == 2:
-        y = y[:, None, :]
-    return np.moveaxis(y, -1, 0)
+    ``t`` is a uniform grid from 0 (as python-control's ``step_response`` asks). On it the
+    state of a unit step on every input at once follows ``X_{k+1} = A_d X_k + B_d`` exactly
+    (zero-order hold is exact for a constant input), with ``[[A_d, B_d], [0, I]] =
+    expm([[A, B], [0, 0]] h)``: one recursion for all the inputs, where ``step_response``
+    simulates one input after the other (the same responses to rounding).
+    """
+    import scipy.linalg as sla
+
+    from ...errors import ModelError
+
+    t = np.asarray(t, float)
+    A, B, C, D = _data(sys)
+    n, nu = B.shape
+    h = t[1] - t[0] if t.size > 1 else 0.0
+    if (
+        t.ndim != 1
+        or t.size < 2
+        or t[0] != 0.0
+        or not h > 0
+        or not np.allclose(np.diff(t), h, rtol=1e-9, atol=0)
+    ):
+        raise ModelError(
+            f"step: expected a uniform time grid from 0, got {t.size} times from {t.flat[0] if t.size else None}"
+        )
+    M = np.zeros((n + nu, n + nu))
+    M[:n, :n], M[:n, n:] = A, B
+    E = sla.expm(M * h)
+    Ad, Bd = E[:n, :n], E[:n, n:]
+    X = np.empty((t.size, n, nu))
+    X[0] = 0.0
+    for k in range(1, t.size):
+        X[k] = Ad @ X[k - 1] + Bd
+    return C @ X + D

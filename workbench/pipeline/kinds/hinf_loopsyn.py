@@ -24,7 +24,7 @@ from ...errors import ModelError, NumericalError
 from ...results import Check, Result, live
 from .._base import Bool, Int, Num, Spec, Str, VariantBase, field, rationale_field
 from .._kinds import Kind, VariantStage, register
-from ._lti import diag_tf, frequency_grid, sigma, step
+from ._lti import diag_tf, frequency_grid, response, sigma, step
 
 __all__ = [
     "HinfLoopsynSpec",
@@ -506,14 +506,6 @@ def reduce_order(ctx, synthesis: SynthesisResult) -> ReductionResult:
     )
 
 
-def _response(sys, omega: np.ndarray) -> np.ndarray:
-    """(W, ny, nu) frequency response of a continuous system at ``omega`` (rad/s)."""
-    import control as ct
-
-    r = np.asarray(ct.ss(sys)(1j * np.asarray(omega, float), squeeze=False))
-    return np.moveaxis(r, -1, 0)
-
-
 def _sv(M: np.ndarray) -> np.ndarray:
     """(k, W) singular values of a (W, p, q) response, largest first."""
     return np.linalg.svd(M, compute_uv=False).T
@@ -552,18 +544,37 @@ def loop_functions(G, K, omega) -> dict:
     ([0.3333, 1.0], 2.0)
     """
     w = np.asarray(omega, float)
-    Gw, Kw = _response(G, w), _response(K, w)
+    return _functions(response(G, w), response(K, w), _FUNCTIONS)
+
+
+_FUNCTIONS = ("S_out", "T_out", "S_in", "T_in", "KS", "SG")
+
+
+def _functions(Gw: np.ndarray, Kw: np.ndarray, names) -> dict:
+    """The singular values of the loop functions ``names`` from the responses (W, ny, nu) of G
+    and (W, nu, ny) of K (:func:`loop_functions`); each sensitivity formed once if needed."""
     ny, nu = Gw.shape[1], Gw.shape[2]
-    So = np.linalg.inv(np.eye(ny) + Gw @ Kw)
-    Si = np.linalg.inv(np.eye(nu) + Kw @ Gw)
-    return {
-        "S_out": _sv(So),
-        "T_out": _sv(Gw @ Kw @ So),
-        "S_in": _sv(Si),
-        "T_in": _sv(Kw @ Gw @ Si),
-        "KS": _sv(Kw @ So),
-        "SG": _sv(So @ Gw),
+    memo: dict = {}
+
+    def So():
+        if "So" not in memo:
+            memo["So"] = np.linalg.inv(np.eye(ny) + Gw @ Kw)
+        return memo["So"]
+
+    def Si():
+        if "Si" not in memo:
+            memo["Si"] = np.linalg.inv(np.eye(nu) + Kw @ Gw)
+        return memo["Si"]
+
+    make = {
+        "S_out": lambda: So(),
+        "T_out": lambda: Gw @ Kw @ So(),
+        "S_in": lambda: Si(),
+        "T_in": lambda: Kw @ Gw @ Si(),
+        "KS": lambda: Kw @ So(),
+        "SG": lambda: So() @ Gw,
     }
+    return {name: _sv(make[name]()) for name in names}
 
 
 def disturbance_steps(G, K, t) -> dict:
@@ -604,19 +615,32 @@ def disturbance_steps(G, K, t) -> dict:
     return {"output": step(S, t), "input": step(ct.feedback(G, K), t)}
 
 
-def _peak(G, K, omega, which: str, sv: np.ndarray) -> tuple[float, float]:
-    """Largest σ of a loop function and its frequency, refined around the grid's peak.
+def _peaks(G, K, omega, f: dict) -> dict:
+    """Largest σ of each loop function and its frequency, refined around the grid's peak.
 
-    ``sv`` is the function's largest singular value on ``omega`` (already computed).
+    ``f`` holds the functions' singular values on ``omega`` (:func:`loop_functions`); each is
+    refined on 201 frequencies between the grid's neighbours of its peak, the responses of G
+    and K at all of them evaluated once. Returns name -> (peak, frequency rad/s).
     """
-    i = int(np.argmax(sv))
-    lo, hi = omega[max(i - 1, 0)], omega[min(i + 1, len(omega) - 1)]
-    fine = np.geomspace(lo, hi, 201)
-    svf = loop_functions(G, K, fine)[which][0]
-    j = int(np.argmax(svf))
-    if svf[j] > sv[i]:
-        return float(svf[j]), float(fine[j])
-    return float(sv[i]), float(omega[i])
+    names = list(f)
+    grid, fine = [], []
+    for name in names:
+        i = int(np.argmax(f[name][0]))
+        lo, hi = omega[max(i - 1, 0)], omega[min(i + 1, len(omega) - 1)]
+        grid.append(i)
+        fine.append(np.geomspace(lo, hi, 201))
+    w = np.concatenate(fine)
+    Gw, Kw = response(G, w), response(K, w)
+    out = {}
+    for k, (name, i, wf) in enumerate(zip(names, grid, fine)):
+        part = slice(201 * k, 201 * (k + 1))
+        svf = _functions(Gw[part], Kw[part], (name,))[name][0]
+        j = int(np.argmax(svf))
+        sv = f[name][0]
+        out[name] = (
+            (float(svf[j]), float(wf[j])) if svf[j] > sv[i] else (float(sv[i]), float(omega[i]))
+        )
+    return out
 
 
 def _loops(synthesis, reduction, rate_hz: float) -> tuple[dict, dict]:
@@ -651,8 +675,7 @@ def _loops(synthesis, reduction, rate_hz: float) -> tuple[dict, dict]:
         d = disturbance_steps(G, C, t)
         arrays[f"dist_output_{tag}"] = d["output"]
         arrays[f"dist_input_{tag}"] = d["input"]
-        for which in ("S_out", "T_out", "S_in", "T_in", "KS", "SG"):
-            peak, wpk = _peak(G, C, omega, which, f[which][0])
+        for which, (peak, wpk) in _peaks(G, C, omega, f).items():
             summary[f"peak_{which}_{tag}"] = peak
             summary[f"peak_{which}_{tag}_frequency"] = wpk
         summary[f"KS_nyquist_{tag}"] = float(loop_functions(G, C, np.array([nyquist]))["KS"][0, 0])
