@@ -8,7 +8,7 @@ import time
 import pytest
 
 from workbench.errors import SpecError
-from workbench.parallel import can_fork, env_threads, forked_map
+from workbench.parallel import can_fork, env_threads, fork_call, forked_map
 
 needs_fork = pytest.mark.skipif(not can_fork(), reason="os.fork is POSIX only")
 
@@ -107,6 +107,54 @@ def test_when_this_share_raises_no_copy_is_left_running():
         forked_map(func, range(4), 2)
     pids = set(_children()) - before
     assert not pids  # killed and reaped, not zombies
+
+
+@needs_fork
+def test_fork_call_gives_the_result_or_says_it_failed():
+    parent = os.getpid()
+    call = fork_call(lambda: ("done", os.getpid()))
+    ok, (word, pid) = call.result()
+    assert ok and word == "done" and pid != parent
+    assert call.result() == (False, None)  # waited for once
+
+    def raises():
+        raise RuntimeError("in the copy")
+
+    assert fork_call(raises).result() == (False, None)
+    assert fork_call(lambda: os._exit(5)).result() == (False, None)
+    assert fork_call(lambda: lambda: 0).result() == (False, None)  # a lambda does not pickle
+
+
+@needs_fork
+def test_fork_call_pickles_with_the_reducers_in_the_copy_only():
+    class Box:
+        def __init__(self, v):
+            self.v = v
+            self.f = lambda: v  # what makes it unpicklable as it is
+
+    def reduce_box(b):
+        return _unbox, (b.v,)
+
+    assert fork_call(lambda: Box(3)).result() == (False, None)
+    ok, value = fork_call(lambda: Box(3), reducers={Box: reduce_box}).result()
+    assert ok and value == ("box", 3)
+
+
+def _unbox(v):
+    return ("box", v)
+
+
+@needs_fork
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="lists child processes through /proc")
+def test_fork_call_that_hangs_is_killed_at_its_deadline_and_cancel_reaps():
+    before = set(_children())
+    call = fork_call(lambda: time.sleep(60))
+    t0 = time.perf_counter()
+    assert call.result(patience=0.0, grace=0.5) == (False, None)
+    assert time.perf_counter() - t0 < 10
+    other = fork_call(lambda: time.sleep(60))
+    other.cancel()
+    assert not set(_children()) - before  # both killed and reaped
 
 
 def _children() -> list[int]:

@@ -5,10 +5,13 @@
                        (``auto``: one per core this process may use)
 ``forked_map``         ``[func(x) for x in items]`` with shares in forked child
                        processes, each share done here when its child fails
+``fork_call``          ``func()`` in a forked child process, its result waited for
+                       later (:class:`Forked`)
 =====================  ===========================================================
 
 The settings that read them: ``WORKBENCH_SIM_THREADS`` (verification flights),
-``WORKBENCH_STAGE_THREADS`` (a certificate stage beside the flights),
+``WORKBENCH_STAGE_THREADS`` (a certificate stage beside the flights; ``WORKBENCH_SIDE_STAGE``
+says whether in a forked copy or a thread),
 ``WORKBENCH_REPORT_PROCESSES`` (the report's figures) and ``WORKBENCH_LMI_THREADS`` (Clarabel's
 threads in an LMI certificate; default 1, not ``auto``).
 """
@@ -24,7 +27,7 @@ from typing import Any
 
 from .errors import SpecError
 
-__all__ = ["env_threads", "forked_map", "can_fork"]
+__all__ = ["env_threads", "forked_map", "fork_call", "Forked", "can_fork"]
 
 
 def env_threads(name: str, most: int) -> int:
@@ -147,7 +150,82 @@ def forked_map(
     return out
 
 
-def _fork(func, share):
+class Forked:
+    """A call running in a forked copy of this process (:func:`fork_call`).
+
+    :meth:`result` waits for it and reaps the child; :meth:`cancel` kills and reaps it.
+    """
+
+    def __init__(self, child: tuple[int, int]):
+        self._child: tuple[int, int] | None = child
+        self._t0 = time.perf_counter()
+
+    def result(self, *, patience: float = 4.0, grace: float = 10.0) -> tuple[bool, Any]:
+        """``(True, func())`` once the child has sent it, else ``(False, None)``.
+
+        False when the child died, raised, sent something unreadable (or unpicklable) or
+        was still running ``patience`` × its time so far plus ``grace`` seconds from now
+        (then it is killed). Either way the child is reaped; a second call gives
+        ``(False, None)``.
+        """
+        if self._child is None:
+            return False, None
+        now = time.perf_counter()
+        share = _collect(self._child, now + patience * (now - self._t0) + grace, 1)
+        self._child = None
+        return (True, share[0]) if share is not None else (False, None)
+
+    def cancel(self) -> None:
+        """Kill and reap the child (nothing when it was already waited for)."""
+        if self._child is not None:
+            _collect(self._child, deadline=0.0, n=0)
+            self._child = None
+
+
+def fork_call(func: Callable[[], Any], *, reducers: dict | None = None) -> Forked | None:
+    """``func()`` in a forked copy of this process, its result to be waited for later.
+
+    As for :func:`forked_map`, the copy needs no imports and has only the thread that forked
+    it; fork where no other thread of this process holds a lock the call needs (an import
+    in progress, a solver's worker pool). The result comes back pickled, ``reducers``
+    (``{type: reduce function}``, as in :mod:`copyreg`) added to the pickler's table in the
+    child only.
+
+    Returns
+    -------
+    Forked or None
+        None when this platform cannot fork or the fork failed: the caller calls ``func``
+        itself.
+
+    Examples
+    --------
+    >>> import os
+    >>> call = fork_call(lambda: os.getpid())
+    >>> ok, pid = call.result()
+    >>> ok, pid != os.getpid()
+    (True, True)
+    """
+    if not can_fork():
+        return None
+    child = _fork(lambda _: func(), [None], reducers)
+    return None if child is None else Forked(child)
+
+
+def _dumps(obj, reducers: dict | None) -> bytes:
+    """``pickle.dumps(obj)``, with ``reducers`` in the pickler's dispatch table."""
+    if not reducers:
+        return pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    import copyreg
+    import io
+
+    buf = io.BytesIO()
+    p = pickle.Pickler(buf, protocol=pickle.HIGHEST_PROTOCOL)
+    p.dispatch_table = {**copyreg.dispatch_table, **reducers}
+    p.dump(obj)
+    return buf.getvalue()
+
+
+def _fork(func, share, reducers=None):
     """A child process doing ``[func(x) for x in share]``: (pid, read end) or None."""
     r, w = os.pipe()
     try:
@@ -165,7 +243,7 @@ def _fork(func, share):
         code = 1
         try:
             os.close(r)
-            data = pickle.dumps([func(x) for x in share], protocol=pickle.HIGHEST_PROTOCOL)
+            data = _dumps([func(x) for x in share], reducers)
             with os.fdopen(w, "wb") as fh:
                 fh.write(data)
             code = 0

@@ -23,6 +23,10 @@ Encoding (one for the whole package)
 
 :func:`decode` turns the encoded complex numbers and non-finite floats back.
 
+Results also cross process boundaries (a stage run in a forked copy of the process sends its
+result back pickled): :func:`pickle_reducers` makes python-control's state-space systems
+picklable there.
+
 Examples
 --------
 >>> import numpy as np
@@ -52,6 +56,7 @@ __all__ = [
     "dumps",
     "write_json",
     "read_json",
+    "pickle_reducers",
     "RELATIONS",
 ]
 
@@ -162,6 +167,43 @@ def write_json(path: str | Path, data: Any) -> None:
 def read_json(path: str | Path) -> Any:
     """Read JSON written by :func:`write_json` and :func:`decode` it."""
     return decode(json.loads(Path(path).read_text(encoding="utf-8")))
+
+
+def pickle_reducers() -> dict:
+    """``{type: reduce function}`` (as in :mod:`copyreg`) for the library objects results
+    hold that do not pickle as they are.
+
+    python-control's ``StateSpace`` keeps lambdas (its update and output functions): it is
+    rebuilt from its matrices, sample time, signal names and name, the same system.
+
+    Examples
+    --------
+    >>> import copyreg, io, pickle
+    >>> import control
+    >>> G = control.ss([[-1.0]], [[1.0]], [[2.0]], [[0.0]], inputs=["u"], outputs=["y"])
+    >>> buf = io.BytesIO()
+    >>> p = pickle.Pickler(buf)
+    >>> p.dispatch_table = {**copyreg.dispatch_table, **pickle_reducers()}
+    >>> p.dump(G)
+    >>> H = pickle.loads(buf.getvalue())
+    >>> float(H.C[0, 0]), H.input_labels, H.output_labels
+    (2.0, ['u'], ['y'])
+    """
+    import control
+
+    return {control.StateSpace: _reduce_ss}
+
+
+def _reduce_ss(s):
+    labels = (list(s.input_labels), list(s.output_labels), list(s.state_labels))
+    mats = tuple(np.asarray(getattr(s, k)) for k in "ABCD")
+    return _rebuild_ss, (*mats, s.dt, *labels, s.name)
+
+
+def _rebuild_ss(A, B, C, D, dt, inputs, outputs, states, name):
+    import control
+
+    return control.ss(A, B, C, D, dt, inputs=inputs, outputs=outputs, states=states, name=name)
 
 
 def live(default: Any = None):

@@ -103,8 +103,10 @@ class Stage:
     checks_only : bool
         The stage only checks (the certificates): no later stage reads its result, and one
         that sees every earlier result (``"_done"``, the verification) only asks whether it
-        succeeded. :func:`run_stages` may then run it in a thread beside the stages after it
-        (``$WORKBENCH_STAGE_THREADS``), with the same results as one after the other.
+        succeeded. :func:`run_stages` may then run it beside the stages after it, in a
+        forked copy of the process or a thread (``$WORKBENCH_STAGE_THREADS``,
+        ``$WORKBENCH_SIDE_STAGE``), with the same results as one after the other; its result
+        must then pickle (:func:`workbench.results.pickle_reducers`).
 
     Examples
     --------
@@ -509,15 +511,18 @@ def run_stages(
 
     Notes
     -----
-    A :attr:`~Stage.checks_only` stage that no later stage needs runs in a thread beside the
-    stages after it (``$WORKBENCH_STAGE_THREADS``, default ``auto``: with two cores or more;
-    ``1``: one after the other), one such stage at a time, under one BLAS-thread limit. A stage
+    A :attr:`~Stage.checks_only` stage that no later stage needs runs beside the stages after
+    it (``$WORKBENCH_STAGE_THREADS``, default ``auto``: with two cores or more; ``1``: one
+    after the other), one such stage at a time, under one BLAS-thread limit: in a forked copy
+    of the process, its result sent back pickled (``$WORKBENCH_SIDE_STAGE``, default ``fork``;
+    ``thread``, or a platform without ``os.fork``: in a thread). A copy that fails is killed
+    and the stage runs in the process when it is joined. A stage
     that sees every earlier result (``"_done"``, the verification) runs meanwhile as if the
     side stage succeeds, and runs again after it when it failed, so the records, checks and
     exit code are those of the stages one after the other; the side stage's end is reported
     when it is joined. Each
-    record's CPU seconds are its own thread's (the side stage) or the process's less the side
-    stage's thread over the same time.
+    record's CPU seconds are its own (the side stage: its copy's, or its thread's) or the
+    process's less the side stage's thread over the same time.
 
     Examples
     --------
@@ -620,7 +625,7 @@ def run_stages(
         join()
     finally:
         if side is not None:
-            side.thread.join()
+            side.cancel()
         blas.close()
         if bar is not None:
             bar.close()
@@ -677,39 +682,61 @@ def _run_one(stage: Stage, kwargs: dict, side: _SideStage | None) -> StageRecord
 
 
 class _SideStage:
-    """A checks-only stage running in its own thread; :meth:`join` gives its record."""
+    """A checks-only stage running beside the stages after it; :meth:`join` gives its record.
+
+    It runs in a forked copy of the process (:func:`workbench.parallel.fork_call`), whose
+    result comes back pickled, where the platform can fork and ``$WORKBENCH_SIDE_STAGE`` is
+    ``fork`` (the default), else in a thread. A copy has its own interpreter lock: the LMI
+    solver holds the lock while it factorises, and in a thread it stalled the flights' own
+    Python between their compiled runs. A copy that fails (dies, raises outside the stage,
+    sends what does not pickle, or stalls past its deadline) is killed and the stage runs
+    here at :meth:`join`, so the record is that of the stage either way.
+    """
 
     def __init__(self, index: int, stage: Stage, kwargs: dict):
         self.index, self.stage = index, stage
+        self._kwargs = kwargs
         self._record: StageRecord | None = None
         self._raise: BaseException | None = None
         self._cpu_end: float | None = None
-        self.thread = threading.Thread(
-            target=self._run, args=(kwargs,), name=f"stage {stage.name}", daemon=True
-        )
-        self.thread.start()
+        self.thread: threading.Thread | None = None
+        self._forked = None
+        if _side_stage_mode() == "fork":
+            from ..parallel import fork_call
+            from ..results import pickle_reducers
+
+            self._forked = fork_call(
+                lambda: _timed_attempt(stage, kwargs), reducers=pickle_reducers()
+            )
+        if self._forked is None:
+            self.thread = threading.Thread(
+                target=self._run, args=(kwargs,), name=f"stage {stage.name}", daemon=True
+            )
+            self.thread.start()
+
+    @property
+    def forked(self) -> bool:
+        """Whether the stage runs in a forked copy of the process."""
+        return self._forked is not None
 
     def _run(self, kwargs):
-        t0, c0 = time.perf_counter(), time.thread_time()
         status, result, err = "failed", None, None
         try:
-            status, result, err = _attempt(self.stage, kwargs)
+            status, result, err, seconds, cpu = _timed_attempt(self.stage, kwargs, thread=True)
         except BaseException as exc:  # KeyboardInterrupt, SystemExit: raised again by join
             self._raise = exc
+            seconds = cpu = 0.0
         self._cpu_end = time.thread_time()
         st = self.stage
         self._record = StageRecord(
-            st.name,
-            st.title,
-            status,
-            time.perf_counter() - t0,
-            result=result,
-            error=err,
-            cpu_seconds=self._cpu_end - c0,
+            st.name, st.title, status, seconds, result=result, error=err, cpu_seconds=cpu
         )
 
     def cpu(self) -> float:
-        """CPU seconds of the thread so far (its clock read from another thread)."""
+        """CPU seconds of the stage's thread so far (its clock read from another thread); 0
+        when it runs in a copy of the process (whose CPU is not this process's)."""
+        if self.thread is None:
+            return 0.0
         if self._cpu_end is not None:
             return self._cpu_end
         try:
@@ -719,10 +746,49 @@ class _SideStage:
             return self._cpu_end or 0.0
 
     def join(self) -> StageRecord:
-        self.thread.join()
+        if self._forked is not None:
+            forked, self._forked = self._forked, None
+            ok, value = forked.result()
+            if ok:
+                status, result, err, seconds, cpu = value
+                st = self.stage
+                return StageRecord(
+                    st.name, st.title, status, seconds, result=result, error=err, cpu_seconds=cpu
+                )
+            self._run(self._kwargs)  # the copy failed: the stage runs here
+        elif self.thread is not None:
+            self.thread.join()
         if self._raise is not None:
             raise self._raise
         return self._record
+
+    def cancel(self) -> None:
+        """Stop waiting: a copy is killed and reaped, a thread is waited for."""
+        if self._forked is not None:
+            self._forked.cancel()
+            self._forked = None
+        elif self.thread is not None:
+            self.thread.join()
+
+
+def _timed_attempt(stage: Stage, kwargs: dict, thread: bool = False):
+    """(status, result, error record, seconds, CPU seconds) of :func:`_attempt`: the CPU of
+    this thread (``thread``) or of this process (a forked copy)."""
+    clock = time.thread_time if thread else time.process_time
+    t0, c0 = time.perf_counter(), clock()
+    status, result, err = _attempt(stage, kwargs)
+    return status, result, err, time.perf_counter() - t0, clock() - c0
+
+
+def _side_stage_mode() -> str:
+    """``$WORKBENCH_SIDE_STAGE``: ``fork`` (the default; a thread where the platform cannot
+    fork) or ``thread``."""
+    from ..parallel import can_fork
+
+    value = os.environ.get("WORKBENCH_SIDE_STAGE", "fork").strip().lower() or "fork"
+    if value not in ("fork", "thread"):
+        raise SpecError("WORKBENCH_SIDE_STAGE", f"expected 'fork' or 'thread', got {value!r}")
+    return "fork" if value == "fork" and can_fork() else "thread"
 
 
 def _cpu() -> float:
@@ -785,14 +851,14 @@ def run(
     (1, ['arrays.npz', 'design.toml', 'results.json'])
     """
     created = _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat()
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0, c0 = time.perf_counter(), _cpu()
     chunk_dir = None
     if stages is None and design.campaign is not None:
         chunk_dir = Path(out) / f".{_folder_name(design)}.chunks"
         stages = design_stages(design, executor=executor, workers=workers, chunk_dir=chunk_dir)
     records, checks, code = run_stages(design, stages, progress=progress)
     stage_seconds = time.perf_counter() - t0
-    cpu_seconds = time.process_time() - c0
+    cpu_seconds = _cpu() - c0  # a stage's forked copy and worker processes included
     prov = provenance(design)
     prov["created"] = created
     prov["stage_seconds"] = {r.name: round(r.seconds, 3) for r in records}
