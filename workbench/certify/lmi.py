@@ -171,8 +171,9 @@ class BoundedRealCertificate(Certificate):
         return d
 
 
-def _solve(prob):
-    """Clarabel with tight tolerances, falling back to looser ones."""
+def _solve(prob, feas=1e-10):
+    """Clarabel with tight tolerances (gap 1e-10, feasibility ``feas``), falling back to
+    looser ones (1e-8, then the solver's defaults)."""
     import warnings
 
     import cvxpy as cp
@@ -180,7 +181,9 @@ def _solve(prob):
     last = None
     threads = solver_threads()
     for tol in (1e-10, 1e-8, None):
-        opts = {} if tol is None else dict(tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=tol)
+        opts = (
+            {} if tol is None else dict(tol_gap_abs=tol, tol_gap_rel=tol, tol_feas=max(tol, feas))
+        )
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
@@ -454,7 +457,12 @@ def bounded_real_certificate(
         margin = 1e-9 * scale
         cons = [P >> margin * np.eye(n), (M + M.T) / 2 << -margin * np.eye(n + nu + ny)]
         prob = cp.Problem(cp.Minimize(g) if gfix is None else cp.Minimize(0), cons)
-        st = _solve(prob)
+        # the gap to 1e-10 (γ is the objective), the residuals to 1e-8: P is re-checked
+        # below with a strict margin. On the flagship's sensitivity (22 states) the dual
+        # residual stalls near 1e-9 while the gap reaches 3e-11, so a feasibility tolerance
+        # of 1e-10 ended "inaccurate" after 18 iterations and a second solve at 1e-8 was
+        # needed; now one solve of 14 iterations, with γ 5e-11 closer to the Hamiltonian norm
+        st = _solve(prob, feas=1e-8)
         if P.value is None or st not in ("optimal", "optimal_inaccurate"):
             return None, None, st
         return (P.value + P.value.T) / 2, (float(g.value) if gfix is None else float(gfix)), st
