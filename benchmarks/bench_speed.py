@@ -308,7 +308,33 @@ def case_certificates(args):
         k: (statistics.median(w for w, _ in v), statistics.median(c for _, c in v))
         for k, v in samples.items()
     }
-    return {"median": med, "same": items["1"] == items["auto"], "cores": os.cpu_count()}
+    os.environ.pop("WORKBENCH_LMI_THREADS", None)
+    return {
+        "median": med,
+        "same": items["1"] == items["auto"],
+        "cores": os.cpu_count(),
+        "python_beside_solve": _python_beside(lambda: H.certify(ctx, syn, red)),
+    }
+
+
+def _python_beside(work, seconds=0.5):
+    """How fast a pure-Python loop runs while ``work()`` runs in another thread, as a fraction
+    of its speed alone (1: ``work`` leaves the interpreter lock free; near 0: it holds it)."""
+    import threading
+
+    def spin(stop):
+        k, t0 = 0, time.perf_counter()
+        while not stop():
+            k += 1
+        return k / (time.perf_counter() - t0)
+
+    t_end = time.perf_counter() + seconds
+    alone = spin(lambda: time.perf_counter() > t_end)
+    th = threading.Thread(target=work)
+    th.start()
+    beside = spin(lambda: not th.is_alive())
+    th.join()
+    return beside / alone
 
 
 CASES = {
@@ -478,6 +504,11 @@ def main(argv=None):
         print(
             f"  ratio default/one thread: CPU {ca / c1:.2f}x, wall {wa / w1:.2f}x; the same "
             f"certificate values and verdicts: {r['same']}"
+        )
+        print(
+            f"  a Python loop in another thread runs at {r['python_beside_solve']:.2f} of its "
+            "speed alone while the stage runs (1 would leave the interpreter lock free): the "
+            "reason the pipeline runs the stage in a forked copy"
         )
     if "nugap" in args.cases:
         r = _subprocess("nugap", args)

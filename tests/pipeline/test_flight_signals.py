@@ -124,3 +124,19 @@ def test_every_metric_is_the_same_whatever_was_asked_before(order):
         shared.metric("max_abs_roll_pitch", 2.0),
         FlightSignals(**f).metric("max_abs_roll_pitch", 2.0),
     )
+
+
+def test_tilt_and_one_runs_angles_are_those_of_every_runs_euler_angles():
+    # tilt() skips the yaw (quat_to_roll_pitch) and euler_of(i) converts one run: the same
+    # bits as taking them from euler() of every run, whichever is asked first
+    f = _flight(seed=4)
+    full = FlightSignals(**f)
+    e = full.euler()
+    want_tilt = np.maximum(np.abs(e[..., 0]), np.abs(e[..., 1]))
+    np.testing.assert_array_equal(full.tilt(), want_tilt)
+    lazy = FlightSignals(**f)
+    np.testing.assert_array_equal(lazy.tilt(), want_tilt)
+    for i in (0, 2, 6):
+        np.testing.assert_array_equal(lazy.euler_of(i), e[i])
+        np.testing.assert_array_equal(full.euler_of(i), e[i])
+    assert "euler" not in lazy._memo  # nothing converted every run's yaw

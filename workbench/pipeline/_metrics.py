@@ -261,13 +261,29 @@ class FlightSignals:
 
         return self._once("euler", lambda: quat_to_euler(self.x[..., 6:10]))
 
+    def euler_of(self, i: int) -> np.ndarray:
+        """(T, 3) :meth:`euler` of run ``i`` alone (the same bits: the conversion is per
+        sample), without converting every run when only a few are kept."""
+        from ..dynamics import quat_to_euler
+
+        if "euler" in self._memo:
+            return self._memo["euler"][i]
+        return quat_to_euler(self.x[i, :, 6:10])
+
     def tilt(self) -> np.ndarray:
-        """(N, T) max(|φ|, |θ|), rad (the roll and pitch of :meth:`euler`, which are those of
-        ``quat_to_roll_pitch`` bit for bit)."""
+        """(N, T) max(|φ|, |θ|), rad: the roll and pitch of :meth:`euler`, from
+        ``quat_to_roll_pitch`` (the same bits, without the yaw) unless the angles are
+        already there."""
 
         def compute():
-            e = self.euler()
-            return np.maximum(np.abs(e[..., 0]), np.abs(e[..., 1]))
+            from ..dynamics import quat_to_roll_pitch
+
+            if "euler" in self._memo:
+                e = self._memo["euler"]
+                phi, theta = e[..., 0], e[..., 1]
+            else:
+                phi, theta = quat_to_roll_pitch(self.x[..., 6:10])
+            return np.maximum(np.abs(phi), np.abs(theta))
 
         return self._once("tilt", compute)
 

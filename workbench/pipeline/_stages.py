@@ -795,7 +795,6 @@ def _fly(
     kind = get_kind(ctx.spec.kind)
     if kind.analyse is not None:
         checks.extend(kind.analyse(ctx, vres, sname, scen, fid, res, p_ref))
-    eul = signals.euler()
     tilt = signals.tilt()  # max(|φ|, |θ|), what max_abs_roll_pitch reads
     rp = next((r for r in reqs if r.metric == "max_abs_roll_pitch"), None)
     score = metric("max_abs_roll_pitch", rp.after if rp is not None else 0.0)
@@ -806,7 +805,7 @@ def _fly(
     for which, i in (("worst", worst), ("first", 0)):
         for key, hist in clog.items():
             data[f"{pre}/{which}/log/{key}"] = hist[i]
-        data[f"{pre}/{which}/euler"] = eul[i]
+        data[f"{pre}/{which}/euler"] = signals.euler_of(i)
         data[f"{pre}/{which}/rates"] = res.x[i, :, 10:13]
         data[f"{pre}/{which}/position"] = res.x[i, :, 0:3]
         data[f"{pre}/{which}/rotors"] = res.x[i, :, 13 : 13 + nr]
