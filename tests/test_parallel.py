@@ -157,6 +157,26 @@ def test_fork_call_that_hangs_is_killed_at_its_deadline_and_cancel_reaps():
     assert not set(_children()) - before  # both killed and reaped
 
 
+@needs_fork
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="reads the child's CPU time in /proc")
+def test_with_stall_a_copy_that_computes_is_waited_for_and_one_stuck_is_killed():
+    def busy():
+        t_end = time.perf_counter() + 2.0
+        k = 0
+        while time.perf_counter() < t_end:
+            k += 1
+        return "done"
+
+    # without `stall` a deadline of 0.5 s would end it; with it, it computes: waited for
+    t0 = time.perf_counter()
+    assert fork_call(busy).result(patience=0.0, grace=0.5, stall=1.0) == (True, "done")
+    assert time.perf_counter() - t0 >= 1.5
+    t0 = time.perf_counter()
+    stuck = fork_call(lambda: time.sleep(60))  # no CPU: as a copy waiting on a lock
+    assert stuck.result(patience=100.0, grace=100.0, stall=1.0) == (False, None)
+    assert time.perf_counter() - t0 < 10
+
+
 def _children() -> list[int]:
     """This process's child processes (Linux /proc), zombies included."""
     me = str(os.getpid())

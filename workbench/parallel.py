@@ -18,6 +18,7 @@ threads in an LMI certificate; default 1, not ``auto``).
 
 from __future__ import annotations
 
+import math
 import os
 import pickle
 import time
@@ -160,18 +161,27 @@ class Forked:
         self._child: tuple[int, int] | None = child
         self._t0 = time.perf_counter()
 
-    def result(self, *, patience: float = 4.0, grace: float = 10.0) -> tuple[bool, Any]:
+    def result(
+        self, *, patience: float = 4.0, grace: float = 10.0, stall: float | None = None
+    ) -> tuple[bool, Any]:
         """``(True, func())`` once the child has sent it, else ``(False, None)``.
 
-        False when the child died, raised, sent something unreadable (or unpicklable) or
-        was still running ``patience`` × its time so far plus ``grace`` seconds from now
-        (then it is killed). Either way the child is reaped; a second call gives
-        ``(False, None)``.
+        False when the child died, raised, sent something unreadable (or unpicklable) or ran
+        out of time (then it is killed). Out of time: with ``stall``, where the child's CPU
+        time can be read (Linux ``/proc``), when it used no CPU for ``stall`` seconds (a child
+        stuck on a lock it inherited; a slow one that computes is waited for); otherwise when
+        it is still running ``patience`` × its time so far plus ``grace`` seconds from now.
+        Either way the child is reaped; a second call gives ``(False, None)``.
         """
         if self._child is None:
             return False, None
         now = time.perf_counter()
-        share = _collect(self._child, now + patience * (now - self._t0) + grace, 1)
+        watch = _CpuWatch(self._child[0], stall) if stall is not None else None
+        if watch is not None and watch.available:
+            deadline = math.inf
+        else:
+            watch, deadline = None, now + patience * (now - self._t0) + grace
+        share = _collect(self._child, deadline, 1, watch)
         self._child = None
         return (True, share[0]) if share is not None else (False, None)
 
@@ -253,8 +263,34 @@ def _fork(func, share, reducers=None):
     return pid, r
 
 
-def _collect(child, deadline: float, n: int):
-    """The child's results (a list of ``n``), or None when it failed or ran out of time."""
+class _CpuWatch:
+    """Whether a child process has used no CPU for ``stall`` seconds (``/proc/<pid>/stat``)."""
+
+    def __init__(self, pid: int, stall: float):
+        self.pid, self.stall = pid, float(stall)
+        self.last = self._cpu()
+        self.available = self.last is not None
+        self.since = time.perf_counter()
+
+    def _cpu(self):
+        try:
+            with open(f"/proc/{self.pid}/stat", "rb") as fh:
+                fields = fh.read().rsplit(b")", 1)[1].split()
+            return int(fields[11]) + int(fields[12])  # utime + stime, clock ticks
+        except (OSError, IndexError, ValueError):
+            return None
+
+    def stalled(self) -> bool:
+        cpu, now = self._cpu(), time.perf_counter()
+        if cpu is None or cpu != self.last:
+            self.last, self.since = cpu, now
+            return False
+        return now - self.since >= self.stall
+
+
+def _collect(child, deadline: float, n: int, watch: _CpuWatch | None = None):
+    """The child's results (a list of ``n``), or None when it failed or ran out of time
+    (past ``deadline``, or stalled by ``watch``)."""
     import selectors
 
     pid, r = child
@@ -265,8 +301,12 @@ def _collect(child, deadline: float, n: int):
             sel.register(r, selectors.EVENT_READ)
             while True:
                 left = deadline - time.perf_counter()
-                if left <= 0 or not sel.select(left):
+                if left <= 0:
                     break  # out of time
+                if not sel.select(left if watch is None else min(left, 0.5)):
+                    if watch is None or watch.stalled():
+                        break  # out of time, or no progress
+                    continue
                 data = os.read(r, 1 << 20)
                 if not data:  # the child closed its end
                     ok = True

@@ -689,7 +689,7 @@ class _SideStage:
     ``fork`` (the default), else in a thread. A copy has its own interpreter lock: the LMI
     solver holds the lock while it factorises, and in a thread it stalled the flights' own
     Python between their compiled runs. A copy that fails (dies, raises outside the stage,
-    sends what does not pickle, or stalls past its deadline) is killed and the stage runs
+    sends what does not pickle, or uses no CPU for 10 s: stuck) is killed and the stage runs
     here at :meth:`join`, so the record is that of the stage either way.
     """
 
@@ -713,11 +713,6 @@ class _SideStage:
                 target=self._run, args=(kwargs,), name=f"stage {stage.name}", daemon=True
             )
             self.thread.start()
-
-    @property
-    def forked(self) -> bool:
-        """Whether the stage runs in a forked copy of the process."""
-        return self._forked is not None
 
     def _run(self, kwargs):
         status, result, err = "failed", None, None
@@ -748,7 +743,9 @@ class _SideStage:
     def join(self) -> StageRecord:
         if self._forked is not None:
             forked, self._forked = self._forked, None
-            ok, value = forked.result()
+            # a copy that computes is waited for; one that used no CPU for 10 s is stuck
+            # (on a lock it inherited) and is killed
+            ok, value = forked.result(stall=10.0)
             if ok:
                 status, result, err, seconds, cpu = value
                 st = self.stage
