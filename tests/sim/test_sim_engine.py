@@ -333,6 +333,20 @@ def test_batch_generator_rows_are_each_vehicles_own_stream_across_refills():
         np.testing.assert_array_equal(u[i], ref.random((BatchGenerator.BLOCK, 2))[0])
 
 
+def test_batch_generator_leaves_the_callers_seeds_as_they_were():
+    # its stream for other draws is the child seeds[0].spawn(1) would give, not counted
+    # against seeds[0]: a second generator from the same seeds draws the same numbers
+    from workbench.sim._plant import BatchGenerator
+
+    seeds = np.random.SeedSequence(11).spawn(3)
+    a = BatchGenerator(seeds).standard_normal(4)  # not (N, ...): the shared stream
+    assert seeds[0].n_children_spawned == 0
+    b = BatchGenerator(seeds).standard_normal(4)
+    np.testing.assert_array_equal(a, b)
+    ref = np.random.Generator(np.random.PCG64(np.random.SeedSequence(11).spawn(3)[0].spawn(1)[0]))
+    np.testing.assert_array_equal(a, ref.standard_normal(4))
+
+
 def test_histories_handed_over_read_only_and_user_arrays_copied(cf, cf_model):
     from workbench.controllers.pd import CascadedPD
     from workbench.sim import SimResult

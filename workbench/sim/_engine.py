@@ -15,6 +15,7 @@ from . import _fused, _plant
 from ._fidelity import Bounds, Fidelity, Sensors, _period_steps
 from ._kernels import check_bounds, clip_compensate, clip_naive, measure
 from ._noise import NoiseStream, keys_from_seeds
+from ._plant import child_seed as _child
 from ._result import Outcome, SimResult, _Handover
 
 __all__ = ["simulate", "vehicle_seed", "release_history_buffers", "MAX_LOG_BYTES"]
@@ -684,13 +685,6 @@ def _vehicle_seeds(seed, n):
         for i in range(n)
     ]
     return root, kids
-
-
-def _child(ss, k):
-    """Child k of a SeedSequence, from its spawn key (does not consume ``ss``)."""
-    return np.random.SeedSequence(
-        ss.entropy, spawn_key=tuple(ss.spawn_key) + (k,), pool_size=ss.pool_size
-    )
 
 
 def vehicle_seed(seed, i):

@@ -60,6 +60,14 @@ def make_env(model, n, fid):
     return model.env(n, instant_motors=not fid.motor_lag, saturate=fid.saturation)
 
 
+def child_seed(ss, k):
+    """Child k of a SeedSequence, from its spawn key (does not consume ``ss``: ``ss.spawn``
+    would count the child against it)."""
+    return np.random.SeedSequence(
+        ss.entropy, spawn_key=tuple(ss.spawn_key) + (k,), pool_size=ss.pool_size
+    )
+
+
 class BatchGenerator(np.random.Generator):
     """A ``numpy.random.Generator`` for a batch whose row i comes from vehicle
     i's own generator.
@@ -79,7 +87,10 @@ class BatchGenerator(np.random.Generator):
 
     def __init__(self, seeds):
         seeds = list(seeds)
-        super().__init__(np.random.PCG64(seeds[0].spawn(1)[0] if seeds else None))
+        # the stream of the other draws: the child seeds[0].spawn(1) would give, without
+        # counting it against the caller's SeedSequence
+        first = child_seed(seeds[0], seeds[0].n_children_spawned) if seeds else None
+        super().__init__(np.random.PCG64(first))
         self._rngs = [np.random.default_rng(s) for s in seeds]
         self._n = len(seeds)
         self._bufs = {}
