@@ -254,6 +254,24 @@ def test_a_scaled_dryden_has_the_scaled_intensity():
     np.testing.assert_allclose(y, unit.sample(0.0, 0.002)["wind_velocity"] * scale[:, None])
 
 
+def test_a_scaled_disturbance_samples_one_whose_values_do_not_stand_for_its_samples():
+    # an inherited ``values`` that the subclass's ``sample`` does not go through is not
+    # used: the scaled values are the subclass's samples, one time at a time, times the scale
+    from workbench.dynamics.disturbances import ConstantWind
+
+    class Doubled(ConstantWind):
+        def sample(self, t, dt):
+            return {self.target: 2.0 * self.value_at(t, dt)}
+
+    scale = np.array([1.0, 3.0])
+    for inner, factor in ((ConstantWind([1.0, 0.0, 0.5]), 1.0), (Doubled([1.0, 0.0, 0.5]), 2.0)):
+        d = _campaign._Scaled(inner, scale)
+        d.reset(2, np.random.default_rng(0))
+        got = d.values([0.0, 0.01, 0.02], 0.01)
+        want = factor * np.array([1.0, 0.0, 0.5])[None, None, :] * scale[None, :, None]
+        np.testing.assert_array_equal(got, np.broadcast_to(want, (3, 2, 3)))
+
+
 def test_each_flight_loses_its_drawn_rotor_at_its_drawn_time():
     d = _design(
         flights=12,

@@ -405,7 +405,9 @@ class _Scaled:
     def values(self, times, dt):
         """Samples at m successive times, (m, n, dim): the inner disturbance's ``values``
         (or its samples one by one) times the scale, as m :meth:`sample` calls give them."""
-        batched = getattr(self.inner, "values", None)
+        from ..sim import batched_values
+
+        batched = batched_values(self.inner)  # None when ``values`` does not stand for sample
         if batched is not None:
             return batched(times, dt) * self.scale
         rows = [self.inner.sample(t, dt) for t in times]

@@ -17,7 +17,8 @@ Campaigns
     :func:`run_campaign` — independent tasks over any ``concurrent.futures.Executor``
     (in-process, process pool, Dask), one ``SeedSequence`` child per task; :class:`Campaign`.
 Helpers
-    :func:`tilt_angle` (Euler angles: ``workbench.dynamics.quat_to_euler``).
+    :func:`tilt_angle` (Euler angles: ``workbench.dynamics.quat_to_euler``);
+    :func:`batched_values` (a disturbance's ``values`` when it stands for its ``sample``).
 
 Examples
 --------
@@ -31,6 +32,7 @@ from ._campaign import Campaign, run_campaign  # campaigns over an Executor
 from ._engine import release_history_buffers, simulate, vehicle_seed  # the engine
 from ._fidelity import CLIPPING_STRATEGIES, Bounds, Fidelity, Sensors  # settings
 from ._geometry import tilt_angle  # attitude helper
+from ._plant import batched_values  # a disturbance's samples at many times in one call
 from ._result import Outcome, SimResult  # results
 
 __all__ = [
@@ -45,6 +47,7 @@ __all__ = [
     "SimResult",
     "Outcome",
     "tilt_angle",
+    "batched_values",
     "run_campaign",
     "Campaign",
 ]

@@ -183,11 +183,22 @@ class BatchGenerator(np.random.Generator):
         return super().uniform(low, high, size) if v is None else low + (high - low) * v
 
 
-def _batched(d):
-    """``d.values`` when it stands for ``d.sample``, else None: the class defining ``values``
-    must be the one defining each of ``sample``, ``value``, ``value_at`` and ``profile`` (that
-    ``d``'s class has), or derive from it; a subclass that overrides one of them without
-    overriding ``values`` is sampled per time."""
+def batched_values(d):
+    """``d.values`` when it stands for ``d.sample``, else None.
+
+    The class defining ``values`` must be the one defining each of ``sample``, ``value``,
+    ``value_at`` and ``profile`` (that ``d``'s class has), or derive from it: a subclass that
+    overrides one of them without overriding ``values`` is sampled one time at a time.
+
+    Examples
+    --------
+    >>> from workbench.dynamics.disturbances import ConstantWind
+    >>> class Doubled(ConstantWind):
+    ...     def sample(self, t, dt):
+    ...         return {self.target: 2 * self.value_at(t, dt)}
+    >>> batched_values(ConstantWind([1.0, 0.0, 0.0])) is not None, batched_values(Doubled([1.0, 0.0, 0.0]))
+    (True, None)
+    """
     mro = type(d).__mro__
 
     def owner(name):
@@ -300,7 +311,7 @@ class Disturbances:
             return acc
 
         for d in self.env_items:
-            values = _batched(d)
+            values = batched_values(d)
             if values is not None:
                 acc = acc_for(self.index[getattr(d, "target", "wind_force")])
                 acc += values(times, interval)
@@ -343,7 +354,7 @@ class Disturbances:
         out = []
         for d in self.meas_items:
             first = getattr(d, "first", 0)
-            values = _batched(d)
+            values = batched_values(d)
             if values is not None:
                 v = np.ascontiguousarray(values(list(times), period), dtype=float)
                 self._measurement_span(d, first, v.shape[2], nx)
