@@ -190,6 +190,17 @@ def batched_values(d):
     ``value_at`` and ``profile`` (that ``d``'s class has), or derive from it: a subclass that
     overrides one of them without overriding ``values`` is sampled one time at a time.
 
+    Parameters
+    ----------
+    d : disturbance
+        An object of :mod:`workbench.dynamics.disturbances` (or one with the same protocol).
+
+    Returns
+    -------
+    callable or None
+        ``d.values`` (``values(times, dt) -> (m, n, dim)``, what m ``sample`` calls give), or
+        None when ``d`` is to be sampled one time at a time.
+
     Examples
     --------
     >>> from workbench.dynamics.disturbances import ConstantWind
