@@ -40,7 +40,7 @@ Examples
 from ._ncf import NcfsynResult, ncfsyn  # H∞ loop shaping
 from ._hinf import HinfsynResult, hinfsyn, ncf_plant  # general H∞ synthesis
 from ._loopsyn import FitRow, LoopsynResult, loopsyn, target_loop  # loop shaping to a target
-from ._lti import freqresp, hinfnorm  # frequency response and H∞ norm of state-space data
+from ._lti import freqresp, hinfnorm, ss_data  # state-space data, its response and H∞ norm
 from ._margins import LoopMargins, Margins, margins, ncfmargin, nugap  # margins
 from ._reduction import (  # reduction
     NcfmrResult,
@@ -69,6 +69,7 @@ __all__ = [
     "margins",
     "ncfmargin",
     "nugap",
+    "ss_data",
     "freqresp",
     "hinfnorm",
     "NcfmrResult",

@@ -62,7 +62,34 @@ def as_ss(G: Any, name: str = "G") -> control.StateSpace:
 
 
 def ss_data(G: Any, name: str = "G"):
-    """``(A, B, C, D, dt)`` of ``G`` as float arrays (``dt = 0`` in continuous time)."""
+    """``(A, B, C, D, dt)`` of ``G`` as float arrays (``dt = 0`` in continuous time).
+
+    Parameters
+    ----------
+    G : StateSpace, TransferFunction, scalar or 2-D array
+        The system (a scalar or an array is a static gain).
+    name : str
+        What the error messages call it.
+
+    Returns
+    -------
+    tuple
+        ``(A, B, C, D, dt)``: ``(n, n)``, ``(n, nu)``, ``(ny, n)``, ``(ny, nu)`` float arrays
+        (shaped even with no states) and the sample time, 0 for continuous time.
+
+    Raises
+    ------
+    ModelError
+        When ``G`` is none of these, has a NaN or infinite entry, or is discrete with an
+        unspecified sample time.
+
+    Examples
+    --------
+    >>> import control
+    >>> A, B, C, D, dt = ss_data(control.tf([2.0], [1.0, 1.0]))
+    >>> A.shape, float(C[0, 0] * B[0, 0]), dt
+    ((1, 1), 2.0, 0.0)
+    """
     S = as_ss(G, name)
     A = np.asarray(S.A, dtype=float).reshape(S.nstates, S.nstates)
     B = np.asarray(S.B, dtype=float).reshape(S.nstates, S.ninputs)

@@ -15,23 +15,16 @@ def frequency_grid(center: float, n: int = 300) -> np.ndarray:
     return np.logspace(c - 3, c + 2.5, n)
 
 
-def _data(sys):
-    """(A, B, C, D) float arrays of a continuous LTI system."""
-    import control as ct
-
-    s = ct.ss(sys)
-    return tuple(np.asarray(m, float) for m in (s.A, s.B, s.C, s.D))
-
-
 def response(sys, omega: np.ndarray) -> np.ndarray:
     """(W, ny, nu) frequency response of a continuous LTI system at ``omega`` (rad/s).
 
     :func:`workbench.synthesis.freqresp`, every frequency in one stacked solve; python-control's
     ``StateSpace.__call__`` gives the same to rounding, one frequency at a time.
     """
-    from ...synthesis import freqresp
+    from ...synthesis import freqresp, ss_data
 
-    return freqresp(*_data(sys), np.asarray(omega, float))
+    A, B, C, D, _ = ss_data(sys)
+    return freqresp(A, B, C, D, np.asarray(omega, float))
 
 
 def sigma(sys, omega: np.ndarray) -> np.ndarray:
@@ -59,9 +52,10 @@ def step(sys, t: np.ndarray) -> np.ndarray:
     import scipy.linalg as sla
 
     from ...errors import ModelError
+    from ...synthesis import ss_data
 
     t = np.asarray(t, float)
-    A, B, C, D = _data(sys)
+    A, B, C, D, _ = ss_data(sys)
     n, nu = B.shape
     h = t[1] - t[0] if t.size > 1 else 0.0
     if (

@@ -552,27 +552,20 @@ _FUNCTIONS = ("S_out", "T_out", "S_in", "T_in", "KS", "SG")
 
 def _functions(Gw: np.ndarray, Kw: np.ndarray, names) -> dict:
     """The singular values of the loop functions ``names`` from the responses (W, ny, nu) of G
-    and (W, nu, ny) of K (:func:`loop_functions`); each sensitivity formed once if needed."""
+    and (W, nu, ny) of K (:func:`loop_functions`); each sensitivity formed only if needed."""
     ny, nu = Gw.shape[1], Gw.shape[2]
-    memo: dict = {}
-
-    def So():
-        if "So" not in memo:
-            memo["So"] = np.linalg.inv(np.eye(ny) + Gw @ Kw)
-        return memo["So"]
-
-    def Si():
-        if "Si" not in memo:
-            memo["Si"] = np.linalg.inv(np.eye(nu) + Kw @ Gw)
-        return memo["Si"]
-
+    So = Si = None
+    if {"S_out", "T_out", "KS", "SG"} & set(names):
+        So = np.linalg.inv(np.eye(ny) + Gw @ Kw)
+    if {"S_in", "T_in"} & set(names):
+        Si = np.linalg.inv(np.eye(nu) + Kw @ Gw)
     make = {
-        "S_out": lambda: So(),
-        "T_out": lambda: Gw @ Kw @ So(),
-        "S_in": lambda: Si(),
-        "T_in": lambda: Kw @ Gw @ Si(),
-        "KS": lambda: Kw @ So(),
-        "SG": lambda: So() @ Gw,
+        "S_out": lambda: So,
+        "T_out": lambda: Gw @ Kw @ So,
+        "S_in": lambda: Si,
+        "T_in": lambda: Kw @ Gw @ Si,
+        "KS": lambda: Kw @ So,
+        "SG": lambda: So @ Gw,
     }
     return {name: _sv(make[name]()) for name in names}
 
