@@ -45,7 +45,7 @@ def _disturbances(model, n, seed=1):
     items = _wind()
     env = _plant.make_env(model, n, Fidelity.realistic())
     _, per_vehicle = _engine._vehicle_seeds(seed, n)
-    seeds = [[_engine._child(s, 1 + j) for s in per_vehicle] for j in range(len(items))]
+    seeds = [[_engine.child_seed(s, 1 + j) for s in per_vehicle] for j in range(len(items))]
     return _plant.Disturbances(items, n, seeds, env)
 
 

@@ -238,7 +238,7 @@ def case_noise(args):
             for _ in range(3):
                 _, per = eng._vehicle_seeds(1, n)
                 c0 = time.process_time()
-                seeds = [eng._child(p, 0) for p in per]
+                seeds = [eng.child_seed(p, 0) for p in per]
                 if legacy:
                     src = eng._NoiseBuffer([np.random.default_rng(q) for q in seeds], 3, 1024)
                     for _ in range(rows):

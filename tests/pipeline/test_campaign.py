@@ -9,6 +9,7 @@ import pytest
 from workbench import pipeline
 from workbench.errors import SpecError
 from workbench.pipeline import _campaign, failure_interval
+from workbench.sim import child_seed
 from workbench.vehicles import load
 
 _ORIGINAL = _campaign.fly_chunk
@@ -309,7 +310,7 @@ def _chunk(d, n):
     controller = _campaign._SETUP[next(iter(_campaign._SETUP))][3]["pd"][2]
     root = np.random.SeedSequence(d.simulation.seed, spawn_key=(_campaign.CAMPAIGN_KEY,))
     sname, scen = _campaign._scenario(d)
-    p, x0, sim_seed = _campaign._chunk_inputs(d, m, scen, n, _campaign._child(root, 0))
+    p, x0, sim_seed = _campaign._chunk_inputs(d, m, scen, n, child_seed(root, 0))
     return v, m, controller, sname, scen, p, x0, sim_seed
 
 
@@ -419,8 +420,8 @@ def test_a_campaign_flight_has_the_verification_stages_metrics_on_its_own_plant(
     controller = _campaign._SETUP[next(iter(_campaign._SETUP))][3]["hinf"][2]
     root = np.random.SeedSequence(d.simulation.seed, spawn_key=(_campaign.CAMPAIGN_KEY,))
     sname, scen = _campaign._scenario(d)
-    p, x0, sim_seed = _campaign._chunk_inputs(d, m, scen, 3, _campaign._child(root, 0))
-    out = _campaign.fly_chunk({"design": d.to_dict(), "n": 3}, _campaign._child(root, 0))
+    p, x0, sim_seed = _campaign._chunk_inputs(d, m, scen, 3, child_seed(root, 0))
+    out = _campaign.fly_chunk({"design": d.to_dict(), "n": 3}, child_seed(root, 0))
     metric_names = [r.metric for r in d.requirements]
     working = np.array([True, True, True, False])
     for j in range(3):

@@ -31,7 +31,7 @@ def _build(cf_model, items, n, seed=7, base=None):
         for k, v in base.items():
             getattr(env, k)[...] = v
     _, per_vehicle = _engine._vehicle_seeds(seed, n)
-    seeds = [[_engine._child(s, 1 + j) for s in per_vehicle] for j in range(len(items))]
+    seeds = [[_engine.child_seed(s, 1 + j) for s in per_vehicle] for j in range(len(items))]
     return _plant.Disturbances(items, n, seeds, env)
 
 

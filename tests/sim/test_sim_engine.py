@@ -347,6 +347,27 @@ def test_batch_generator_leaves_the_callers_seeds_as_they_were():
     np.testing.assert_array_equal(a, ref.standard_normal(4))
 
 
+def test_child_seed_is_spawns_child_without_counting_it():
+    # oracle: numpy's own SeedSequence.spawn, on a fresh copy of the parent
+    from workbench.sim import child_seed
+
+    ss = np.random.SeedSequence(5, spawn_key=(3,))
+    for k in (0, 2, 7):
+        got = child_seed(ss, k)
+        ref = np.random.SeedSequence(5, spawn_key=(3,)).spawn(k + 1)[k]
+        np.testing.assert_array_equal(got.generate_state(4), ref.generate_state(4))
+    assert ss.n_children_spawned == 0
+    deep = child_seed(ss, 2, 1)  # a child's child
+    ref = np.random.SeedSequence(5, spawn_key=(3,)).spawn(3)[2].spawn(2)[1]
+    np.testing.assert_array_equal(deep.generate_state(4), ref.generate_state(4))
+    wide = np.random.SeedSequence(5, pool_size=8)
+    assert child_seed(wide, 1).pool_size == 8
+    # what a batch's vehicle i flies with is its child_seed: vehicle_seed says the same
+    np.testing.assert_array_equal(
+        vehicle_seed(ss, 4).generate_state(2), child_seed(ss, 4).generate_state(2)
+    )
+
+
 def test_histories_handed_over_read_only_and_user_arrays_copied(cf, cf_model):
     from workbench.controllers.pd import CascadedPD
     from workbench.sim import SimResult

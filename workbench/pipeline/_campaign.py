@@ -363,18 +363,13 @@ def draw_parameters(spec: CampaignSpec, n: int, seed: np.random.SeedSequence) ->
     >>> p["thrust_factor"].shape, bool(((0.9 <= p["thrust_factor"]) & (p["thrust_factor"] <= 1)).all())
     ((4,), True)
     """
+    from ..sim import child_seed
+
     out = {}
     for name, dist in spec.parameters.drawn().items():
         k = list(PARAMETERS).index(name)
-        ss = np.random.SeedSequence(seed.entropy, spawn_key=tuple(seed.spawn_key) + (0, k))
-        out[name] = dist.draw(np.random.default_rng(ss), n)
+        out[name] = dist.draw(np.random.default_rng(child_seed(seed, 0, k)), n)
     return out
-
-
-def _child(ss: np.random.SeedSequence, *keys) -> np.random.SeedSequence:
-    return np.random.SeedSequence(
-        ss.entropy, spawn_key=tuple(ss.spawn_key) + keys, pool_size=ss.pool_size
-    )
 
 
 # ------------------------------------------------------------------ per-flight disturbances and faults
@@ -657,15 +652,16 @@ def _disturbances(scen, g, n):
 
 def _chunk_inputs(design, model, scen, n, seed):
     """(parameters, x0, simulator seed) of a chunk of ``n`` flights."""
+    from ..sim import child_seed
     from . import _scenarios as sc
 
     p = draw_parameters(design.campaign, n, seed)
-    x_seed = int(_child(seed, 1).generate_state(1, np.uint64)[0])
+    x_seed = int(child_seed(seed, 1).generate_state(1, np.uint64)[0])
     chunk_scen = scen.model_copy(
         update={"initial_states": scen.initial_states.model_copy(update={"count": n})}
     )
     x0 = sc.initial_states(x_seed, chunk_scen, model.trim_state, model.r_bar)
-    return p, x0, _child(seed, 2)
+    return p, x0, child_seed(seed, 2)
 
 
 def _groups(p, n):
@@ -1042,9 +1038,11 @@ def refly(design, vehicle, model, controller, vname, fid, flight: int, sizes, ro
 
     Its chunk's draws and initial state, its own seed: the same flight as in the chunk.
     """
+    from ..sim import child_seed
+
     sname, scen = _scenario(design)
     k, j = divmod(flight, design.campaign.chunk)
-    seed = _child(root, k)
+    seed = child_seed(root, k)
     p, x0, sim_seed = _chunk_inputs(design, model, scen, sizes[k], seed)
     idx = np.array([j])
     vals, _, (res, r_log) = _fly_group(

@@ -18,7 +18,9 @@ Campaigns
     (in-process, process pool, Dask), one ``SeedSequence`` child per task; :class:`Campaign`.
 Helpers
     :func:`tilt_angle` (Euler angles: ``workbench.dynamics.quat_to_euler``);
-    :func:`batched_values` (a disturbance's ``values`` when it stands for its ``sample``).
+    :func:`batched_values` (a disturbance's ``values`` when it stands for its ``sample``);
+    :func:`child_seed` (a SeedSequence's descendant from its spawn key, not counted against
+    it: the streams of a batch's vehicles, a campaign's chunks and flights).
 
 Examples
 --------
@@ -32,7 +34,7 @@ from ._campaign import Campaign, run_campaign  # campaigns over an Executor
 from ._engine import release_history_buffers, simulate, vehicle_seed  # the engine
 from ._fidelity import CLIPPING_STRATEGIES, Bounds, Fidelity, Sensors  # settings
 from ._geometry import tilt_angle  # attitude helper
-from ._plant import batched_values  # a disturbance's samples at many times in one call
+from ._plant import batched_values, child_seed  # disturbance samples; seed descendants
 from ._result import Outcome, SimResult  # results
 
 __all__ = [
@@ -48,6 +50,7 @@ __all__ = [
     "Outcome",
     "tilt_angle",
     "batched_values",
+    "child_seed",
     "run_campaign",
     "Campaign",
 ]

@@ -15,7 +15,7 @@ from . import _fused, _plant
 from ._fidelity import Bounds, Fidelity, Sensors, _period_steps
 from ._kernels import check_bounds, clip_compensate, clip_naive, measure
 from ._noise import NoiseStream, keys_from_seeds
-from ._plant import child_seed as _child
+from ._plant import child_seed
 from ._result import Outcome, SimResult, _Handover
 
 __all__ = ["simulate", "vehicle_seed", "release_history_buffers", "MAX_LOG_BYTES"]
@@ -355,10 +355,10 @@ def simulate(
     # -- seeds: child i of the root belongs to vehicle i
     root, per_vehicle = _vehicle_seeds(seed, n)
     # per vehicle: child 0 feeds the sensors, child 1 + j disturbance j
-    dist_seeds = [[_child(s, 1 + j) for s in per_vehicle] for j in range(len(disturbances))]
+    dist_seeds = [[child_seed(s, 1 + j) for s in per_vehicle] for j in range(len(disturbances))]
     noise = None
     if fid.sensor_noise:
-        sensor_seeds = [_child(s, 0) for s in per_vehicle]
+        sensor_seeds = [child_seed(s, 0) for s in per_vehicle]
         if _LEGACY_NOISE:
             noise = _NoiseBuffer([np.random.default_rng(s) for s in sensor_seeds], 3, 1024)
         else:
@@ -678,13 +678,7 @@ def _vehicle_seeds(seed, n):
         raise SpecError(
             "seed", f"expected a non-negative int, a SeedSequence or a list of them, got {seed!r}"
         )
-    kids = [
-        np.random.SeedSequence(
-            root.entropy, spawn_key=tuple(root.spawn_key) + (i,), pool_size=root.pool_size
-        )
-        for i in range(n)
-    ]
-    return root, kids
+    return root, [child_seed(root, i) for i in range(n)]
 
 
 def vehicle_seed(seed, i):
@@ -711,9 +705,7 @@ def vehicle_seed(seed, i):
     True
     """
     root, _ = _vehicle_seeds(seed, 0)
-    return np.random.SeedSequence(
-        root.entropy, spawn_key=tuple(root.spawn_key) + (int(i),), pool_size=root.pool_size
-    )
+    return child_seed(root, int(i))
 
 
 def _reason(code, xv, bounds):

@@ -60,11 +60,36 @@ def make_env(model, n, fid):
     return model.env(n, instant_motors=not fid.motor_lag, saturate=fid.saturation)
 
 
-def child_seed(ss, k):
-    """Child k of a SeedSequence, from its spawn key (does not consume ``ss``: ``ss.spawn``
-    would count the child against it)."""
+def child_seed(ss, *keys):
+    """The descendant of a SeedSequence at ``keys`` below it, made from its spawn key.
+
+    ``child_seed(ss, k)`` is the child ``ss.spawn`` would give as its k-th, without
+    counting it against ``ss`` (``ss.spawn`` would), so the same call always gives the same
+    stream; ``child_seed(ss, k, j)`` is that child's j-th.
+
+    Parameters
+    ----------
+    ss : numpy.random.SeedSequence
+        The parent; it is not changed.
+    *keys : int
+        The spawn-key entries appended to ``ss``'s, outermost first.
+
+    Returns
+    -------
+    numpy.random.SeedSequence
+        The descendant (same entropy and pool size, spawn key ``ss.spawn_key + keys``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ss = np.random.SeedSequence(1)
+    >>> child_seed(ss, 0).generate_state(1) == ss.spawn(1)[0].generate_state(1)
+    array([ True])
+    >>> child_seed(ss, 2, 1).spawn_key, ss.n_children_spawned
+    ((2, 1), 1)
+    """
     return np.random.SeedSequence(
-        ss.entropy, spawn_key=tuple(ss.spawn_key) + (k,), pool_size=ss.pool_size
+        ss.entropy, spawn_key=tuple(ss.spawn_key) + keys, pool_size=ss.pool_size
     )
 
 
