@@ -155,6 +155,27 @@ def test_wind_forces():
     np.testing.assert_allclose(s2.sample(0.5, 1e-3)["ext_torque"], [[0.01] * 3])
 
 
+def test_every_disturbance_answers_value_as_its_sample():
+    # the protocol: value(t, dt) is the (n, 3) array sample(t, dt) holds for its target
+    # (ConstantWind's constructor argument used to shadow the method)
+    rng = np.random.default_rng(3)
+    for d in (
+        ConstantWind([0.08, 0.08, 0.0]),
+        SinusoidalWind([0.5, 0, 0], frequency=0.2),
+        DiscreteGust([0.0, 0.0, 2.0], duration=0.4, times=[0.1]),
+        DrydenTurbulence(SIGMA, LENGTH, airspeed=V),
+    ):
+        d.reset(2, rng)
+        v = d.value(0.2, 1e-3)
+        assert isinstance(v, np.ndarray) and v.shape == (2, 3), type(d).__name__
+    c = ConstantWind([1.0, 2.0, 3.0])
+    c.reset(2)
+    np.testing.assert_array_equal(c.value(0.5, 1e-3), c.sample(0.5, 1e-3)["wind_force"])
+    np.testing.assert_array_equal(c.vector, [1.0, 2.0, 3.0])
+    with pytest.raises(ValueError):
+        c.vector[0] = 0.0  # read-only
+
+
 def test_discrete_gust_shapes():
     g = DiscreteGust([0.0, 0.0, 2.0], duration=0.4, times=[1.0, 3.0])
     g.reset(1)

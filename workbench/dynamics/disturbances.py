@@ -174,12 +174,21 @@ class ConstantWind(_Deterministic):
     Parameters
     ----------
     value : (3,) or (n, 3) array
+        The vector, kept read-only as :attr:`vector` (``value(t, dt)`` is the method every
+        disturbance has).
     target : str, default "wind_force"
+
+    Examples
+    --------
+    >>> w = ConstantWind([1.0, 0.0, 0.0])
+    >>> w.reset(2)
+    >>> w.value(0.0, 0.001).tolist(), w.vector.tolist()
+    ([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]], [1.0, 0.0, 0.0])
     """
 
     def __init__(self, value, target: str = "wind_force"):
-        self.value = np.array(_vec3(value, "ConstantWind.value"))
-        self.value.setflags(write=False)
+        self.vector = np.array(_vec3(value, "ConstantWind.value"))
+        self.vector.setflags(write=False)
         self.target = _target(target)
         self._held = None
 
@@ -191,10 +200,10 @@ class ConstantWind(_Deterministic):
     def value_at(self, t: float, dt: float) -> np.ndarray:
         # one read-only (n, 3) array, built once per reset (the engine samples every interval)
         held = self._held
-        if held is None or held[1] is not self.value:
-            a = self._out(self.value)
+        if held is None or held[1] is not self.vector:
+            a = self._out(self.vector)
             a.setflags(write=False)
-            held = self._held = (a, self.value)
+            held = self._held = (a, self.vector)
         return held[0]
 
     def values(self, times, dt: float) -> np.ndarray:
