@@ -105,6 +105,58 @@ def test_results_given_in_advance_are_not_rerun():
     assert len(checks) == 3
 
 
+def test_the_stages_run_with_the_objects_made_before_them_frozen_and_nothing_is_kept():
+    import gc
+    import weakref
+
+    class Node:  # a cycle: only the collector frees it
+        def __init__(self):
+            self.me = self
+
+    seen, refs = [], []
+
+    def stage_a():
+        seen.append(gc.get_freeze_count())
+        n = Node()
+        refs.append(weakref.ref(n))  # left as cyclic garbage by this stage
+        return Toy("a", 1.0, np.array([Node() for _ in range(1000)], dtype=object))
+
+    def stage_b(a):
+        seen.append(gc.get_freeze_count())
+        return Toy("b", a.value, a.data[:1])
+
+    stages = [Stage("a", stage_a, (), "a"), Stage("b", stage_b, ("a",), "b")]
+    assert gc.get_freeze_count() == 0
+    records, _, code = run_stages(toy(), stages)
+    assert code == 0 and [r.status for r in records] == ["ok", "ok"]
+    # each stage ran with what existed before it frozen, the second with the first's result
+    assert seen[0] > 0 and seen[1] > seen[0] + 1000
+    assert gc.get_freeze_count() == 0  # unfrozen at the end
+    gc.collect()
+    assert refs[0]() is None  # the first stage's cyclic garbage was not kept for ever
+
+
+def test_a_callers_own_freeze_is_left_as_it_was():
+    import gc
+
+    seen = []
+
+    def stage_a():
+        seen.append(gc.get_freeze_count())
+        return Toy("a", 1.0, np.zeros(1))
+
+    gc.freeze()
+    try:
+        before = gc.get_freeze_count()
+        young = [{"i": i} for i in range(5000)]  # made after the caller's freeze
+        run_stages(toy(), [Stage("a", stage_a, (), "a")])
+        # not frozen by the runner (they would count), and the caller's freeze still there
+        assert abs(seen[0] - before) < 500 and abs(gc.get_freeze_count() - before) < 500
+        assert len(young) == 5000
+    finally:
+        gc.unfreeze()
+
+
 def test_a_real_design_flies_the_variants_whose_stages_succeeded():
     d = toy()
     stages = design_stages(d)

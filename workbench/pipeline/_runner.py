@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import gc
 import importlib.metadata
 import os
 import platform
@@ -524,6 +525,10 @@ def run_stages(
     record's CPU seconds are its own (the side stage: its copy's, or its thread's) or the
     process's less the side stage's thread over the same time.
 
+    While the stages run, the garbage collector sees only the objects the running stage made:
+    those made before it (imports, earlier results) are frozen (``gc.freeze``) until the
+    stages end, unless the caller froze objects itself.
+
     Examples
     --------
     The Crazyflie rotor-failure design stops at its model: the trim needs 2529 rad/s, the
@@ -567,6 +572,7 @@ def run_stages(
 
     overlap = _stage_threads() > 1
     side: _SideStage | None = None  # a checks-only stage running in its thread
+    freeze = _OldObjects()
     blas = contextlib.ExitStack()  # one BLAS limit for as long as a stage runs beside others
     limited = False
 
@@ -578,6 +584,7 @@ def run_stages(
 
     try:
         for i, stage in enumerate(stages, 1):
+            freeze.now()
             if bar is not None:
                 bar.set_description_str(stage.title or stage.name)
             if hook is not None:
@@ -626,6 +633,7 @@ def run_stages(
     finally:
         if side is not None:
             side.cancel()
+        freeze.end()
         blas.close()
         if bar is not None:
             bar.close()
@@ -642,6 +650,38 @@ def run_stages(
                 if not c.verdict and code == EXIT_OK:
                     code = EXIT_REQUIREMENT
     return records, checks, code
+
+
+#: Whether :func:`run_stages` keeps the collector off the objects made before each stage
+#: (``benchmarks/bench_gc.py`` turns it off for its baseline).
+FREEZE_OLD_OBJECTS = True
+
+
+class _OldObjects:
+    """The garbage collector's view during the stages: only the objects the running stage
+    made (``gc.freeze`` before each stage, ``gc.unfreeze`` at the end).
+
+    A stage's imports (python-control, scipy, matplotlib: about a million objects) and the
+    results of the stages before it are not garbage, but every full collection would walk
+    them again, with the interpreter lock held: on the flagship about 0.2 s of the stages'
+    wall time (``benchmarks/bench_gc.py``). The young generations are collected before each
+    freeze, so what a stage left as cyclic garbage is not kept; what became garbage in the
+    oldest generation is collected after the stages. A caller that froze objects itself keeps
+    its own arrangement: nothing is done then.
+    """
+
+    def __init__(self):
+        self.owned = FREEZE_OLD_OBJECTS and gc.isenabled() and gc.get_freeze_count() == 0
+
+    def now(self) -> None:
+        if self.owned:
+            gc.collect(1)
+            gc.freeze()
+
+    def end(self) -> None:
+        if self.owned:
+            gc.unfreeze()
+            self.owned = False
 
 
 def _stage_threads() -> int:
