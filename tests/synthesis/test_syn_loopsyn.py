@@ -103,3 +103,14 @@ def test_loopsyn_seed001_rotor_failure_plant():
     tab = reduce_controller(G, r.K, use_nugap=False)
     assert tab.chosen_order < r.order
     assert np.max(closed_loop_poles(G, tab.K_reduced).real) < 0
+
+
+@pytest.mark.parametrize("n,half", [(1, 3), (6, 3), (7, 3), (410, 7), (1000, 0), (50, 60)])
+def test_the_running_median_is_each_windows_median(n, half):
+    # oracle: the definition, one window at a time (cut at the ends)
+    from workbench.synthesis._loopsyn import _smooth_log
+
+    y = np.random.default_rng(n + half).standard_normal(n) * 20
+    y[n // 2] = 1e3  # a resonance spike
+    ref = np.array([np.median(y[max(0, i - half) : i + half + 1]) for i in range(n)])
+    np.testing.assert_array_equal(_smooth_log(y, half), ref)

@@ -227,10 +227,20 @@ def _align(G0: np.ndarray) -> np.ndarray:
 
 
 def _smooth_log(y, half_width):
-    """Running median over ±half_width samples (removes narrow resonance spikes)."""
+    """Running median over ±half_width samples (removes narrow resonance spikes); the
+    windows are cut at the ends. The full windows' medians come in one call: the same
+    values as one window at a time (a window of odd length has its middle element)."""
+    y = np.asarray(y)
     out = np.empty_like(y)
-    for i in range(y.size):
-        out[i] = np.median(y[max(0, i - half_width) : i + half_width + 1])
+    h, n = int(half_width), y.size
+    if h >= 0 and n >= 2 * h + 1:
+        windows = np.lib.stride_tricks.sliding_window_view(y, 2 * h + 1)
+        out[h : n - h] = np.median(windows, axis=1)
+        ends = [*range(h), *range(n - h, n)]
+    else:
+        ends = range(n)
+    for i in ends:
+        out[i] = np.median(y[max(0, i - h) : i + h + 1])
     return out
 
 
