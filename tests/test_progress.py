@@ -123,3 +123,38 @@ def test_the_pdf_rendering_is_a_step_of_its_own(piped):
     )
     assert (run_dir / "report.pdf").read_bytes()[:5] == b"%PDF-"
     assert f"report: {run_dir / 'report.pdf'}" in rep.stdout
+
+
+@pytest.mark.skipif(not hasattr(os, "register_at_fork"), reason="os.fork is POSIX only")
+def test_a_fork_waits_for_the_bar_ticker_to_finish_its_redraw():
+    # the ticker redraws holding the lock; a copy forked meanwhile would inherit the stream's
+    # lock held and hang on its first write. The fork waits instead, and the copy's lock is
+    # free: without the at-fork hook the copy would see it held.
+    import threading
+    import time
+
+    from workbench.cli import _TICK_LOCK
+    from workbench.parallel import fork_call
+
+    holding, release_at = threading.Event(), time.perf_counter() + 0.3
+
+    def ticker_mid_redraw():
+        with _TICK_LOCK:
+            holding.set()
+            time.sleep(max(0.0, release_at - time.perf_counter()))
+
+    t = threading.Thread(target=ticker_mid_redraw)
+    t.start()
+    holding.wait()
+
+    def in_the_copy():
+        free = _TICK_LOCK.acquire(blocking=False)
+        return free, time.perf_counter() >= release_at
+
+    call = fork_call(in_the_copy)
+    t.join()
+    assert call is not None
+    ok, (free, after) = call.result()
+    assert ok and free and after  # forked once the redraw was over, the lock free there
+    assert _TICK_LOCK.acquire(blocking=False)  # and free here
+    _TICK_LOCK.release()

@@ -18,6 +18,7 @@ import argparse
 import json
 import os
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -144,6 +145,18 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: Held by a progress bar's ticker while it redraws, and by a thread that forks (below): a
+#: forked copy (the side stage's, the report's figure processes) never starts while the
+#: ticker is half-way through writing to stderr, holding the stream's lock in the copy.
+_TICK_LOCK = threading.Lock()
+if hasattr(os, "register_at_fork"):  # POSIX
+    os.register_at_fork(
+        before=_TICK_LOCK.acquire,
+        after_in_parent=_TICK_LOCK.release,
+        after_in_child=_TICK_LOCK.release,
+    )
+
+
 class _Progress:
     """Progress of a run on stderr: a bar on a terminal, otherwise a line per step.
 
@@ -169,8 +182,6 @@ class _Progress:
             self._line(f"[{i}/{total}] {title} ...")
             return
         if self.bar is None:
-            import threading
-
             from tqdm import tqdm
 
             try:  # a terminal that reports no size (0 × 0) would hide the bar
@@ -191,7 +202,8 @@ class _Progress:
 
             def tick(bar=self.bar, stop=self._stop):  # the elapsed time moves in a long step
                 while not stop.wait(0.5):
-                    bar.refresh()
+                    with _TICK_LOCK:  # not across a fork (see _TICK_LOCK)
+                        bar.refresh()
 
             self._ticker = threading.Thread(target=tick, daemon=True)
             self._ticker.start()
@@ -605,7 +617,6 @@ def console() -> None:
     workbench's own) gets the ordinary exit, which waits for it.
     """
     import atexit
-    import threading
 
     code = main()
     me = threading.current_thread()
